@@ -1,0 +1,15 @@
+//! `morefusion-data`: everything of MoreFusion that needs no deep-learning framework.
+//!
+//! Geometry and cameras, object models (YCB-Video folders and the embedded procedural set),
+//! the CPU renderer, physics scenes (rapier3d), camera trajectories, the Cluttered-YCB
+//! generator and its on-disk format, and the YCB-Video `meta.mat` reader.
+
+pub mod error;
+pub mod geometry;
+pub mod mesh;
+pub mod models;
+pub mod primitives;
+pub mod procedural;
+pub mod sdf;
+
+pub use error::{DataError, Result};

@@ -1,0 +1,417 @@
+//! Object models: the YCB-Video class table, models loaded from a YCB-Video style folder, and
+//! the per-model geometry every stage needs (bounds, voxel pitch, surface and solid samples,
+//! signed distance).
+
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, OnceLock};
+
+use nalgebra::Point3;
+use rand::SeedableRng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{DataError, Result};
+use crate::mesh::{Aabb, Mesh, Texture};
+use crate::sdf::SignedDistance;
+
+/// Voxels per side of the object grids (paper §3.2.1): pitch = bbox diagonal / 32.
+pub const GRID_DIM: usize = 32;
+/// Number of evaluation points sampled on a model that has no `points.xyz` (as many as the
+/// YCB-Video files hold).
+pub const EVAL_POINTS: usize = 2621;
+
+/// One object class.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClassInfo {
+    /// 1..=21 in YCB-Video order; 0 is background.
+    pub id: u32,
+    pub name: String,
+    /// Evaluated with ADD-S (rotational symmetry in the YCB-Video convention).
+    pub symmetric: bool,
+    /// Mass in kg, for physics.
+    #[serde(default = "default_mass")]
+    pub mass_kg: f64,
+}
+
+fn default_mass() -> f64 {
+    0.3
+}
+
+/// The 21 YCB-Video classes: (name, symmetric, mass kg).
+const YCB_VIDEO_CLASSES: [(&str, bool, f64); 21] = [
+    ("002_master_chef_can", false, 0.414),
+    ("003_cracker_box", false, 0.411),
+    ("004_sugar_box", false, 0.514),
+    ("005_tomato_soup_can", false, 0.349),
+    ("006_mustard_bottle", false, 0.603),
+    ("007_tuna_fish_can", false, 0.171),
+    ("008_pudding_box", false, 0.187),
+    ("009_gelatin_box", false, 0.097),
+    ("010_potted_meat_can", false, 0.370),
+    ("011_banana", false, 0.066),
+    ("019_pitcher_base", false, 0.178),
+    ("021_bleach_cleanser", false, 1.131),
+    ("024_bowl", true, 0.147),
+    ("025_mug", false, 0.118),
+    ("035_power_drill", false, 0.895),
+    ("036_wood_block", true, 0.729),
+    ("037_scissors", false, 0.082),
+    ("040_large_marker", false, 0.016),
+    ("051_large_clamp", true, 0.125),
+    ("052_extra_large_clamp", true, 0.102),
+    ("061_foam_brick", true, 0.028),
+];
+
+/// The built-in YCB-Video class table (ids 1..21).
+pub fn ycb_video_classes() -> Vec<ClassInfo> {
+    YCB_VIDEO_CLASSES
+        .iter()
+        .enumerate()
+        .map(|(i, &(name, symmetric, mass_kg))| ClassInfo { id: i as u32 + 1, name: name.to_string(), symmetric, mass_kg })
+        .collect()
+}
+
+/// An object model with its derived geometry.
+#[derive(Debug)]
+pub struct ObjectModel {
+    pub class: ClassInfo,
+    /// The textured render mesh, in the model (CAD) frame.
+    pub mesh: Mesh,
+    /// Convex pieces for physics: each a set of vertices whose hull is the piece.
+    pub collision: Vec<Vec<Point3<f32>>>,
+    /// Evaluation points (ADD / ADD-S): `points.xyz` when present, else surface samples.
+    pub points: Vec<Point3<f32>>,
+    aabb: Aabb,
+    sdf: OnceLock<Option<SignedDistance>>,
+}
+
+impl ObjectModel {
+    /// Builds a model from its parts; `points` empty means "sample [`EVAL_POINTS`] on the surface".
+    pub fn new(class: ClassInfo, mesh: Mesh, collision: Vec<Vec<Point3<f32>>>, points: Vec<Point3<f32>>) -> Result<Self> {
+        if mesh.triangles.is_empty() {
+            return Err(DataError::invalid(format!("model {}: mesh has no triangles", class.name)));
+        }
+        let aabb = mesh.aabb();
+        if !(aabb.diagonal() > 0.0 && aabb.diagonal().is_finite()) {
+            return Err(DataError::invalid(format!("model {}: degenerate or non-finite bounds {aabb:?}", class.name)));
+        }
+        let points = if points.is_empty() {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(class.id as u64);
+            mesh.sample_surface(EVAL_POINTS, &mut rng)
+        } else {
+            points
+        };
+        Ok(Self { class, mesh, collision, points, aabb, sdf: OnceLock::new() })
+    }
+
+    pub fn aabb(&self) -> Aabb {
+        self.aabb
+    }
+
+    /// Bounding-box diagonal, metres.
+    pub fn diagonal(&self) -> f64 {
+        self.aabb.diagonal()
+    }
+
+    /// Voxel pitch of the object's grid: diagonal / 32, metres (notes §0, §6.6).
+    pub fn pitch(&self) -> f64 {
+        self.diagonal() / GRID_DIM as f64
+    }
+
+    /// The signed-distance structure, built on first use.
+    pub fn sdf(&self) -> &SignedDistance {
+        self.sdf
+            .get_or_init(|| SignedDistance::new(&self.mesh))
+            .as_ref()
+            .expect("ObjectModel::new rejects meshes without triangles")
+    }
+
+    /// Signed distance to the surface, metres, positive inside.
+    pub fn signed_distance(&self, p: &Point3<f32>) -> f32 {
+        self.sdf().signed_distance(p)
+    }
+
+    /// `n` points uniformly on the surface.
+    pub fn sample_surface(&self, n: usize, rng: &mut impl rand::Rng) -> Vec<Point3<f32>> {
+        self.mesh.sample_surface(n, rng)
+    }
+
+    /// `n` points uniformly inside the solid.
+    pub fn sample_solid(&self, n: usize, rng: &mut impl rand::Rng) -> Vec<Point3<f32>> {
+        self.sdf().sample_solid(n, rng)
+    }
+
+    /// Solid voxel centres at the object's pitch (the ICC point set of notes §3.2).
+    pub fn solid_grid_points(&self) -> Vec<Point3<f32>> {
+        self.sdf().solid_grid_points(self.pitch())
+    }
+}
+
+/// Where a model set came from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum ModelSource {
+    /// The built-in procedural objects (no files).
+    Procedural,
+    /// A YCB-Video style models folder.
+    Folder { path: PathBuf },
+}
+
+/// The models of all available classes, indexed by class id.
+#[derive(Debug, Clone)]
+pub struct ModelSet {
+    pub source: ModelSource,
+    /// The full class table (also classes without a model in this set).
+    pub classes: Vec<ClassInfo>,
+    models: Vec<Option<Arc<ObjectModel>>>,
+}
+
+impl ModelSet {
+    pub fn new(source: ModelSource, classes: Vec<ClassInfo>, models: Vec<ObjectModel>) -> Result<Self> {
+        if models.is_empty() {
+            return Err(DataError::invalid("model set is empty: expected at least one object class".to_string()));
+        }
+        let max_id = classes.iter().map(|c| c.id).max().unwrap_or(0) as usize;
+        let mut slots = vec![None; max_id + 1];
+        for m in models {
+            let id = m.class.id as usize;
+            if id == 0 || id > max_id {
+                return Err(DataError::invalid(format!("model {} has class id {id}, not in the class table", m.class.name)));
+            }
+            slots[id] = Some(Arc::new(m));
+        }
+        Ok(Self { source, classes, models: slots })
+    }
+
+    /// The model of class `id`, if this set has it.
+    pub fn get(&self, id: u32) -> Option<&Arc<ObjectModel>> {
+        self.models.get(id as usize).and_then(|m| m.as_ref())
+    }
+
+    /// The model of class `id`, or an error naming the id.
+    pub fn require(&self, id: u32) -> Result<&Arc<ObjectModel>> {
+        self.get(id).ok_or_else(|| {
+            DataError::invalid(format!("class id {id}: no model for it (available: {:?})", self.class_ids()))
+        })
+    }
+
+    /// Ids of the classes that have a model, ascending.
+    pub fn class_ids(&self) -> Vec<u32> {
+        self.models.iter().enumerate().filter(|(_, m)| m.is_some()).map(|(i, _)| i as u32).collect()
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = &Arc<ObjectModel>> {
+        self.models.iter().flatten()
+    }
+
+    /// Loads a YCB-Video style models folder: `<dir>/<name>/textured.obj` (+ texture),
+    /// optional `points.xyz` and `collision_*.stl`; the class table from `<dir>/objects.json`
+    /// when present, else the built-in YCB-Video table. Classes without a folder are skipped;
+    /// a folder with none of them is an error.
+    pub fn load_folder(dir: &Path) -> Result<Self> {
+        if !dir.is_dir() {
+            return Err(DataError::format(dir, "models folder does not exist or is not a directory"));
+        }
+        let table = dir.join("objects.json");
+        let classes = if table.exists() { read_class_table(&table)? } else { ycb_video_classes() };
+        let present: Vec<&ClassInfo> = classes.iter().filter(|c| dir.join(&c.name).join("textured.obj").exists()).collect();
+        if present.is_empty() {
+            return Err(DataError::format(
+                dir,
+                format!(
+                    "no object class in this models folder: expected <class>/textured.obj for classes such as {}",
+                    classes.iter().take(3).map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ")
+                ),
+            ));
+        }
+        use rayon::prelude::*;
+        let models = present.par_iter().map(|c| load_model(&dir.join(&c.name), (*c).clone())).collect::<Result<Vec<_>>>()?;
+        Self::new(ModelSource::Folder { path: dir.to_path_buf() }, classes, models)
+    }
+
+    /// The embedded default: the 21 procedural classes (see [`crate::procedural`]).
+    pub fn procedural() -> Self {
+        crate::procedural::model_set()
+    }
+
+    /// `load_folder(dir)` when a folder is given, else the procedural set.
+    pub fn from_option(dir: Option<&Path>) -> Result<Self> {
+        match dir {
+            Some(d) => Self::load_folder(d),
+            None => Ok(Self::procedural()),
+        }
+    }
+}
+
+#[derive(Deserialize)]
+struct ClassEntry {
+    id: u32,
+    name: String,
+    #[serde(default)]
+    symmetric: bool,
+    #[serde(default = "default_mass")]
+    mass_kg: f64,
+}
+
+/// Reads `objects.json`: a list of `{id, name, symmetric, mass_kg}`.
+pub fn read_class_table(path: &Path) -> Result<Vec<ClassInfo>> {
+    let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
+    let entries: Vec<ClassEntry> = serde_json::from_str(&text)
+        .map_err(|e| DataError::format(path, format!("expected a JSON list of {{id, name, symmetric, mass_kg}}: {e}")))?;
+    let mut seen = std::collections::HashSet::new();
+    for e in &entries {
+        if e.id == 0 || !seen.insert(e.id) {
+            return Err(DataError::format(path, format!("class id {} of {} is 0 or repeated", e.id, e.name)));
+        }
+        if !(e.mass_kg > 0.0 && e.mass_kg.is_finite()) {
+            return Err(DataError::format(path, format!("class {}: mass_kg {} must be positive", e.name, e.mass_kg)));
+        }
+    }
+    Ok(entries.into_iter().map(|e| ClassInfo { id: e.id, name: e.name, symmetric: e.symmetric, mass_kg: e.mass_kg }).collect())
+}
+
+/// Loads one class folder.
+pub fn load_model(dir: &Path, class: ClassInfo) -> Result<ObjectModel> {
+    let obj = dir.join("textured.obj");
+    let mesh = load_obj(&obj)?;
+    let xyz = dir.join("points.xyz");
+    let points = if xyz.exists() { read_xyz(&xyz)? } else { Vec::new() };
+    let mut collision = Vec::new();
+    let mut stls: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| DataError::io(dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+            name.starts_with("collision_") && name.ends_with(".stl")
+        })
+        .collect();
+    stls.sort();
+    for stl in &stls {
+        collision.push(read_stl(stl)?);
+    }
+    if collision.is_empty() {
+        // No convex pieces: the hull of the whole mesh.
+        collision.push(mesh.positions.clone());
+    }
+    ObjectModel::new(class, mesh, collision, points).map_err(|e| DataError::format(&obj, e.to_string()))
+}
+
+/// Loads a textured OBJ (triangulated, single index) and its diffuse texture (or a grey one
+/// when the material names none).
+pub fn load_obj(path: &Path) -> Result<Mesh> {
+    let opts = tobj::LoadOptions { single_index: true, triangulate: true, ignore_points: true, ignore_lines: true };
+    let (models, materials) = tobj::load_obj(path, &opts)
+        .map_err(|e| DataError::format(path, format!("cannot read as a Wavefront OBJ mesh: {e}")))?;
+    let mut positions = Vec::new();
+    let mut uvs = Vec::new();
+    let mut triangles = Vec::new();
+    let mut material_id = None;
+    for m in &models {
+        let mesh = &m.mesh;
+        let off = positions.len() as u32;
+        let nv = mesh.positions.len() / 3;
+        for i in 0..nv {
+            positions.push(Point3::new(mesh.positions[3 * i], mesh.positions[3 * i + 1], mesh.positions[3 * i + 2]));
+            if mesh.texcoords.len() >= 2 * nv {
+                uvs.push([mesh.texcoords[2 * i], mesh.texcoords[2 * i + 1]]);
+            } else {
+                uvs.push([0.5, 0.5]);
+            }
+        }
+        for t in mesh.indices.chunks_exact(3) {
+            if t.iter().any(|&i| i as usize >= nv) {
+                return Err(DataError::format(path, "face index out of range"));
+            }
+            triangles.push([t[0] + off, t[1] + off, t[2] + off]);
+        }
+        material_id = material_id.or(mesh.material_id);
+    }
+    if triangles.is_empty() {
+        return Err(DataError::format(path, "mesh has no triangles"));
+    }
+    if positions.iter().any(|p| !p.coords.iter().all(|v| v.is_finite())) {
+        return Err(DataError::format(path, "mesh has non-finite vertex coordinates"));
+    }
+    let texture = match (materials, material_id) {
+        (Ok(mats), Some(id)) => match mats.get(id).and_then(|m| m.diffuse_texture.clone()) {
+            Some(tex) => {
+                let tex_path = path.parent().unwrap_or(Path::new(".")).join(tex.trim());
+                load_texture(&tex_path)?
+            }
+            None => Texture::solid([180, 180, 180]),
+        },
+        (Err(e), _) => return Err(DataError::format(path, format!("cannot read its material library: {e}"))),
+        _ => Texture::solid([180, 180, 180]),
+    };
+    Ok(Mesh::new(positions, uvs, triangles, Arc::new(texture)))
+}
+
+/// Reads an image file as an RGB8 texture.
+pub fn load_texture(path: &Path) -> Result<Texture> {
+    let img = image::open(path).map_err(|e| DataError::format(path, format!("cannot read texture image: {e}")))?;
+    let rgb = img.to_rgb8();
+    Ok(Texture { width: rgb.width(), height: rgb.height(), data: rgb.into_raw() })
+}
+
+/// Reads a whitespace-separated `x y z` per line point file.
+pub fn read_xyz(path: &Path) -> Result<Vec<Point3<f32>>> {
+    let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
+    let mut pts = Vec::new();
+    for (ln, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let v: Vec<f32> = line.split_whitespace().take(3).map(|s| s.parse::<f32>()).collect::<std::result::Result<_, _>>().map_err(|e| {
+            DataError::format(path, format!("line {}: expected three numbers `x y z`: {e}", ln + 1))
+        })?;
+        if v.len() < 3 || v.iter().any(|x| !x.is_finite()) {
+            return Err(DataError::format(path, format!("line {}: expected three finite numbers `x y z`", ln + 1)));
+        }
+        pts.push(Point3::new(v[0], v[1], v[2]));
+    }
+    if pts.is_empty() {
+        return Err(DataError::format(path, "no points"));
+    }
+    Ok(pts)
+}
+
+/// Reads the vertices of a binary or ASCII STL file.
+pub fn read_stl(path: &Path) -> Result<Vec<Point3<f32>>> {
+    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+    let mut pts = Vec::new();
+    let binary_len = |n: usize| 84 + 50 * n;
+    let is_binary = bytes.len() >= 84 && {
+        let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as usize;
+        binary_len(n) == bytes.len()
+    };
+    if is_binary {
+        let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as usize;
+        for t in 0..n {
+            let base = 84 + 50 * t + 12;
+            for v in 0..3 {
+                let f = |k: usize| {
+                    let o = base + 12 * v + 4 * k;
+                    f32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]])
+                };
+                pts.push(Point3::new(f(0), f(1), f(2)));
+            }
+        }
+    } else {
+        let text = std::str::from_utf8(&bytes)
+            .map_err(|_| DataError::format(path, "neither a binary STL (size does not match its triangle count) nor ASCII STL"))?;
+        for line in text.lines() {
+            let line = line.trim();
+            if let Some(rest) = line.strip_prefix("vertex") {
+                let v: Vec<f32> = rest.split_whitespace().filter_map(|s| s.parse().ok()).collect();
+                if v.len() != 3 {
+                    return Err(DataError::format(path, format!("bad vertex line `{line}`")));
+                }
+                pts.push(Point3::new(v[0], v[1], v[2]));
+            }
+        }
+    }
+    if pts.len() < 4 || pts.iter().any(|p| !p.coords.iter().all(|v| v.is_finite())) {
+        return Err(DataError::format(path, "STL has fewer than 4 finite vertices: cannot form a convex piece"));
+    }
+    Ok(pts)
+}
