@@ -10,6 +10,7 @@ pub mod mesh;
 pub mod models;
 pub mod primitives;
 pub mod procedural;
+pub mod render;
 pub mod sdf;
 
 pub use error::{DataError, Result};
