@@ -5,12 +5,17 @@
 //! generator and its on-disk format, and the YCB-Video `meta.mat` reader.
 
 pub mod error;
+pub mod format;
+pub mod generate;
 pub mod geometry;
+pub mod imageio;
 pub mod mesh;
 pub mod models;
 pub mod primitives;
 pub mod procedural;
 pub mod render;
+pub mod scene;
 pub mod sdf;
+pub mod trajectory;
 
 pub use error::{DataError, Result};

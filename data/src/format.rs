@@ -1,0 +1,160 @@
+//! The on-disk format of a generated Cluttered-YCB dataset (documented in `docs/dataset-format.md`):
+//!
+//! ```text
+//! <root>/dataset.json                     DatasetInfo
+//! <root>/<scene:06>/scene.json            SceneLayout (bin, objects' T_cad2world)
+//! <root>/<scene:06>/<frame:06>-color.png  RGB8
+//! <root>/<scene:06>/<frame:06>-depth.png  uint16, depth_m = value / depth_scale, 0 = no return
+//! <root>/<scene:06>/<frame:06>-label.png  uint16 instance id, 0 = nothing or ground
+//! <root>/<scene:06>/<frame:06>-meta.json  FrameMeta
+//! ```
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{DataError, Result};
+use crate::geometry::{Intrinsics, Pose};
+use crate::models::{ClassInfo, ModelSource};
+
+/// Name written to `dataset.json`.
+pub const FORMAT_NAME: &str = "morefusion-cluttered-ycb";
+/// Version of the format described here.
+pub const FORMAT_VERSION: u32 = 1;
+/// Depth PNG units per metre (0.1 mm steps, as YCB-Video's `factor_depth`).
+pub const DEPTH_SCALE: f64 = 10_000.0;
+
+/// Serde helper: a [`Pose`] as a 4x4 row-major matrix, checked to be rigid when read.
+pub mod pose_rows {
+    use super::*;
+    use crate::geometry::{pose_from_rows, pose_to_rows};
+
+    pub fn serialize<S: serde::Serializer>(pose: &Pose, s: S) -> std::result::Result<S::Ok, S::Error> {
+        pose_to_rows(pose).serialize(s)
+    }
+
+    pub fn deserialize<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Pose, D::Error> {
+        let rows = <[[f64; 4]; 4]>::deserialize(d)?;
+        pose_from_rows(&rows).map_err(serde::de::Error::custom)
+    }
+}
+
+/// Train / val scene ids.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Split {
+    pub train: Vec<u32>,
+    pub val: Vec<u32>,
+}
+
+impl Split {
+    /// The paper's 5:1 split: every sixth scene (ids 5, 11, 17, ...) is validation.
+    pub fn five_to_one(scenes: u32) -> Self {
+        let (val, train): (Vec<u32>, Vec<u32>) = (0..scenes).partition(|s| s % 6 == 5);
+        Self { train, val }
+    }
+}
+
+/// `dataset.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatasetInfo {
+    pub format: String,
+    pub version: u32,
+    pub classes: Vec<ClassInfo>,
+    pub models: ModelSource,
+    pub camera: Intrinsics,
+    pub depth_scale: f64,
+    pub scenes: u32,
+    pub frames_per_scene: u32,
+    pub seed: u64,
+    pub generator: crate::generate::GeneratorConfig,
+    pub split: Split,
+}
+
+impl DatasetInfo {
+    pub fn read(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
+        let info: Self = serde_json::from_str(&text).map_err(|e| DataError::format(path, format!("not a valid dataset.json: {e}")))?;
+        if info.format != FORMAT_NAME || info.version != FORMAT_VERSION {
+            return Err(DataError::format(
+                path,
+                format!("format {} v{}: expected {FORMAT_NAME} v{FORMAT_VERSION}", info.format, info.version),
+            ));
+        }
+        Ok(info)
+    }
+}
+
+/// One instance in a frame's `meta.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct InstanceMeta {
+    /// Value of its pixels in the label image (1-based).
+    pub instance_id: u16,
+    /// Class id; 0 = the bin.
+    pub class_id: u32,
+    #[serde(rename = "T_cad2cam", with = "pose_rows")]
+    pub cad_to_cam: Pose,
+    /// Visible pixels / pixels of the object rendered alone at this pose (0 when out of view).
+    pub visibility: f64,
+}
+
+/// `<frame>-meta.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameMeta {
+    #[serde(rename = "K")]
+    pub k: [[f64; 3]; 3],
+    pub width: u32,
+    pub height: u32,
+    pub depth_scale: f64,
+    #[serde(rename = "T_cam2world", with = "pose_rows")]
+    pub cam_to_world: Pose,
+    pub instances: Vec<InstanceMeta>,
+}
+
+impl FrameMeta {
+    pub fn intrinsics(&self) -> Result<Intrinsics> {
+        Intrinsics::from_rows(&self.k, self.width, self.height)
+    }
+
+    pub fn read(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
+        serde_json::from_str(&text).map_err(|e| DataError::format(path, format!("not a valid frame meta.json: {e}")))
+    }
+}
+
+/// Path of a frame file: `<scene_dir>/<frame:06>-<kind>`.
+pub fn frame_file(scene_dir: &Path, frame: u32, kind: &str) -> std::path::PathBuf {
+    scene_dir.join(format!("{frame:06}-{kind}"))
+}
+
+/// Directory of a scene: `<root>/<scene:06>`.
+pub fn scene_dir(root: &Path, scene: u32) -> std::path::PathBuf {
+    root.join(format!("{scene:06}"))
+}
+
+/// Writes `bytes` to `path` atomically (temporary file in the same folder, then rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
+    std::fs::write(&tmp, bytes).map_err(|e| DataError::io(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn split_is_five_to_one() {
+        let s = Split::five_to_one(12);
+        assert_eq!(s.val, vec![5, 11]);
+        assert_eq!(s.train.len(), 10);
+    }
+
+    #[test]
+    fn meta_rejects_non_rigid_pose() {
+        let json = r#"{"K":[[500,0,320],[0,500,240],[0,0,1]],"width":640,"height":480,"depth_scale":10000,
+            "T_cam2world":[[2,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]],"instances":[]}"#;
+        let err = serde_json::from_str::<FrameMeta>(json).unwrap_err().to_string();
+        assert!(err.contains("rigid"), "{err}");
+    }
+}

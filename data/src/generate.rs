@@ -1,0 +1,279 @@
+//! The Cluttered-YCB generator (paper §4): settled piles, camera trajectories, rendered RGB-D
+//! frames with labels, poses and visibility, written in the format of [`crate::format`].
+//!
+//! Every scene draws from its own random stream (seeded by the dataset seed and the scene
+//! index), so a dataset is byte-identical for a seed whatever the number of jobs, and an
+//! interrupted run resumes where it stopped: a scene is written to a temporary folder and
+//! renamed when complete; complete scenes are skipped.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use nalgebra::Point3;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{DataError, Result};
+use crate::format::{self, DEPTH_SCALE, DatasetInfo, FORMAT_NAME, FORMAT_VERSION, FrameMeta, InstanceMeta, Split};
+use crate::geometry::Intrinsics;
+use crate::imageio;
+use crate::mesh::Aabb;
+use crate::models::ModelSet;
+use crate::render::{Ground, Light, RenderObject, render};
+use crate::scene::{SceneConfig, SceneLayout, generate_scene};
+use crate::trajectory::{TrajectoryConfig, camera_trajectory};
+
+/// Instance id of the bin in label images; objects are numbered from 2.
+pub const BIN_INSTANCE_ID: u16 = 1;
+
+/// Everything that determines the content of a dataset besides the seed and the models.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GeneratorConfig {
+    pub frames: u32,
+    pub camera: Intrinsics,
+    pub scene: SceneConfig,
+    pub trajectory: TrajectoryConfig,
+    /// Randomise the light direction and strength per frame.
+    pub random_light: bool,
+    /// Classes to draw from; empty = every class the model set has.
+    pub classes: Vec<u32>,
+}
+
+impl Default for GeneratorConfig {
+    fn default() -> Self {
+        Self {
+            frames: 15,
+            camera: Intrinsics::default(),
+            scene: SceneConfig::default(),
+            trajectory: TrajectoryConfig::default(),
+            random_light: true,
+            classes: Vec::new(),
+        }
+    }
+}
+
+impl GeneratorConfig {
+    pub fn validate(&self) -> Result<()> {
+        if self.frames == 0 {
+            return Err(DataError::invalid("frames = 0: expected at least one frame per scene".to_string()));
+        }
+        self.camera.validate()?;
+        self.scene.validate()?;
+        self.trajectory.validate()
+    }
+}
+
+/// One rendered frame, ready to write.
+pub struct Frame {
+    pub rgb: Vec<u8>,
+    pub depth: Vec<u16>,
+    pub label: Vec<u16>,
+    pub meta: FrameMeta,
+}
+
+/// Seed of scene `scene` of a dataset with seed `seed` (SplitMix64 of both).
+pub fn scene_seed(seed: u64, scene: u32) -> u64 {
+    let mut z = seed ^ (scene as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Lays out one scene and renders all its frames.
+pub fn make_scene(models: &ModelSet, cfg: &GeneratorConfig, seed: u64, scene: u32) -> Result<(SceneLayout, Vec<Frame>)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(scene_seed(seed, scene));
+    let classes = if cfg.classes.is_empty() { models.class_ids() } else { cfg.classes.clone() };
+    let layout = generate_scene(models, &classes, &cfg.scene, &mut rng)?;
+    let bin_mesh = layout.bin.mesh();
+    let interior = layout.bin.interior();
+    let mut pile: Option<Aabb> = None;
+    for o in &layout.objects {
+        let c = o.pose * models.require(o.class_id)?.aabb().center();
+        match &mut pile {
+            Some(b) => b.grow(&c),
+            None => pile = Some(Aabb { min: c, max: c }),
+        }
+    }
+    let pile = pile.unwrap_or(interior);
+    let centre = Point3::new(0.0, 0.0, layout.bin.extents[2] / 2.0);
+    let cams = camera_trajectory(&centre, &pile, cfg.frames as usize, &cfg.trajectory, &mut rng)?;
+    let lights: Vec<Light> = (0..cfg.frames).map(|_| if cfg.random_light { Light::random(&mut rng) } else { Light::default() }).collect();
+    let frames = cams
+        .par_iter()
+        .zip(lights.par_iter())
+        .map(|(cam_to_world, light)| {
+            let world_to_cam = cam_to_world.inverse();
+            let mut objects = vec![RenderObject { mesh: &bin_mesh, pose: world_to_cam, instance_id: BIN_INSTANCE_ID }];
+            for (i, o) in layout.objects.iter().enumerate() {
+                let model = models.require(o.class_id)?;
+                objects.push(RenderObject { mesh: &model.mesh, pose: world_to_cam * o.pose, instance_id: BIN_INSTANCE_ID + 1 + i as u16 });
+            }
+            let out = render(&cfg.camera, &objects, Some(&Ground::new(world_to_cam)), light);
+            let depth = out.depth.iter().map(|&d| depth_to_u16(d)).collect();
+            let instances = objects
+                .iter()
+                .enumerate()
+                .map(|(i, o)| InstanceMeta {
+                    instance_id: o.instance_id,
+                    class_id: if i == 0 { 0 } else { layout.objects[i - 1].class_id },
+                    cad_to_cam: o.pose,
+                    visibility: out.visibility(i),
+                })
+                .collect();
+            let meta = FrameMeta {
+                k: cfg.camera.to_rows(),
+                width: cfg.camera.width,
+                height: cfg.camera.height,
+                depth_scale: DEPTH_SCALE,
+                cam_to_world: *cam_to_world,
+                instances,
+            };
+            Ok(Frame { rgb: out.rgb, depth, label: out.label, meta })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok((layout, frames))
+}
+
+/// Metres to depth-PNG units; beyond the 16-bit range is "no return".
+fn depth_to_u16(d: f32) -> u16 {
+    let v = (d as f64 * DEPTH_SCALE).round();
+    if d > 0.0 && v < u16::MAX as f64 { v as u16 } else { 0 }
+}
+
+/// Writes a scene atomically: into `<root>/.tmp-<scene>` first, renamed when complete.
+pub fn write_scene(root: &Path, scene: u32, layout: &SceneLayout, frames: &[Frame]) -> Result<()> {
+    let final_dir = format::scene_dir(root, scene);
+    let tmp = root.join(format!(".tmp-{scene:06}"));
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(|e| DataError::io(&tmp, e))?;
+    }
+    std::fs::create_dir_all(&tmp).map_err(|e| DataError::io(&tmp, e))?;
+    let write = |path: PathBuf, bytes: Vec<u8>| std::fs::write(&path, bytes).map_err(|e| DataError::io(&path, e));
+    frames.par_iter().enumerate().try_for_each(|(f, frame)| -> Result<()> {
+        let (w, h) = (frame.meta.width, frame.meta.height);
+        let f = f as u32;
+        write(format::frame_file(&tmp, f, "color.png"), imageio::encode_rgb(w, h, &frame.rgb)?)?;
+        write(format::frame_file(&tmp, f, "depth.png"), imageio::encode_u16(w, h, &frame.depth)?)?;
+        write(format::frame_file(&tmp, f, "label.png"), imageio::encode_u16(w, h, &frame.label)?)?;
+        let meta = serde_json::to_vec_pretty(&frame.meta).map_err(|e| DataError::invalid(e.to_string()))?;
+        write(format::frame_file(&tmp, f, "meta.json"), meta)
+    })?;
+    let scene_json = serde_json::to_vec_pretty(layout).map_err(|e| DataError::invalid(e.to_string()))?;
+    write(tmp.join("scene.json"), scene_json)?;
+    std::fs::rename(&tmp, &final_dir).map_err(|e| DataError::io(&final_dir, e))
+}
+
+/// What a generation run did.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Summary {
+    pub scenes_written: u32,
+    pub scenes_skipped: u32,
+    pub frames_written: u64,
+    pub objects_placed: u64,
+    pub seconds: f64,
+}
+
+impl Summary {
+    pub fn frames_per_second(&self) -> f64 {
+        if self.seconds > 0.0 { self.frames_written as f64 / self.seconds } else { 0.0 }
+    }
+}
+
+/// Options of [`generate`].
+#[derive(Debug, Clone)]
+pub struct GenerateOptions {
+    pub out: PathBuf,
+    pub scenes: u32,
+    pub seed: u64,
+    /// Worker threads; 0 = all cores.
+    pub jobs: usize,
+}
+
+/// Creates `dataset.json` (or checks that an existing one was made with the same settings, and
+/// extends its scene count) before any scene is written.
+fn prepare_root(models: &ModelSet, cfg: &GeneratorConfig, opts: &GenerateOptions) -> Result<()> {
+    let out = &opts.out;
+    std::fs::create_dir_all(out).map_err(|e| DataError::io(out, e))?;
+    let probe = out.join(".write-test");
+    std::fs::write(&probe, b"").map_err(|e| DataError::format(out, format!("output folder is not writable: {e}")))?;
+    let _ = std::fs::remove_file(&probe);
+    let info_path = out.join("dataset.json");
+    let mut info = DatasetInfo {
+        format: FORMAT_NAME.to_string(),
+        version: FORMAT_VERSION,
+        classes: models.classes.clone(),
+        models: models.source.clone(),
+        camera: cfg.camera,
+        depth_scale: DEPTH_SCALE,
+        scenes: opts.scenes,
+        frames_per_scene: cfg.frames,
+        seed: opts.seed,
+        generator: cfg.clone(),
+        split: Split::five_to_one(opts.scenes),
+    };
+    if info_path.exists() {
+        let old = DatasetInfo::read(&info_path)?;
+        let same = old.models == info.models && old.seed == info.seed && old.generator == info.generator && old.classes == info.classes;
+        if !same {
+            return Err(DataError::format(
+                &info_path,
+                "this folder holds a dataset generated with other settings (models, seed or generator config); choose another --out or delete it",
+            ));
+        }
+        if old.scenes > info.scenes {
+            info.scenes = old.scenes;
+            info.split = old.split;
+        }
+    }
+    let bytes = serde_json::to_vec_pretty(&info).map_err(|e| DataError::invalid(e.to_string()))?;
+    format::write_atomic(&info_path, &bytes)
+}
+
+/// Generates `opts.scenes` scenes into `opts.out`; `progress` is called after each scene with
+/// (scene index, frames written for it, whether it was skipped).
+pub fn generate(models: &ModelSet, cfg: &GeneratorConfig, opts: &GenerateOptions, progress: &(dyn Fn(u32, u32, bool) + Sync)) -> Result<Summary> {
+    if opts.scenes == 0 {
+        return Err(DataError::invalid("--scenes 0: expected at least one scene".to_string()));
+    }
+    cfg.validate()?;
+    for &c in &cfg.classes {
+        models.require(c)?;
+    }
+    prepare_root(models, cfg, opts)?;
+    let start = Instant::now();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.jobs)
+        .build()
+        .map_err(|e| DataError::invalid(format!("cannot start {} worker threads: {e}", opts.jobs)))?;
+    let results: Vec<Result<(bool, u32, usize)>> = pool.install(|| {
+        (0..opts.scenes)
+            .into_par_iter()
+            .map(|s| {
+                if format::scene_dir(&opts.out, s).join("scene.json").exists() {
+                    progress(s, 0, true);
+                    return Ok((true, 0, 0));
+                }
+                let (layout, frames) = make_scene(models, cfg, opts.seed, s)?;
+                write_scene(&opts.out, s, &layout, &frames)?;
+                progress(s, frames.len() as u32, false);
+                Ok((false, frames.len() as u32, layout.objects.len()))
+            })
+            .collect()
+    });
+    let mut summary = Summary::default();
+    for r in results {
+        let (skipped, frames, objects) = r?;
+        if skipped {
+            summary.scenes_skipped += 1;
+        } else {
+            summary.scenes_written += 1;
+            summary.frames_written += frames as u64;
+            summary.objects_placed += objects as u64;
+        }
+    }
+    summary.seconds = start.elapsed().as_secs_f64();
+    Ok(summary)
+}
