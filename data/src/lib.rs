@@ -17,5 +17,6 @@ pub mod render;
 pub mod scene;
 pub mod sdf;
 pub mod trajectory;
+pub mod visualize;
 
 pub use error::{DataError, Result};

@@ -1,0 +1,198 @@
+//! Pictures for people: depth colour maps, label colours, pose axes drawn on images, and
+//! contact sheets of a generated scene.
+
+use std::path::Path;
+
+use nalgebra::Point3;
+
+use crate::error::Result;
+use crate::format::{self, FrameMeta};
+use crate::geometry::{Intrinsics, Pose};
+use crate::imageio;
+
+/// An RGB8 canvas.
+#[derive(Debug, Clone)]
+pub struct Canvas {
+    pub width: u32,
+    pub height: u32,
+    pub rgb: Vec<u8>,
+}
+
+impl Canvas {
+    pub fn new(width: u32, height: u32, fill: [u8; 3]) -> Self {
+        Self { width, height, rgb: fill.iter().copied().cycle().take((width * height * 3) as usize).collect() }
+    }
+
+    pub fn put(&mut self, x: i64, y: i64, c: [u8; 3]) {
+        if x >= 0 && y >= 0 && (x as u32) < self.width && (y as u32) < self.height {
+            let i = ((y as u32 * self.width + x as u32) * 3) as usize;
+            self.rgb[i..i + 3].copy_from_slice(&c);
+        }
+    }
+
+    /// A line `thickness` pixels wide (Bresenham with a square brush).
+    pub fn line(&mut self, a: (f64, f64), b: (f64, f64), c: [u8; 3], thickness: i64) {
+        let steps = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as i64).clamp(1, 10_000);
+        for s in 0..=steps {
+            let t = s as f64 / steps as f64;
+            let (x, y) = ((a.0 + (b.0 - a.0) * t).round() as i64, (a.1 + (b.1 - a.1) * t).round() as i64);
+            for dx in -(thickness / 2)..=thickness / 2 {
+                for dy in -(thickness / 2)..=thickness / 2 {
+                    self.put(x + dx, y + dy, c);
+                }
+            }
+        }
+    }
+
+    /// Copies `src` scaled by 1/`factor` (box filter) with its top-left at `(x0, y0)`.
+    pub fn blit_downscaled(&mut self, src: &Canvas, factor: u32, x0: u32, y0: u32) {
+        let (w, h) = (src.width / factor, src.height / factor);
+        for y in 0..h {
+            for x in 0..w {
+                let mut acc = [0u32; 3];
+                for dy in 0..factor {
+                    for dx in 0..factor {
+                        let i = (((y * factor + dy) * src.width + x * factor + dx) * 3) as usize;
+                        for c in 0..3 {
+                            acc[c] += src.rgb[i + c] as u32;
+                        }
+                    }
+                }
+                let n = factor * factor;
+                self.put((x0 + x) as i64, (y0 + y) as i64, acc.map(|v| (v / n) as u8));
+            }
+        }
+    }
+
+    pub fn save_png(&self, path: &Path) -> Result<()> {
+        format::write_atomic(path, &imageio::encode_rgb(self.width, self.height, &self.rgb)?)
+    }
+}
+
+/// Turbo-like colour map of `t` in [0, 1] (blue - green - yellow - red).
+pub fn colormap(t: f64) -> [u8; 3] {
+    let t = t.clamp(0.0, 1.0);
+    let stops = [[48, 18, 59], [40, 120, 240], [30, 210, 160], [160, 250, 60], [250, 190, 40], [220, 60, 20], [122, 4, 3]];
+    let x = t * (stops.len() - 1) as f64;
+    let i = (x.floor() as usize).min(stops.len() - 2);
+    let f = x - i as f64;
+    let mut c = [0u8; 3];
+    for k in 0..3 {
+        c[k] = (stops[i][k] as f64 * (1.0 - f) + stops[i + 1][k] as f64 * f) as u8;
+    }
+    c
+}
+
+/// A distinct colour per label value (0 = black).
+pub fn label_color(label: u16) -> [u8; 3] {
+    if label == 0 {
+        return [0, 0, 0];
+    }
+    let h = (label as f64 * 0.618_033_988_75).fract();
+    hsv(h, 0.75, 0.95)
+}
+
+fn hsv(h: f64, s: f64, v: f64) -> [u8; 3] {
+    let i = (h * 6.0).floor();
+    let f = h * 6.0 - i;
+    let (p, q, t) = (v * (1.0 - s), v * (1.0 - f * s), v * (1.0 - (1.0 - f) * s));
+    let (r, g, b) = match i as i32 % 6 {
+        0 => (v, t, p),
+        1 => (q, v, p),
+        2 => (p, v, t),
+        3 => (p, q, v),
+        4 => (t, p, v),
+        _ => (v, p, q),
+    };
+    [(r * 255.0) as u8, (g * 255.0) as u8, (b * 255.0) as u8]
+}
+
+/// Depth (metres, 0 = none) as a colour image; the range is taken from the valid pixels.
+pub fn depth_image(width: u32, height: u32, depth: &[f32]) -> Canvas {
+    let valid: Vec<f32> = depth.iter().copied().filter(|d| *d > 0.0).collect();
+    let lo = valid.iter().copied().fold(f32::MAX, f32::min);
+    let hi = valid.iter().copied().fold(f32::MIN, f32::max);
+    let span = (hi - lo).max(1e-6);
+    let rgb = depth.iter().flat_map(|&d| if d > 0.0 { colormap(((d - lo) / span) as f64) } else { [0, 0, 0] }).collect();
+    Canvas { width, height, rgb }
+}
+
+/// Label image as colours.
+pub fn label_image(width: u32, height: u32, label: &[u16]) -> Canvas {
+    Canvas { width, height, rgb: label.iter().flat_map(|&l| label_color(l)).collect() }
+}
+
+/// Draws the x (red), y (green) and z (blue) axes of an object at `pose` (`T_obj2cam`),
+/// `length` metres long.
+pub fn draw_axes(canvas: &mut Canvas, intr: &Intrinsics, pose: &Pose, length: f64) {
+    let o = intr.project(&(pose * Point3::origin()));
+    for (axis, c) in [(0, [255, 40, 40]), (1, [40, 230, 40]), (2, [60, 90, 255])] {
+        let mut tip = Point3::origin();
+        tip[axis] = length;
+        if let (Some(a), Some(b)) = (o, intr.project(&(pose * tip))) {
+            canvas.line(a, b, c, 3);
+        }
+    }
+}
+
+/// A contact sheet of frames of one scene: per row colour with pose axes, depth, labels, each
+/// at half resolution.
+pub fn scene_contact_sheet(scene_dir: &Path, frames: &[u32], axis_length: impl Fn(u32) -> f64) -> Result<Canvas> {
+    let mut rows = Vec::new();
+    for &f in frames {
+        let meta = FrameMeta::read(&format::frame_file(scene_dir, f, "meta.json"))?;
+        let intr = meta.intrinsics()?;
+        let color = imageio::read_rgb(&format::frame_file(scene_dir, f, "color.png"))?;
+        let depth = imageio::read_u16(&format::frame_file(scene_dir, f, "depth.png"))?;
+        let label = imageio::read_label(&format::frame_file(scene_dir, f, "label.png"))?;
+        let mut c = Canvas { width: color.width, height: color.height, rgb: color.data };
+        for inst in meta.instances.iter().filter(|i| i.class_id > 0 && i.visibility > 0.0) {
+            draw_axes(&mut c, &intr, &inst.cad_to_cam, axis_length(inst.class_id));
+        }
+        let d: Vec<f32> = depth.data.iter().map(|&v| (v as f64 / meta.depth_scale) as f32).collect();
+        rows.push([c, depth_image(depth.width, depth.height, &d), label_image(label.width, label.height, &label.data)]);
+    }
+    let (tw, th) = rows.first().map(|r| (r[0].width / 2, r[0].height / 2)).unwrap_or((1, 1));
+    let gap = 4;
+    let mut sheet = Canvas::new(3 * tw + 4 * gap, rows.len() as u32 * (th + gap) + gap, [255, 255, 255]);
+    for (r, row) in rows.iter().enumerate() {
+        for (k, img) in row.iter().enumerate() {
+            sheet.blit_downscaled(img, 2, gap + k as u32 * (tw + gap), gap + r as u32 * (th + gap));
+        }
+    }
+    Ok(sheet)
+}
+
+/// Renders every model of a set alone from two viewpoints (front and back), in a grid with one
+/// column pair per class: for checking shapes, textures and asymmetry by eye.
+pub fn models_sheet(models: &crate::models::ModelSet) -> Canvas {
+    use crate::render::{Light, RenderObject, render};
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+    let tile = 160u32;
+    let cols = 6u32;
+    let list: Vec<_> = models.iter().collect();
+    let rows = (list.len() as u32 * 2).div_ceil(cols);
+    let mut sheet = Canvas::new(cols * tile, rows * tile, [255, 255, 255]);
+    for (i, m) in list.iter().enumerate() {
+        let diag = m.diagonal();
+        let intr = Intrinsics { fx: 200.0, fy: 200.0, cx: tile as f64 / 2.0, cy: tile as f64 / 2.0, width: tile, height: tile };
+        let dist = diag * 200.0 / (tile as f64 * 0.8);
+        for side in 0..2 {
+            let base = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -2.2) * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.6);
+            let rot = if side == 0 { base } else { UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::PI) * base };
+            let centre = m.aabb().center().coords;
+            let pose = Pose::from_parts(Translation3::new(0.0, 0.0, dist), rot) * Pose::translation(-centre.x, -centre.y, -centre.z);
+            let out = render(&intr, &[RenderObject { mesh: &m.mesh, pose, instance_id: 1 }], None, &Light::default());
+            let mut c = Canvas { width: tile, height: tile, rgb: out.rgb };
+            for (p, l) in out.label.iter().enumerate() {
+                if *l == 0 {
+                    c.rgb[p * 3..p * 3 + 3].copy_from_slice(&[235, 235, 235]);
+                }
+            }
+            let k = (2 * i + side) as u32;
+            let (x0, y0) = ((k % cols) * tile, (k / cols) * tile);
+            sheet.blit_downscaled(&c, 1, x0, y0);
+        }
+    }
+    sheet
+}

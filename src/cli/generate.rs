@@ -1,0 +1,87 @@
+//! `morefusion generate`: the Cluttered-YCB generator.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use morefusion_data::generate::{GenerateOptions, GeneratorConfig, generate};
+use morefusion_data::models::ModelSet;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Output folder (created; an interrupted run in it is resumed).
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of scenes (the paper: 1200).
+    #[arg(long)]
+    scenes: u32,
+    /// Camera frames per scene.
+    #[arg(long, default_value_t = 15)]
+    frames: u32,
+    /// YCB-Video style models folder; without it the built-in procedural objects are used.
+    #[arg(long)]
+    models: Option<PathBuf>,
+    /// Dataset seed: the same seed gives the same bytes.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Worker threads (0 = all cores).
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
+    /// Generator settings (TOML, e.g. configs/generate.toml); flags override its frames.
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let mut cfg = match &a.config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("{}: cannot read config", p.display()))?;
+            toml_config(&text).with_context(|| format!("{}: invalid generator config", p.display()))?
+        }
+        None => GeneratorConfig::default(),
+    };
+    cfg.frames = a.frames;
+    let models = ModelSet::from_option(a.models.as_deref())?;
+    let opts = GenerateOptions { out: a.out.clone(), scenes: a.scenes, seed: a.seed, jobs: a.jobs };
+    eprintln!(
+        "generating {} scenes x {} frames into {} ({} classes from {})",
+        a.scenes,
+        cfg.frames,
+        a.out.display(),
+        models.class_ids().len(),
+        match &a.models {
+            Some(p) => p.display().to_string(),
+            None => "the built-in procedural set".to_string(),
+        }
+    );
+    let bar = ProgressBar::new(a.scenes as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} scenes  {msg}  [{elapsed_precise} < {eta_precise}]")
+            .expect("valid template"),
+    );
+    bar.enable_steady_tick(Duration::from_millis(500));
+    let frames_done = std::sync::atomic::AtomicU64::new(0);
+    let started = std::time::Instant::now();
+    let summary = generate(&models, &cfg, &opts, &|_scene, frames, _skipped| {
+        let f = frames_done.fetch_add(frames as u64, std::sync::atomic::Ordering::Relaxed) + frames as u64;
+        bar.set_message(format!("{:.1} frames/s", f as f64 / started.elapsed().as_secs_f64().max(1e-9)));
+        bar.inc(1);
+    });
+    bar.finish_and_clear();
+    let summary = summary?;
+    println!(
+        "done: {} scenes written, {} skipped (already complete), {} frames, {} objects, {:.1} s, {:.2} frames/s",
+        summary.scenes_written,
+        summary.scenes_skipped,
+        summary.frames_written,
+        summary.objects_placed,
+        summary.seconds,
+        summary.frames_per_second()
+    );
+    Ok(())
+}
+
+fn toml_config(text: &str) -> anyhow::Result<GeneratorConfig> {
+    Ok(toml::from_str(text)?)
+}

@@ -1,0 +1,33 @@
+//! Subcommands, one file each.
+
+mod generate;
+mod inspect;
+mod models;
+
+use clap::{Parser, Subcommand};
+
+/// MoreFusion (Wada et al., CVPR 2020) in Rust.
+#[derive(Debug, Parser)]
+#[command(name = "morefusion", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Generate a synthetic Cluttered-YCB dataset (physics piles in a bin, RGB-D views).
+    Generate(generate::Args),
+    /// Write a contact-sheet PNG of a generated dataset's scene.
+    Inspect(inspect::Args),
+    /// Render every object model into one PNG and list their sizes and grid pitches.
+    Models(models::Args),
+}
+
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Generate(a) => generate::run(a),
+        Command::Inspect(a) => inspect::run(a),
+        Command::Models(a) => models::run(a),
+    }
+}
