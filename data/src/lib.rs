@@ -18,5 +18,6 @@ pub mod scene;
 pub mod sdf;
 pub mod trajectory;
 pub mod visualize;
+pub mod ycb_video;
 
 pub use error::{DataError, Result};

@@ -1,0 +1,33 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+/// `../shared` beside the repository, when present. With `CI=true` its absence fails the test
+/// instead of skipping it.
+pub fn shared_dir() -> Option<PathBuf> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared");
+    if dir.join("ycb/models").is_dir() {
+        return Some(dir);
+    }
+    if std::env::var("CI").map(|v| v == "true").unwrap_or(false) {
+        panic!("CI=true but the shared test data is missing at {}", dir.display());
+    }
+    eprintln!("skipping: no shared test data at {}", dir.display());
+    None
+}
+
+/// The YCB models folder of the shared data.
+pub fn ycb_models() -> Option<PathBuf> {
+    shared_dir().map(|d| d.join("ycb/models"))
+}
+
+/// Runs the `morefusion` binary.
+pub fn morefusion(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_morefusion")).args(args).output().expect("run morefusion")
+}
+
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
