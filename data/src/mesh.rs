@@ -101,17 +101,57 @@ pub struct Mesh {
     pub uvs: Vec<[f32; 2]>,
     pub triangles: Vec<[u32; 3]>,
     pub texture: Arc<Texture>,
+    /// Closed, consistently oriented outward surface: back faces can never be visible, so the
+    /// renderer skips them (computed by [`Mesh::new`]).
+    pub closed: bool,
 }
 
 impl Mesh {
     /// Builds a mesh and computes smooth vertex normals (area-weighted face normals).
     pub fn new(positions: Vec<Point3<f32>>, uvs: Vec<[f32; 2]>, triangles: Vec<[u32; 3]>, texture: Arc<Texture>) -> Self {
-        let mut m = Self { normals: Vec::new(), positions, uvs, triangles, texture };
+        let mut m = Self { normals: Vec::new(), positions, uvs, triangles, texture, closed: false };
         m.recompute_normals();
         m
     }
 
+    /// Whether every edge (vertices welded by position) is shared by exactly two triangles that
+    /// traverse it in opposite directions, and the enclosed volume is positive.
+    pub fn check_closed(&self) -> bool {
+        use std::collections::HashMap;
+        let mut ids: HashMap<[u32; 3], u32> = HashMap::new();
+        let weld: Vec<u32> = self
+            .positions
+            .iter()
+            .map(|p| {
+                let key = [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
+                let n = ids.len() as u32;
+                *ids.entry(key).or_insert(n)
+            })
+            .collect();
+        let mut edges: HashMap<(u32, u32), i32> = HashMap::new();
+        for t in &self.triangles {
+            let w = t.map(|i| weld[i as usize]);
+            if w[0] == w[1] || w[1] == w[2] || w[0] == w[2] {
+                continue;
+            }
+            for k in 0..3 {
+                let (a, b) = (w[k], w[(k + 1) % 3]);
+                *edges.entry((a.min(b), a.max(b))).or_insert(0) += if a < b { 1 } else { -1 };
+            }
+        }
+        let volume: f64 = self
+            .triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| self.positions[i as usize].coords.cast::<f64>());
+                a.dot(&b.cross(&c))
+            })
+            .sum();
+        !edges.is_empty() && edges.values().all(|&v| v == 0) && volume > 0.0
+    }
+
     pub fn recompute_normals(&mut self) {
+        self.closed = self.check_closed();
         let mut n = vec![Vector3::zeros(); self.positions.len()];
         for t in &self.triangles {
             let [a, b, c] = t.map(|i| self.positions[i as usize]);
@@ -138,6 +178,7 @@ impl Mesh {
         self.normals.extend_from_slice(&other.normals);
         self.uvs.extend_from_slice(&other.uvs);
         self.triangles.extend(other.triangles.iter().map(|t| t.map(|i| i + off)));
+        self.closed = self.check_closed();
     }
 
     /// Total surface area, square metres.

@@ -93,7 +93,7 @@ pub fn revolve(profile: &[(f32, f32)], segments: usize, uv: UvRect) -> Mesh {
     for (i, &a) in arc.iter().enumerate() {
         let (r, z) = profile[i % n];
         for s in 0..=segments {
-            let th = TAU * s as f32 / segments as f32;
+            let th = TAU * (s % segments) as f32 / segments as f32;
             positions.push(Point3::new(r * th.cos(), r * th.sin(), z));
             uvs.push([lerp(uv[0], uv[1], s as f32 / segments as f32), lerp(uv[2], uv[3], a / total)]);
         }
@@ -158,7 +158,7 @@ pub fn tube(path: &[Point3<f32>], radii: &[f32], segments: usize, uv: UvRect) ->
         normal = (normal - t * normal.dot(&t)).normalize();
         let binormal = t.cross(&normal);
         for s in 0..=segments {
-            let th = TAU * s as f32 / segments as f32;
+            let th = TAU * (s % segments) as f32 / segments as f32;
             positions.push(p + (normal * th.cos() + binormal * th.sin()) * radii[i]);
             uvs.push([lerp(uv[0], uv[1], s as f32 / segments as f32), lerp(uv[2], uv[3], i as f32 / (n - 1) as f32)]);
         }

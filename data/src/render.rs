@@ -160,16 +160,29 @@ fn fill_ground(intr: &Intrinsics, g: &Ground, buf: &mut Buffers) {
 
 /// Rasterises one object into the buffers; returns the number of pixels it covers alone.
 fn rasterize_object(intr: &Intrinsics, obj: &RenderObject, index: usize, buf: &mut Buffers) -> u32 {
-    let (w, h) = (intr.width as i32, intr.height as i32);
     let (fx, fy, cx, cy) = (intr.fx as f32, intr.fy as f32, intr.cx as f32, intr.cy as f32);
     let pose = obj.pose.cast::<f32>();
     let cam: Vec<Vector3<f32>> = obj.mesh.positions.iter().map(|p| (pose * p).coords).collect();
-    let stamp = index as u32;
-    let mut covered = 0u32;
+    // Screen position and 1/z of every vertex in front of the near plane.
+    let screen: Vec<[f32; 3]> = cam
+        .iter()
+        .map(|c| if c.z >= NEAR { [fx * c.x / c.z + cx, fy * c.y / c.z + cy, 1.0 / c.z] } else { [f32::NAN; 3] })
+        .collect();
+    let mut raster = Raster { width: intr.width as i32, height: intr.height as i32, stamp: index as u32, object: index as u16, covered: 0 };
+    let identity = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     let mut poly = [ClipVert { p: Vector3::zeros(), l: [0.0; 3] }; 4];
     for (ti, t) in obj.mesh.triangles.iter().enumerate() {
         let v = [cam[t[0] as usize], cam[t[1] as usize], cam[t[2] as usize]];
         if v[0].z < NEAR && v[1].z < NEAR && v[2].z < NEAR {
+            continue;
+        }
+        // Back faces of a closed surface are hidden by its front faces (also for coverage).
+        if obj.mesh.closed && (v[1] - v[0]).cross(&(v[2] - v[0])).dot(&v[0]) >= 0.0 {
+            continue;
+        }
+        if v[0].z >= NEAR && v[1].z >= NEAR && v[2].z >= NEAR {
+            let s = [screen[t[0] as usize], screen[t[1] as usize], screen[t[2] as usize]];
+            raster.triangle(&s, &identity, ti as u32, buf);
             continue;
         }
         let src = [
@@ -180,56 +193,82 @@ fn rasterize_object(intr: &Intrinsics, obj: &RenderObject, index: usize, buf: &m
         let count = clip_near(&src, &mut poly);
         for k in 1..count.saturating_sub(1) {
             let tri = [poly[0], poly[k], poly[k + 1]];
-            // Screen positions.
-            let s = tri.map(|c| (fx * c.p.x / c.p.z + cx, fy * c.p.y / c.p.z + cy, 1.0 / c.p.z));
-            let area = (s[1].0 - s[0].0) * (s[2].1 - s[0].1) - (s[1].1 - s[0].1) * (s[2].0 - s[0].0);
-            if area.abs() < 1e-12 {
-                continue;
-            }
-            let inv_area = 1.0 / area;
-            let xmin = s.iter().map(|q| q.0).fold(f32::MAX, f32::min).ceil().max(0.0) as i32;
-            let xmax = s.iter().map(|q| q.0).fold(f32::MIN, f32::max).floor().min((w - 1) as f32) as i32;
-            let ymin = s.iter().map(|q| q.1).fold(f32::MAX, f32::min).ceil().max(0.0) as i32;
-            let ymax = s.iter().map(|q| q.1).fold(f32::MIN, f32::max).floor().min((h - 1) as f32) as i32;
-            if xmin > xmax || ymin > ymax {
-                continue;
-            }
-            for py in ymin..=ymax {
-                let fyp = py as f32;
-                for px in xmin..=xmax {
-                    let fxp = px as f32;
-                    let e0 = ((s[2].0 - s[1].0) * (fyp - s[1].1) - (s[2].1 - s[1].1) * (fxp - s[1].0)) * inv_area;
-                    let e1 = ((s[0].0 - s[2].0) * (fyp - s[2].1) - (s[0].1 - s[2].1) * (fxp - s[2].0)) * inv_area;
-                    let e2 = 1.0 - e0 - e1;
-                    if e0 < 0.0 || e1 < 0.0 || e2 < 0.0 {
-                        continue;
-                    }
-                    let idx = py as usize * w as usize + px as usize;
-                    if buf.stamp[idx] != stamp {
-                        buf.stamp[idx] = stamp;
-                        covered += 1;
-                    }
-                    let inv_z = e0 * s[0].2 + e1 * s[1].2 + e2 * s[2].2;
-                    if inv_z <= 0.0 {
-                        continue;
-                    }
-                    let z = 1.0 / inv_z;
-                    if z >= buf.depth[idx] || z > FAR {
-                        continue;
-                    }
-                    // Perspective-correct weights of the sub-triangle's corners.
-                    let (q0, q1, q2) = (e0 * s[0].2 * z, e1 * s[1].2 * z, e2 * s[2].2 * z);
-                    let l1 = q0 * tri[0].l[1] + q1 * tri[1].l[1] + q2 * tri[2].l[1];
-                    let l2 = q0 * tri[0].l[2] + q1 * tri[1].l[2] + q2 * tri[2].l[2];
-                    buf.depth[idx] = z;
-                    buf.prim[idx] = ti as u32;
-                    buf.object[idx] = index as u16;
-                    buf.bary[idx] = [l1, l2];
+            let s = tri.map(|c| [fx * c.p.x / c.p.z + cx, fy * c.p.y / c.p.z + cy, 1.0 / c.p.z]);
+            raster.triangle(&s, &[tri[0].l, tri[1].l, tri[2].l], ti as u32, buf);
+        }
+    }
+    raster.covered
+}
+
+/// Rasterisation state of one object.
+struct Raster {
+    width: i32,
+    height: i32,
+    stamp: u32,
+    object: u16,
+    covered: u32,
+}
+
+impl Raster {
+    /// Draws a screen-space triangle `s` (x, y, 1/z per corner) whose corners have barycentrics
+    /// `l` with respect to mesh triangle `prim`.
+    #[inline]
+    fn triangle(&mut self, s: &[[f32; 3]; 3], l: &[[f32; 3]; 3], prim: u32, buf: &mut Buffers) {
+        let area = (s[1][0] - s[0][0]) * (s[2][1] - s[0][1]) - (s[1][1] - s[0][1]) * (s[2][0] - s[0][0]);
+        if area.abs() < 1e-12 || !area.is_finite() {
+            return;
+        }
+        let inv_area = 1.0 / area;
+        let xmin = s[0][0].min(s[1][0]).min(s[2][0]).ceil().max(0.0) as i32;
+        let xmax = s[0][0].max(s[1][0]).max(s[2][0]).floor().min((self.width - 1) as f32) as i32;
+        let ymin = s[0][1].min(s[1][1]).min(s[2][1]).ceil().max(0.0) as i32;
+        let ymax = s[0][1].max(s[1][1]).max(s[2][1]).floor().min((self.height - 1) as f32) as i32;
+        if xmin > xmax || ymin > ymax {
+            return;
+        }
+        // Edge functions, normalised so that e0 + e1 + e2 = 1 inside: e_k(x, y) = a_k x + b_k y + c_k.
+        let edge = |i: usize, j: usize| {
+            let a = -(s[j][1] - s[i][1]) * inv_area;
+            let b = (s[j][0] - s[i][0]) * inv_area;
+            let c = -(a * s[i][0] + b * s[i][1]);
+            (a, b, c)
+        };
+        let (a0, b0, c0) = edge(1, 2);
+        let (a1, b1, c1) = edge(2, 0);
+        let w = self.width as usize;
+        for py in ymin..=ymax {
+            let fyp = py as f32;
+            let row = py as usize * w;
+            for px in xmin..=xmax {
+                let fxp = px as f32;
+                let e0 = a0 * fxp + b0 * fyp + c0;
+                let e1 = a1 * fxp + b1 * fyp + c1;
+                let e2 = 1.0 - e0 - e1;
+                if e0 < 0.0 || e1 < 0.0 || e2 < 0.0 {
+                    continue;
                 }
+                let idx = row + px as usize;
+                if buf.stamp[idx] != self.stamp {
+                    buf.stamp[idx] = self.stamp;
+                    self.covered += 1;
+                }
+                let inv_z = e0 * s[0][2] + e1 * s[1][2] + e2 * s[2][2];
+                if inv_z <= 0.0 {
+                    continue;
+                }
+                let z = 1.0 / inv_z;
+                if z >= buf.depth[idx] || z > FAR {
+                    continue;
+                }
+                // Perspective-correct weights of the corners, then of the mesh triangle.
+                let (q0, q1, q2) = (e0 * s[0][2] * z, e1 * s[1][2] * z, e2 * s[2][2] * z);
+                buf.depth[idx] = z;
+                buf.prim[idx] = prim;
+                buf.object[idx] = self.object;
+                buf.bary[idx] = [q0 * l[0][1] + q1 * l[1][1] + q2 * l[2][1], q0 * l[0][2] + q1 * l[1][2] + q2 * l[2][2]];
             }
         }
     }
-    covered
 }
 
 /// Sutherland-Hodgman clipping of a triangle against `z >= NEAR`; returns the vertex count.
@@ -384,10 +423,22 @@ mod tests {
             n += 1;
         }
         assert!(n > 1000);
-        // A box straddling the near plane still renders the part in front of it.
-        let pose = Pose::from_parts(Translation3::new(0.0, 0.0, 0.05), UnitQuaternion::identity());
-        let out = render(&intr, &[RenderObject { mesh: &mesh, pose, instance_id: 1 }], None, &Light::default());
-        assert!(out.depth.iter().filter(|&&d| d > 0.0).count() > 10_000);
+        // A floor slab reaching behind the camera: its top face (y = 0.09, facing the camera)
+        // crosses the near plane and is clipped; the part in front keeps its exact depth.
+        let slab = cuboid(Vector3::new(1.0, 0.02, 3.0), [0.0, 1.0, 0.0, 1.0]);
+        let pose = Pose::translation(0.0, 0.1, 0.5);
+        let out = render(&intr, &[RenderObject { mesh: &slab, pose, instance_id: 1 }], None, &Light::default());
+        let mut n = 0;
+        for v in (intr.cy as usize + 10)..240 {
+            let u = 160;
+            let d = out.depth[v * 320 + u] as f64;
+            let want = 0.09 * intr.fy / (v as f64 - intr.cy);
+            if want < 1.9 {
+                assert!((d - want).abs() < 1e-3, "row {v}: {d} vs {want}");
+                n += 1;
+            }
+        }
+        assert!(n > 50);
     }
 
     /// Slab intersection of a camera ray with a cube of half-size `h` posed by `inv^-1`.

@@ -21,7 +21,17 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     sheet.save_png(&a.out)?;
     println!("wrote {} ({} classes; two views each, in class-id order)", a.out.display(), models.class_ids().len());
     for m in models.iter() {
-        println!("  {:2} {:24} diag {:.4} m  pitch {:.2} mm  {} collision pieces{}", m.class.id, m.class.name, m.diagonal(), m.pitch() * 1e3, m.collision.len(), if m.class.symmetric { "  (symmetric)" } else { "" });
+        println!(
+            "  {:2} {:24} diag {:.4} m  pitch {:.2} mm  {} triangles{}  {} collision pieces{}",
+            m.class.id,
+            m.class.name,
+            m.diagonal(),
+            m.pitch() * 1e3,
+            m.mesh.triangles.len(),
+            if m.mesh.closed { " (closed)" } else { "" },
+            m.collision.len(),
+            if m.class.symmetric { "  (symmetric)" } else { "" }
+        );
     }
     Ok(())
 }
