@@ -6,7 +6,10 @@ use morefusion_data::generate::{BIN_INSTANCE_ID, GeneratorConfig, make_scene};
 use morefusion_data::models::ModelSet;
 
 fn check_scene(models: &ModelSet, frames: u32) {
-    let cfg = GeneratorConfig { frames, ..GeneratorConfig::default() };
+    let cfg = GeneratorConfig {
+        frames,
+        ..GeneratorConfig::default()
+    };
     let (layout, rendered) = make_scene(models, &cfg, 11, 0).unwrap();
     assert!(!layout.objects.is_empty());
     let intr = cfg.camera;
@@ -18,7 +21,9 @@ fn check_scene(models: &ModelSet, frames: u32) {
         let (mut on_surface, mut checked) = (0usize, 0usize);
         for inst in &meta.instances[1..] {
             let model = models.require(inst.class_id).unwrap();
-            let pixels: Vec<usize> = (0..frame.label.len()).filter(|&i| frame.label[i] == inst.instance_id).collect();
+            let pixels: Vec<usize> = (0..frame.label.len())
+                .filter(|&i| frame.label[i] == inst.instance_id)
+                .collect();
             assert!((0.0..=1.0).contains(&inst.visibility));
             if pixels.is_empty() {
                 assert!(inst.visibility == 0.0);
@@ -43,7 +48,10 @@ fn check_scene(models: &ModelSet, frames: u32) {
         }
         let frac = on_surface as f64 / checked.max(1) as f64;
         eprintln!("{on_surface}/{checked} object depth pixels on the model surface");
-        assert!(frac > 0.97, "only {frac:.3} of object depth pixels lie on their model's surface");
+        assert!(
+            frac > 0.97,
+            "only {frac:.3} of object depth pixels lie on their model's surface"
+        );
     }
 }
 
@@ -54,6 +62,8 @@ fn procedural_frames_are_consistent() {
 
 #[test]
 fn ycb_mesh_frames_are_consistent() {
-    let Some(dir) = common::ycb_models() else { return };
+    let Some(dir) = common::ycb_models() else {
+        return;
+    };
     check_scene(&ModelSet::load_folder(&dir).unwrap(), 1);
 }

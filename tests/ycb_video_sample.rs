@@ -9,20 +9,28 @@ use morefusion_data::ycb_video::YcbVideoMeta;
 
 #[test]
 fn projected_model_points_land_on_their_labels() {
-    let Some(shared) = common::shared_dir() else { return };
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
     let sample = shared.join("ycb/ycb_video_sample");
     let meta = YcbVideoMeta::read(&sample.join("000001-meta.mat")).unwrap();
     let label = read_label(&sample.join("000001-label.png")).unwrap();
     let intr = meta.intrinsics(label.width, label.height).unwrap();
     let classes = ycb_video_classes();
     for class_id in [8u32, 21] {
-        let i = meta.class_ids.iter().position(|&c| c == class_id).expect("class in the sample frame");
+        let i = meta
+            .class_ids
+            .iter()
+            .position(|&c| c == class_id)
+            .expect("class in the sample frame");
         let name = &classes[class_id as usize - 1].name;
         let points = read_xyz(&shared.join("ycb/models").join(name).join("points.xyz")).unwrap();
         let (mut inside, mut total) = (0, 0);
         for p in &points {
             let q = meta.poses[i] * p.cast::<f64>();
-            let Some((u, v)) = intr.project(&q) else { continue };
+            let Some((u, v)) = intr.project(&q) else {
+                continue;
+            };
             let (u, v) = (u.round() as i64, v.round() as i64);
             if u < 0 || v < 0 || u >= label.width as i64 || v >= label.height as i64 {
                 continue;
@@ -34,25 +42,38 @@ fn projected_model_points_land_on_their_labels() {
         }
         let frac = inside as f64 / total as f64;
         eprintln!("class {class_id} ({name}): {inside}/{total} = {frac:.3} on its label");
-        assert!(frac >= 0.95, "class {class_id}: only {frac:.3} of the projected points on its label");
+        assert!(
+            frac >= 0.95,
+            "class {class_id}: only {frac:.3} of the projected points on its label"
+        );
     }
 }
 
 #[test]
 fn models_folder_pitches_match_the_authors_table() {
-    let Some(models) = common::ycb_models() else { return };
+    let Some(models) = common::ycb_models() else {
+        return;
+    };
     let set = ModelSet::load_folder(&models).unwrap();
     // notes §6.6: pitch = diag / 32 per class, mm.
     let table = [
-        6.2966, 8.7058, 6.4257, 4.3756, 7.0235, 3.9237, 6.0189, 4.3205, 4.5353, 6.6315, 9.9820, 8.7216, 7.3317, 5.3187,
-        8.4063, 7.9007, 6.9946, 3.8783, 6.6481, 8.4055, 3.3430,
+        6.2966, 8.7058, 6.4257, 4.3756, 7.0235, 3.9237, 6.0189, 4.3205, 4.5353, 6.6315, 9.9820,
+        8.7216, 7.3317, 5.3187, 8.4063, 7.9007, 6.9946, 3.8783, 6.6481, 8.4055, 3.3430,
     ];
     for m in set.iter() {
         let want = table[m.class.id as usize - 1];
         let got = m.pitch() * 1e3;
-        assert!((got - want).abs() / want < 0.01, "class {}: pitch {got:.4} mm vs {want} mm", m.class.id);
+        assert!(
+            (got - want).abs() / want < 0.01,
+            "class {}: pitch {got:.4} mm vs {want} mm",
+            m.class.id
+        );
     }
     assert_eq!(set.class_ids().len(), 21);
-    let sym: Vec<u32> = set.iter().filter(|m| m.class.symmetric).map(|m| m.class.id).collect();
+    let sym: Vec<u32> = set
+        .iter()
+        .filter(|m| m.class.symmetric)
+        .map(|m| m.class.id)
+        .collect();
     assert_eq!(sym, vec![13, 16, 19, 20, 21]);
 }

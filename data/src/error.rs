@@ -8,7 +8,10 @@ use std::path::{Path, PathBuf};
 pub enum DataError {
     /// An I/O failure on a named path.
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     /// A file whose content is not what was expected.
     #[error("{path}: {message}")]
     Format { path: PathBuf, message: String },
@@ -19,11 +22,17 @@ pub enum DataError {
 
 impl DataError {
     pub fn io(path: impl AsRef<Path>, source: std::io::Error) -> Self {
-        Self::Io { path: path.as_ref().to_path_buf(), source }
+        Self::Io {
+            path: path.as_ref().to_path_buf(),
+            source,
+        }
     }
 
     pub fn format(path: impl AsRef<Path>, message: impl Into<String>) -> Self {
-        Self::Format { path: path.as_ref().to_path_buf(), message: message.into() }
+        Self::Format {
+            path: path.as_ref().to_path_buf(),
+            message: message.into(),
+        }
     }
 
     pub fn invalid(message: impl Into<String>) -> Self {

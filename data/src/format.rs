@@ -29,11 +29,16 @@ pub mod pose_rows {
     use super::*;
     use crate::geometry::{pose_from_rows, pose_to_rows};
 
-    pub fn serialize<S: serde::Serializer>(pose: &Pose, s: S) -> std::result::Result<S::Ok, S::Error> {
+    pub fn serialize<S: serde::Serializer>(
+        pose: &Pose,
+        s: S,
+    ) -> std::result::Result<S::Ok, S::Error> {
         pose_to_rows(pose).serialize(s)
     }
 
-    pub fn deserialize<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Pose, D::Error> {
+    pub fn deserialize<'de, D: serde::Deserializer<'de>>(
+        d: D,
+    ) -> std::result::Result<Pose, D::Error> {
         let rows = <[[f64; 4]; 4]>::deserialize(d)?;
         pose_from_rows(&rows).map_err(serde::de::Error::custom)
     }
@@ -74,11 +79,15 @@ pub struct DatasetInfo {
 impl DatasetInfo {
     pub fn read(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
-        let info: Self = serde_json::from_str(&text).map_err(|e| DataError::format(path, format!("not a valid dataset.json: {e}")))?;
+        let info: Self = serde_json::from_str(&text)
+            .map_err(|e| DataError::format(path, format!("not a valid dataset.json: {e}")))?;
         if info.format != FORMAT_NAME || info.version != FORMAT_VERSION {
             return Err(DataError::format(
                 path,
-                format!("format {} v{}: expected {FORMAT_NAME} v{FORMAT_VERSION}", info.format, info.version),
+                format!(
+                    "format {} v{}: expected {FORMAT_NAME} v{FORMAT_VERSION}",
+                    info.format, info.version
+                ),
             ));
         }
         Ok(info)
@@ -118,7 +127,8 @@ impl FrameMeta {
 
     pub fn read(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
-        serde_json::from_str(&text).map_err(|e| DataError::format(path, format!("not a valid frame meta.json: {e}")))
+        serde_json::from_str(&text)
+            .map_err(|e| DataError::format(path, format!("not a valid frame meta.json: {e}")))
     }
 }
 
@@ -134,7 +144,10 @@ pub fn scene_dir(root: &Path, scene: u32) -> std::path::PathBuf {
 
 /// Writes `bytes` to `path` atomically (temporary file in the same folder, then rename).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
+    let tmp = path.with_extension(format!(
+        "{}.tmp",
+        path.extension().and_then(|e| e.to_str()).unwrap_or("")
+    ));
     std::fs::write(&tmp, bytes).map_err(|e| DataError::io(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
 }
@@ -154,7 +167,9 @@ mod tests {
     fn meta_rejects_non_rigid_pose() {
         let json = r#"{"K":[[500,0,320],[0,500,240],[0,0,1]],"width":640,"height":480,"depth_scale":10000,
             "T_cam2world":[[2,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]],"instances":[]}"#;
-        let err = serde_json::from_str::<FrameMeta>(json).unwrap_err().to_string();
+        let err = serde_json::from_str::<FrameMeta>(json)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("rigid"), "{err}");
     }
 }

@@ -16,7 +16,9 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{DataError, Result};
-use crate::format::{self, DEPTH_SCALE, DatasetInfo, FORMAT_NAME, FORMAT_VERSION, FrameMeta, InstanceMeta, Split};
+use crate::format::{
+    self, DEPTH_SCALE, DatasetInfo, FORMAT_NAME, FORMAT_VERSION, FrameMeta, InstanceMeta, Split,
+};
 use crate::geometry::Intrinsics;
 use crate::imageio;
 use crate::mesh::Aabb;
@@ -58,7 +60,9 @@ impl Default for GeneratorConfig {
 impl GeneratorConfig {
     pub fn validate(&self) -> Result<()> {
         if self.frames == 0 {
-            return Err(DataError::invalid("frames = 0: expected at least one frame per scene".to_string()));
+            return Err(DataError::invalid(
+                "frames = 0: expected at least one frame per scene".to_string(),
+            ));
         }
         self.camera.validate()?;
         self.scene.validate()?;
@@ -83,9 +87,18 @@ pub fn scene_seed(seed: u64, scene: u32) -> u64 {
 }
 
 /// Lays out one scene and renders all its frames.
-pub fn make_scene(models: &ModelSet, cfg: &GeneratorConfig, seed: u64, scene: u32) -> Result<(SceneLayout, Vec<Frame>)> {
+pub fn make_scene(
+    models: &ModelSet,
+    cfg: &GeneratorConfig,
+    seed: u64,
+    scene: u32,
+) -> Result<(SceneLayout, Vec<Frame>)> {
     let mut rng = ChaCha8Rng::seed_from_u64(scene_seed(seed, scene));
-    let classes = if cfg.classes.is_empty() { models.class_ids() } else { cfg.classes.clone() };
+    let classes = if cfg.classes.is_empty() {
+        models.class_ids()
+    } else {
+        cfg.classes.clone()
+    };
     let layout = generate_scene(models, &classes, &cfg.scene, &mut rng)?;
     let bin_mesh = layout.bin.mesh();
     let interior = layout.bin.interior();
@@ -99,26 +112,57 @@ pub fn make_scene(models: &ModelSet, cfg: &GeneratorConfig, seed: u64, scene: u3
     }
     let pile = pile.unwrap_or(interior);
     let centre = Point3::new(0.0, 0.0, layout.bin.extents[2] / 2.0);
-    let cams = camera_trajectory(&centre, &pile, cfg.frames as usize, &cfg.trajectory, &mut rng)?;
-    let lights: Vec<Light> = (0..cfg.frames).map(|_| if cfg.random_light { Light::random(&mut rng) } else { Light::default() }).collect();
+    let cams = camera_trajectory(
+        &centre,
+        &pile,
+        cfg.frames as usize,
+        &cfg.trajectory,
+        &mut rng,
+    )?;
+    let lights: Vec<Light> = (0..cfg.frames)
+        .map(|_| {
+            if cfg.random_light {
+                Light::random(&mut rng)
+            } else {
+                Light::default()
+            }
+        })
+        .collect();
     let frames = cams
         .par_iter()
         .zip(lights.par_iter())
         .map(|(cam_to_world, light)| {
             let world_to_cam = cam_to_world.inverse();
-            let mut objects = vec![RenderObject { mesh: &bin_mesh, pose: world_to_cam, instance_id: BIN_INSTANCE_ID }];
+            let mut objects = vec![RenderObject {
+                mesh: &bin_mesh,
+                pose: world_to_cam,
+                instance_id: BIN_INSTANCE_ID,
+            }];
             for (i, o) in layout.objects.iter().enumerate() {
                 let model = models.require(o.class_id)?;
-                objects.push(RenderObject { mesh: &model.mesh, pose: world_to_cam * o.pose, instance_id: BIN_INSTANCE_ID + 1 + i as u16 });
+                objects.push(RenderObject {
+                    mesh: &model.mesh,
+                    pose: world_to_cam * o.pose,
+                    instance_id: BIN_INSTANCE_ID + 1 + i as u16,
+                });
             }
-            let out = render(&cfg.camera, &objects, Some(&Ground::new(world_to_cam)), light);
+            let out = render(
+                &cfg.camera,
+                &objects,
+                Some(&Ground::new(world_to_cam)),
+                light,
+            );
             let depth = out.depth.iter().map(|&d| depth_to_u16(d)).collect();
             let instances = objects
                 .iter()
                 .enumerate()
                 .map(|(i, o)| InstanceMeta {
                     instance_id: o.instance_id,
-                    class_id: if i == 0 { 0 } else { layout.objects[i - 1].class_id },
+                    class_id: if i == 0 {
+                        0
+                    } else {
+                        layout.objects[i - 1].class_id
+                    },
                     cad_to_cam: o.pose,
                     visibility: out.visibility(i),
                 })
@@ -131,7 +175,12 @@ pub fn make_scene(models: &ModelSet, cfg: &GeneratorConfig, seed: u64, scene: u3
                 cam_to_world: *cam_to_world,
                 instances,
             };
-            Ok(Frame { rgb: out.rgb, depth, label: out.label, meta })
+            Ok(Frame {
+                rgb: out.rgb,
+                depth,
+                label: out.label,
+                meta,
+            })
         })
         .collect::<Result<Vec<_>>>()?;
     Ok((layout, frames))
@@ -140,7 +189,11 @@ pub fn make_scene(models: &ModelSet, cfg: &GeneratorConfig, seed: u64, scene: u3
 /// Metres to depth-PNG units; beyond the 16-bit range is "no return".
 fn depth_to_u16(d: f32) -> u16 {
     let v = (d as f64 * DEPTH_SCALE).round();
-    if d > 0.0 && v < u16::MAX as f64 { v as u16 } else { 0 }
+    if d > 0.0 && v < u16::MAX as f64 {
+        v as u16
+    } else {
+        0
+    }
 }
 
 /// Writes a scene atomically: into `<root>/.tmp-<scene>` first, renamed when complete.
@@ -151,17 +204,33 @@ pub fn write_scene(root: &Path, scene: u32, layout: &SceneLayout, frames: &[Fram
         std::fs::remove_dir_all(&tmp).map_err(|e| DataError::io(&tmp, e))?;
     }
     std::fs::create_dir_all(&tmp).map_err(|e| DataError::io(&tmp, e))?;
-    let write = |path: PathBuf, bytes: Vec<u8>| std::fs::write(&path, bytes).map_err(|e| DataError::io(&path, e));
-    frames.par_iter().enumerate().try_for_each(|(f, frame)| -> Result<()> {
-        let (w, h) = (frame.meta.width, frame.meta.height);
-        let f = f as u32;
-        write(format::frame_file(&tmp, f, "color.png"), imageio::encode_rgb(w, h, &frame.rgb)?)?;
-        write(format::frame_file(&tmp, f, "depth.png"), imageio::encode_u16(w, h, &frame.depth)?)?;
-        write(format::frame_file(&tmp, f, "label.png"), imageio::encode_u16(w, h, &frame.label)?)?;
-        let meta = serde_json::to_vec_pretty(&frame.meta).map_err(|e| DataError::invalid(e.to_string()))?;
-        write(format::frame_file(&tmp, f, "meta.json"), meta)
-    })?;
-    let scene_json = serde_json::to_vec_pretty(layout).map_err(|e| DataError::invalid(e.to_string()))?;
+    let write = |path: PathBuf, bytes: Vec<u8>| {
+        std::fs::write(&path, bytes).map_err(|e| DataError::io(&path, e))
+    };
+    frames
+        .par_iter()
+        .enumerate()
+        .try_for_each(|(f, frame)| -> Result<()> {
+            let (w, h) = (frame.meta.width, frame.meta.height);
+            let f = f as u32;
+            write(
+                format::frame_file(&tmp, f, "color.png"),
+                imageio::encode_rgb(w, h, &frame.rgb)?,
+            )?;
+            write(
+                format::frame_file(&tmp, f, "depth.png"),
+                imageio::encode_u16(w, h, &frame.depth)?,
+            )?;
+            write(
+                format::frame_file(&tmp, f, "label.png"),
+                imageio::encode_u16(w, h, &frame.label)?,
+            )?;
+            let meta = serde_json::to_vec_pretty(&frame.meta)
+                .map_err(|e| DataError::invalid(e.to_string()))?;
+            write(format::frame_file(&tmp, f, "meta.json"), meta)
+        })?;
+    let scene_json =
+        serde_json::to_vec_pretty(layout).map_err(|e| DataError::invalid(e.to_string()))?;
     write(tmp.join("scene.json"), scene_json)?;
     std::fs::rename(&tmp, &final_dir).map_err(|e| DataError::io(&final_dir, e))
 }
@@ -178,7 +247,11 @@ pub struct Summary {
 
 impl Summary {
     pub fn frames_per_second(&self) -> f64 {
-        if self.seconds > 0.0 { self.frames_written as f64 / self.seconds } else { 0.0 }
+        if self.seconds > 0.0 {
+            self.frames_written as f64 / self.seconds
+        } else {
+            0.0
+        }
     }
 }
 
@@ -198,7 +271,8 @@ fn prepare_root(models: &ModelSet, cfg: &GeneratorConfig, opts: &GenerateOptions
     let out = &opts.out;
     std::fs::create_dir_all(out).map_err(|e| DataError::io(out, e))?;
     let probe = out.join(".write-test");
-    std::fs::write(&probe, b"").map_err(|e| DataError::format(out, format!("output folder is not writable: {e}")))?;
+    std::fs::write(&probe, b"")
+        .map_err(|e| DataError::format(out, format!("output folder is not writable: {e}")))?;
     let _ = std::fs::remove_file(&probe);
     let info_path = out.join("dataset.json");
     let mut info = DatasetInfo {
@@ -216,7 +290,10 @@ fn prepare_root(models: &ModelSet, cfg: &GeneratorConfig, opts: &GenerateOptions
     };
     if info_path.exists() {
         let old = DatasetInfo::read(&info_path)?;
-        let same = old.models == info.models && old.seed == info.seed && old.generator == info.generator && old.classes == info.classes;
+        let same = old.models == info.models
+            && old.seed == info.seed
+            && old.generator == info.generator
+            && old.classes == info.classes;
         if !same {
             return Err(DataError::format(
                 &info_path,
@@ -234,9 +311,16 @@ fn prepare_root(models: &ModelSet, cfg: &GeneratorConfig, opts: &GenerateOptions
 
 /// Generates `opts.scenes` scenes into `opts.out`; `progress` is called after each scene with
 /// (scene index, frames written for it, whether it was skipped).
-pub fn generate(models: &ModelSet, cfg: &GeneratorConfig, opts: &GenerateOptions, progress: &(dyn Fn(u32, u32, bool) + Sync)) -> Result<Summary> {
+pub fn generate(
+    models: &ModelSet,
+    cfg: &GeneratorConfig,
+    opts: &GenerateOptions,
+    progress: &(dyn Fn(u32, u32, bool) + Sync),
+) -> Result<Summary> {
     if opts.scenes == 0 {
-        return Err(DataError::invalid("--scenes 0: expected at least one scene".to_string()));
+        return Err(DataError::invalid(
+            "--scenes 0: expected at least one scene".to_string(),
+        ));
     }
     cfg.validate()?;
     for &c in &cfg.classes {
@@ -247,7 +331,9 @@ pub fn generate(models: &ModelSet, cfg: &GeneratorConfig, opts: &GenerateOptions
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.jobs)
         .build()
-        .map_err(|e| DataError::invalid(format!("cannot start {} worker threads: {e}", opts.jobs)))?;
+        .map_err(|e| {
+            DataError::invalid(format!("cannot start {} worker threads: {e}", opts.jobs))
+        })?;
     let results: Vec<Result<(bool, u32, usize)>> = pool.install(|| {
         (0..opts.scenes)
             .into_par_iter()

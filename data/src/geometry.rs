@@ -6,7 +6,10 @@
 //! - `T_a2b` maps coordinates of frame `a` into frame `b` (`p_b = T_a2b * p_a`);
 //! - quaternions are `(w, x, y, z)` at every boundary (files, configs, outputs).
 
-use nalgebra::{Isometry3, Matrix3, Matrix4, Point3, Quaternion, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{
+    Isometry3, Matrix3, Matrix4, Point3, Quaternion, Rotation3, Translation3, UnitQuaternion,
+    Vector3,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::error::DataError;
@@ -69,12 +72,23 @@ impl Intrinsics {
 
     /// Row-major `K`, as written to `meta.json`.
     pub fn to_rows(&self) -> [[f64; 3]; 3] {
-        [[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]]
+        [
+            [self.fx, 0.0, self.cx],
+            [0.0, self.fy, self.cy],
+            [0.0, 0.0, 1.0],
+        ]
     }
 
     /// Builds intrinsics from a row-major `K` and an image size.
     pub fn from_rows(k: &[[f64; 3]; 3], width: u32, height: u32) -> Result<Self, DataError> {
-        let intr = Self { fx: k[0][0], fy: k[1][1], cx: k[0][2], cy: k[1][2], width, height };
+        let intr = Self {
+            fx: k[0][0],
+            fy: k[1][1],
+            cx: k[0][2],
+            cy: k[1][2],
+            width,
+            height,
+        };
         intr.validate()?;
         Ok(intr)
     }
@@ -135,7 +149,11 @@ impl OrganizedCloud {
                 }
             })
             .collect();
-        Ok(Self { width: intr.width, height: intr.height, points })
+        Ok(Self {
+            width: intr.width,
+            height: intr.height,
+            points,
+        })
     }
 
     /// The point at column `u`, row `v`.
@@ -153,7 +171,9 @@ pub fn quat_from_wxyz(q: [f64; 4]) -> Result<UnitQuaternion<f64>, DataError> {
             "quaternion (w, x, y, z) = {q:?}: expected finite and non-zero"
         )));
     }
-    Ok(UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])))
+    Ok(UnitQuaternion::from_quaternion(Quaternion::new(
+        q[0], q[1], q[2], q[3],
+    )))
 }
 
 /// The `(w, x, y, z)` components of a unit quaternion, with `w >= 0`.
@@ -188,7 +208,9 @@ pub fn pose_from_rows(rows: &[[f64; 4]; 4]) -> Result<Pose, DataError> {
 /// Reads a homogeneous matrix as a rigid transform; see [`pose_from_rows`].
 pub fn pose_from_matrix(m: &Matrix4<f64>) -> Result<Pose, DataError> {
     if m.iter().any(|v| !v.is_finite()) {
-        return Err(DataError::invalid("pose matrix has non-finite entries".to_string()));
+        return Err(DataError::invalid(
+            "pose matrix has non-finite entries".to_string(),
+        ));
     }
     let r: Matrix3<f64> = m.fixed_view::<3, 3>(0, 0).into_owned();
     let t = Vector3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]);
@@ -200,7 +222,10 @@ pub fn pose_from_matrix(m: &Matrix4<f64>) -> Result<Pose, DataError> {
         if last_ok {
             Ok(p)
         } else {
-            Err(DataError::invalid(format!("pose matrix last row {:?}: expected 0 0 0 1", m.row(3))))
+            Err(DataError::invalid(format!(
+                "pose matrix last row {:?}: expected 0 0 0 1",
+                m.row(3)
+            )))
         }
     })
 }
@@ -215,23 +240,36 @@ pub fn pose_from_rt(r: &Matrix3<f64>, t: &Vector3<f64>) -> Result<Pose, DataErro
         )));
     }
     let rot = Rotation3::from_matrix_unchecked(*r);
-    Ok(Isometry3::from_parts(Translation3::from(*t), UnitQuaternion::from_rotation_matrix(&rot)))
+    Ok(Isometry3::from_parts(
+        Translation3::from(*t),
+        UnitQuaternion::from_rotation_matrix(&rot),
+    ))
 }
 
 /// Camera-to-world pose of a camera at `eye` looking at `target`, with the image's "up" direction
 /// (the camera's -y axis) as close as possible to `up`. OpenCV frame: z toward the target,
 /// y down in the image.
-pub fn look_at(eye: &Point3<f64>, target: &Point3<f64>, up: &Vector3<f64>) -> Result<Pose, DataError> {
+pub fn look_at(
+    eye: &Point3<f64>,
+    target: &Point3<f64>,
+    up: &Vector3<f64>,
+) -> Result<Pose, DataError> {
     let z = target - eye;
     if z.norm() < 1e-9 {
-        return Err(DataError::invalid("look-at: eye and target coincide".to_string()));
+        return Err(DataError::invalid(
+            "look-at: eye and target coincide".to_string(),
+        ));
     }
     let z = z.normalize();
     // Camera y points down in the image, i.e. opposite to `up` projected on the image plane.
     let mut x = z.cross(up);
     if x.norm() < 1e-9 {
         // Looking along `up`: any perpendicular will do; pick one deterministically.
-        let alt = if z.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+        let alt = if z.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        };
         x = z.cross(&alt);
     }
     let x = x.normalize();
@@ -275,7 +313,12 @@ mod tests {
         let above = pose.inverse() * Point3::new(0.0, 0.0, 0.1);
         assert!(above.y < 0.0);
         // Straight down also works.
-        let down = look_at(&Point3::new(0.0, 0.0, 1.0), &Point3::origin(), &Vector3::z()).unwrap();
+        let down = look_at(
+            &Point3::new(0.0, 0.0, 1.0),
+            &Point3::origin(),
+            &Vector3::z(),
+        )
+        .unwrap();
         assert!((down.inverse() * Point3::origin()).z > 0.99);
     }
 
@@ -294,7 +337,11 @@ mod tests {
 
     #[test]
     fn organised_cloud_skips_invalid_depth() {
-        let k = Intrinsics { width: 4, height: 2, ..Intrinsics::default() };
+        let k = Intrinsics {
+            width: 4,
+            height: 2,
+            ..Intrinsics::default()
+        };
         let mut depth = vec![1.0f32; 8];
         depth[3] = 0.0;
         depth[5] = f32::NAN;

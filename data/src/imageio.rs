@@ -46,25 +46,51 @@ fn open(path: &Path) -> Result<image::DynamicImage> {
 pub fn read_rgb(path: &Path) -> Result<Image<u8>> {
     let img = open(path)?;
     let rgb = img.to_rgb8();
-    Ok(Image { width: rgb.width(), height: rgb.height(), data: rgb.into_raw() })
+    Ok(Image {
+        width: rgb.width(),
+        height: rgb.height(),
+        data: rgb.into_raw(),
+    })
 }
 
 /// Reads a single-channel 16-bit PNG (depth); any other layout is an error.
 pub fn read_u16(path: &Path) -> Result<Image<u16>> {
     match open(path)? {
-        image::DynamicImage::ImageLuma16(img) => Ok(Image { width: img.width(), height: img.height(), data: img.into_raw() }),
-        other => Err(DataError::format(path, format!("expected a single-channel 16-bit PNG, found {:?}", other.color()))),
+        image::DynamicImage::ImageLuma16(img) => Ok(Image {
+            width: img.width(),
+            height: img.height(),
+            data: img.into_raw(),
+        }),
+        other => Err(DataError::format(
+            path,
+            format!(
+                "expected a single-channel 16-bit PNG, found {:?}",
+                other.color()
+            ),
+        )),
     }
 }
 
 /// Reads a single-channel 8- or 16-bit PNG (label images) as u16.
 pub fn read_label(path: &Path) -> Result<Image<u16>> {
     match open(path)? {
-        image::DynamicImage::ImageLuma16(img) => Ok(Image { width: img.width(), height: img.height(), data: img.into_raw() }),
-        image::DynamicImage::ImageLuma8(img) => {
-            Ok(Image { width: img.width(), height: img.height(), data: img.into_raw().into_iter().map(u16::from).collect() })
-        }
-        other => Err(DataError::format(path, format!("expected a single-channel 8- or 16-bit label PNG, found {:?}", other.color()))),
+        image::DynamicImage::ImageLuma16(img) => Ok(Image {
+            width: img.width(),
+            height: img.height(),
+            data: img.into_raw(),
+        }),
+        image::DynamicImage::ImageLuma8(img) => Ok(Image {
+            width: img.width(),
+            height: img.height(),
+            data: img.into_raw().into_iter().map(u16::from).collect(),
+        }),
+        other => Err(DataError::format(
+            path,
+            format!(
+                "expected a single-channel 8- or 16-bit label PNG, found {:?}",
+                other.color()
+            ),
+        )),
     }
 }
 
@@ -83,6 +109,11 @@ mod tests {
         std::fs::write(&q, encode_rgb(2, 1, &[1, 2, 3, 4, 5, 6]).unwrap()).unwrap();
         let err = read_u16(&q).unwrap_err().to_string();
         assert!(err.contains("c.png") && err.contains("16-bit"), "{err}");
-        assert!(read_u16(&dir.path().join("missing.png")).unwrap_err().to_string().contains("not found"));
+        assert!(
+            read_u16(&dir.path().join("missing.png"))
+                .unwrap_err()
+                .to_string()
+                .contains("not found")
+        );
     }
 }

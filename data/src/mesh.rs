@@ -17,7 +17,11 @@ pub struct Texture {
 impl Texture {
     /// A texture of one colour.
     pub fn solid(rgb: [u8; 3]) -> Self {
-        Self { width: 1, height: 1, data: rgb.to_vec() }
+        Self {
+            width: 1,
+            height: 1,
+            data: rgb.to_vec(),
+        }
     }
 
     /// Bilinear lookup at texture coordinates `(u, v)` in the OBJ convention
@@ -54,7 +58,10 @@ impl Aabb {
     pub fn from_points<'a>(points: impl IntoIterator<Item = &'a Point3<f32>>) -> Option<Self> {
         let mut it = points.into_iter();
         let first = it.next()?.cast::<f64>();
-        let mut b = Self { min: first, max: first };
+        let mut b = Self {
+            min: first,
+            max: first,
+        };
         for p in it {
             b.grow(&p.cast());
         }
@@ -108,8 +115,20 @@ pub struct Mesh {
 
 impl Mesh {
     /// Builds a mesh and computes smooth vertex normals (area-weighted face normals).
-    pub fn new(positions: Vec<Point3<f32>>, uvs: Vec<[f32; 2]>, triangles: Vec<[u32; 3]>, texture: Arc<Texture>) -> Self {
-        let mut m = Self { normals: Vec::new(), positions, uvs, triangles, texture, closed: false };
+    pub fn new(
+        positions: Vec<Point3<f32>>,
+        uvs: Vec<[f32; 2]>,
+        triangles: Vec<[u32; 3]>,
+        texture: Arc<Texture>,
+    ) -> Self {
+        let mut m = Self {
+            normals: Vec::new(),
+            positions,
+            uvs,
+            triangles,
+            texture,
+            closed: false,
+        };
         m.recompute_normals();
         m
     }
@@ -168,7 +187,10 @@ impl Mesh {
     }
 
     pub fn aabb(&self) -> Aabb {
-        Aabb::from_points(&self.positions).unwrap_or(Aabb { min: Point3::origin(), max: Point3::origin() })
+        Aabb::from_points(&self.positions).unwrap_or(Aabb {
+            min: Point3::origin(),
+            max: Point3::origin(),
+        })
     }
 
     /// Appends another mesh's triangles (its texture is dropped: use for single-texture parts).
@@ -177,7 +199,8 @@ impl Mesh {
         self.positions.extend_from_slice(&other.positions);
         self.normals.extend_from_slice(&other.normals);
         self.uvs.extend_from_slice(&other.uvs);
-        self.triangles.extend(other.triangles.iter().map(|t| t.map(|i| i + off)));
+        self.triangles
+            .extend(other.triangles.iter().map(|t| t.map(|i| i + off)));
         self.closed = self.check_closed();
     }
 
@@ -206,7 +229,9 @@ impl Mesh {
         (0..n)
             .map(|_| {
                 let r = rng.random::<f64>() * acc;
-                let i = cdf.partition_point(|&c| c < r).min(self.triangles.len() - 1);
+                let i = cdf
+                    .partition_point(|&c| c < r)
+                    .min(self.triangles.len() - 1);
                 let [a, b, c] = self.triangles[i].map(|k| self.positions[k as usize]);
                 let (mut s, mut t) = (rng.random::<f32>(), rng.random::<f32>());
                 if s + t > 1.0 {

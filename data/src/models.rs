@@ -66,7 +66,12 @@ pub fn ycb_video_classes() -> Vec<ClassInfo> {
     YCB_VIDEO_CLASSES
         .iter()
         .enumerate()
-        .map(|(i, &(name, symmetric, mass_kg))| ClassInfo { id: i as u32 + 1, name: name.to_string(), symmetric, mass_kg })
+        .map(|(i, &(name, symmetric, mass_kg))| ClassInfo {
+            id: i as u32 + 1,
+            name: name.to_string(),
+            symmetric,
+            mass_kg,
+        })
         .collect()
 }
 
@@ -86,13 +91,24 @@ pub struct ObjectModel {
 
 impl ObjectModel {
     /// Builds a model from its parts; `points` empty means "sample [`EVAL_POINTS`] on the surface".
-    pub fn new(class: ClassInfo, mesh: Mesh, collision: Vec<Vec<Point3<f32>>>, points: Vec<Point3<f32>>) -> Result<Self> {
+    pub fn new(
+        class: ClassInfo,
+        mesh: Mesh,
+        collision: Vec<Vec<Point3<f32>>>,
+        points: Vec<Point3<f32>>,
+    ) -> Result<Self> {
         if mesh.triangles.is_empty() {
-            return Err(DataError::invalid(format!("model {}: mesh has no triangles", class.name)));
+            return Err(DataError::invalid(format!(
+                "model {}: mesh has no triangles",
+                class.name
+            )));
         }
         let aabb = mesh.aabb();
         if !(aabb.diagonal() > 0.0 && aabb.diagonal().is_finite()) {
-            return Err(DataError::invalid(format!("model {}: degenerate or non-finite bounds {aabb:?}", class.name)));
+            return Err(DataError::invalid(format!(
+                "model {}: degenerate or non-finite bounds {aabb:?}",
+                class.name
+            )));
         }
         let points = if points.is_empty() {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(class.id as u64);
@@ -100,7 +116,14 @@ impl ObjectModel {
         } else {
             points
         };
-        Ok(Self { class, mesh, collision, points, aabb, sdf: OnceLock::new() })
+        Ok(Self {
+            class,
+            mesh,
+            collision,
+            points,
+            aabb,
+            sdf: OnceLock::new(),
+        })
     }
 
     pub fn aabb(&self) -> Aabb {
@@ -166,20 +189,33 @@ pub struct ModelSet {
 }
 
 impl ModelSet {
-    pub fn new(source: ModelSource, classes: Vec<ClassInfo>, models: Vec<ObjectModel>) -> Result<Self> {
+    pub fn new(
+        source: ModelSource,
+        classes: Vec<ClassInfo>,
+        models: Vec<ObjectModel>,
+    ) -> Result<Self> {
         if models.is_empty() {
-            return Err(DataError::invalid("model set is empty: expected at least one object class".to_string()));
+            return Err(DataError::invalid(
+                "model set is empty: expected at least one object class".to_string(),
+            ));
         }
         let max_id = classes.iter().map(|c| c.id).max().unwrap_or(0) as usize;
         let mut slots = vec![None; max_id + 1];
         for m in models {
             let id = m.class.id as usize;
             if id == 0 || id > max_id {
-                return Err(DataError::invalid(format!("model {} has class id {id}, not in the class table", m.class.name)));
+                return Err(DataError::invalid(format!(
+                    "model {} has class id {id}, not in the class table",
+                    m.class.name
+                )));
             }
             slots[id] = Some(Arc::new(m));
         }
-        Ok(Self { source, classes, models: slots })
+        Ok(Self {
+            source,
+            classes,
+            models: slots,
+        })
     }
 
     /// The model of class `id`, if this set has it.
@@ -190,13 +226,21 @@ impl ModelSet {
     /// The model of class `id`, or an error naming the id.
     pub fn require(&self, id: u32) -> Result<&Arc<ObjectModel>> {
         self.get(id).ok_or_else(|| {
-            DataError::invalid(format!("class id {id}: no model for it (available: {:?})", self.class_ids()))
+            DataError::invalid(format!(
+                "class id {id}: no model for it (available: {:?})",
+                self.class_ids()
+            ))
         })
     }
 
     /// Ids of the classes that have a model, ascending.
     pub fn class_ids(&self) -> Vec<u32> {
-        self.models.iter().enumerate().filter(|(_, m)| m.is_some()).map(|(i, _)| i as u32).collect()
+        self.models
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| m.is_some())
+            .map(|(i, _)| i as u32)
+            .collect()
     }
 
     pub fn iter(&self) -> impl Iterator<Item = &Arc<ObjectModel>> {
@@ -209,23 +253,47 @@ impl ModelSet {
     /// a folder with none of them is an error.
     pub fn load_folder(dir: &Path) -> Result<Self> {
         if !dir.is_dir() {
-            return Err(DataError::format(dir, "models folder does not exist or is not a directory"));
+            return Err(DataError::format(
+                dir,
+                "models folder does not exist or is not a directory",
+            ));
         }
         let table = dir.join("objects.json");
-        let classes = if table.exists() { read_class_table(&table)? } else { ycb_video_classes() };
-        let present: Vec<&ClassInfo> = classes.iter().filter(|c| dir.join(&c.name).join("textured.obj").exists()).collect();
+        let classes = if table.exists() {
+            read_class_table(&table)?
+        } else {
+            ycb_video_classes()
+        };
+        let present: Vec<&ClassInfo> = classes
+            .iter()
+            .filter(|c| dir.join(&c.name).join("textured.obj").exists())
+            .collect();
         if present.is_empty() {
             return Err(DataError::format(
                 dir,
                 format!(
                     "no object class in this models folder: expected <class>/textured.obj for classes such as {}",
-                    classes.iter().take(3).map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ")
+                    classes
+                        .iter()
+                        .take(3)
+                        .map(|c| c.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 ),
             ));
         }
         use rayon::prelude::*;
-        let models = present.par_iter().map(|c| load_model(&dir.join(&c.name), (*c).clone())).collect::<Result<Vec<_>>>()?;
-        Self::new(ModelSource::Folder { path: dir.to_path_buf() }, classes, models)
+        let models = present
+            .par_iter()
+            .map(|c| load_model(&dir.join(&c.name), (*c).clone()))
+            .collect::<Result<Vec<_>>>()?;
+        Self::new(
+            ModelSource::Folder {
+                path: dir.to_path_buf(),
+            },
+            classes,
+            models,
+        )
     }
 
     /// The embedded default: the 21 procedural classes (see [`crate::procedural`]).
@@ -255,18 +323,36 @@ struct ClassEntry {
 /// Reads `objects.json`: a list of `{id, name, symmetric, mass_kg}`.
 pub fn read_class_table(path: &Path) -> Result<Vec<ClassInfo>> {
     let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
-    let entries: Vec<ClassEntry> = serde_json::from_str(&text)
-        .map_err(|e| DataError::format(path, format!("expected a JSON list of {{id, name, symmetric, mass_kg}}: {e}")))?;
+    let entries: Vec<ClassEntry> = serde_json::from_str(&text).map_err(|e| {
+        DataError::format(
+            path,
+            format!("expected a JSON list of {{id, name, symmetric, mass_kg}}: {e}"),
+        )
+    })?;
     let mut seen = std::collections::HashSet::new();
     for e in &entries {
         if e.id == 0 || !seen.insert(e.id) {
-            return Err(DataError::format(path, format!("class id {} of {} is 0 or repeated", e.id, e.name)));
+            return Err(DataError::format(
+                path,
+                format!("class id {} of {} is 0 or repeated", e.id, e.name),
+            ));
         }
         if !(e.mass_kg > 0.0 && e.mass_kg.is_finite()) {
-            return Err(DataError::format(path, format!("class {}: mass_kg {} must be positive", e.name, e.mass_kg)));
+            return Err(DataError::format(
+                path,
+                format!("class {}: mass_kg {} must be positive", e.name, e.mass_kg),
+            ));
         }
     }
-    Ok(entries.into_iter().map(|e| ClassInfo { id: e.id, name: e.name, symmetric: e.symmetric, mass_kg: e.mass_kg }).collect())
+    Ok(entries
+        .into_iter()
+        .map(|e| ClassInfo {
+            id: e.id,
+            name: e.name,
+            symmetric: e.symmetric,
+            mass_kg: e.mass_kg,
+        })
+        .collect())
 }
 
 /// Loads one class folder.
@@ -274,7 +360,11 @@ pub fn load_model(dir: &Path, class: ClassInfo) -> Result<ObjectModel> {
     let obj = dir.join("textured.obj");
     let mesh = load_obj(&obj)?;
     let xyz = dir.join("points.xyz");
-    let points = if xyz.exists() { read_xyz(&xyz)? } else { Vec::new() };
+    let points = if xyz.exists() {
+        read_xyz(&xyz)?
+    } else {
+        Vec::new()
+    };
     let mut collision = Vec::new();
     let mut stls: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(|e| DataError::io(dir, e))?
@@ -292,15 +382,22 @@ pub fn load_model(dir: &Path, class: ClassInfo) -> Result<ObjectModel> {
         // No convex pieces: the hull of the whole mesh.
         collision.push(mesh.positions.clone());
     }
-    ObjectModel::new(class, mesh, collision, points).map_err(|e| DataError::format(&obj, e.to_string()))
+    ObjectModel::new(class, mesh, collision, points)
+        .map_err(|e| DataError::format(&obj, e.to_string()))
 }
 
 /// Loads a textured OBJ (triangulated, single index) and its diffuse texture (or a grey one
 /// when the material names none).
 pub fn load_obj(path: &Path) -> Result<Mesh> {
-    let opts = tobj::LoadOptions { single_index: true, triangulate: true, ignore_points: true, ignore_lines: true };
-    let (models, materials) = tobj::load_obj(path, &opts)
-        .map_err(|e| DataError::format(path, format!("cannot read as a Wavefront OBJ mesh: {e}")))?;
+    let opts = tobj::LoadOptions {
+        single_index: true,
+        triangulate: true,
+        ignore_points: true,
+        ignore_lines: true,
+    };
+    let (models, materials) = tobj::load_obj(path, &opts).map_err(|e| {
+        DataError::format(path, format!("cannot read as a Wavefront OBJ mesh: {e}"))
+    })?;
     let mut positions = Vec::new();
     let mut uvs = Vec::new();
     let mut triangles = Vec::new();
@@ -310,7 +407,11 @@ pub fn load_obj(path: &Path) -> Result<Mesh> {
         let off = positions.len() as u32;
         let nv = mesh.positions.len() / 3;
         for i in 0..nv {
-            positions.push(Point3::new(mesh.positions[3 * i], mesh.positions[3 * i + 1], mesh.positions[3 * i + 2]));
+            positions.push(Point3::new(
+                mesh.positions[3 * i],
+                mesh.positions[3 * i + 1],
+                mesh.positions[3 * i + 2],
+            ));
             if mesh.texcoords.len() >= 2 * nv {
                 uvs.push([mesh.texcoords[2 * i], mesh.texcoords[2 * i + 1]]);
             } else {
@@ -328,8 +429,14 @@ pub fn load_obj(path: &Path) -> Result<Mesh> {
     if triangles.is_empty() {
         return Err(DataError::format(path, "mesh has no triangles"));
     }
-    if positions.iter().any(|p| !p.coords.iter().all(|v| v.is_finite())) {
-        return Err(DataError::format(path, "mesh has non-finite vertex coordinates"));
+    if positions
+        .iter()
+        .any(|p| !p.coords.iter().all(|v| v.is_finite()))
+    {
+        return Err(DataError::format(
+            path,
+            "mesh has non-finite vertex coordinates",
+        ));
     }
     let texture = match (materials, material_id) {
         (Ok(mats), Some(id)) => match mats.get(id).and_then(|m| m.diffuse_texture.clone()) {
@@ -339,7 +446,12 @@ pub fn load_obj(path: &Path) -> Result<Mesh> {
             }
             None => Texture::solid([180, 180, 180]),
         },
-        (Err(e), _) => return Err(DataError::format(path, format!("cannot read its material library: {e}"))),
+        (Err(e), _) => {
+            return Err(DataError::format(
+                path,
+                format!("cannot read its material library: {e}"),
+            ));
+        }
         _ => Texture::solid([180, 180, 180]),
     };
     Ok(Mesh::new(positions, uvs, triangles, Arc::new(texture)))
@@ -347,9 +459,14 @@ pub fn load_obj(path: &Path) -> Result<Mesh> {
 
 /// Reads an image file as an RGB8 texture.
 pub fn load_texture(path: &Path) -> Result<Texture> {
-    let img = image::open(path).map_err(|e| DataError::format(path, format!("cannot read texture image: {e}")))?;
+    let img = image::open(path)
+        .map_err(|e| DataError::format(path, format!("cannot read texture image: {e}")))?;
     let rgb = img.to_rgb8();
-    Ok(Texture { width: rgb.width(), height: rgb.height(), data: rgb.into_raw() })
+    Ok(Texture {
+        width: rgb.width(),
+        height: rgb.height(),
+        data: rgb.into_raw(),
+    })
 }
 
 /// Reads a whitespace-separated `x y z` per line point file.
@@ -361,11 +478,22 @@ pub fn read_xyz(path: &Path) -> Result<Vec<Point3<f32>>> {
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
-        let v: Vec<f32> = line.split_whitespace().take(3).map(|s| s.parse::<f32>()).collect::<std::result::Result<_, _>>().map_err(|e| {
-            DataError::format(path, format!("line {}: expected three numbers `x y z`: {e}", ln + 1))
-        })?;
+        let v: Vec<f32> = line
+            .split_whitespace()
+            .take(3)
+            .map(|s| s.parse::<f32>())
+            .collect::<std::result::Result<_, _>>()
+            .map_err(|e| {
+                DataError::format(
+                    path,
+                    format!("line {}: expected three numbers `x y z`: {e}", ln + 1),
+                )
+            })?;
         if v.len() < 3 || v.iter().any(|x| !x.is_finite()) {
-            return Err(DataError::format(path, format!("line {}: expected three finite numbers `x y z`", ln + 1)));
+            return Err(DataError::format(
+                path,
+                format!("line {}: expected three finite numbers `x y z`", ln + 1),
+            ));
         }
         pts.push(Point3::new(v[0], v[1], v[2]));
     }
@@ -397,12 +525,19 @@ pub fn read_stl(path: &Path) -> Result<Vec<Point3<f32>>> {
             }
         }
     } else {
-        let text = std::str::from_utf8(&bytes)
-            .map_err(|_| DataError::format(path, "neither a binary STL (size does not match its triangle count) nor ASCII STL"))?;
+        let text = std::str::from_utf8(&bytes).map_err(|_| {
+            DataError::format(
+                path,
+                "neither a binary STL (size does not match its triangle count) nor ASCII STL",
+            )
+        })?;
         for line in text.lines() {
             let line = line.trim();
             if let Some(rest) = line.strip_prefix("vertex") {
-                let v: Vec<f32> = rest.split_whitespace().filter_map(|s| s.parse().ok()).collect();
+                let v: Vec<f32> = rest
+                    .split_whitespace()
+                    .filter_map(|s| s.parse().ok())
+                    .collect();
                 if v.len() != 3 {
                     return Err(DataError::format(path, format!("bad vertex line `{line}`")));
                 }
@@ -411,7 +546,10 @@ pub fn read_stl(path: &Path) -> Result<Vec<Point3<f32>>> {
         }
     }
     if pts.len() < 4 || pts.iter().any(|p| !p.coords.iter().all(|v| v.is_finite())) {
-        return Err(DataError::format(path, "STL has fewer than 4 finite vertices: cannot form a convex piece"));
+        return Err(DataError::format(
+            path,
+            "STL has fewer than 4 finite vertices: cannot form a convex piece",
+        ));
     }
     Ok(pts)
 }

@@ -51,7 +51,10 @@ pub fn cuboid(extents: Vector3<f32>, uv: UvRect) -> Mesh {
         let sign = if face % 2 == 0 { 1.0 } else { -1.0 };
         let (b, c) = ((axis + 1) % 3, (axis + 2) % 3);
         let base = positions.len() as u32;
-        for (i, (sb, sc)) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].into_iter().enumerate() {
+        for (i, (sb, sc)) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+            .into_iter()
+            .enumerate()
+        {
             let mut p = Vector3::zeros();
             p[axis] = sign * h[axis];
             p[b] = sb * h[b];
@@ -95,7 +98,10 @@ pub fn revolve(profile: &[(f32, f32)], segments: usize, uv: UvRect) -> Mesh {
         for s in 0..=segments {
             let th = TAU * (s % segments) as f32 / segments as f32;
             positions.push(Point3::new(r * th.cos(), r * th.sin(), z));
-            uvs.push([lerp(uv[0], uv[1], s as f32 / segments as f32), lerp(uv[2], uv[3], a / total)]);
+            uvs.push([
+                lerp(uv[0], uv[1], s as f32 / segments as f32),
+                lerp(uv[2], uv[3], a / total),
+            ]);
         }
     }
     let row = (segments + 1) as u32;
@@ -149,7 +155,11 @@ pub fn tube(path: &[Point3<f32>], radii: &[f32], segments: usize, uv: UvRect) ->
     };
     // Parallel-transported frame.
     let t0 = tangent(0);
-    let helper = if t0.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let helper = if t0.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
     let mut normal = t0.cross(&helper).normalize();
     let mut positions = Vec::new();
     let mut uvs = Vec::new();
@@ -160,7 +170,10 @@ pub fn tube(path: &[Point3<f32>], radii: &[f32], segments: usize, uv: UvRect) ->
         for s in 0..=segments {
             let th = TAU * (s % segments) as f32 / segments as f32;
             positions.push(p + (normal * th.cos() + binormal * th.sin()) * radii[i]);
-            uvs.push([lerp(uv[0], uv[1], s as f32 / segments as f32), lerp(uv[2], uv[3], i as f32 / (n - 1) as f32)]);
+            uvs.push([
+                lerp(uv[0], uv[1], s as f32 / segments as f32),
+                lerp(uv[2], uv[3], i as f32 / (n - 1) as f32),
+            ]);
         }
     }
     let row = (segments + 1) as u32;
@@ -176,10 +189,17 @@ pub fn tube(path: &[Point3<f32>], radii: &[f32], segments: usize, uv: UvRect) ->
     for (end, ring) in [(0usize, 0u32), (n - 1, (n - 1) as u32)] {
         let centre = positions.len() as u32;
         positions.push(path[end]);
-        uvs.push([lerp(uv[0], uv[1], 0.5), lerp(uv[2], uv[3], if end == 0 { 0.0 } else { 1.0 })]);
+        uvs.push([
+            lerp(uv[0], uv[1], 0.5),
+            lerp(uv[2], uv[3], if end == 0 { 0.0 } else { 1.0 }),
+        ]);
         for s in 0..segments as u32 {
             let (a, b) = (ring * row + s, ring * row + s + 1);
-            triangles.push(if end == 0 { [centre, a, b] } else { [centre, b, a] });
+            triangles.push(if end == 0 {
+                [centre, a, b]
+            } else {
+                [centre, b, a]
+            });
         }
     }
     let mut m = Mesh::new(positions, uvs, triangles, placeholder_texture());
@@ -213,8 +233,12 @@ pub fn prism(polygon: &[(f32, f32)], z0: f32, z1: f32, uv: UvRect) -> Mesh {
         triangles.push([a, c, b]);
         triangles.push([b, c, d]);
     }
-    let (xmin, xmax) = polygon.iter().fold((f32::MAX, f32::MIN), |(lo, hi), p| (lo.min(p.0), hi.max(p.0)));
-    let (ymin, ymax) = polygon.iter().fold((f32::MAX, f32::MIN), |(lo, hi), p| (lo.min(p.1), hi.max(p.1)));
+    let (xmin, xmax) = polygon.iter().fold((f32::MAX, f32::MIN), |(lo, hi), p| {
+        (lo.min(p.0), hi.max(p.0))
+    });
+    let (ymin, ymax) = polygon.iter().fold((f32::MAX, f32::MIN), |(lo, hi), p| {
+        (lo.min(p.1), hi.max(p.1))
+    });
     for (z, top) in [(z0, false), (z1, true)] {
         let base = positions.len() as u32;
         for &(x, y) in polygon {
@@ -224,7 +248,11 @@ pub fn prism(polygon: &[(f32, f32)], z0: f32, z1: f32, uv: UvRect) -> Mesh {
             uvs.push([lerp(uv[0], uv[1], fu), lerp(v_wall, uv[3], fv)]);
         }
         for i in 1..n as u32 - 1 {
-            triangles.push(if top { [base, base + i, base + i + 1] } else { [base, base + i + 1, base + i] });
+            triangles.push(if top {
+                [base, base + i, base + i + 1]
+            } else {
+                [base, base + i + 1, base + i]
+            });
         }
     }
     let mut m = Mesh::new(positions, uvs, triangles, placeholder_texture());
@@ -235,7 +263,12 @@ pub fn prism(polygon: &[(f32, f32)], z0: f32, z1: f32, uv: UvRect) -> Mesh {
 /// A rectangle with rounded corners (counter-clockwise polygon), for prisms.
 pub fn rounded_rect(w: f32, h: f32, radius: f32, steps: usize) -> Vec<(f32, f32)> {
     let r = radius.min(w / 2.0).min(h / 2.0);
-    let corners = [(w / 2.0 - r, h / 2.0 - r, 0.0), (-w / 2.0 + r, h / 2.0 - r, 0.25), (-w / 2.0 + r, -h / 2.0 + r, 0.5), (w / 2.0 - r, -h / 2.0 + r, 0.75)];
+    let corners = [
+        (w / 2.0 - r, h / 2.0 - r, 0.0),
+        (-w / 2.0 + r, h / 2.0 - r, 0.25),
+        (-w / 2.0 + r, -h / 2.0 + r, 0.5),
+        (w / 2.0 - r, -h / 2.0 + r, 0.75),
+    ];
     let mut out = Vec::new();
     for (cx, cy, start) in corners {
         for s in 0..=steps {
@@ -283,7 +316,12 @@ mod tests {
         let c = cup(&[(0.05, 0.0), (0.05, 0.1)], 0.005, 0.005, 256, full);
         let vc = v - std::f64::consts::PI * 0.045f64.powi(2) * 0.095;
         assert!((signed_volume(&c) - vc).abs() / vc < 1e-2);
-        let t = tube(&[Point3::origin(), Point3::new(0.0, 0.0, 0.1)], &[0.01, 0.01], 128, full);
+        let t = tube(
+            &[Point3::origin(), Point3::new(0.0, 0.0, 0.1)],
+            &[0.01, 0.01],
+            128,
+            full,
+        );
         let vt = std::f64::consts::PI * 0.01f64.powi(2) * 0.1;
         assert!((signed_volume(&t) - vt).abs() / vt < 1e-2);
     }

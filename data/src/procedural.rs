@@ -10,7 +10,9 @@ use nalgebra::{Point3, Vector3};
 
 use crate::mesh::{Mesh, Texture};
 use crate::models::{ModelSet, ModelSource, ObjectModel, ycb_video_classes};
-use crate::primitives::{UvRect, cup, cuboid, prism, rounded_rect, solid_of_revolution, transformed, tube};
+use crate::primitives::{
+    UvRect, cuboid, cup, prism, rounded_rect, solid_of_revolution, transformed, tube,
+};
 
 /// Side of the square procedural textures, pixels.
 const TEXTURE_SIZE: u32 = 256;
@@ -30,20 +32,31 @@ impl Part {
     /// A convex part: its own vertices are its one collision piece.
     fn convex(mesh: Mesh) -> Self {
         let piece = mesh.positions.clone();
-        Self { mesh, collision: vec![piece] }
+        Self {
+            mesh,
+            collision: vec![piece],
+        }
     }
 
     fn moved(self, offset: Vector3<f32>) -> Self {
         Self {
             mesh: transformed(self.mesh, |p| p + offset),
-            collision: self.collision.into_iter().map(|c| c.into_iter().map(|p| p + offset).collect()).collect(),
+            collision: self
+                .collision
+                .into_iter()
+                .map(|c| c.into_iter().map(|p| p + offset).collect())
+                .collect(),
         }
     }
 
     fn mapped(self, f: impl Fn(Point3<f32>) -> Point3<f32> + Copy) -> Self {
         Self {
             mesh: transformed(self.mesh, f),
-            collision: self.collision.into_iter().map(|c| c.into_iter().map(f).collect()).collect(),
+            collision: self
+                .collision
+                .into_iter()
+                .map(|c| c.into_iter().map(f).collect())
+                .collect(),
         }
     }
 }
@@ -60,7 +73,11 @@ fn revolution(profile: &[(f32, f32)], uv: UvRect) -> Part {
     let mesh = solid_of_revolution(profile, SEGMENTS, uv);
     let collision = profile
         .windows(2)
-        .map(|w| ring(w[0].0.max(1e-4), w[0].1, 16).chain(ring(w[1].0.max(1e-4), w[1].1, 16)).collect())
+        .map(|w| {
+            ring(w[0].0.max(1e-4), w[0].1, 16)
+                .chain(ring(w[1].0.max(1e-4), w[1].1, 16))
+                .collect()
+        })
         .collect();
     Part { mesh, collision }
 }
@@ -107,7 +124,14 @@ fn tube_part(path: &[Point3<f32>], radii: &[f32], uv: UvRect) -> Part {
         let mut piece = Vec::new();
         for k in i..=j {
             let r = radii[k];
-            for d in [Vector3::x(), -Vector3::x(), Vector3::y(), -Vector3::y(), Vector3::z(), -Vector3::z()] {
+            for d in [
+                Vector3::x(),
+                -Vector3::x(),
+                Vector3::y(),
+                -Vector3::y(),
+                Vector3::z(),
+                -Vector3::z(),
+            ] {
                 piece.push(path[k] + d * r);
             }
         }
@@ -140,7 +164,9 @@ fn make_texture(class_id: u32, look: &Look) -> Texture {
     let mut data = vec![0u8; n * n * 3];
     // Cheap deterministic hash noise.
     let hash = |x: usize, y: usize| -> f32 {
-        let mut h = (x as u32).wrapping_mul(374_761_393) ^ (y as u32).wrapping_mul(668_265_263) ^ class_id.wrapping_mul(2_246_822_519);
+        let mut h = (x as u32).wrapping_mul(374_761_393)
+            ^ (y as u32).wrapping_mul(668_265_263)
+            ^ class_id.wrapping_mul(2_246_822_519);
         h = (h ^ (h >> 13)).wrapping_mul(1_274_126_177);
         (h & 0xffff) as f32 / 65535.0
     };
@@ -149,13 +175,20 @@ fn make_texture(class_id: u32, look: &Look) -> Texture {
         let vv = 1.0 - (y as f32 + 0.5) / n as f32;
         for x in 0..n {
             let uu = (x as f32 + 0.5) / n as f32;
-            let mut c = if vv > 0.75 { look.accent.map(|c| c as f32) } else { look.body.map(|c| c as f32) };
+            let mut c = if vv > 0.75 {
+                look.accent.map(|c| c as f32)
+            } else {
+                look.body.map(|c| c as f32)
+            };
             if vv <= 0.75 {
                 // Shade per sixth (box faces) so faces differ.
                 let face = ((vv / 0.75) * 6.0).floor().min(5.0);
                 let shade = 0.78 + 0.05 * face;
                 // Horizontal "text" lines on the right half.
-                let line = uu > 0.55 && uu < 0.92 && ((vv * 60.0) as i32 % 3 == 0) && hash(x / 6, y / 3) > 0.35;
+                let line = uu > 0.55
+                    && uu < 0.92
+                    && ((vv * 60.0) as i32 % 3 == 0)
+                    && hash(x / 6, y / 3) > 0.35;
                 for ch in &mut c {
                     *ch *= shade;
                     if line {
@@ -168,7 +201,11 @@ fn make_texture(class_id: u32, look: &Look) -> Texture {
                     let d2 = du * du + (dv * 1.3) * (dv * 1.3);
                     if d2 < 0.012 {
                         c = [245.0, 245.0, 235.0];
-                        if du > -0.06 && du < 0.06 && dv.abs() < 0.025 + (0.06 - du) * 0.4 && du > dv.abs() - 0.06 {
+                        if du > -0.06
+                            && du < 0.06
+                            && dv.abs() < 0.025 + (0.06 - du) * 0.4
+                            && du > dv.abs() - 0.06
+                        {
                             c = [30.0, 30.0, 40.0];
                         }
                     }
@@ -184,7 +221,11 @@ fn make_texture(class_id: u32, look: &Look) -> Texture {
             }
         }
     }
-    Texture { width: TEXTURE_SIZE, height: TEXTURE_SIZE, data }
+    Texture {
+        width: TEXTURE_SIZE,
+        height: TEXTURE_SIZE,
+        data,
+    }
 }
 
 fn look(body: [u8; 3], accent: [u8; 3], logo: bool) -> Look {
@@ -196,26 +237,65 @@ fn build(id: u32) -> (Vec<Part>, Look) {
     match id {
         1 => {
             let h = 0.1402 / 2.0;
-            let p = revolution(&[(0.049, -h), (0.0512, -h + 0.004), (0.0512, h - 0.004), (0.049, h)], BODY);
+            let p = revolution(
+                &[
+                    (0.049, -h),
+                    (0.0512, -h + 0.004),
+                    (0.0512, h - 0.004),
+                    (0.049, h),
+                ],
+                BODY,
+            );
             (vec![p], look([40, 80, 170], [190, 190, 200], true))
         }
-        2 => (vec![boxed(0.0718, 0.164, 0.2134, BODY)], look([200, 40, 35], [240, 220, 90], true)),
-        3 => (vec![boxed(0.0495, 0.0942, 0.176, BODY)], look([235, 225, 80], [250, 250, 250], true)),
+        2 => (
+            vec![boxed(0.0718, 0.164, 0.2134, BODY)],
+            look([200, 40, 35], [240, 220, 90], true),
+        ),
+        3 => (
+            vec![boxed(0.0495, 0.0942, 0.176, BODY)],
+            look([235, 225, 80], [250, 250, 250], true),
+        ),
         4 => {
             let h = 0.1019 / 2.0;
-            let p = revolution(&[(0.032, -h), (0.03395, -h + 0.003), (0.03395, h - 0.003), (0.032, h)], BODY);
+            let p = revolution(
+                &[
+                    (0.032, -h),
+                    (0.03395, -h + 0.003),
+                    (0.03395, h - 0.003),
+                    (0.032, h),
+                ],
+                BODY,
+            );
             (vec![p], look([200, 30, 30], [230, 230, 230], true))
         }
         5 => {
             let h = 0.1913 / 2.0;
-            let prof = [(0.040, -h), (0.0486, -h + 0.012), (0.0486, 0.03), (0.035, 0.06), (0.016, 0.066), (0.016, 0.08), (0.007, h)];
+            let prof = [
+                (0.040, -h),
+                (0.0486, -h + 0.012),
+                (0.0486, 0.03),
+                (0.035, 0.06),
+                (0.016, 0.066),
+                (0.016, 0.08),
+                (0.007, h),
+            ];
             let sy = 0.0666 / 0.0972;
             let p = revolution(&prof, BODY).mapped(move |p| Point3::new(p.x, p.y * sy, p.z));
             (vec![p], look([240, 200, 20], [200, 40, 30], true))
         }
-        6 => (vec![cylinder(0.0428, 0.0335, BODY)], look([60, 110, 190], [200, 200, 205], true)),
-        7 => (vec![boxed(0.1379, 0.1288, 0.0389, BODY)], look([120, 70, 40], [230, 200, 160], true)),
-        8 => (vec![boxed(0.0894, 0.1011, 0.0301, BODY)], look([210, 40, 60], [250, 240, 240], true)),
+        6 => (
+            vec![cylinder(0.0428, 0.0335, BODY)],
+            look([60, 110, 190], [200, 200, 205], true),
+        ),
+        7 => (
+            vec![boxed(0.1379, 0.1288, 0.0389, BODY)],
+            look([120, 70, 40], [230, 200, 160], true),
+        ),
+        8 => (
+            vec![boxed(0.0894, 0.1011, 0.0301, BODY)],
+            look([210, 40, 60], [250, 240, 240], true),
+        ),
         9 => {
             let poly = rounded_rect(0.1021, 0.0601, 0.012, 4);
             let p = Part::convex(prism(&poly, -0.04175, 0.04175, BODY));
@@ -235,65 +315,176 @@ fn build(id: u32) -> (Vec<Part>, Look) {
                     (0.0183 * (1.0 - 0.7 * t.powi(4))).max(0.005)
                 })
                 .collect();
-            (vec![tube_part(&path, &radii, BODY)], look([230, 200, 50], [90, 70, 30], true))
+            (
+                vec![tube_part(&path, &radii, BODY)],
+                look([230, 200, 50], [90, 70, 30], true),
+            )
         }
         11 => {
             let h = 0.2424 / 2.0;
-            let body = cup_part(&[(0.05, -h), (0.060, -h + 0.05), (0.060, h - 0.05), (0.055, h)], 0.004, 0.006, BODY);
+            let body = cup_part(
+                &[
+                    (0.05, -h),
+                    (0.060, -h + 0.05),
+                    (0.060, h - 0.05),
+                    (0.055, h),
+                ],
+                0.004,
+                0.006,
+                BODY,
+            );
             let handle = handle_path(0.057, 0.032, 0.07, 0.012);
-            (vec![body, tube_part(&handle, &[0.008; 13], ACCENT)], look([70, 130, 200], [50, 90, 160], true))
+            (
+                vec![body, tube_part(&handle, &[0.008; 13], ACCENT)],
+                look([70, 130, 200], [50, 90, 160], true),
+            )
         }
         12 => {
             let h = 0.2506 / 2.0;
-            let prof = [(0.045, -h), (0.0512, -h + 0.01), (0.0512, 0.05), (0.040, 0.08), (0.018, 0.095), (0.018, h)];
+            let prof = [
+                (0.045, -h),
+                (0.0512, -h + 0.01),
+                (0.0512, 0.05),
+                (0.040, 0.08),
+                (0.018, 0.095),
+                (0.018, h),
+            ];
             let sy = 0.0677 / 0.1024;
             let p = revolution(&prof, BODY).mapped(move |p| Point3::new(p.x, p.y * sy, p.z));
             (vec![p], look([235, 235, 240], [40, 90, 200], true))
         }
         13 => {
             let h = 0.055 / 2.0;
-            let p = cup_part(&[(0.04, -h), (0.065, -h + 0.01), (0.078, h - 0.01), (0.0807, h)], 0.004, 0.004, BODY);
+            let p = cup_part(
+                &[
+                    (0.04, -h),
+                    (0.065, -h + 0.01),
+                    (0.078, h - 0.01),
+                    (0.0807, h),
+                ],
+                0.004,
+                0.004,
+                BODY,
+            );
             (vec![p], look([200, 50, 40], [200, 50, 40], false))
         }
         14 => {
             let (r, h) = (0.0931 / 2.0, 0.0813 / 2.0);
-            let body = cup_part(&[(r - 0.002, -h), (r, -h + 0.004), (r, h)], 0.004, 0.006, BODY);
+            let body = cup_part(
+                &[(r - 0.002, -h), (r, -h + 0.004), (r, h)],
+                0.004,
+                0.006,
+                BODY,
+            );
             let handle = handle_path(r - 0.002, 0.022, 0.0195, 0.0);
-            (vec![body, tube_part(&handle, &[0.0045; 13], BODY)], look([190, 40, 40], [230, 230, 230], true))
+            (
+                vec![body, tube_part(&handle, &[0.0045; 13], BODY)],
+                look([190, 40, 40], [230, 230, 230], true),
+            )
         }
         15 => {
-            let body = tube_part(&[Point3::new(-0.09, 0.06, 0.0), Point3::new(0.05, 0.06, 0.0)], &[0.028, 0.028], BODY);
-            let chuck = tube_part(&[Point3::new(0.05, 0.06, 0.0), Point3::new(0.092, 0.06, 0.0)], &[0.013, 0.009], ACCENT);
+            let body = tube_part(
+                &[Point3::new(-0.09, 0.06, 0.0), Point3::new(0.05, 0.06, 0.0)],
+                &[0.028, 0.028],
+                BODY,
+            );
+            let chuck = tube_part(
+                &[Point3::new(0.05, 0.06, 0.0), Point3::new(0.092, 0.06, 0.0)],
+                &[0.013, 0.009],
+                ACCENT,
+            );
             let handle = boxed(0.04, 0.11, 0.04, BODY).moved(v(-0.045, -0.005, 0.0));
             let battery = boxed(0.09, 0.0335, 0.0573, ACCENT).moved(v(-0.045, -0.0768, 0.0));
-            (vec![body, chuck, handle, battery], look([40, 60, 60], [220, 180, 30], true))
+            (
+                vec![body, chuck, handle, battery],
+                look([40, 60, 60], [220, 180, 30], true),
+            )
         }
-        16 => (vec![boxed(0.1039, 0.1035, 0.206, BODY)], look([200, 160, 100], [180, 140, 90], false)),
+        16 => (
+            vec![boxed(0.1039, 0.1035, 0.206, BODY)],
+            look([200, 160, 100], [180, 140, 90], false),
+        ),
         17 => {
-            let blade_a = Part::convex(prism(&[(-0.010, -0.03), (0.004, -0.03), (0.002, 0.115), (-0.002, 0.115)], -0.0035, 0.0, BODY));
-            let blade_b = Part::convex(prism(&[(-0.004, -0.03), (0.010, -0.03), (0.002, 0.115), (-0.002, 0.115)], 0.0, 0.0035, BODY));
+            let blade_a = Part::convex(prism(
+                &[
+                    (-0.010, -0.03),
+                    (0.004, -0.03),
+                    (0.002, 0.115),
+                    (-0.002, 0.115),
+                ],
+                -0.0035,
+                0.0,
+                BODY,
+            ));
+            let blade_b = Part::convex(prism(
+                &[
+                    (-0.004, -0.03),
+                    (0.010, -0.03),
+                    (0.002, 0.115),
+                    (-0.002, 0.115),
+                ],
+                0.0,
+                0.0035,
+                BODY,
+            ));
             let ring_path = |cx: f32| -> Vec<Point3<f32>> {
-                (0..17).map(|i| {
-                    let th = 2.0 * PI * (0.02 + 0.96 * i as f32 / 16.0) + PI / 2.0;
-                    Point3::new(cx + 0.019 * th.cos(), -0.06 + 0.019 * th.sin(), 0.0)
-                })
-                .collect()
+                (0..17)
+                    .map(|i| {
+                        let th = 2.0 * PI * (0.02 + 0.96 * i as f32 / 16.0) + PI / 2.0;
+                        Point3::new(cx + 0.019 * th.cos(), -0.06 + 0.019 * th.sin(), 0.0)
+                    })
+                    .collect()
             };
             let ring_a = tube_part(&ring_path(-0.02), &[0.0075; 17], ACCENT);
             let ring_b = tube_part(&ring_path(0.02), &[0.0075; 17], ACCENT);
-            let arm_a = tube_part(&[Point3::new(-0.02, -0.041, 0.0), Point3::new(-0.004, -0.02, 0.0)], &[0.005, 0.005], ACCENT);
-            let arm_b = tube_part(&[Point3::new(0.02, -0.041, 0.0), Point3::new(0.004, -0.02, 0.0)], &[0.005, 0.005], ACCENT);
-            (vec![blade_a, blade_b, ring_a, ring_b, arm_a, arm_b], look([200, 200, 210], [20, 20, 25], true))
+            let arm_a = tube_part(
+                &[
+                    Point3::new(-0.02, -0.041, 0.0),
+                    Point3::new(-0.004, -0.02, 0.0),
+                ],
+                &[0.005, 0.005],
+                ACCENT,
+            );
+            let arm_b = tube_part(
+                &[
+                    Point3::new(0.02, -0.041, 0.0),
+                    Point3::new(0.004, -0.02, 0.0),
+                ],
+                &[0.005, 0.005],
+                ACCENT,
+            );
+            (
+                vec![blade_a, blade_b, ring_a, ring_b, arm_a, arm_b],
+                look([200, 200, 210], [20, 20, 25], true),
+            )
         }
         18 => {
-            let body = revolution(&[(0.0094, -0.0605), (0.0094, 0.035), (0.006, 0.05), (0.003, 0.0605)], BODY);
-            let clip = boxed(0.005, 0.004, 0.04, ACCENT).moved(v(0.0094 + 0.0016 + 0.0025 - 0.0005, 0.0, -0.035));
+            let body = revolution(
+                &[
+                    (0.0094, -0.0605),
+                    (0.0094, 0.035),
+                    (0.006, 0.05),
+                    (0.003, 0.0605),
+                ],
+                BODY,
+            );
+            let clip = boxed(0.005, 0.004, 0.04, ACCENT).moved(v(
+                0.0094 + 0.0016 + 0.0025 - 0.0005,
+                0.0,
+                -0.035,
+            ));
             let rot = |p: Point3<f32>| Point3::new(p.x, p.z, -p.y); // axis z -> y
-            (vec![body.mapped(rot), clip.mapped(rot)], look([30, 30, 35], [230, 230, 235], true))
+            (
+                vec![body.mapped(rot), clip.mapped(rot)],
+                look([30, 30, 35], [230, 230, 235], true),
+            )
         }
         19 => clamp(0.12, 0.1711, 0.0392),
         20 => clamp(0.21, 0.1643, 0.0363),
-        21 => (vec![boxed(0.0526, 0.0779, 0.0512, BODY)], look([230, 150, 40], [230, 150, 40], false)),
+        21 => (
+            vec![boxed(0.0526, 0.0779, 0.0512, BODY)],
+            look([230, 150, 40], [230, 150, 40], false),
+        ),
         _ => unreachable!("procedural classes are 1..=21"),
     }
 }
@@ -303,7 +494,11 @@ fn handle_path(r0: f32, half_height: f32, reach: f32, z_offset: f32) -> Vec<Poin
     (0..13)
         .map(|i| {
             let phi = PI * i as f32 / 12.0;
-            Point3::new(r0 + reach * phi.sin(), 0.0, z_offset + half_height * phi.cos())
+            Point3::new(
+                r0 + reach * phi.sin(),
+                0.0,
+                z_offset + half_height * phi.cos(),
+            )
         })
         .collect()
 }
@@ -311,11 +506,18 @@ fn handle_path(r0: f32, half_height: f32, reach: f32, z_offset: f32) -> Vec<Poin
 /// A bar clamp of bounding box `w x h x t`: a bar, two jaws and a handle, composed of boxes.
 fn clamp(w: f32, h: f32, t: f32) -> (Vec<Part>, Look) {
     let bar = boxed(0.022, h, t * 0.6, BODY).moved(v(-w / 2.0 + 0.011, 0.0, 0.0));
-    let jaw_top = boxed(w * 0.75, 0.022, t, ACCENT).moved(v(-w / 2.0 + w * 0.375, h / 2.0 - 0.011, 0.0));
-    let jaw_mid = boxed(w * 0.7, 0.022, t, ACCENT).moved(v(-w / 2.0 + w * 0.35, h / 2.0 - 0.06, 0.0));
-    let handle = boxed(w * 0.5, 0.03, t * 0.8, BODY).moved(v(w / 2.0 - w * 0.25, -h / 2.0 + 0.04, 0.0));
-    let lever = boxed(0.02, h * 0.45, t * 0.7, BODY).moved(v(-w / 2.0 + 0.03, -h / 2.0 + h * 0.225, 0.0));
-    (vec![bar, jaw_top, jaw_mid, handle, lever], look([30, 30, 30], [240, 160, 20], true))
+    let jaw_top =
+        boxed(w * 0.75, 0.022, t, ACCENT).moved(v(-w / 2.0 + w * 0.375, h / 2.0 - 0.011, 0.0));
+    let jaw_mid =
+        boxed(w * 0.7, 0.022, t, ACCENT).moved(v(-w / 2.0 + w * 0.35, h / 2.0 - 0.06, 0.0));
+    let handle =
+        boxed(w * 0.5, 0.03, t * 0.8, BODY).moved(v(w / 2.0 - w * 0.25, -h / 2.0 + 0.04, 0.0));
+    let lever =
+        boxed(0.02, h * 0.45, t * 0.7, BODY).moved(v(-w / 2.0 + 0.03, -h / 2.0 + h * 0.225, 0.0));
+    (
+        vec![bar, jaw_top, jaw_mid, handle, lever],
+        look([30, 30, 30], [240, 160, 20], true),
+    )
 }
 
 /// Builds the procedural model of class `id` (1..=21).
@@ -341,14 +543,16 @@ pub fn model(id: u32) -> ObjectModel {
         }
     }
     mesh.texture = texture;
-    ObjectModel::new(class, mesh, collision, Vec::new()).expect("procedural meshes are non-empty and finite")
+    ObjectModel::new(class, mesh, collision, Vec::new())
+        .expect("procedural meshes are non-empty and finite")
 }
 
 /// All 21 procedural classes.
 pub fn model_set() -> ModelSet {
     use rayon::prelude::*;
     let models: Vec<ObjectModel> = (1..=21).into_par_iter().map(model).collect();
-    ModelSet::new(ModelSource::Procedural, ycb_video_classes(), models).expect("21 procedural models")
+    ModelSet::new(ModelSource::Procedural, ycb_video_classes(), models)
+        .expect("21 procedural models")
 }
 
 #[cfg(test)]
@@ -389,14 +593,31 @@ mod tests {
             let want = EXTENTS[(m.class.id - 1) as usize];
             let want_diag = (want[0].powi(2) + want[1].powi(2) + want[2].powi(2)).sqrt() as f64;
             // The grid pitch (diag / 32) is what the pipeline uses: within 10% of the real one.
-            assert!((m.diagonal() - want_diag).abs() / want_diag < 0.10, "{}: diag {} vs {}", m.class.name, m.diagonal(), want_diag);
+            assert!(
+                (m.diagonal() - want_diag).abs() / want_diag < 0.10,
+                "{}: diag {} vs {}",
+                m.class.name,
+                m.diagonal(),
+                want_diag
+            );
             for k in 0..3 {
-                assert!((ext[k] as f32 - want[k]).abs() < 0.35 * want[k] + 0.01, "{} axis {k}: {} vs {}", m.class.name, ext[k], want[k]);
+                assert!(
+                    (ext[k] as f32 - want[k]).abs() < 0.35 * want[k] + 0.01,
+                    "{} axis {k}: {} vs {}",
+                    m.class.name,
+                    ext[k],
+                    want[k]
+                );
             }
             // Watertight solid: the bbox centre region has inside points and the solid grid is
             // a reasonable part of the bbox.
             let solid = m.solid_grid_points();
-            assert!(solid.len() > 20, "{}: only {} solid voxels", m.class.name, solid.len());
+            assert!(
+                solid.len() > 20,
+                "{}: only {} solid voxels",
+                m.class.name,
+                solid.len()
+            );
             assert!(m.points.len() == crate::models::EVAL_POINTS);
             assert!(!m.collision.is_empty());
         }

@@ -42,7 +42,11 @@ pub struct Ground {
 
 impl Ground {
     pub fn new(world_to_cam: Pose) -> Self {
-        Self { world_to_cam, tile: 0.1, colors: [[150, 140, 125], [120, 112, 100]] }
+        Self {
+            world_to_cam,
+            tile: 0.1,
+            colors: [[150, 140, 125], [120, 112, 100]],
+        }
     }
 }
 
@@ -58,7 +62,11 @@ pub struct Light {
 impl Default for Light {
     /// Light from above the camera, slightly to the left.
     fn default() -> Self {
-        Self { direction: Vector3::new(0.3, 0.5, 1.0).normalize(), ambient: 0.45, diffuse: 0.6 }
+        Self {
+            direction: Vector3::new(0.3, 0.5, 1.0).normalize(),
+            ambient: 0.45,
+            diffuse: 0.6,
+        }
     }
 }
 
@@ -67,8 +75,16 @@ impl Light {
     pub fn random(rng: &mut impl Rng) -> Self {
         let theta = rng.random_range(0.0..60f32.to_radians());
         let phi = rng.random_range(0.0..std::f32::consts::TAU);
-        let direction = Vector3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos());
-        Self { direction, ambient: rng.random_range(0.3..0.55), diffuse: rng.random_range(0.45..0.75) }
+        let direction = Vector3::new(
+            theta.sin() * phi.cos(),
+            theta.sin() * phi.sin(),
+            theta.cos(),
+        );
+        Self {
+            direction,
+            ambient: rng.random_range(0.3..0.55),
+            diffuse: rng.random_range(0.45..0.75),
+        }
     }
 }
 
@@ -91,7 +107,11 @@ pub struct RenderOutput {
 impl RenderOutput {
     /// Visible / alone pixels of object `i` (0 when it is not in view at all).
     pub fn visibility(&self, i: usize) -> f64 {
-        if self.alone_pixels[i] == 0 { 0.0 } else { self.visible_pixels[i] as f64 / self.alone_pixels[i] as f64 }
+        if self.alone_pixels[i] == 0 {
+            0.0
+        } else {
+            self.visible_pixels[i] as f64 / self.alone_pixels[i] as f64
+        }
     }
 }
 
@@ -112,7 +132,12 @@ struct ClipVert {
 }
 
 /// Renders the objects (and the ground plane when given) with the light.
-pub fn render(intr: &Intrinsics, objects: &[RenderObject], ground: Option<&Ground>, light: &Light) -> RenderOutput {
+pub fn render(
+    intr: &Intrinsics,
+    objects: &[RenderObject],
+    ground: Option<&Ground>,
+    light: &Light,
+) -> RenderOutput {
     let (w, h) = (intr.width as usize, intr.height as usize);
     let n = w * h;
     let mut buf = Buffers {
@@ -160,17 +185,42 @@ fn fill_ground(intr: &Intrinsics, g: &Ground, buf: &mut Buffers) {
 
 /// Rasterises one object into the buffers; returns the number of pixels it covers alone.
 fn rasterize_object(intr: &Intrinsics, obj: &RenderObject, index: usize, buf: &mut Buffers) -> u32 {
-    let (fx, fy, cx, cy) = (intr.fx as f32, intr.fy as f32, intr.cx as f32, intr.cy as f32);
+    let (fx, fy, cx, cy) = (
+        intr.fx as f32,
+        intr.fy as f32,
+        intr.cx as f32,
+        intr.cy as f32,
+    );
     let pose = obj.pose.cast::<f32>();
-    let cam: Vec<Vector3<f32>> = obj.mesh.positions.iter().map(|p| (pose * p).coords).collect();
+    let cam: Vec<Vector3<f32>> = obj
+        .mesh
+        .positions
+        .iter()
+        .map(|p| (pose * p).coords)
+        .collect();
     // Screen position and 1/z of every vertex in front of the near plane.
     let screen: Vec<[f32; 3]> = cam
         .iter()
-        .map(|c| if c.z >= NEAR { [fx * c.x / c.z + cx, fy * c.y / c.z + cy, 1.0 / c.z] } else { [f32::NAN; 3] })
+        .map(|c| {
+            if c.z >= NEAR {
+                [fx * c.x / c.z + cx, fy * c.y / c.z + cy, 1.0 / c.z]
+            } else {
+                [f32::NAN; 3]
+            }
+        })
         .collect();
-    let mut raster = Raster { width: intr.width as i32, height: intr.height as i32, stamp: index as u32, object: index as u16, covered: 0 };
+    let mut raster = Raster {
+        width: intr.width as i32,
+        height: intr.height as i32,
+        stamp: index as u32,
+        object: index as u16,
+        covered: 0,
+    };
     let identity = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    let mut poly = [ClipVert { p: Vector3::zeros(), l: [0.0; 3] }; 4];
+    let mut poly = [ClipVert {
+        p: Vector3::zeros(),
+        l: [0.0; 3],
+    }; 4];
     for (ti, t) in obj.mesh.triangles.iter().enumerate() {
         let v = [cam[t[0] as usize], cam[t[1] as usize], cam[t[2] as usize]];
         if v[0].z < NEAR && v[1].z < NEAR && v[2].z < NEAR {
@@ -181,19 +231,38 @@ fn rasterize_object(intr: &Intrinsics, obj: &RenderObject, index: usize, buf: &m
             continue;
         }
         if v[0].z >= NEAR && v[1].z >= NEAR && v[2].z >= NEAR {
-            let s = [screen[t[0] as usize], screen[t[1] as usize], screen[t[2] as usize]];
+            let s = [
+                screen[t[0] as usize],
+                screen[t[1] as usize],
+                screen[t[2] as usize],
+            ];
             raster.triangle(&s, &identity, ti as u32, buf);
             continue;
         }
         let src = [
-            ClipVert { p: v[0], l: [1.0, 0.0, 0.0] },
-            ClipVert { p: v[1], l: [0.0, 1.0, 0.0] },
-            ClipVert { p: v[2], l: [0.0, 0.0, 1.0] },
+            ClipVert {
+                p: v[0],
+                l: [1.0, 0.0, 0.0],
+            },
+            ClipVert {
+                p: v[1],
+                l: [0.0, 1.0, 0.0],
+            },
+            ClipVert {
+                p: v[2],
+                l: [0.0, 0.0, 1.0],
+            },
         ];
         let count = clip_near(&src, &mut poly);
         for k in 1..count.saturating_sub(1) {
             let tri = [poly[0], poly[k], poly[k + 1]];
-            let s = tri.map(|c| [fx * c.p.x / c.p.z + cx, fy * c.p.y / c.p.z + cy, 1.0 / c.p.z]);
+            let s = tri.map(|c| {
+                [
+                    fx * c.p.x / c.p.z + cx,
+                    fy * c.p.y / c.p.z + cy,
+                    1.0 / c.p.z,
+                ]
+            });
             raster.triangle(&s, &[tri[0].l, tri[1].l, tri[2].l], ti as u32, buf);
         }
     }
@@ -214,15 +283,24 @@ impl Raster {
     /// `l` with respect to mesh triangle `prim`.
     #[inline]
     fn triangle(&mut self, s: &[[f32; 3]; 3], l: &[[f32; 3]; 3], prim: u32, buf: &mut Buffers) {
-        let area = (s[1][0] - s[0][0]) * (s[2][1] - s[0][1]) - (s[1][1] - s[0][1]) * (s[2][0] - s[0][0]);
+        let area =
+            (s[1][0] - s[0][0]) * (s[2][1] - s[0][1]) - (s[1][1] - s[0][1]) * (s[2][0] - s[0][0]);
         if area.abs() < 1e-12 || !area.is_finite() {
             return;
         }
         let inv_area = 1.0 / area;
         let xmin = s[0][0].min(s[1][0]).min(s[2][0]).ceil().max(0.0) as i32;
-        let xmax = s[0][0].max(s[1][0]).max(s[2][0]).floor().min((self.width - 1) as f32) as i32;
+        let xmax = s[0][0]
+            .max(s[1][0])
+            .max(s[2][0])
+            .floor()
+            .min((self.width - 1) as f32) as i32;
         let ymin = s[0][1].min(s[1][1]).min(s[2][1]).ceil().max(0.0) as i32;
-        let ymax = s[0][1].max(s[1][1]).max(s[2][1]).floor().min((self.height - 1) as f32) as i32;
+        let ymax = s[0][1]
+            .max(s[1][1])
+            .max(s[2][1])
+            .floor()
+            .min((self.height - 1) as f32) as i32;
         if xmin > xmax || ymin > ymax {
             return;
         }
@@ -265,7 +343,10 @@ impl Raster {
                 buf.depth[idx] = z;
                 buf.prim[idx] = prim;
                 buf.object[idx] = self.object;
-                buf.bary[idx] = [q0 * l[0][1] + q1 * l[1][1] + q2 * l[2][1], q0 * l[0][2] + q1 * l[1][2] + q2 * l[2][2]];
+                buf.bary[idx] = [
+                    q0 * l[0][1] + q1 * l[1][1] + q2 * l[2][1],
+                    q0 * l[0][2] + q1 * l[1][2] + q2 * l[2][2],
+                ];
             }
         }
     }
@@ -286,7 +367,11 @@ fn clip_near(src: &[ClipVert; 3], out: &mut [ClipVert; 4]) -> usize {
             let lerp = |x: f32, y: f32| x + (y - x) * t;
             out[n] = ClipVert {
                 p: a.p + (b.p - a.p) * t,
-                l: [lerp(a.l[0], b.l[0]), lerp(a.l[1], b.l[1]), lerp(a.l[2], b.l[2])],
+                l: [
+                    lerp(a.l[0], b.l[0]),
+                    lerp(a.l[1], b.l[1]),
+                    lerp(a.l[2], b.l[2]),
+                ],
             };
             out[n].p.z = NEAR;
             n += 1;
@@ -309,7 +394,10 @@ fn shade(
     let mut depth = vec![0.0f32; n];
     let mut label = vec![0u16; n];
     let mut visible = vec![0u32; objects.len()];
-    let rotations: Vec<Rotation3<f32>> = objects.iter().map(|o| o.pose.rotation.to_rotation_matrix().cast::<f32>()).collect();
+    let rotations: Vec<Rotation3<f32>> = objects
+        .iter()
+        .map(|o| o.pose.rotation.to_rotation_matrix().cast::<f32>())
+        .collect();
     let to_light = -light.direction;
     let cam_to_world = ground.map(|g| g.world_to_cam.inverse());
     for i in 0..n {
@@ -319,14 +407,23 @@ fn shade(
         }
         depth[i] = buf.depth[i];
         let (u, v) = ((i % w) as f64, (i / w) as f64);
-        let view = Vector3::new(((u - intr.cx) / intr.fx) as f32, ((v - intr.cy) / intr.fy) as f32, 1.0).normalize();
+        let view = Vector3::new(
+            ((u - intr.cx) / intr.fx) as f32,
+            ((v - intr.cy) / intr.fy) as f32,
+            1.0,
+        )
+        .normalize();
         let (albedo, mut normal) = if prim == GROUND_PRIM {
             let g = ground.expect("ground prims only come from a ground plane");
             let p_cam = intr.backproject(u, v, buf.depth[i] as f64);
             let p_world: Point3<f64> = cam_to_world.expect("ground") * p_cam;
-            let tile = ((p_world.x / g.tile).floor() as i64 + (p_world.y / g.tile).floor() as i64).rem_euclid(2) as usize;
+            let tile = ((p_world.x / g.tile).floor() as i64 + (p_world.y / g.tile).floor() as i64)
+                .rem_euclid(2) as usize;
             let c = g.colors[tile];
-            (c.map(|x| x as f32 / 255.0), g.world_to_cam.rotation.cast::<f32>() * Vector3::z())
+            (
+                c.map(|x| x as f32 / 255.0),
+                g.world_to_cam.rotation.cast::<f32>() * Vector3::z(),
+            )
         } else {
             let oi = buf.object[i] as usize;
             let obj = &objects[oi];
@@ -340,7 +437,9 @@ fn shade(
             let uv2 = obj.mesh.uvs[t[2] as usize];
             let tu = l0 * uv0[0] + l1 * uv1[0] + l2 * uv2[0];
             let tv = l0 * uv0[1] + l1 * uv1[1] + l2 * uv2[1];
-            let nm = obj.mesh.normals[t[0] as usize] * l0 + obj.mesh.normals[t[1] as usize] * l1 + obj.mesh.normals[t[2] as usize] * l2;
+            let nm = obj.mesh.normals[t[0] as usize] * l0
+                + obj.mesh.normals[t[1] as usize] * l1
+                + obj.mesh.normals[t[2] as usize] * l2;
             (obj.mesh.texture.sample(tu, tv), rotations[oi] * nm)
         };
         // Two-sided: a normal facing away from the viewer belongs to the back of a thin or
@@ -349,13 +448,25 @@ fn shade(
             normal = -normal;
         }
         let len = normal.norm();
-        let lambert = if len > 0.0 { (normal.dot(&to_light) / len).max(0.0) } else { 0.0 };
+        let lambert = if len > 0.0 {
+            (normal.dot(&to_light) / len).max(0.0)
+        } else {
+            0.0
+        };
         let k = light.ambient + light.diffuse * lambert;
         for c in 0..3 {
             rgb[i * 3 + c] = (albedo[c] * k * 255.0).clamp(0.0, 255.0) as u8;
         }
     }
-    RenderOutput { width: intr.width, height: intr.height, rgb, depth, label, alone_pixels, visible_pixels: visible }
+    RenderOutput {
+        width: intr.width,
+        height: intr.height,
+        rgb,
+        depth,
+        label,
+        alone_pixels,
+        visible_pixels: visible,
+    }
 }
 
 #[cfg(test)]
@@ -366,13 +477,25 @@ mod tests {
     use nalgebra::{Translation3, UnitQuaternion};
 
     fn small() -> Intrinsics {
-        Intrinsics { fx: 300.0, fy: 300.0, cx: 160.0, cy: 120.0, width: 320, height: 240 }
+        Intrinsics {
+            fx: 300.0,
+            fy: 300.0,
+            cx: 160.0,
+            cy: 120.0,
+            width: 320,
+            height: 240,
+        }
     }
 
     #[test]
     fn ground_plane_depth_is_exact() {
         let intr = small();
-        let cam2world = look_at(&Point3::new(0.3, -0.6, 0.7), &Point3::new(0.0, 0.0, 0.0), &Vector3::z()).unwrap();
+        let cam2world = look_at(
+            &Point3::new(0.3, -0.6, 0.7),
+            &Point3::new(0.0, 0.0, 0.0),
+            &Vector3::z(),
+        )
+        .unwrap();
         let g = Ground::new(cam2world.inverse());
         let out = render(&intr, &[], Some(&g), &Light::default());
         let mut checked = 0;
@@ -382,7 +505,11 @@ mod tests {
             }
             let (u, v) = ((i % 320) as f64, (i / 320) as f64);
             let p_world = cam2world * intr.backproject(u, v, d as f64);
-            assert!(p_world.z.abs() < 1e-3, "pixel {u},{v}: world z {}", p_world.z);
+            assert!(
+                p_world.z.abs() < 1e-3,
+                "pixel {u},{v}: world z {}",
+                p_world.z
+            );
             checked += 1;
         }
         assert!(checked > 50_000);
@@ -395,11 +522,21 @@ mod tests {
         let mesh = cuboid(Vector3::new(0.2, 0.2, 0.2), [0.0, 1.0, 0.0, 1.0]);
         // A box seen face-on: its front face is the plane z = 0.5 - 0.1 = 0.4.
         let pose = Pose::from_parts(Translation3::new(0.0, 0.0, 0.5), UnitQuaternion::identity());
-        let obj = RenderObject { mesh: &mesh, pose, instance_id: 3 };
+        let obj = RenderObject {
+            mesh: &mesh,
+            pose,
+            instance_id: 3,
+        };
         let out = render(&intr, &[obj], None, &Light::default());
-        let covered: Vec<usize> = (0..out.depth.len()).filter(|&i| out.label[i] == 3).collect();
+        let covered: Vec<usize> = (0..out.depth.len())
+            .filter(|&i| out.label[i] == 3)
+            .collect();
         // Expected footprint: |x| <= 0.1 at z = 0.4 -> 75 px half-width.
-        assert!((covered.len() as i64 - 151 * 151).abs() < 400, "{} px", covered.len());
+        assert!(
+            (covered.len() as i64 - 151 * 151).abs() < 400,
+            "{} px",
+            covered.len()
+        );
         for &i in &covered {
             assert!((out.depth[i] - 0.4).abs() < 1e-3);
         }
@@ -408,7 +545,11 @@ mod tests {
         // Rotated box: depth at each pixel equals the ray-box intersection.
         let rot = UnitQuaternion::from_euler_angles(0.4, 0.3, 0.2);
         let pose = Pose::from_parts(Translation3::new(0.02, -0.01, 0.6), rot);
-        let obj = RenderObject { mesh: &mesh, pose, instance_id: 1 };
+        let obj = RenderObject {
+            mesh: &mesh,
+            pose,
+            instance_id: 1,
+        };
         let out = render(&intr, &[obj], None, &Light::default());
         let inv = pose.inverse();
         let mut n = 0;
@@ -427,7 +568,16 @@ mod tests {
         // crosses the near plane and is clipped; the part in front keeps its exact depth.
         let slab = cuboid(Vector3::new(1.0, 0.02, 3.0), [0.0, 1.0, 0.0, 1.0]);
         let pose = Pose::translation(0.0, 0.1, 0.5);
-        let out = render(&intr, &[RenderObject { mesh: &slab, pose, instance_id: 1 }], None, &Light::default());
+        let out = render(
+            &intr,
+            &[RenderObject {
+                mesh: &slab,
+                pose,
+                instance_id: 1,
+            }],
+            None,
+            &Light::default(),
+        );
         let mut n = 0;
         for v in (intr.cy as usize + 10)..240 {
             let u = 160;
@@ -458,8 +608,16 @@ mod tests {
     fn labels_agree_with_alone_masks_and_visibility() {
         let intr = small();
         let mesh = cuboid(Vector3::new(0.1, 0.1, 0.1), [0.0, 1.0, 0.0, 1.0]);
-        let a = RenderObject { mesh: &mesh, pose: Pose::translation(0.0, 0.0, 0.5), instance_id: 1 };
-        let b = RenderObject { mesh: &mesh, pose: Pose::translation(0.05, 0.0, 0.7), instance_id: 2 };
+        let a = RenderObject {
+            mesh: &mesh,
+            pose: Pose::translation(0.0, 0.0, 0.5),
+            instance_id: 1,
+        };
+        let b = RenderObject {
+            mesh: &mesh,
+            pose: Pose::translation(0.05, 0.0, 0.7),
+            instance_id: 2,
+        };
         let out = render(&intr, &[a, b], None, &Light::default());
         let ma = render_alone_mask(&intr, &a);
         let mb = render_alone_mask(&intr, &b);
@@ -470,7 +628,10 @@ mod tests {
                 _ => assert!(!ma[i] && !mb[i]),
             }
         }
-        assert_eq!(out.alone_pixels[1] as usize, mb.iter().filter(|&&m| m).count());
+        assert_eq!(
+            out.alone_pixels[1] as usize,
+            mb.iter().filter(|&&m| m).count()
+        );
         let vis_b = out.visibility(1);
         assert!(vis_b > 0.2 && vis_b < 0.9, "{vis_b}");
     }

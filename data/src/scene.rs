@@ -65,7 +65,10 @@ impl SceneConfig {
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(DataError::invalid(m));
         if self.objects[0] == 0 || self.objects[0] > self.objects[1] {
-            return bad(format!("scene.objects = {:?}: expected 1 <= min <= max", self.objects));
+            return bad(format!(
+                "scene.objects = {:?}: expected 1 <= min <= max",
+                self.objects
+            ));
         }
         for k in 0..3 {
             if !(self.bin_min[k] > 2.0 * self.wall && self.bin_min[k] <= self.bin_max[k]) {
@@ -76,10 +79,16 @@ impl SceneConfig {
             }
         }
         if !(self.wall > 0.0 && self.dt > 0.0 && self.dt < 0.1 && self.max_tries > 0) {
-            return bad(format!("scene.wall {}, dt {}, max_tries {}: expected positive (dt < 0.1 s)", self.wall, self.dt, self.max_tries));
+            return bad(format!(
+                "scene.wall {}, dt {}, max_tries {}: expected positive (dt < 0.1 s)",
+                self.wall, self.dt, self.max_tries
+            ));
         }
         if !(0.0..=1.0).contains(&self.min_inside) {
-            return bad(format!("scene.min_inside {}: expected a fraction in [0, 1]", self.min_inside));
+            return bad(format!(
+                "scene.min_inside {}: expected a fraction in [0, 1]",
+                self.min_inside
+            ));
         }
         Ok(())
     }
@@ -101,10 +110,22 @@ impl Bin {
         let w = self.wall;
         [
             (Vector3::new(0.0, 0.0, w / 2.0), Vector3::new(x, y, w)),
-            (Vector3::new(x / 2.0 - w / 2.0, 0.0, z / 2.0), Vector3::new(w, y, z)),
-            (Vector3::new(-x / 2.0 + w / 2.0, 0.0, z / 2.0), Vector3::new(w, y, z)),
-            (Vector3::new(0.0, y / 2.0 - w / 2.0, z / 2.0), Vector3::new(x - 2.0 * w, w, z)),
-            (Vector3::new(0.0, -y / 2.0 + w / 2.0, z / 2.0), Vector3::new(x - 2.0 * w, w, z)),
+            (
+                Vector3::new(x / 2.0 - w / 2.0, 0.0, z / 2.0),
+                Vector3::new(w, y, z),
+            ),
+            (
+                Vector3::new(-x / 2.0 + w / 2.0, 0.0, z / 2.0),
+                Vector3::new(w, y, z),
+            ),
+            (
+                Vector3::new(0.0, y / 2.0 - w / 2.0, z / 2.0),
+                Vector3::new(x - 2.0 * w, w, z),
+            ),
+            (
+                Vector3::new(0.0, -y / 2.0 + w / 2.0, z / 2.0),
+                Vector3::new(x - 2.0 * w, w, z),
+            ),
         ]
     }
 
@@ -112,7 +133,10 @@ impl Bin {
     pub fn interior(&self) -> Aabb {
         let [x, y, z] = self.extents;
         let w = self.wall;
-        Aabb { min: Point3::new(-x / 2.0 + w, -y / 2.0 + w, w), max: Point3::new(x / 2.0 - w, y / 2.0 - w, z) }
+        Aabb {
+            min: Point3::new(-x / 2.0 + w, -y / 2.0 + w, w),
+            max: Point3::new(x / 2.0 - w, y / 2.0 - w, z),
+        }
     }
 
     /// The render mesh in the world frame (the bin's CAD frame is the world frame).
@@ -148,13 +172,18 @@ pub struct SceneLayout {
 fn to_rapier(p: &Pose) -> RPose {
     let t = p.translation.vector.cast::<f32>();
     let q = p.rotation.quaternion().coords.cast::<f32>(); // (i, j, k, w)
-    RPose::from_parts(RVec::new(t.x, t.y, t.z), rapier3d::math::Rotation::from_xyzw(q.x, q.y, q.z, q.w).normalize())
+    RPose::from_parts(
+        RVec::new(t.x, t.y, t.z),
+        rapier3d::math::Rotation::from_xyzw(q.x, q.y, q.z, q.w).normalize(),
+    )
 }
 
 fn from_rapier(p: &RPose) -> Pose {
     let t = p.translation;
     let q = p.rotation;
-    let uq = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q.w as f64, q.x as f64, q.y as f64, q.z as f64));
+    let uq = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        q.w as f64, q.x as f64, q.y as f64, q.z as f64,
+    ));
     Pose::from_parts(Translation3::new(t.x as f64, t.y as f64, t.z as f64), uq)
 }
 
@@ -171,7 +200,11 @@ struct Dropped {
 pub fn inside_fraction(model_aabb: &Aabb, pose: &Pose, bin: &Bin) -> f64 {
     let world = world_aabb(model_aabb, pose);
     let vol = world.volume();
-    if vol <= 0.0 { 0.0 } else { world.intersection_volume(&bin.interior()) / vol }
+    if vol <= 0.0 {
+        0.0
+    } else {
+        world.intersection_volume(&bin.interior()) / vol
+    }
 }
 
 fn world_aabb(model_aabb: &Aabb, pose: &Pose) -> Aabb {
@@ -195,7 +228,11 @@ fn world_aabb(model_aabb: &Aabb, pose: &Pose) -> Aabb {
 /// A random orientation, uniform over SO(3).
 pub fn random_rotation(rng: &mut impl Rng) -> UnitQuaternion<f64> {
     // Shoemake's method.
-    let (u1, u2, u3) = (rng.random::<f64>(), rng.random::<f64>(), rng.random::<f64>());
+    let (u1, u2, u3) = (
+        rng.random::<f64>(),
+        rng.random::<f64>(),
+        rng.random::<f64>(),
+    );
     let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
     let tau = std::f64::consts::TAU;
     UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
@@ -207,26 +244,39 @@ pub fn random_rotation(rng: &mut impl Rng) -> UnitQuaternion<f64> {
 }
 
 /// Generates one settled pile with classes drawn (with replacement) from `class_ids`.
-pub fn generate_scene(models: &ModelSet, class_ids: &[u32], cfg: &SceneConfig, rng: &mut impl Rng) -> Result<SceneLayout> {
+pub fn generate_scene(
+    models: &ModelSet,
+    class_ids: &[u32],
+    cfg: &SceneConfig,
+    rng: &mut impl Rng,
+) -> Result<SceneLayout> {
     cfg.validate()?;
     if class_ids.is_empty() {
-        return Err(DataError::invalid("scene generation: no object classes to draw from".to_string()));
+        return Err(DataError::invalid(
+            "scene generation: no object classes to draw from".to_string(),
+        ));
     }
     for &c in class_ids {
         models.require(c)?;
     }
     let mut ext = [0.0; 3];
-    for k in 0..3 {
-        ext[k] = rng.random_range(cfg.bin_min[k]..=cfg.bin_max[k]);
+    for (k, e) in ext.iter_mut().enumerate() {
+        *e = rng.random_range(cfg.bin_min[k]..=cfg.bin_max[k]);
     }
-    let bin = Bin { extents: ext, wall: cfg.wall };
+    let bin = Bin {
+        extents: ext,
+        wall: cfg.wall,
+    };
     let n_objects = rng.random_range(cfg.objects[0]..=cfg.objects[1]);
 
     let mut world = PhysicsWorld::new();
     world.gravity = RVec::new(0.0, 0.0, -9.81);
     world.integration_parameters.dt = cfg.dt as f32;
     let ground = world.insert_body(RigidBodyBuilder::fixed());
-    world.insert_collider(ColliderBuilder::new(SharedShape::halfspace(RVec::Z)).friction(0.6), Some(ground));
+    world.insert_collider(
+        ColliderBuilder::new(SharedShape::halfspace(RVec::Z)).friction(0.6),
+        Some(ground),
+    );
     let bin_body = world.insert_body(RigidBodyBuilder::fixed());
     for (c, e) in bin.slabs() {
         let col = ColliderBuilder::cuboid(e.x as f32 / 2.0, e.y as f32 / 2.0, e.z as f32 / 2.0)
@@ -241,10 +291,18 @@ pub fn generate_scene(models: &ModelSet, class_ids: &[u32], cfg: &SceneConfig, r
     for _ in 0..n_objects {
         let class_id = class_ids[rng.random_range(0..class_ids.len())];
         let model = models.require(class_id)?.clone();
-        let shapes: Vec<SharedShape> =
-            model.collision.iter().filter_map(|piece| SharedShape::convex_hull(&piece.iter().map(rvec).collect::<Vec<_>>())).collect();
+        let shapes: Vec<SharedShape> = model
+            .collision
+            .iter()
+            .filter_map(|piece| {
+                SharedShape::convex_hull(&piece.iter().map(rvec).collect::<Vec<_>>())
+            })
+            .collect();
         if shapes.is_empty() {
-            return Err(DataError::invalid(format!("class {}: no valid convex collision piece", model.class.name)));
+            return Err(DataError::invalid(format!(
+                "class {}: no valid convex collision piece",
+                model.class.name
+            )));
         }
         let volume: f32 = shapes.iter().map(|s| s.mass_properties(1.0).mass()).sum();
         let density = (model.class.mass_kg as f32 / volume.max(1e-9)).clamp(1.0, 1e5);
@@ -256,9 +314,18 @@ pub fn generate_scene(models: &ModelSet, class_ids: &[u32], cfg: &SceneConfig, r
                 interior.min.z + ie.z * rng.random_range(0.1..1.1),
             );
             let pose = Pose::from_parts(Translation3::from(pos), random_rotation(rng));
-            let body = world.insert_body(RigidBodyBuilder::dynamic().pose(to_rapier(&pose)).can_sleep(true));
+            let body = world.insert_body(
+                RigidBodyBuilder::dynamic()
+                    .pose(to_rapier(&pose))
+                    .can_sleep(true),
+            );
             for s in &shapes {
-                world.insert_collider(ColliderBuilder::new(s.clone()).density(density).friction(0.5), Some(body));
+                world.insert_collider(
+                    ColliderBuilder::new(s.clone())
+                        .density(density)
+                        .friction(0.5),
+                    Some(body),
+                );
             }
             if penetrates(&world, body, ground) {
                 world.remove_body_with_colliders(body, true);
@@ -308,22 +375,37 @@ pub fn generate_scene(models: &ModelSet, class_ids: &[u32], cfg: &SceneConfig, r
             break;
         }
     }
-    let objects =
-        dropped.iter().map(|d| PlacedObject { class_id: d.class_id, pose: from_rapier(world.bodies[d.body].position()) }).collect();
+    let objects = dropped
+        .iter()
+        .map(|d| PlacedObject {
+            class_id: d.class_id,
+            pose: from_rapier(world.bodies[d.body].position()),
+        })
+        .collect();
     Ok(SceneLayout { bin, objects })
 }
 
 /// Whether any collider of `body` penetrates a collider of another body (the ground excepted).
 fn penetrates(world: &PhysicsWorld, body: RigidBodyHandle, ground: RigidBodyHandle) -> bool {
-    let mine: Vec<&Collider> = world.colliders.iter().filter(|(_, c)| c.parent() == Some(body)).map(|(_, c)| c).collect();
+    let mine: Vec<&Collider> = world
+        .colliders
+        .iter()
+        .filter(|(_, c)| c.parent() == Some(body))
+        .map(|(_, c)| c)
+        .collect();
     for (_, other) in world.colliders.iter() {
         let parent = other.parent();
         if parent == Some(body) || parent == Some(ground) {
             continue;
         }
         for c in &mine {
-            if let Ok(Some(contact)) = query::contact(c.position(), c.shape(), other.position(), other.shape(), 0.0)
-                && contact.dist < 0.0
+            if let Ok(Some(contact)) = query::contact(
+                c.position(),
+                c.shape(),
+                other.position(),
+                other.shape(),
+                0.0,
+            ) && contact.dist < 0.0
             {
                 return true;
             }
@@ -342,7 +424,9 @@ pub fn max_penetration(models: &ModelSet, layout: &SceneLayout) -> Result<f64> {
             model
                 .collision
                 .iter()
-                .filter_map(|piece| SharedShape::convex_hull(&piece.iter().map(rvec).collect::<Vec<_>>()))
+                .filter_map(|piece| {
+                    SharedShape::convex_hull(&piece.iter().map(rvec).collect::<Vec<_>>())
+                })
                 .map(|s| (pose, s))
                 .collect(),
         );
@@ -374,9 +458,17 @@ mod tests {
         for seed in 0..2u64 {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
             let layout = generate_scene(&models, &ids, &SceneConfig::default(), &mut rng).unwrap();
-            assert!(layout.objects.len() >= 4, "only {} objects kept", layout.objects.len());
+            assert!(
+                layout.objects.len() >= 4,
+                "only {} objects kept",
+                layout.objects.len()
+            );
             for o in &layout.objects {
-                let f = inside_fraction(&models.require(o.class_id).unwrap().aabb(), &o.pose, &layout.bin);
+                let f = inside_fraction(
+                    &models.require(o.class_id).unwrap().aabb(),
+                    &o.pose,
+                    &layout.bin,
+                );
                 assert!(f >= 0.5, "class {} only {f:.2} inside", o.class_id);
             }
             let pen = max_penetration(&models, &layout).unwrap();
@@ -388,9 +480,24 @@ mod tests {
     fn same_seed_same_scene() {
         let models = ModelSet::procedural();
         let ids = models.class_ids();
-        let cfg = SceneConfig { objects: [3, 4], ..SceneConfig::default() };
-        let a = generate_scene(&models, &ids, &cfg, &mut rand_chacha::ChaCha8Rng::seed_from_u64(7)).unwrap();
-        let b = generate_scene(&models, &ids, &cfg, &mut rand_chacha::ChaCha8Rng::seed_from_u64(7)).unwrap();
+        let cfg = SceneConfig {
+            objects: [3, 4],
+            ..SceneConfig::default()
+        };
+        let a = generate_scene(
+            &models,
+            &ids,
+            &cfg,
+            &mut rand_chacha::ChaCha8Rng::seed_from_u64(7),
+        )
+        .unwrap();
+        let b = generate_scene(
+            &models,
+            &ids,
+            &cfg,
+            &mut rand_chacha::ChaCha8Rng::seed_from_u64(7),
+        )
+        .unwrap();
         assert_eq!(a, b);
     }
 }

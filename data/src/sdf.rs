@@ -51,10 +51,19 @@ impl SignedDistance {
         if mesh.triangles.is_empty() {
             return None;
         }
-        let tris: Vec<[Point3<f32>; 3]> =
-            mesh.triangles.iter().map(|t| t.map(|i| mesh.positions[i as usize])).collect();
+        let tris: Vec<[Point3<f32>; 3]> = mesh
+            .triangles
+            .iter()
+            .map(|t| t.map(|i| mesh.positions[i as usize]))
+            .collect();
         let aabb = mesh.aabb();
-        let mut s = Self { order: (0..tris.len() as u32).collect(), tris, nodes: Vec::new(), grids: Vec::new(), aabb };
+        let mut s = Self {
+            order: (0..tris.len() as u32).collect(),
+            tris,
+            nodes: Vec::new(),
+            grids: Vec::new(),
+            aabb,
+        };
         s.build_node(0, s.tris.len());
         s.grids = (0..3).map(|axis| s.crossing_grid(axis)).collect();
         Some(s)
@@ -74,17 +83,31 @@ impl SignedDistance {
             }
         }
         let id = self.nodes.len() as u32;
-        self.nodes.push(Node { min, max, start: start as u32, count: (end - start) as u32, left: 0, right: 0 });
+        self.nodes.push(Node {
+            min,
+            max,
+            start: start as u32,
+            count: (end - start) as u32,
+            left: 0,
+            right: 0,
+        });
         if end - start > LEAF_SIZE {
             let ext = max - min;
-            let axis = if ext.x >= ext.y && ext.x >= ext.z { 0 } else if ext.y >= ext.z { 1 } else { 2 };
+            let axis = if ext.x >= ext.y && ext.x >= ext.z {
+                0
+            } else if ext.y >= ext.z {
+                1
+            } else {
+                2
+            };
             let tris = &self.tris;
             let centroid = |i: u32| {
                 let t = &tris[i as usize];
                 t[0][axis] + t[1][axis] + t[2][axis]
             };
             let mid = (start + end) / 2;
-            self.order[start..end].select_nth_unstable_by(mid - start, |&a, &b| centroid(a).total_cmp(&centroid(b)));
+            self.order[start..end]
+                .select_nth_unstable_by(mid - start, |&a, &b| centroid(a).total_cmp(&centroid(b)));
             let left = self.build_node(start, mid);
             let right = self.build_node(mid, end);
             let n = &mut self.nodes[id as usize];
@@ -113,15 +136,26 @@ impl SignedDistance {
                     bmax[k] = bmax[k].max(p[ax]);
                 }
             }
-            let (i0, i1) = (clampi((bmin[0] - lo[0]) / cell[0]), clampi((bmax[0] - lo[0]) / cell[0]));
-            let (j0, j1) = (clampi((bmin[1] - lo[1]) / cell[1]), clampi((bmax[1] - lo[1]) / cell[1]));
+            let (i0, i1) = (
+                clampi((bmin[0] - lo[0]) / cell[0]),
+                clampi((bmax[0] - lo[0]) / cell[0]),
+            );
+            let (j0, j1) = (
+                clampi((bmin[1] - lo[1]) / cell[1]),
+                clampi((bmax[1] - lo[1]) / cell[1]),
+            );
             for i in i0..=i1 {
                 for j in j0..=j1 {
                     bins[i * CROSSING_BINS + j].push(ti as u32);
                 }
             }
         }
-        CrossingGrid { axis, lo, cell, bins }
+        CrossingGrid {
+            axis,
+            lo,
+            cell,
+            bins,
+        }
     }
 
     /// Signed number of surface crossings of the ray from `p` along `+axis`: the winding number
@@ -131,15 +165,23 @@ impl SignedDistance {
         let (pb, pc) = (p[b], p[c]);
         let fi = (pb - grid.lo[0]) / grid.cell[0];
         let fj = (pc - grid.lo[1]) / grid.cell[1];
-        if fi < 0.0 || fj < 0.0 || fi >= CROSSING_BINS as f32 + 1e-3 || fj >= CROSSING_BINS as f32 + 1e-3 {
+        if fi < 0.0
+            || fj < 0.0
+            || fi >= CROSSING_BINS as f32 + 1e-3
+            || fj >= CROSSING_BINS as f32 + 1e-3
+        {
             return 0;
         }
-        let (i, j) = ((fi as usize).min(CROSSING_BINS - 1), (fj as usize).min(CROSSING_BINS - 1));
+        let (i, j) = (
+            (fi as usize).min(CROSSING_BINS - 1),
+            (fj as usize).min(CROSSING_BINS - 1),
+        );
         let mut winding = 0;
         for &ti in &grid.bins[i * CROSSING_BINS + j] {
             let t = &self.tris[ti as usize];
             let mut v = [[t[0][b], t[0][c]], [t[1][b], t[1][c]], [t[2][b], t[2][c]]];
-            let area = (v[1][0] - v[0][0]) * (v[2][1] - v[0][1]) - (v[1][1] - v[0][1]) * (v[2][0] - v[0][0]);
+            let area = (v[1][0] - v[0][0]) * (v[2][1] - v[0][1])
+                - (v[1][1] - v[0][1]) * (v[2][0] - v[0][0]);
             if area == 0.0 {
                 continue;
             }
@@ -168,7 +210,11 @@ impl SignedDistance {
                 continue;
             }
             // Barycentrics refer to the (possibly swapped) vertex order.
-            let verts = if area < 0.0 { [t[0], t[2], t[1]] } else { [t[0], t[1], t[2]] };
+            let verts = if area < 0.0 {
+                [t[0], t[2], t[1]]
+            } else {
+                [t[0], t[1], t[2]]
+            };
             let hit = (w[0] * verts[0][a] + w[1] * verts[1][a] + w[2] * verts[2][a]) / sum;
             if hit > p[a] {
                 winding += sign;
@@ -184,7 +230,11 @@ impl SignedDistance {
         if (0..3).any(|k| pd[k] < self.aabb.min[k] || pd[k] > self.aabb.max[k]) {
             return false;
         }
-        let votes = self.grids.iter().filter(|g| self.winding_along(g, p) != 0).count();
+        let votes = self
+            .grids
+            .iter()
+            .filter(|g| self.winding_along(g, p) != 0)
+            .count();
         votes >= 2
     }
 
@@ -215,7 +265,10 @@ impl SignedDistance {
                 }
             } else {
                 let (l, r) = (&self.nodes[n.left as usize], &self.nodes[n.right as usize]);
-                let (dl, dr) = (box_distance2(&l.min, &l.max, p), box_distance2(&r.min, &r.max, p));
+                let (dl, dr) = (
+                    box_distance2(&l.min, &l.max, p),
+                    box_distance2(&r.min, &r.max, p),
+                );
                 // Visit the nearer child first (pushed last).
                 if dl < dr {
                     stack.push(n.right);
@@ -240,12 +293,14 @@ impl SignedDistance {
     pub fn solid_grid_points(&self, pitch: f64) -> Vec<Point3<f32>> {
         let ext = self.aabb.extents();
         let n = ext.map(|e| ((e / pitch).floor() as usize).max(1));
-        let start = self.aabb.center() - n.cast::<f64>() * (pitch * 0.5) + Vector3::repeat(pitch * 0.5);
+        let start =
+            self.aabb.center() - n.cast::<f64>() * (pitch * 0.5) + Vector3::repeat(pitch * 0.5);
         let mut out = Vec::new();
         for i in 0..n.x {
             for j in 0..n.y {
                 for k in 0..n.z {
-                    let p = (start + Vector3::new(i as f64, j as f64, k as f64) * pitch).cast::<f32>();
+                    let p =
+                        (start + Vector3::new(i as f64, j as f64, k as f64) * pitch).cast::<f32>();
                     if self.contains(&p) {
                         out.push(p);
                     }
@@ -295,7 +350,12 @@ fn box_distance2(min: &Point3<f32>, max: &Point3<f32>, p: &Point3<f32>) -> f32 {
 }
 
 /// Closest point on triangle `abc` to `p` (Ericson, Real-Time Collision Detection, 5.1.5).
-fn closest_on_triangle(p: &Point3<f32>, a: &Point3<f32>, b: &Point3<f32>, c: &Point3<f32>) -> Point3<f32> {
+fn closest_on_triangle(
+    p: &Point3<f32>,
+    a: &Point3<f32>,
+    b: &Point3<f32>,
+    c: &Point3<f32>,
+) -> Point3<f32> {
     let (ab, ac, ap) = (b - a, c - a, p - a);
     let (d1, d2) = (ab.dot(&ap), ac.dot(&ap));
     if d1 <= 0.0 && d2 <= 0.0 {
@@ -347,6 +407,10 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let solid = sdf.sample_solid(500, &mut rng);
         assert_eq!(solid.len(), 500);
-        assert!(solid.iter().all(|p| p.x.abs() <= 0.05 && p.y.abs() <= 0.1 && p.z.abs() <= 0.15));
+        assert!(
+            solid
+                .iter()
+                .all(|p| p.x.abs() <= 0.05 && p.y.abs() <= 0.1 && p.z.abs() <= 0.15)
+        );
     }
 }

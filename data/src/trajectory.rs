@@ -26,14 +26,24 @@ pub struct TrajectoryConfig {
 
 impl Default for TrajectoryConfig {
     fn default() -> Self {
-        Self { distance: 1.0, elevation_deg: [45.0, 90.0], keyframes: 5, max_azimuth_step_deg: 90.0 }
+        Self {
+            distance: 1.0,
+            elevation_deg: [45.0, 90.0],
+            keyframes: 5,
+            max_azimuth_step_deg: 90.0,
+        }
     }
 }
 
 impl TrajectoryConfig {
     pub fn validate(&self) -> Result<()> {
         let [lo, hi] = self.elevation_deg;
-        if !(self.distance > 0.0 && self.keyframes >= 2 && (0.0..=90.0).contains(&lo) && lo <= hi && hi <= 90.0) {
+        if !(self.distance > 0.0
+            && self.keyframes >= 2
+            && (0.0..=90.0).contains(&lo)
+            && lo <= hi
+            && hi <= 90.0)
+        {
             return Err(DataError::invalid(format!(
                 "trajectory {self:?}: expected distance > 0, keyframes >= 2 and 0 <= elevation min <= max <= 90"
             )));
@@ -45,7 +55,10 @@ impl TrajectoryConfig {
 /// Uniform Catmull-Rom interpolation of `keys` at parameter `t` in [0, keys.len() - 1].
 fn catmull_rom<T>(keys: &[T], t: f64) -> T
 where
-    T: Copy + std::ops::Add<Output = T> + std::ops::Sub<Output = T> + std::ops::Mul<f64, Output = T>,
+    T: Copy
+        + std::ops::Add<Output = T>
+        + std::ops::Sub<Output = T>
+        + std::ops::Mul<f64, Output = T>,
 {
     let n = keys.len();
     let i = (t.floor() as usize).min(n - 2);
@@ -53,16 +66,32 @@ where
     let p1 = keys[i];
     let p2 = keys[i + 1];
     let p0 = if i == 0 { p1 - (p2 - p1) } else { keys[i - 1] };
-    let p3 = if i + 2 < n { keys[i + 2] } else { p2 + (p2 - p1) };
+    let p3 = if i + 2 < n {
+        keys[i + 2]
+    } else {
+        p2 + (p2 - p1)
+    };
     let (s2, s3) = (s * s, s * s * s);
-    (p1 * 2.0 + (p2 - p0) * s + (p0 * 2.0 - p1 * 5.0 + p2 * 4.0 - p3) * s2 + (p1 * 3.0 - p0 - p2 * 3.0 + p3) * s3) * 0.5
+    (p1 * 2.0
+        + (p2 - p0) * s
+        + (p0 * 2.0 - p1 * 5.0 + p2 * 4.0 - p3) * s2
+        + (p1 * 3.0 - p0 - p2 * 3.0 + p3) * s3)
+        * 0.5
 }
 
 /// `frames` camera-to-world poses looking into `pile` from around `centre`.
-pub fn camera_trajectory(centre: &Point3<f64>, pile: &Aabb, frames: usize, cfg: &TrajectoryConfig, rng: &mut impl Rng) -> Result<Vec<Pose>> {
+pub fn camera_trajectory(
+    centre: &Point3<f64>,
+    pile: &Aabb,
+    frames: usize,
+    cfg: &TrajectoryConfig,
+    rng: &mut impl Rng,
+) -> Result<Vec<Pose>> {
     cfg.validate()?;
     if frames == 0 {
-        return Err(DataError::invalid("trajectory: frames must be at least 1".to_string()));
+        return Err(DataError::invalid(
+            "trajectory: frames must be at least 1".to_string(),
+        ));
     }
     let k = cfg.keyframes;
     let ext = pile.extents();
@@ -78,10 +107,19 @@ pub fn camera_trajectory(centre: &Point3<f64>, pile: &Aabb, frames: usize, cfg: 
     // Greedy nearest-neighbour order, so the look-at point moves smoothly.
     for i in 1..k {
         let prev = targets[i - 1];
-        let j = (i..k).min_by(|&a, &b| (targets[a] - prev).norm().total_cmp(&(targets[b] - prev).norm())).expect("non-empty");
+        let j = (i..k)
+            .min_by(|&a, &b| {
+                (targets[a] - prev)
+                    .norm()
+                    .total_cmp(&(targets[b] - prev).norm())
+            })
+            .expect("non-empty");
         targets.swap(i, j);
     }
-    let (elo, ehi) = (cfg.elevation_deg[0].to_radians(), cfg.elevation_deg[1].to_radians());
+    let (elo, ehi) = (
+        cfg.elevation_deg[0].to_radians(),
+        cfg.elevation_deg[1].to_radians(),
+    );
     let step = cfg.max_azimuth_step_deg.to_radians();
     let mut az = vec![rng.random_range(0.0..std::f64::consts::TAU)];
     for i in 1..k {
@@ -91,7 +129,11 @@ pub fn camera_trajectory(centre: &Point3<f64>, pile: &Aabb, frames: usize, cfg: 
     let up = Vector3::z();
     (0..frames)
         .map(|f| {
-            let t = if frames == 1 { 0.0 } else { (k - 1) as f64 * f as f64 / (frames - 1) as f64 };
+            let t = if frames == 1 {
+                0.0
+            } else {
+                (k - 1) as f64 * f as f64 / (frames - 1) as f64
+            };
             let a = catmull_rom(&az, t);
             let e = catmull_rom(&el, t).clamp(elo, ehi);
             let target = Point3::from(catmull_rom(&targets, t));
@@ -110,9 +152,13 @@ mod tests {
     #[test]
     fn eyes_are_at_distance_and_elevation_and_move_smoothly() {
         let centre = Point3::new(0.0, 0.0, 0.1);
-        let pile = Aabb { min: Point3::new(-0.1, -0.1, 0.0), max: Point3::new(0.1, 0.1, 0.15) };
+        let pile = Aabb {
+            min: Point3::new(-0.1, -0.1, 0.0),
+            max: Point3::new(0.1, 0.1, 0.15),
+        };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        let poses = camera_trajectory(&centre, &pile, 15, &TrajectoryConfig::default(), &mut rng).unwrap();
+        let poses =
+            camera_trajectory(&centre, &pile, 15, &TrajectoryConfig::default(), &mut rng).unwrap();
         assert_eq!(poses.len(), 15);
         for (i, p) in poses.iter().enumerate() {
             let eye = Point3::from(p.translation.vector);
@@ -128,7 +174,11 @@ mod tests {
             assert!(closest);
             if i > 0 {
                 let prev = Point3::from(poses[i - 1].translation.vector);
-                assert!((eye - prev).norm() < 0.6, "jump of {} m", (eye - prev).norm());
+                assert!(
+                    (eye - prev).norm() < 0.6,
+                    "jump of {} m",
+                    (eye - prev).norm()
+                );
             }
         }
     }

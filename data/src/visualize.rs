@@ -20,7 +20,16 @@ pub struct Canvas {
 
 impl Canvas {
     pub fn new(width: u32, height: u32, fill: [u8; 3]) -> Self {
-        Self { width, height, rgb: fill.iter().copied().cycle().take((width * height * 3) as usize).collect() }
+        Self {
+            width,
+            height,
+            rgb: fill
+                .iter()
+                .copied()
+                .cycle()
+                .take((width * height * 3) as usize)
+                .collect(),
+        }
     }
 
     pub fn put(&mut self, x: i64, y: i64, c: [u8; 3]) {
@@ -35,7 +44,10 @@ impl Canvas {
         let steps = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as i64).clamp(1, 10_000);
         for s in 0..=steps {
             let t = s as f64 / steps as f64;
-            let (x, y) = ((a.0 + (b.0 - a.0) * t).round() as i64, (a.1 + (b.1 - a.1) * t).round() as i64);
+            let (x, y) = (
+                (a.0 + (b.0 - a.0) * t).round() as i64,
+                (a.1 + (b.1 - a.1) * t).round() as i64,
+            );
             for dx in -(thickness / 2)..=thickness / 2 {
                 for dy in -(thickness / 2)..=thickness / 2 {
                     self.put(x + dx, y + dy, c);
@@ -53,8 +65,8 @@ impl Canvas {
                 for dy in 0..factor {
                     for dx in 0..factor {
                         let i = (((y * factor + dy) * src.width + x * factor + dx) * 3) as usize;
-                        for c in 0..3 {
-                            acc[c] += src.rgb[i + c] as u32;
+                        for (c, a) in acc.iter_mut().enumerate() {
+                            *a += src.rgb[i + c] as u32;
                         }
                     }
                 }
@@ -65,14 +77,25 @@ impl Canvas {
     }
 
     pub fn save_png(&self, path: &Path) -> Result<()> {
-        format::write_atomic(path, &imageio::encode_rgb(self.width, self.height, &self.rgb)?)
+        format::write_atomic(
+            path,
+            &imageio::encode_rgb(self.width, self.height, &self.rgb)?,
+        )
     }
 }
 
 /// Turbo-like colour map of `t` in [0, 1] (blue - green - yellow - red).
 pub fn colormap(t: f64) -> [u8; 3] {
     let t = t.clamp(0.0, 1.0);
-    let stops = [[48, 18, 59], [40, 120, 240], [30, 210, 160], [160, 250, 60], [250, 190, 40], [220, 60, 20], [122, 4, 3]];
+    let stops = [
+        [48, 18, 59],
+        [40, 120, 240],
+        [30, 210, 160],
+        [160, 250, 60],
+        [250, 190, 40],
+        [220, 60, 20],
+        [122, 4, 3],
+    ];
     let x = t * (stops.len() - 1) as f64;
     let i = (x.floor() as usize).min(stops.len() - 2);
     let f = x - i as f64;
@@ -113,13 +136,26 @@ pub fn depth_image(width: u32, height: u32, depth: &[f32]) -> Canvas {
     let lo = valid.iter().copied().fold(f32::MAX, f32::min);
     let hi = valid.iter().copied().fold(f32::MIN, f32::max);
     let span = (hi - lo).max(1e-6);
-    let rgb = depth.iter().flat_map(|&d| if d > 0.0 { colormap(((d - lo) / span) as f64) } else { [0, 0, 0] }).collect();
+    let rgb = depth
+        .iter()
+        .flat_map(|&d| {
+            if d > 0.0 {
+                colormap(((d - lo) / span) as f64)
+            } else {
+                [0, 0, 0]
+            }
+        })
+        .collect();
     Canvas { width, height, rgb }
 }
 
 /// Label image as colours.
 pub fn label_image(width: u32, height: u32, label: &[u16]) -> Canvas {
-    Canvas { width, height, rgb: label.iter().flat_map(|&l| label_color(l)).collect() }
+    Canvas {
+        width,
+        height,
+        rgb: label.iter().flat_map(|&l| label_color(l)).collect(),
+    }
 }
 
 /// Draws the x (red), y (green) and z (blue) axes of an object at `pose` (`T_obj2cam`),
@@ -137,7 +173,11 @@ pub fn draw_axes(canvas: &mut Canvas, intr: &Intrinsics, pose: &Pose, length: f6
 
 /// A contact sheet of frames of one scene: per row colour with pose axes, depth, labels, each
 /// at half resolution.
-pub fn scene_contact_sheet(scene_dir: &Path, frames: &[u32], axis_length: impl Fn(u32) -> f64) -> Result<Canvas> {
+pub fn scene_contact_sheet(
+    scene_dir: &Path,
+    frames: &[u32],
+    axis_length: impl Fn(u32) -> f64,
+) -> Result<Canvas> {
     let mut rows = Vec::new();
     for &f in frames {
         let meta = FrameMeta::read(&format::frame_file(scene_dir, f, "meta.json"))?;
@@ -145,19 +185,47 @@ pub fn scene_contact_sheet(scene_dir: &Path, frames: &[u32], axis_length: impl F
         let color = imageio::read_rgb(&format::frame_file(scene_dir, f, "color.png"))?;
         let depth = imageio::read_u16(&format::frame_file(scene_dir, f, "depth.png"))?;
         let label = imageio::read_label(&format::frame_file(scene_dir, f, "label.png"))?;
-        let mut c = Canvas { width: color.width, height: color.height, rgb: color.data };
-        for inst in meta.instances.iter().filter(|i| i.class_id > 0 && i.visibility > 0.0) {
+        let mut c = Canvas {
+            width: color.width,
+            height: color.height,
+            rgb: color.data,
+        };
+        for inst in meta
+            .instances
+            .iter()
+            .filter(|i| i.class_id > 0 && i.visibility > 0.0)
+        {
             draw_axes(&mut c, &intr, &inst.cad_to_cam, axis_length(inst.class_id));
         }
-        let d: Vec<f32> = depth.data.iter().map(|&v| (v as f64 / meta.depth_scale) as f32).collect();
-        rows.push([c, depth_image(depth.width, depth.height, &d), label_image(label.width, label.height, &label.data)]);
+        let d: Vec<f32> = depth
+            .data
+            .iter()
+            .map(|&v| (v as f64 / meta.depth_scale) as f32)
+            .collect();
+        rows.push([
+            c,
+            depth_image(depth.width, depth.height, &d),
+            label_image(label.width, label.height, &label.data),
+        ]);
     }
-    let (tw, th) = rows.first().map(|r| (r[0].width / 2, r[0].height / 2)).unwrap_or((1, 1));
+    let (tw, th) = rows
+        .first()
+        .map(|r| (r[0].width / 2, r[0].height / 2))
+        .unwrap_or((1, 1));
     let gap = 4;
-    let mut sheet = Canvas::new(3 * tw + 4 * gap, rows.len() as u32 * (th + gap) + gap, [255, 255, 255]);
+    let mut sheet = Canvas::new(
+        3 * tw + 4 * gap,
+        rows.len() as u32 * (th + gap) + gap,
+        [255, 255, 255],
+    );
     for (r, row) in rows.iter().enumerate() {
         for (k, img) in row.iter().enumerate() {
-            sheet.blit_downscaled(img, 2, gap + k as u32 * (tw + gap), gap + r as u32 * (th + gap));
+            sheet.blit_downscaled(
+                img,
+                2,
+                gap + k as u32 * (tw + gap),
+                gap + r as u32 * (th + gap),
+            );
         }
     }
     Ok(sheet)
@@ -175,15 +243,41 @@ pub fn models_sheet(models: &crate::models::ModelSet) -> Canvas {
     let mut sheet = Canvas::new(cols * tile, rows * tile, [255, 255, 255]);
     for (i, m) in list.iter().enumerate() {
         let diag = m.diagonal();
-        let intr = Intrinsics { fx: 200.0, fy: 200.0, cx: tile as f64 / 2.0, cy: tile as f64 / 2.0, width: tile, height: tile };
+        let intr = Intrinsics {
+            fx: 200.0,
+            fy: 200.0,
+            cx: tile as f64 / 2.0,
+            cy: tile as f64 / 2.0,
+            width: tile,
+            height: tile,
+        };
         let dist = diag * 200.0 / (tile as f64 * 0.8);
         for side in 0..2 {
-            let base = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -2.2) * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.6);
-            let rot = if side == 0 { base } else { UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::PI) * base };
+            let base = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -2.2)
+                * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.6);
+            let rot = if side == 0 {
+                base
+            } else {
+                UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::PI) * base
+            };
             let centre = m.aabb().center().coords;
-            let pose = Pose::from_parts(Translation3::new(0.0, 0.0, dist), rot) * Pose::translation(-centre.x, -centre.y, -centre.z);
-            let out = render(&intr, &[RenderObject { mesh: &m.mesh, pose, instance_id: 1 }], None, &Light::default());
-            let mut c = Canvas { width: tile, height: tile, rgb: out.rgb };
+            let pose = Pose::from_parts(Translation3::new(0.0, 0.0, dist), rot)
+                * Pose::translation(-centre.x, -centre.y, -centre.z);
+            let out = render(
+                &intr,
+                &[RenderObject {
+                    mesh: &m.mesh,
+                    pose,
+                    instance_id: 1,
+                }],
+                None,
+                &Light::default(),
+            );
+            let mut c = Canvas {
+                width: tile,
+                height: tile,
+                rgb: out.rgb,
+            };
             for (p, l) in out.label.iter().enumerate() {
                 if *l == 0 {
                     c.rgb[p * 3..p * 3 + 3].copy_from_slice(&[235, 235, 235]);

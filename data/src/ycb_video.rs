@@ -43,19 +43,35 @@ impl YcbVideoMeta {
     /// Reads `poses`, `cls_indexes`, `intrinsic_matrix` and `factor_depth`.
     pub fn read(path: &Path) -> Result<Self> {
         let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
-        let mat = matfile::MatFile::parse(bytes.as_slice())
-            .map_err(|e| DataError::format(path, format!("not a readable MATLAB v5 file: {e:?}")))?;
+        let mat = matfile::MatFile::parse(bytes.as_slice()).map_err(|e| {
+            DataError::format(path, format!("not a readable MATLAB v5 file: {e:?}"))
+        })?;
         let get = |name: &str| {
-            mat.find_by_name(name).ok_or_else(|| DataError::format(path, format!("has no `{name}` array (expected a YCB-Video -meta.mat)")))
+            mat.find_by_name(name).ok_or_else(|| {
+                DataError::format(
+                    path,
+                    format!("has no `{name}` array (expected a YCB-Video -meta.mat)"),
+                )
+            })
         };
-        let cls: Vec<u32> = numbers(get("cls_indexes")?).iter().map(|&v| v as u32).collect();
+        let cls: Vec<u32> = numbers(get("cls_indexes")?)
+            .iter()
+            .map(|&v| v as u32)
+            .collect();
         let poses_arr = get("poses")?;
         let size = poses_arr.size().clone();
-        let n = if size.len() == 2 { 1 } else { size.get(2).copied().unwrap_or(0) };
+        let n = if size.len() == 2 {
+            1
+        } else {
+            size.get(2).copied().unwrap_or(0)
+        };
         if size.len() < 2 || size[0] != 3 || size[1] != 4 || n != cls.len() {
             return Err(DataError::format(
                 path,
-                format!("`poses` has size {size:?}: expected [3, 4, N] with N = {} (the length of cls_indexes)", cls.len()),
+                format!(
+                    "`poses` has size {size:?}: expected [3, 4, N] with N = {} (the length of cls_indexes)",
+                    cls.len()
+                ),
             ));
         }
         let p = numbers(poses_arr);
@@ -64,12 +80,19 @@ impl YcbVideoMeta {
                 let at = |r: usize, c: usize| p[r + 3 * (c + 4 * i)];
                 let rot = Matrix3::from_fn(at);
                 let t = Vector3::new(at(0, 3), at(1, 3), at(2, 3));
-                pose_from_rt(&rot, &t).map_err(|e| DataError::format(path, format!("pose {i}: {e}")))
+                pose_from_rt(&rot, &t)
+                    .map_err(|e| DataError::format(path, format!("pose {i}: {e}")))
             })
             .collect::<Result<Vec<_>>>()?;
         let km = get("intrinsic_matrix")?;
         if km.size() != &vec![3, 3] {
-            return Err(DataError::format(path, format!("`intrinsic_matrix` has size {:?}: expected [3, 3]", km.size())));
+            return Err(DataError::format(
+                path,
+                format!(
+                    "`intrinsic_matrix` has size {:?}: expected [3, 3]",
+                    km.size()
+                ),
+            ));
         }
         let kv = numbers(km);
         let mut k = [[0.0; 3]; 3];
@@ -78,11 +101,22 @@ impl YcbVideoMeta {
                 *v = kv[r + 3 * c];
             }
         }
-        let factor_depth = numbers(get("factor_depth")?).first().copied().unwrap_or(0.0);
-        if !(factor_depth > 0.0) {
-            return Err(DataError::format(path, format!("`factor_depth` = {factor_depth}: expected a positive number")));
+        let factor_depth = numbers(get("factor_depth")?)
+            .first()
+            .copied()
+            .unwrap_or(0.0);
+        if factor_depth.is_nan() || factor_depth <= 0.0 {
+            return Err(DataError::format(
+                path,
+                format!("`factor_depth` = {factor_depth}: expected a positive number"),
+            ));
         }
-        Ok(Self { class_ids: cls, poses, k, factor_depth })
+        Ok(Self {
+            class_ids: cls,
+            poses,
+            k,
+            factor_depth,
+        })
     }
 
     pub fn intrinsics(&self, width: u32, height: u32) -> Result<Intrinsics> {

@@ -36,14 +36,21 @@ pub struct Args {
 pub fn run(a: Args) -> anyhow::Result<()> {
     let mut cfg = match &a.config {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("{}: cannot read config", p.display()))?;
-            toml_config(&text).with_context(|| format!("{}: invalid generator config", p.display()))?
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("{}: cannot read config", p.display()))?;
+            toml_config(&text)
+                .with_context(|| format!("{}: invalid generator config", p.display()))?
         }
         None => GeneratorConfig::default(),
     };
     cfg.frames = a.frames;
     let models = ModelSet::from_option(a.models.as_deref())?;
-    let opts = GenerateOptions { out: a.out.clone(), scenes: a.scenes, seed: a.seed, jobs: a.jobs };
+    let opts = GenerateOptions {
+        out: a.out.clone(),
+        scenes: a.scenes,
+        seed: a.seed,
+        jobs: a.jobs,
+    };
     eprintln!(
         "generating {} scenes x {} frames into {} ({} classes from {})",
         a.scenes,
@@ -57,19 +64,29 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     );
     let bar = ProgressBar::new(a.scenes as u64);
     bar.set_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} scenes  {msg}  [{elapsed_precise} < {eta_precise}]")
-            .expect("valid template"),
+        ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} scenes  {msg}  [{elapsed_precise} < {eta_precise}]",
+        )
+        .expect("valid template"),
     );
     bar.enable_steady_tick(Duration::from_millis(500));
     let frames_done = std::sync::atomic::AtomicU64::new(0);
     let started = std::time::Instant::now();
     let summary = generate(&models, &cfg, &opts, &|_scene, frames, _skipped| {
-        let f = frames_done.fetch_add(frames as u64, std::sync::atomic::Ordering::Relaxed) + frames as u64;
-        bar.set_message(format!("{:.1} frames/s", f as f64 / started.elapsed().as_secs_f64().max(1e-9)));
+        let f = frames_done.fetch_add(frames as u64, std::sync::atomic::Ordering::Relaxed)
+            + frames as u64;
+        bar.set_message(format!(
+            "{:.1} frames/s",
+            f as f64 / started.elapsed().as_secs_f64().max(1e-9)
+        ));
         bar.inc(1);
     });
     bar.finish_and_clear();
     let summary = summary?;
+    // A contact sheet of the first scene, to look at what was made.
+    let preview = a.out.join("inspect-000000.png");
+    let info = morefusion_data::format::DatasetInfo::read(&a.out.join("dataset.json"))?;
+    super::inspect::write_contact_sheet(&a.out, &info, 0, &[], Some(&models), &preview)?;
     println!(
         "done: {} scenes written, {} skipped (already complete), {} frames, {} objects, {:.1} s, {:.2} frames/s",
         summary.scenes_written,
@@ -79,9 +96,34 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         summary.seconds,
         summary.frames_per_second()
     );
+    println!(
+        "preview of scene 0: {} (more with `morefusion inspect {} --scene N`)",
+        preview.display(),
+        a.out.display()
+    );
     Ok(())
 }
 
 fn toml_config(text: &str) -> anyhow::Result<GeneratorConfig> {
     Ok(toml::from_str(text)?)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn shipped_config_is_the_default() {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/configs/generate.toml"
+        ))
+        .unwrap();
+        let cfg = super::toml_config(&text).unwrap();
+        assert_eq!(cfg, morefusion_data::generate::GeneratorConfig::default());
+        assert!(
+            super::toml_config("frames = 3\nbogus = 1\n")
+                .unwrap_err()
+                .to_string()
+                .contains("bogus")
+        );
+    }
 }

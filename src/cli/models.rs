@@ -19,7 +19,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let models = ModelSet::from_option(a.models.as_deref())?;
     let sheet = models_sheet(&models);
     sheet.save_png(&a.out)?;
-    println!("wrote {} ({} classes; two views each, in class-id order)", a.out.display(), models.class_ids().len());
+    println!(
+        "wrote {} ({} classes; two views each, in class-id order)",
+        a.out.display(),
+        models.class_ids().len()
+    );
     for m in models.iter() {
         println!(
             "  {:2} {:24} diag {:.4} m  pitch {:.2} mm  {} triangles{}  {} collision pieces{}",
@@ -30,7 +34,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             m.mesh.triangles.len(),
             if m.mesh.closed { " (closed)" } else { "" },
             m.collision.len(),
-            if m.class.symmetric { "  (symmetric)" } else { "" }
+            if m.class.symmetric {
+                "  (symmetric)"
+            } else {
+                ""
+            }
         );
     }
     Ok(())

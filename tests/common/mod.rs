@@ -12,7 +12,10 @@ pub fn shared_dir() -> Option<PathBuf> {
         return Some(dir);
     }
     if std::env::var("CI").map(|v| v == "true").unwrap_or(false) {
-        panic!("CI=true but the shared test data is missing at {}", dir.display());
+        panic!(
+            "CI=true but the shared test data is missing at {}",
+            dir.display()
+        );
     }
     eprintln!("skipping: no shared test data at {}", dir.display());
     None
@@ -25,7 +28,10 @@ pub fn ycb_models() -> Option<PathBuf> {
 
 /// Runs the `morefusion` binary.
 pub fn morefusion(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_morefusion")).args(args).output().expect("run morefusion")
+    Command::new(env!("CARGO_BIN_EXE_morefusion"))
+        .args(args)
+        .output()
+        .expect("run morefusion")
 }
 
 pub fn stderr(o: &Output) -> String {
