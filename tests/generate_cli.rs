@@ -42,8 +42,8 @@ fn same_seed_same_bytes_whatever_the_jobs_and_resume_skips_complete_scenes() {
     let fa = files(&a);
     assert_eq!(
         fa.len(),
-        1 + 2 * (1 + 2 * 4),
-        "dataset.json + per scene scene.json and 4 files a frame"
+        2 + 2 * (1 + 2 * 4),
+        "dataset.json, the preview sheet, per scene scene.json and 4 files a frame"
     );
     assert!(
         fa == files(&b),
