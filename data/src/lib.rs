@@ -4,16 +4,20 @@
 //! the CPU renderer, physics scenes (rapier3d), camera trajectories, the Cluttered-YCB
 //! generator and its on-disk format, and the YCB-Video `meta.mat` reader.
 
+pub mod augment;
 pub mod error;
 pub mod format;
+pub mod frame;
 pub mod generate;
 pub mod geometry;
+pub mod grids;
 pub mod imageio;
 pub mod mesh;
 pub mod models;
 pub mod primitives;
 pub mod procedural;
 pub mod render;
+pub mod sample;
 pub mod scene;
 pub mod sdf;
 pub mod trajectory;

@@ -87,6 +87,7 @@ pub struct ObjectModel {
     pub points: Vec<Point3<f32>>,
     aabb: Aabb,
     sdf: OnceLock<Option<SignedDistance>>,
+    solid: OnceLock<crate::grids::SolidGrid>,
 }
 
 impl ObjectModel {
@@ -123,6 +124,7 @@ impl ObjectModel {
             points,
             aabb,
             sdf: OnceLock::new(),
+            solid: OnceLock::new(),
         })
     }
 
@@ -146,6 +148,12 @@ impl ObjectModel {
             .get_or_init(|| SignedDistance::new(&self.mesh))
             .as_ref()
             .expect("ObjectModel::new rejects meshes without triangles")
+    }
+
+    /// The solid as a fine voxel grid in the CAD frame (64 cells along the longest axis), built on
+    /// first use: fast inside queries for the "full" occupancy grids.
+    pub fn solid_occupancy(&self) -> &crate::grids::SolidGrid {
+        self.solid.get_or_init(|| crate::grids::SolidGrid::build(self.sdf()))
     }
 
     /// Signed distance to the surface, metres, positive inside.

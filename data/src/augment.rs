@@ -1,0 +1,316 @@
+//! Training augmentation of an instance crop (notes §2.3), seeded: mask truncation on one side
+//! plus dropping of mask blobs (then re-cropped and centred again), contrast / hue / saturation /
+//! value jitter, Gaussian blur, down-and-up resizing, point dropout and Gaussian point noise.
+
+use rand::{Rng, RngExt};
+use serde::{Deserialize, Serialize};
+
+use crate::sample::{Crop, centerize, mask_bbox};
+
+/// Augmentation settings; defaults are the authors'.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Augmentation {
+    pub enabled: bool,
+    /// Largest truncation of one side, as a fraction of the mask box.
+    pub truncate: f64,
+    /// Keep the largest blob and a random number of the others.
+    pub drop_blobs: bool,
+    /// Linear contrast factor range.
+    pub contrast: [f64; 2],
+    /// Saturation and value factor range.
+    pub saturation_value: [f64; 2],
+    /// Hue factor range.
+    pub hue: [f64; 2],
+    /// Gaussian blur sigma range, pixels.
+    pub blur_sigma: [f64; 2],
+    /// Down-and-up resize factor range.
+    pub resize: [f64; 2],
+    /// Probability of dropping a point.
+    pub point_dropout: f64,
+    /// Standard deviation of the point noise, metres.
+    pub point_noise: f64,
+}
+
+impl Default for Augmentation {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            truncate: 0.25,
+            drop_blobs: true,
+            contrast: [0.8, 1.2],
+            saturation_value: [0.8, 1.2],
+            hue: [0.95, 1.05],
+            blur_sigma: [0.0, 1.0],
+            resize: [0.25, 1.0],
+            point_dropout: 0.05,
+            point_noise: 0.003,
+        }
+    }
+}
+
+fn uniform(rng: &mut impl Rng, r: [f64; 2]) -> f64 {
+    if r[1] > r[0] { rng.random_range(r[0]..r[1]) } else { r[0] }
+}
+
+/// Connected components (4-neighbourhood) of a mask: a label per pixel (0 = off) and sizes.
+fn components(mask: &[bool], size: usize) -> (Vec<u32>, Vec<usize>) {
+    let mut label = vec![0u32; mask.len()];
+    let mut sizes = vec![0usize];
+    let mut stack = Vec::new();
+    for start in 0..mask.len() {
+        if !mask[start] || label[start] != 0 {
+            continue;
+        }
+        let id = sizes.len() as u32;
+        sizes.push(0);
+        label[start] = id;
+        stack.push(start);
+        while let Some(p) = stack.pop() {
+            sizes[id as usize] += 1;
+            let (x, y) = (p % size, p / size);
+            let mut visit = |q: usize| {
+                if mask[q] && label[q] == 0 {
+                    label[q] = id;
+                    stack.push(q);
+                }
+            };
+            if x > 0 {
+                visit(p - 1);
+            }
+            if x + 1 < size {
+                visit(p + 1);
+            }
+            if y > 0 {
+                visit(p - size);
+            }
+            if y + 1 < size {
+                visit(p + size);
+            }
+        }
+    }
+    (label, sizes)
+}
+
+/// Truncates the mask on one random side, keeps the largest blob and a random subset of the
+/// others, and re-centres the result. Returns the crop unchanged when nothing would be left.
+fn augment_mask(crop: Crop, cfg: &Augmentation, rng: &mut impl Rng) -> Crop {
+    let s = crop.size;
+    let Some((y1, x1, y2, x2)) = mask_bbox(|x, y| crop.pcd[y * s + x].is_some(), s, s) else { return crop };
+    let (h, w) = ((y2 - y1) as f64, (x2 - x1) as f64);
+    let (mut wy1, mut wx1, mut wy2, mut wx2) = (0usize, 0usize, s, s);
+    let cut = rng.random::<f64>() * cfg.truncate;
+    match rng.random_range(0..4) {
+        0 => wy1 = (cut * h) as usize,
+        1 => wy2 = s - (cut * h) as usize,
+        2 => wx1 = (cut * w) as usize,
+        _ => wx2 = s - (cut * w) as usize,
+    }
+    let mut mask: Vec<bool> =
+        (0..s * s).map(|i| crop.pcd[i].is_some() && (wy1..wy2).contains(&(i / s)) && (wx1..wx2).contains(&(i % s))).collect();
+    if cfg.drop_blobs {
+        let (label, sizes) = components(&mask, s);
+        if sizes.len() > 2 {
+            let largest = (1..sizes.len()).max_by_key(|&i| sizes[i]).expect("a blob");
+            let mut others: Vec<usize> = (1..sizes.len()).filter(|&i| i != largest).collect();
+            let keep_n = rng.random_range(0..=others.len());
+            for k in 0..keep_n {
+                let j = rng.random_range(k..others.len());
+                others.swap(k, j);
+            }
+            let mut keep = vec![false; sizes.len()];
+            keep[largest] = true;
+            for &o in &others[..keep_n] {
+                keep[o] = true;
+            }
+            for (m, l) in mask.iter_mut().zip(&label) {
+                *m = *m && keep[*l as usize];
+            }
+        }
+    }
+    let Some(bbox) = mask_bbox(|x, y| mask[y * s + x], s, s) else { return crop };
+    let mut rgb = crop.rgb;
+    let mut pcd = crop.pcd;
+    for i in 0..s * s {
+        if !mask[i] {
+            rgb[i * 3..i * 3 + 3].fill(0);
+            pcd[i] = None;
+        }
+    }
+    centerize(s, &rgb, &pcd, bbox, s)
+}
+
+fn rgb_to_hsv(r: f64, g: f64, b: f64) -> (f64, f64, f64) {
+    let max = r.max(g).max(b);
+    let min = r.min(g).min(b);
+    let d = max - min;
+    let h = if d == 0.0 {
+        0.0
+    } else if max == r {
+        ((g - b) / d).rem_euclid(6.0) / 6.0
+    } else if max == g {
+        ((b - r) / d + 2.0) / 6.0
+    } else {
+        ((r - g) / d + 4.0) / 6.0
+    };
+    (h, if max == 0.0 { 0.0 } else { d / max }, max)
+}
+
+fn hsv_to_rgb(h: f64, s: f64, v: f64) -> (f64, f64, f64) {
+    let h6 = h.rem_euclid(1.0) * 6.0;
+    let i = h6.floor();
+    let f = h6 - i;
+    let (p, q, t) = (v * (1.0 - s), v * (1.0 - f * s), v * (1.0 - (1.0 - f) * s));
+    match i as i32 {
+        0 => (v, t, p),
+        1 => (q, v, p),
+        2 => (p, v, t),
+        3 => (p, q, v),
+        4 => (t, p, v),
+        _ => (v, p, q),
+    }
+}
+
+/// Separable Gaussian blur of an RGB8 square image.
+fn blur(rgb: &mut [u8], size: usize, sigma: f64) {
+    if sigma < 0.1 {
+        return;
+    }
+    let r = (3.0 * sigma).ceil() as i64;
+    let kernel: Vec<f64> = (-r..=r).map(|d| (-(d * d) as f64 / (2.0 * sigma * sigma)).exp()).collect();
+    let norm: f64 = kernel.iter().sum();
+    let mut tmp = vec![0f64; rgb.len()];
+    for y in 0..size {
+        for x in 0..size {
+            for c in 0..3 {
+                let mut acc = 0.0;
+                for (k, wk) in kernel.iter().enumerate() {
+                    let xx = (x as i64 + k as i64 - r).clamp(0, size as i64 - 1) as usize;
+                    acc += wk * rgb[(y * size + xx) * 3 + c] as f64;
+                }
+                tmp[(y * size + x) * 3 + c] = acc / norm;
+            }
+        }
+    }
+    for y in 0..size {
+        for x in 0..size {
+            for c in 0..3 {
+                let mut acc = 0.0;
+                for (k, wk) in kernel.iter().enumerate() {
+                    let yy = (y as i64 + k as i64 - r).clamp(0, size as i64 - 1) as usize;
+                    acc += wk * tmp[(yy * size + x) * 3 + c];
+                }
+                rgb[(y * size + x) * 3 + c] = (acc / norm).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+}
+
+/// Bilinear resize of a square RGB8 image from `from` to `to` pixels per side.
+fn resize_rgb(rgb: &[u8], from: usize, to: usize) -> Vec<u8> {
+    let mut out = vec![0u8; to * to * 3];
+    let s = from as f64 / to as f64;
+    for y in 0..to {
+        let fy = ((y as f64 + 0.5) * s - 0.5).clamp(0.0, from as f64 - 1.0);
+        let (y0, wy) = (fy.floor() as usize, fy.fract());
+        let y1 = (y0 + 1).min(from - 1);
+        for x in 0..to {
+            let fx = ((x as f64 + 0.5) * s - 0.5).clamp(0.0, from as f64 - 1.0);
+            let (x0, wx) = (fx.floor() as usize, fx.fract());
+            let x1 = (x0 + 1).min(from - 1);
+            for c in 0..3 {
+                let p = |yy: usize, xx: usize| rgb[(yy * from + xx) * 3 + c] as f64;
+                let v = (p(y0, x0) * (1.0 - wx) + p(y0, x1) * wx) * (1.0 - wy) + (p(y1, x0) * (1.0 - wx) + p(y1, x1) * wx) * wy;
+                out[(y * to + x) * 3 + c] = v.round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+    out
+}
+
+/// Standard normal sample (Box-Muller).
+fn normal(rng: &mut impl Rng) -> f64 {
+    let u1: f64 = rng.random::<f64>().max(1e-300);
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// Applies the augmentation (mask, then RGB, then points) to a crop.
+pub fn augment_crop(crop: Crop, cfg: &Augmentation, rng: &mut impl Rng) -> Crop {
+    if !cfg.enabled {
+        return crop;
+    }
+    let mut crop = augment_mask(crop, cfg, rng);
+    let s = crop.size;
+    // Colour.
+    let contrast = uniform(rng, cfg.contrast);
+    let (sat, val, hue) = (uniform(rng, cfg.saturation_value), uniform(rng, cfg.saturation_value), uniform(rng, cfg.hue));
+    for px in crop.rgb.chunks_exact_mut(3) {
+        let c = [px[0], px[1], px[2]].map(|v| ((v as f64 - 128.0) * contrast + 128.0).clamp(0.0, 255.0) / 255.0);
+        let (h, sv, v) = rgb_to_hsv(c[0], c[1], c[2]);
+        let (r, g, b) = hsv_to_rgb(h * hue, (sv * sat).min(1.0), (v * val).min(1.0));
+        px.copy_from_slice(&[r, g, b].map(|x| (x * 255.0).round().clamp(0.0, 255.0) as u8));
+    }
+    blur(&mut crop.rgb, s, uniform(rng, cfg.blur_sigma));
+    let f = uniform(rng, cfg.resize);
+    let small = ((s as f64 * f).round() as usize).clamp(1, s);
+    if small < s {
+        crop.rgb = resize_rgb(&resize_rgb(&crop.rgb, s, small), small, s);
+    }
+    // Points.
+    for p in crop.pcd.iter_mut() {
+        if p.is_some() && rng.random::<f64>() < cfg.point_dropout {
+            *p = None;
+        }
+        if let Some(q) = p {
+            for v in q.iter_mut() {
+                *v += (normal(rng) * cfg.point_noise) as f32;
+            }
+        }
+    }
+    crop
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn blob_crop() -> Crop {
+        let s = 64;
+        let inside = |x: usize, y: usize| ((10..40).contains(&x) && (10..50).contains(&y)) || ((50..58).contains(&x) && (5..12).contains(&y));
+        Crop {
+            size: s,
+            rgb: (0..s * s).flat_map(|i| if inside(i % s, i / s) { [180, 90, 40] } else { [0; 3] }).collect(),
+            pcd: (0..s * s).map(|i| inside(i % s, i / s).then_some([0.0, 0.0, 0.5])).collect(),
+        }
+    }
+
+    #[test]
+    fn same_seed_same_augmentation() {
+        let cfg = Augmentation::default();
+        let a = augment_crop(blob_crop(), &cfg, &mut rand_chacha::ChaCha8Rng::seed_from_u64(4));
+        let b = augment_crop(blob_crop(), &cfg, &mut rand_chacha::ChaCha8Rng::seed_from_u64(4));
+        assert_eq!(a.rgb, b.rgb);
+        assert_eq!(a.pcd, b.pcd);
+        let c = augment_crop(blob_crop(), &cfg, &mut rand_chacha::ChaCha8Rng::seed_from_u64(5));
+        assert_ne!(a.pcd, c.pcd);
+        // Points moved by the noise, about 3 mm.
+        let dz: Vec<f64> = a.pcd.iter().flatten().map(|p| (p[2] - 0.5) as f64).collect();
+        let sd = (dz.iter().map(|d| d * d).sum::<f64>() / dz.len() as f64).sqrt();
+        assert!(sd > 0.002 && sd < 0.004, "{sd}");
+        // Disabled is the identity.
+        let off = Augmentation { enabled: false, ..cfg };
+        let d = augment_crop(blob_crop(), &off, &mut rand_chacha::ChaCha8Rng::seed_from_u64(4));
+        assert_eq!(d.rgb, blob_crop().rgb);
+    }
+
+    #[test]
+    fn hsv_roundtrip() {
+        for c in [(0.2, 0.5, 0.9), (0.9, 0.1, 0.1), (0.3, 0.3, 0.3)] {
+            let (h, s, v) = rgb_to_hsv(c.0, c.1, c.2);
+            let (r, g, b) = hsv_to_rgb(h, s, v);
+            assert!((r - c.0).abs() < 1e-9 && (g - c.1).abs() < 1e-9 && (b - c.2).abs() < 1e-9);
+        }
+    }
+}

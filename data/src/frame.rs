@@ -1,0 +1,244 @@
+//! One RGB-D frame with instance labels and ground truth, whatever dataset it came from, and the
+//! readers of the generated Cluttered-YCB format and of the real YCB-Video layout.
+
+use std::path::{Path, PathBuf};
+
+use crate::error::{DataError, Result};
+use crate::format::{self, DatasetInfo, FrameMeta};
+use crate::geometry::{Intrinsics, OrganizedCloud, Pose};
+use crate::imageio::{self, Image};
+use crate::models::ModelSet;
+use crate::render::{RenderObject, render_alone_mask};
+use crate::scene::SceneLayout;
+use crate::ycb_video::YcbVideoMeta;
+
+/// One object instance of a frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Instance {
+    /// Its value in the label image.
+    pub id: u16,
+    /// Class id 1..=21 (0 = bin, never a target).
+    pub class_id: u32,
+    /// `T_cad2cam`.
+    pub cad_to_cam: Pose,
+    /// Visible / alone pixels, when known.
+    pub visibility: Option<f64>,
+}
+
+/// An RGB-D frame with labels, camera and ground truth.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// Where it came from, for messages: `<scene>/<frame>` or a YCB-Video id.
+    pub id: String,
+    pub intrinsics: Intrinsics,
+    /// Row-major RGB8.
+    pub rgb: Vec<u8>,
+    /// Metres, row-major; 0 = no return.
+    pub depth: Vec<f32>,
+    /// Instance id per pixel; 0 = background.
+    pub label: Vec<u16>,
+    /// `T_cam2world` when the dataset has it.
+    pub cam_to_world: Option<Pose>,
+    pub instances: Vec<Instance>,
+    /// The bin and ground of a generated scene (for the background "full" grids).
+    pub layout: Option<SceneLayout>,
+}
+
+impl Frame {
+    pub fn width(&self) -> u32 {
+        self.intrinsics.width
+    }
+
+    pub fn height(&self) -> u32 {
+        self.intrinsics.height
+    }
+
+    pub fn cloud(&self) -> OrganizedCloud {
+        OrganizedCloud::from_depth(&self.depth, &self.intrinsics).expect("frame images share the camera size")
+    }
+
+    /// Checks that the images agree in size with the camera.
+    fn validate(&self, what: &Path) -> Result<()> {
+        let n = (self.width() * self.height()) as usize;
+        if self.rgb.len() != 3 * n || self.depth.len() != n || self.label.len() != n {
+            return Err(DataError::format(
+                what,
+                format!(
+                    "image sizes disagree: colour {} px, depth {} px, label {} px, camera {}x{}",
+                    self.rgb.len() / 3,
+                    self.depth.len(),
+                    self.label.len(),
+                    self.width(),
+                    self.height()
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+fn same_size<T>(path: &Path, img: &Image<T>, w: u32, h: u32) -> Result<()> {
+    if img.width != w || img.height != h {
+        return Err(DataError::format(path, format!("image is {}x{}, expected {w}x{h} like the colour image", img.width, img.height)));
+    }
+    Ok(())
+}
+
+/// A generated Cluttered-YCB dataset on disk.
+#[derive(Debug, Clone)]
+pub struct ClutteredYcb {
+    pub root: PathBuf,
+    pub info: DatasetInfo,
+}
+
+/// Which split of a dataset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SplitName {
+    Train,
+    Val,
+    All,
+}
+
+impl std::str::FromStr for SplitName {
+    type Err = DataError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "train" => Ok(Self::Train),
+            "val" => Ok(Self::Val),
+            "all" => Ok(Self::All),
+            _ => Err(DataError::invalid(format!("split `{s}`: expected train, val or all"))),
+        }
+    }
+}
+
+impl ClutteredYcb {
+    pub fn open(root: &Path) -> Result<Self> {
+        let info = DatasetInfo::read(&root.join("dataset.json"))?;
+        Ok(Self { root: root.to_path_buf(), info })
+    }
+
+    /// The `(scene, frame)` pairs of a split whose scene folder is complete.
+    pub fn frames(&self, split: SplitName) -> Vec<(u32, u32)> {
+        let scenes: Vec<u32> = match split {
+            SplitName::Train => self.info.split.train.clone(),
+            SplitName::Val => self.info.split.val.clone(),
+            SplitName::All => (0..self.info.scenes).collect(),
+        };
+        scenes
+            .into_iter()
+            .filter(|&s| format::scene_dir(&self.root, s).join("scene.json").exists())
+            .flat_map(|s| (0..self.info.frames_per_scene).map(move |f| (s, f)))
+            .collect()
+    }
+
+    /// Reads one frame.
+    pub fn read_frame(&self, scene: u32, frame: u32) -> Result<Frame> {
+        let dir = format::scene_dir(&self.root, scene);
+        let meta_path = format::frame_file(&dir, frame, "meta.json");
+        let meta = FrameMeta::read(&meta_path)?;
+        let intr = meta.intrinsics().map_err(|e| DataError::format(&meta_path, e.to_string()))?;
+        let color_path = format::frame_file(&dir, frame, "color.png");
+        let color = imageio::read_rgb(&color_path)?;
+        same_size(&color_path, &color, intr.width, intr.height)?;
+        let depth_path = format::frame_file(&dir, frame, "depth.png");
+        let depth = imageio::read_u16(&depth_path)?;
+        same_size(&depth_path, &depth, intr.width, intr.height)?;
+        let label_path = format::frame_file(&dir, frame, "label.png");
+        let label = imageio::read_label(&label_path)?;
+        same_size(&label_path, &label, intr.width, intr.height)?;
+        let scene_path = dir.join("scene.json");
+        let layout: SceneLayout = serde_json::from_slice(&std::fs::read(&scene_path).map_err(|e| DataError::io(&scene_path, e))?)
+            .map_err(|e| DataError::format(&scene_path, format!("not a valid scene.json: {e}")))?;
+        let scale = meta.depth_scale;
+        let f = Frame {
+            id: format!("{scene:06}/{frame:06}"),
+            intrinsics: intr,
+            rgb: color.data,
+            depth: depth.data.iter().map(|&d| (d as f64 / scale) as f32).collect(),
+            label: label.data,
+            cam_to_world: Some(meta.cam_to_world),
+            instances: meta
+                .instances
+                .iter()
+                .map(|i| Instance { id: i.instance_id, class_id: i.class_id, cad_to_cam: i.cad_to_cam, visibility: Some(i.visibility) })
+                .collect(),
+            layout: Some(layout),
+        };
+        f.validate(&meta_path)?;
+        Ok(f)
+    }
+}
+
+/// The real YCB-Video dataset: `data/<seq>/<frame>-{color,depth,label}.png`, `-meta.mat`,
+/// `image_sets/<split>.txt` (lines `<seq>/<frame>`), and `models/`.
+#[derive(Debug, Clone)]
+pub struct YcbVideo {
+    pub root: PathBuf,
+}
+
+impl YcbVideo {
+    pub fn open(root: &Path) -> Result<Self> {
+        if !root.join("data").is_dir() {
+            return Err(DataError::format(root, "not a YCB-Video folder: expected data/<seq>/<frame>-color.png"));
+        }
+        Ok(Self { root: root.to_path_buf() })
+    }
+
+    /// Frame ids (`<seq>/<frame>`) listed in `image_sets/<name>.txt`.
+    pub fn image_set(&self, name: &str) -> Result<Vec<String>> {
+        let path = self.root.join("image_sets").join(format!("{name}.txt"));
+        let text = std::fs::read_to_string(&path).map_err(|e| DataError::io(&path, e))?;
+        Ok(text.lines().map(str::trim).filter(|l| !l.is_empty()).map(String::from).collect())
+    }
+
+    /// Reads frame `<seq>/<frame>`; see [`read_ycb_video_frame`].
+    pub fn read_frame(&self, id: &str, models: Option<&ModelSet>) -> Result<Frame> {
+        read_ycb_video_frame(&self.root.join("data").join(id), models)
+    }
+}
+
+/// Reads a YCB-Video frame from its path prefix (`.../000001` for `000001-color.png` etc.).
+/// The label image holds class ids, so instance id = class id. With `models`, visibility is
+/// computed by rendering each model alone at its pose.
+pub fn read_ycb_video_frame(prefix: &Path, models: Option<&ModelSet>) -> Result<Frame> {
+    let file = |kind: &str| {
+        let name = format!("{}-{kind}", prefix.file_name().and_then(|n| n.to_str()).unwrap_or(""));
+        prefix.with_file_name(name)
+    };
+    let color_path = file("color.png");
+    let color = imageio::read_rgb(&color_path)?;
+    let depth_path = file("depth.png");
+    let depth = imageio::read_u16(&depth_path)?;
+    same_size(&depth_path, &depth, color.width, color.height)?;
+    let label_path = file("label.png");
+    let label = imageio::read_label(&label_path)?;
+    same_size(&label_path, &label, color.width, color.height)?;
+    let meta_path = file("meta.mat");
+    let meta = YcbVideoMeta::read(&meta_path)?;
+    let intr = meta.intrinsics(color.width, color.height).map_err(|e| DataError::format(&meta_path, e.to_string()))?;
+    let mut instances = Vec::new();
+    for (&class_id, pose) in meta.class_ids.iter().zip(&meta.poses) {
+        if class_id == 0 || class_id > u16::MAX as u32 {
+            return Err(DataError::format(&meta_path, format!("class id {class_id} in cls_indexes is not a YCB-Video class")));
+        }
+        let visibility = models.and_then(|m| m.get(class_id)).map(|m| {
+            let mask = render_alone_mask(&intr, &RenderObject { mesh: &m.mesh, pose: *pose, instance_id: 1 });
+            let alone = mask.iter().filter(|&&v| v).count();
+            let visible = label.data.iter().zip(&mask).filter(|(l, m)| **m && **l as u32 == class_id).count();
+            if alone == 0 { 0.0 } else { visible as f64 / alone as f64 }
+        });
+        instances.push(Instance { id: class_id as u16, class_id, cad_to_cam: *pose, visibility });
+    }
+    let f = Frame {
+        id: prefix.display().to_string(),
+        intrinsics: intr,
+        rgb: color.data,
+        depth: depth.data.iter().map(|&d| (d as f64 / meta.factor_depth) as f32).collect(),
+        label: label.data,
+        cam_to_world: None,
+        instances,
+        layout: None,
+    };
+    f.validate(&meta_path)?;
+    Ok(f)
+}

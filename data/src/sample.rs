@@ -1,0 +1,320 @@
+//! Per-instance network inputs (paper §3.2; notes §1.1, §1.5, §1.6): the masked RGB crop
+//! centred in a 256x256 square, the masked organised point cloud cropped the same way, 1000
+//! sampled points with their crop pixels, the grid frame, the ground truth and the occupancy
+//! grids.
+
+use nalgebra::Point3;
+use rand::{Rng, RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::augment::{Augmentation, augment_crop};
+use crate::error::{DataError, Result};
+use crate::frame::Frame;
+use crate::geometry::{OrganizedCloud, Pose};
+use crate::grids::{FullGrids, GridFrame, ObservedGrids, full_grids, observed_grids};
+use crate::models::ModelSet;
+
+/// Sample extraction settings; defaults are the paper's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SampleConfig {
+    /// Side of the square crop, pixels.
+    pub crop: usize,
+    /// Points sampled per instance.
+    pub points: usize,
+    /// Instances with fewer valid points are skipped in training.
+    pub min_points: usize,
+    /// Voxels per grid side.
+    pub grid_dim: usize,
+    /// Build the full ground-truth grids (needed by the oracle and `*_full` cases).
+    pub full_grids: bool,
+}
+
+impl Default for SampleConfig {
+    fn default() -> Self {
+        Self { crop: 256, points: 1000, min_points: 50, grid_dim: 32, full_grids: true }
+    }
+}
+
+/// The masked crop of one instance.
+#[derive(Debug, Clone)]
+pub struct Crop {
+    pub size: usize,
+    /// RGB8, `size * size * 3`, black outside the mask and in the padding.
+    pub rgb: Vec<u8>,
+    /// Camera-frame point per crop pixel; `None` outside the mask, where depth is invalid, and
+    /// in the padding.
+    pub pcd: Vec<Option<[f32; 3]>>,
+}
+
+impl Crop {
+    pub fn valid(&self) -> usize {
+        self.pcd.iter().filter(|p| p.is_some()).count()
+    }
+}
+
+/// Tight box of the pixels where `mask` holds: `(y1, x1, y2, x2)`, ends exclusive.
+pub fn mask_bbox(mask: impl Fn(usize, usize) -> bool, width: usize, height: usize) -> Option<(usize, usize, usize, usize)> {
+    let (mut y1, mut x1, mut y2, mut x2) = (usize::MAX, usize::MAX, 0, 0);
+    for y in 0..height {
+        for x in 0..width {
+            if mask(x, y) {
+                y1 = y1.min(y);
+                x1 = x1.min(x);
+                y2 = y2.max(y + 1);
+                x2 = x2.max(x + 1);
+            }
+        }
+    }
+    (y1 != usize::MAX).then_some((y1, x1, y2, x2))
+}
+
+/// Resizes the box `(y1, x1, y2, x2)` of an image so its longer side is `size`, pasted centred on
+/// a `size x size` canvas. RGB is bilinear (pixel-centre aligned, as OpenCV), points nearest.
+pub fn centerize(
+    width: usize,
+    rgb: &[u8],
+    pcd: &[Option<[f32; 3]>],
+    bbox: (usize, usize, usize, usize),
+    size: usize,
+) -> Crop {
+    let (y1, x1, y2, x2) = bbox;
+    let (h, w) = ((y2 - y1) as f64, (x2 - x1) as f64);
+    let scale = (size as f64 / h).min(size as f64 / w);
+    let (nh, nw) = (((h * scale).round() as usize).clamp(1, size), ((w * scale).round() as usize).clamp(1, size));
+    let (oy, ox) = ((size - nh) / 2, (size - nw) / 2);
+    let mut out_rgb = vec![0u8; size * size * 3];
+    let mut out_pcd = vec![None; size * size];
+    let (sy, sx) = (h / nh as f64, w / nw as f64);
+    for y in 0..nh {
+        let fy = ((y as f64 + 0.5) * sy - 0.5).clamp(0.0, h - 1.0);
+        let (y0, wy) = (fy.floor() as usize, fy - fy.floor());
+        let y1b = (y0 + 1).min(h as usize - 1);
+        let ny = ((y as f64 * sy).floor() as usize).min(h as usize - 1);
+        for x in 0..nw {
+            let fx = ((x as f64 + 0.5) * sx - 0.5).clamp(0.0, w - 1.0);
+            let (x0, wx) = (fx.floor() as usize, fx - fx.floor());
+            let x1b = (x0 + 1).min(w as usize - 1);
+            let o = (oy + y) * size + ox + x;
+            for c in 0..3 {
+                let px = |yy: usize, xx: usize| rgb[((y1 + yy) * width + x1 + xx) * 3 + c] as f64;
+                let v = (px(y0, x0) * (1.0 - wx) + px(y0, x1b) * wx) * (1.0 - wy) + (px(y1b, x0) * (1.0 - wx) + px(y1b, x1b) * wx) * wy;
+                out_rgb[o * 3 + c] = v.round().clamp(0.0, 255.0) as u8;
+            }
+            let nx = ((x as f64 * sx).floor() as usize).min(w as usize - 1);
+            out_pcd[o] = pcd[(y1 + ny) * width + x1 + nx];
+        }
+    }
+    Crop { size, rgb: out_rgb, pcd: out_pcd }
+}
+
+/// The masked crop of instance `id`: RGB and points outside its mask removed before resizing.
+pub fn crop_instance(frame: &Frame, cloud: &OrganizedCloud, id: u16, size: usize) -> Result<Crop> {
+    let (w, h) = (frame.width() as usize, frame.height() as usize);
+    let bbox = mask_bbox(|x, y| frame.label[y * w + x] == id, w, h)
+        .ok_or_else(|| DataError::invalid(format!("frame {}: instance {id} has an empty mask", frame.id)))?;
+    let mut rgb = frame.rgb.clone();
+    let mut pcd: Vec<Option<[f32; 3]>> = cloud.points.iter().map(|p| p.map(|p| [p.x, p.y, p.z])).collect();
+    for i in 0..w * h {
+        if frame.label[i] != id {
+            rgb[i * 3..i * 3 + 3].fill(0);
+            pcd[i] = None;
+        }
+    }
+    Ok(centerize(w, &rgb, &pcd, bbox, size))
+}
+
+/// Per-axis median of points (mean of the two middle values for an even count).
+pub fn median(points: &[[f32; 3]]) -> Option<Point3<f64>> {
+    if points.is_empty() {
+        return None;
+    }
+    let mut c = [0.0; 3];
+    for (k, ck) in c.iter_mut().enumerate() {
+        let mut v: Vec<f64> = points.iter().map(|p| p[k] as f64).collect();
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        *ck = if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) };
+    }
+    Some(Point3::new(c[0], c[1], c[2]))
+}
+
+/// Indices of `n` valid crop pixels: a random subset without replacement when there are
+/// enough, else all of them topped up with repeats drawn uniformly (notes §1.5).
+pub fn sample_pixels(crop: &Crop, n: usize, rng: &mut impl Rng) -> Vec<u32> {
+    let mut valid: Vec<u32> = (0..crop.pcd.len() as u32).filter(|&i| crop.pcd[i as usize].is_some()).collect();
+    if valid.is_empty() {
+        return Vec::new();
+    }
+    if valid.len() >= n {
+        for s in 0..n {
+            let j = rng.random_range(s..valid.len());
+            valid.swap(s, j);
+        }
+        valid.truncate(n);
+        return valid;
+    }
+    let m = valid.len();
+    for _ in m..n {
+        valid.push(valid[rng.random_range(0..m)]);
+    }
+    valid
+}
+
+/// Everything the pose network gets for one instance, and its ground truth.
+#[derive(Debug, Clone)]
+pub struct Sample {
+    pub frame_id: String,
+    pub instance_id: u16,
+    pub class_id: u32,
+    pub crop: Crop,
+    /// Sampled camera-frame points, `points` of them.
+    pub points: Vec<[f32; 3]>,
+    /// Crop pixel index (`y * crop + x`) of each sampled point.
+    pub pixels: Vec<u32>,
+    /// Grid frame: pitch = class diagonal / 32, centre = median of the valid crop points
+    /// (before augmentation).
+    pub grid: GridFrame,
+    /// `T_cad2cam`.
+    pub pose: Pose,
+    pub visibility: Option<f64>,
+    pub observed: ObservedGrids,
+    pub full: Option<FullGrids>,
+    /// Valid points of the (augmented) crop.
+    pub valid_points: usize,
+}
+
+/// How a sample is drawn.
+pub enum Mode<'a> {
+    /// Training: skip small instances, augment, random points.
+    Train { rng: &'a mut ChaCha8Rng, augmentation: &'a Augmentation },
+    /// Evaluation: every instance with a point, no augmentation, points drawn from a stream seeded
+    /// by the frame and instance (deterministic).
+    Eval,
+}
+
+/// The outcome of [`extract_sample`].
+#[derive(Debug)]
+pub enum Extracted {
+    Sample(Box<Sample>),
+    /// Not a usable target, and why.
+    Skipped(String),
+}
+
+fn eval_seed(frame_id: &str, instance: u16) -> u64 {
+    // FNV-1a of the id, then the instance.
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in frame_id.bytes().chain(instance.to_le_bytes()) {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// Extracts the sample of `frame.instances[index]`.
+pub fn extract_sample(frame: &Frame, cloud: &OrganizedCloud, index: usize, models: &ModelSet, cfg: &SampleConfig, mode: Mode) -> Result<Extracted> {
+    let inst = frame
+        .instances
+        .get(index)
+        .ok_or_else(|| DataError::invalid(format!("frame {}: no instance number {index}", frame.id)))?;
+    if inst.class_id == 0 {
+        return Ok(Extracted::Skipped(format!("frame {}: instance {} is the bin, not a target", frame.id, inst.id)));
+    }
+    let Some(model) = models.get(inst.class_id) else {
+        return Ok(Extracted::Skipped(format!(
+            "frame {}: instance {} has class id {}, which has no model (known: {:?})",
+            frame.id,
+            inst.id,
+            inst.class_id,
+            models.class_ids()
+        )));
+    };
+    if !frame.label.contains(&inst.id) {
+        return Ok(Extracted::Skipped(format!("frame {}: instance {} is not visible (empty mask)", frame.id, inst.id)));
+    }
+    let crop = crop_instance(frame, cloud, inst.id, cfg.crop)?;
+    let valid: Vec<[f32; 3]> = crop.pcd.iter().flatten().copied().collect();
+    let min = match mode {
+        Mode::Train { .. } => cfg.min_points.max(1),
+        Mode::Eval => 1,
+    };
+    if valid.len() < min {
+        return Ok(Extracted::Skipped(format!(
+            "frame {}: instance {} has {} valid points (fewer than {min})",
+            frame.id,
+            inst.id,
+            valid.len()
+        )));
+    }
+    let centre = median(&valid).expect("non-empty");
+    let grid = GridFrame::centred(&centre, model.pitch(), cfg.grid_dim);
+    let mut eval_rng = ChaCha8Rng::seed_from_u64(eval_seed(&frame.id, inst.id));
+    let (crop, rng): (Crop, &mut ChaCha8Rng) = match mode {
+        Mode::Train { rng, augmentation } => (augment_crop(crop, augmentation, rng), rng),
+        Mode::Eval => (crop, &mut eval_rng),
+    };
+    let valid_points = crop.valid();
+    if valid_points == 0 {
+        return Ok(Extracted::Skipped(format!("frame {}: instance {} lost every point to augmentation", frame.id, inst.id)));
+    }
+    let pixels = sample_pixels(&crop, cfg.points, rng);
+    let points = pixels.iter().map(|&i| crop.pcd[i as usize].expect("sampled pixels are valid")).collect();
+    let observed = observed_grids(frame, cloud, inst.id, &grid);
+    let full = if cfg.full_grids { Some(full_grids(frame, index, models, &grid)?) } else { None };
+    Ok(Extracted::Sample(Box::new(Sample {
+        frame_id: frame.id.clone(),
+        instance_id: inst.id,
+        class_id: inst.class_id,
+        crop,
+        points,
+        pixels,
+        grid,
+        pose: inst.cad_to_cam,
+        visibility: inst.visibility,
+        observed,
+        full,
+        valid_points,
+    })))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn known_mask_gives_known_box_and_scale() {
+        // A 20x10 (w x h) image with a 6 wide, 3 high mask at x 4..10, y 2..5.
+        let (w, h) = (20usize, 10usize);
+        let inside = |x: usize, y: usize| (4..10).contains(&x) && (2..5).contains(&y);
+        assert_eq!(mask_bbox(inside, w, h), Some((2, 4, 5, 10)));
+        let rgb: Vec<u8> = (0..w * h).flat_map(|i| if inside(i % w, i / w) { [200, 100, 50] } else { [0, 0, 0] }).collect();
+        let pcd: Vec<Option<[f32; 3]>> = (0..w * h).map(|i| inside(i % w, i / w).then_some([i as f32, 0.0, 1.0])).collect();
+        let crop = centerize(w, &rgb, &pcd, (2, 4, 5, 10), 12);
+        // Longer side 6 -> 12: scale 2, so 12 x 6 pasted at rows 3..9.
+        for y in 0..12 {
+            for x in 0..12 {
+                let filled = (3..9).contains(&y);
+                assert_eq!(crop.pcd[y * 12 + x].is_some(), filled, "({x}, {y})");
+                assert_eq!(crop.rgb[(y * 12 + x) * 3] == 200, filled);
+            }
+        }
+        assert_eq!(crop.valid(), 72);
+        // Nearest: crop pixel (0, 3) is source (4, 2).
+        assert_eq!(crop.pcd[3 * 12].unwrap()[0], (2 * w + 4) as f32);
+    }
+
+    #[test]
+    fn point_sampling_tops_up_with_repeats() {
+        let crop = Crop { size: 4, rgb: vec![0; 48], pcd: (0..16).map(|i| (i % 3 == 0).then_some([i as f32; 3])).collect() };
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let s = sample_pixels(&crop, 10, &mut rng);
+        assert_eq!(s.len(), 10);
+        assert!(s.iter().all(|&i| i % 3 == 0));
+        let mut distinct = s.clone();
+        distinct.sort();
+        distinct.dedup();
+        assert_eq!(distinct.len(), 6, "all 6 valid pixels are used before repeats");
+        assert_eq!(median(&[[1.0, 5.0, 0.0], [3.0, 1.0, 0.0]]).unwrap(), Point3::new(2.0, 3.0, 0.0));
+    }
+}
