@@ -50,7 +50,11 @@ impl Default for Augmentation {
 }
 
 fn uniform(rng: &mut impl Rng, r: [f64; 2]) -> f64 {
-    if r[1] > r[0] { rng.random_range(r[0]..r[1]) } else { r[0] }
+    if r[1] > r[0] {
+        rng.random_range(r[0]..r[1])
+    } else {
+        r[0]
+    }
 }
 
 /// Connected components (4-neighbourhood) of a mask: a label per pixel (0 = off) and sizes.
@@ -96,7 +100,9 @@ fn components(mask: &[bool], size: usize) -> (Vec<u32>, Vec<usize>) {
 /// others, and re-centres the result. Returns the crop unchanged when nothing would be left.
 fn augment_mask(crop: Crop, cfg: &Augmentation, rng: &mut impl Rng) -> Crop {
     let s = crop.size;
-    let Some((y1, x1, y2, x2)) = mask_bbox(|x, y| crop.pcd[y * s + x].is_some(), s, s) else { return crop };
+    let Some((y1, x1, y2, x2)) = mask_bbox(|x, y| crop.pcd[y * s + x].is_some(), s, s) else {
+        return crop;
+    };
     let (h, w) = ((y2 - y1) as f64, (x2 - x1) as f64);
     let (mut wy1, mut wx1, mut wy2, mut wx2) = (0usize, 0usize, s, s);
     let cut = rng.random::<f64>() * cfg.truncate;
@@ -106,8 +112,11 @@ fn augment_mask(crop: Crop, cfg: &Augmentation, rng: &mut impl Rng) -> Crop {
         2 => wx1 = (cut * w) as usize,
         _ => wx2 = s - (cut * w) as usize,
     }
-    let mut mask: Vec<bool> =
-        (0..s * s).map(|i| crop.pcd[i].is_some() && (wy1..wy2).contains(&(i / s)) && (wx1..wx2).contains(&(i % s))).collect();
+    let mut mask: Vec<bool> = (0..s * s)
+        .map(|i| {
+            crop.pcd[i].is_some() && (wy1..wy2).contains(&(i / s)) && (wx1..wx2).contains(&(i % s))
+        })
+        .collect();
     if cfg.drop_blobs {
         let (label, sizes) = components(&mask, s);
         if sizes.len() > 2 {
@@ -128,7 +137,9 @@ fn augment_mask(crop: Crop, cfg: &Augmentation, rng: &mut impl Rng) -> Crop {
             }
         }
     }
-    let Some(bbox) = mask_bbox(|x, y| mask[y * s + x], s, s) else { return crop };
+    let Some(bbox) = mask_bbox(|x, y| mask[y * s + x], s, s) else {
+        return crop;
+    };
     let mut rgb = crop.rgb;
     let mut pcd = crop.pcd;
     for i in 0..s * s {
@@ -158,7 +169,7 @@ fn rgb_to_hsv(r: f64, g: f64, b: f64) -> (f64, f64, f64) {
 
 fn hsv_to_rgb(h: f64, s: f64, v: f64) -> (f64, f64, f64) {
     let h6 = h.rem_euclid(1.0) * 6.0;
-    let i = h6.floor();
+    let i = h6 as i32 as f64; // h6 in [0, 6)
     let f = h6 - i;
     let (p, q, t) = (v * (1.0 - s), v * (1.0 - f * s), v * (1.0 - (1.0 - f) * s));
     match i as i32 {
@@ -171,36 +182,46 @@ fn hsv_to_rgb(h: f64, s: f64, v: f64) -> (f64, f64, f64) {
     }
 }
 
-/// Separable Gaussian blur of an RGB8 square image.
+/// Separable Gaussian blur of an RGB8 square image (edges clamped).
 fn blur(rgb: &mut [u8], size: usize, sigma: f64) {
     if sigma < 0.1 {
         return;
     }
-    let r = (3.0 * sigma).ceil() as i64;
-    let kernel: Vec<f64> = (-r..=r).map(|d| (-(d * d) as f64 / (2.0 * sigma * sigma)).exp()).collect();
-    let norm: f64 = kernel.iter().sum();
-    let mut tmp = vec![0f64; rgb.len()];
+    let r = (3.0 * sigma).ceil() as usize;
+    let kernel: Vec<f32> = (0..=2 * r)
+        .map(|k| (-((k as f32 - r as f32).powi(2)) / (2.0 * (sigma * sigma) as f32)).exp())
+        .collect();
+    let norm: f32 = kernel.iter().sum();
+    let kernel: Vec<f32> = kernel.iter().map(|k| k / norm).collect();
+    let clamp = |i: isize| i.clamp(0, size as isize - 1) as usize;
+    let src: Vec<f32> = rgb.iter().map(|&v| v as f32).collect();
+    let mut tmp = vec![0f32; rgb.len()];
     for y in 0..size {
+        let row = y * size;
         for x in 0..size {
-            for c in 0..3 {
-                let mut acc = 0.0;
-                for (k, wk) in kernel.iter().enumerate() {
-                    let xx = (x as i64 + k as i64 - r).clamp(0, size as i64 - 1) as usize;
-                    acc += wk * rgb[(y * size + xx) * 3 + c] as f64;
-                }
-                tmp[(y * size + x) * 3 + c] = acc / norm;
+            let mut acc = [0f32; 3];
+            for (k, wk) in kernel.iter().enumerate() {
+                let xx = clamp(x as isize + k as isize - r as isize);
+                let o = (row + xx) * 3;
+                acc[0] += wk * src[o];
+                acc[1] += wk * src[o + 1];
+                acc[2] += wk * src[o + 2];
             }
+            tmp[(row + x) * 3..(row + x) * 3 + 3].copy_from_slice(&acc);
         }
     }
     for y in 0..size {
         for x in 0..size {
+            let mut acc = [0f32; 3];
+            for (k, wk) in kernel.iter().enumerate() {
+                let o = (clamp(y as isize + k as isize - r as isize) * size + x) * 3;
+                acc[0] += wk * tmp[o];
+                acc[1] += wk * tmp[o + 1];
+                acc[2] += wk * tmp[o + 2];
+            }
+            let o = (y * size + x) * 3;
             for c in 0..3 {
-                let mut acc = 0.0;
-                for (k, wk) in kernel.iter().enumerate() {
-                    let yy = (y as i64 + k as i64 - r).clamp(0, size as i64 - 1) as usize;
-                    acc += wk * tmp[(yy * size + x) * 3 + c];
-                }
-                rgb[(y * size + x) * 3 + c] = (acc / norm).round().clamp(0.0, 255.0) as u8;
+                rgb[o + c] = (acc[c] + 0.5).clamp(0.0, 255.0) as u8;
             }
         }
     }
@@ -212,16 +233,19 @@ fn resize_rgb(rgb: &[u8], from: usize, to: usize) -> Vec<u8> {
     let s = from as f64 / to as f64;
     for y in 0..to {
         let fy = ((y as f64 + 0.5) * s - 0.5).clamp(0.0, from as f64 - 1.0);
-        let (y0, wy) = (fy.floor() as usize, fy.fract());
+        let y0 = fy as usize;
+        let wy = fy - y0 as f64;
         let y1 = (y0 + 1).min(from - 1);
         for x in 0..to {
             let fx = ((x as f64 + 0.5) * s - 0.5).clamp(0.0, from as f64 - 1.0);
-            let (x0, wx) = (fx.floor() as usize, fx.fract());
+            let x0 = fx as usize;
+            let wx = fx - x0 as f64;
             let x1 = (x0 + 1).min(from - 1);
             for c in 0..3 {
                 let p = |yy: usize, xx: usize| rgb[(yy * from + xx) * 3 + c] as f64;
-                let v = (p(y0, x0) * (1.0 - wx) + p(y0, x1) * wx) * (1.0 - wy) + (p(y1, x0) * (1.0 - wx) + p(y1, x1) * wx) * wy;
-                out[(y * to + x) * 3 + c] = v.round().clamp(0.0, 255.0) as u8;
+                let v = (p(y0, x0) * (1.0 - wx) + p(y0, x1) * wx) * (1.0 - wy)
+                    + (p(y1, x0) * (1.0 - wx) + p(y1, x1) * wx) * wy;
+                out[(y * to + x) * 3 + c] = (v + 0.5).clamp(0.0, 255.0) as u8;
             }
         }
     }
@@ -244,12 +268,17 @@ pub fn augment_crop(crop: Crop, cfg: &Augmentation, rng: &mut impl Rng) -> Crop 
     let s = crop.size;
     // Colour.
     let contrast = uniform(rng, cfg.contrast);
-    let (sat, val, hue) = (uniform(rng, cfg.saturation_value), uniform(rng, cfg.saturation_value), uniform(rng, cfg.hue));
+    let (sat, val, hue) = (
+        uniform(rng, cfg.saturation_value),
+        uniform(rng, cfg.saturation_value),
+        uniform(rng, cfg.hue),
+    );
     for px in crop.rgb.chunks_exact_mut(3) {
-        let c = [px[0], px[1], px[2]].map(|v| ((v as f64 - 128.0) * contrast + 128.0).clamp(0.0, 255.0) / 255.0);
+        let c = [px[0], px[1], px[2]]
+            .map(|v| ((v as f64 - 128.0) * contrast + 128.0).clamp(0.0, 255.0) / 255.0);
         let (h, sv, v) = rgb_to_hsv(c[0], c[1], c[2]);
         let (r, g, b) = hsv_to_rgb(h * hue, (sv * sat).min(1.0), (v * val).min(1.0));
-        px.copy_from_slice(&[r, g, b].map(|x| (x * 255.0).round().clamp(0.0, 255.0) as u8));
+        px.copy_from_slice(&[r, g, b].map(|x| (x * 255.0 + 0.5).clamp(0.0, 255.0) as u8));
     }
     blur(&mut crop.rgb, s, uniform(rng, cfg.blur_sigma));
     let f = uniform(rng, cfg.resize);
@@ -278,30 +307,67 @@ mod tests {
 
     fn blob_crop() -> Crop {
         let s = 64;
-        let inside = |x: usize, y: usize| ((10..40).contains(&x) && (10..50).contains(&y)) || ((50..58).contains(&x) && (5..12).contains(&y));
+        let inside = |x: usize, y: usize| {
+            ((10..40).contains(&x) && (10..50).contains(&y))
+                || ((50..58).contains(&x) && (5..12).contains(&y))
+        };
         Crop {
             size: s,
-            rgb: (0..s * s).flat_map(|i| if inside(i % s, i / s) { [180, 90, 40] } else { [0; 3] }).collect(),
-            pcd: (0..s * s).map(|i| inside(i % s, i / s).then_some([0.0, 0.0, 0.5])).collect(),
+            rgb: (0..s * s)
+                .flat_map(|i| {
+                    if inside(i % s, i / s) {
+                        [180, 90, 40]
+                    } else {
+                        [0; 3]
+                    }
+                })
+                .collect(),
+            pcd: (0..s * s)
+                .map(|i| inside(i % s, i / s).then_some([0.0, 0.0, 0.5]))
+                .collect(),
         }
     }
 
     #[test]
     fn same_seed_same_augmentation() {
         let cfg = Augmentation::default();
-        let a = augment_crop(blob_crop(), &cfg, &mut rand_chacha::ChaCha8Rng::seed_from_u64(4));
-        let b = augment_crop(blob_crop(), &cfg, &mut rand_chacha::ChaCha8Rng::seed_from_u64(4));
+        let a = augment_crop(
+            blob_crop(),
+            &cfg,
+            &mut rand_chacha::ChaCha8Rng::seed_from_u64(4),
+        );
+        let b = augment_crop(
+            blob_crop(),
+            &cfg,
+            &mut rand_chacha::ChaCha8Rng::seed_from_u64(4),
+        );
         assert_eq!(a.rgb, b.rgb);
         assert_eq!(a.pcd, b.pcd);
-        let c = augment_crop(blob_crop(), &cfg, &mut rand_chacha::ChaCha8Rng::seed_from_u64(5));
+        let c = augment_crop(
+            blob_crop(),
+            &cfg,
+            &mut rand_chacha::ChaCha8Rng::seed_from_u64(5),
+        );
         assert_ne!(a.pcd, c.pcd);
         // Points moved by the noise, about 3 mm.
-        let dz: Vec<f64> = a.pcd.iter().flatten().map(|p| (p[2] - 0.5) as f64).collect();
+        let dz: Vec<f64> = a
+            .pcd
+            .iter()
+            .flatten()
+            .map(|p| (p[2] - 0.5) as f64)
+            .collect();
         let sd = (dz.iter().map(|d| d * d).sum::<f64>() / dz.len() as f64).sqrt();
         assert!(sd > 0.002 && sd < 0.004, "{sd}");
         // Disabled is the identity.
-        let off = Augmentation { enabled: false, ..cfg };
-        let d = augment_crop(blob_crop(), &off, &mut rand_chacha::ChaCha8Rng::seed_from_u64(4));
+        let off = Augmentation {
+            enabled: false,
+            ..cfg
+        };
+        let d = augment_crop(
+            blob_crop(),
+            &off,
+            &mut rand_chacha::ChaCha8Rng::seed_from_u64(4),
+        );
         assert_eq!(d.rgb, blob_crop().rgb);
     }
 

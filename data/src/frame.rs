@@ -54,7 +54,8 @@ impl Frame {
     }
 
     pub fn cloud(&self) -> OrganizedCloud {
-        OrganizedCloud::from_depth(&self.depth, &self.intrinsics).expect("frame images share the camera size")
+        OrganizedCloud::from_depth(&self.depth, &self.intrinsics)
+            .expect("frame images share the camera size")
     }
 
     /// Checks that the images agree in size with the camera.
@@ -79,7 +80,13 @@ impl Frame {
 
 fn same_size<T>(path: &Path, img: &Image<T>, w: u32, h: u32) -> Result<()> {
     if img.width != w || img.height != h {
-        return Err(DataError::format(path, format!("image is {}x{}, expected {w}x{h} like the colour image", img.width, img.height)));
+        return Err(DataError::format(
+            path,
+            format!(
+                "image is {}x{}, expected {w}x{h} like the colour image",
+                img.width, img.height
+            ),
+        ));
     }
     Ok(())
 }
@@ -106,7 +113,9 @@ impl std::str::FromStr for SplitName {
             "train" => Ok(Self::Train),
             "val" => Ok(Self::Val),
             "all" => Ok(Self::All),
-            _ => Err(DataError::invalid(format!("split `{s}`: expected train, val or all"))),
+            _ => Err(DataError::invalid(format!(
+                "split `{s}`: expected train, val or all"
+            ))),
         }
     }
 }
@@ -114,7 +123,10 @@ impl std::str::FromStr for SplitName {
 impl ClutteredYcb {
     pub fn open(root: &Path) -> Result<Self> {
         let info = DatasetInfo::read(&root.join("dataset.json"))?;
-        Ok(Self { root: root.to_path_buf(), info })
+        Ok(Self {
+            root: root.to_path_buf(),
+            info,
+        })
     }
 
     /// The `(scene, frame)` pairs of a split whose scene folder is complete.
@@ -136,7 +148,9 @@ impl ClutteredYcb {
         let dir = format::scene_dir(&self.root, scene);
         let meta_path = format::frame_file(&dir, frame, "meta.json");
         let meta = FrameMeta::read(&meta_path)?;
-        let intr = meta.intrinsics().map_err(|e| DataError::format(&meta_path, e.to_string()))?;
+        let intr = meta
+            .intrinsics()
+            .map_err(|e| DataError::format(&meta_path, e.to_string()))?;
         let color_path = format::frame_file(&dir, frame, "color.png");
         let color = imageio::read_rgb(&color_path)?;
         same_size(&color_path, &color, intr.width, intr.height)?;
@@ -147,20 +161,31 @@ impl ClutteredYcb {
         let label = imageio::read_label(&label_path)?;
         same_size(&label_path, &label, intr.width, intr.height)?;
         let scene_path = dir.join("scene.json");
-        let layout: SceneLayout = serde_json::from_slice(&std::fs::read(&scene_path).map_err(|e| DataError::io(&scene_path, e))?)
-            .map_err(|e| DataError::format(&scene_path, format!("not a valid scene.json: {e}")))?;
+        let layout: SceneLayout = serde_json::from_slice(
+            &std::fs::read(&scene_path).map_err(|e| DataError::io(&scene_path, e))?,
+        )
+        .map_err(|e| DataError::format(&scene_path, format!("not a valid scene.json: {e}")))?;
         let scale = meta.depth_scale;
         let f = Frame {
             id: format!("{scene:06}/{frame:06}"),
             intrinsics: intr,
             rgb: color.data,
-            depth: depth.data.iter().map(|&d| (d as f64 / scale) as f32).collect(),
+            depth: depth
+                .data
+                .iter()
+                .map(|&d| (d as f64 / scale) as f32)
+                .collect(),
             label: label.data,
             cam_to_world: Some(meta.cam_to_world),
             instances: meta
                 .instances
                 .iter()
-                .map(|i| Instance { id: i.instance_id, class_id: i.class_id, cad_to_cam: i.cad_to_cam, visibility: Some(i.visibility) })
+                .map(|i| Instance {
+                    id: i.instance_id,
+                    class_id: i.class_id,
+                    cad_to_cam: i.cad_to_cam,
+                    visibility: Some(i.visibility),
+                })
                 .collect(),
             layout: Some(layout),
         };
@@ -179,16 +204,26 @@ pub struct YcbVideo {
 impl YcbVideo {
     pub fn open(root: &Path) -> Result<Self> {
         if !root.join("data").is_dir() {
-            return Err(DataError::format(root, "not a YCB-Video folder: expected data/<seq>/<frame>-color.png"));
+            return Err(DataError::format(
+                root,
+                "not a YCB-Video folder: expected data/<seq>/<frame>-color.png",
+            ));
         }
-        Ok(Self { root: root.to_path_buf() })
+        Ok(Self {
+            root: root.to_path_buf(),
+        })
     }
 
     /// Frame ids (`<seq>/<frame>`) listed in `image_sets/<name>.txt`.
     pub fn image_set(&self, name: &str) -> Result<Vec<String>> {
         let path = self.root.join("image_sets").join(format!("{name}.txt"));
         let text = std::fs::read_to_string(&path).map_err(|e| DataError::io(&path, e))?;
-        Ok(text.lines().map(str::trim).filter(|l| !l.is_empty()).map(String::from).collect())
+        Ok(text
+            .lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty())
+            .map(String::from)
+            .collect())
     }
 
     /// Reads frame `<seq>/<frame>`; see [`read_ycb_video_frame`].
@@ -202,7 +237,10 @@ impl YcbVideo {
 /// computed by rendering each model alone at its pose.
 pub fn read_ycb_video_frame(prefix: &Path, models: Option<&ModelSet>) -> Result<Frame> {
     let file = |kind: &str| {
-        let name = format!("{}-{kind}", prefix.file_name().and_then(|n| n.to_str()).unwrap_or(""));
+        let name = format!(
+            "{}-{kind}",
+            prefix.file_name().and_then(|n| n.to_str()).unwrap_or("")
+        );
         prefix.with_file_name(name)
     };
     let color_path = file("color.png");
@@ -215,25 +253,55 @@ pub fn read_ycb_video_frame(prefix: &Path, models: Option<&ModelSet>) -> Result<
     same_size(&label_path, &label, color.width, color.height)?;
     let meta_path = file("meta.mat");
     let meta = YcbVideoMeta::read(&meta_path)?;
-    let intr = meta.intrinsics(color.width, color.height).map_err(|e| DataError::format(&meta_path, e.to_string()))?;
+    let intr = meta
+        .intrinsics(color.width, color.height)
+        .map_err(|e| DataError::format(&meta_path, e.to_string()))?;
     let mut instances = Vec::new();
     for (&class_id, pose) in meta.class_ids.iter().zip(&meta.poses) {
         if class_id == 0 || class_id > u16::MAX as u32 {
-            return Err(DataError::format(&meta_path, format!("class id {class_id} in cls_indexes is not a YCB-Video class")));
+            return Err(DataError::format(
+                &meta_path,
+                format!("class id {class_id} in cls_indexes is not a YCB-Video class"),
+            ));
         }
         let visibility = models.and_then(|m| m.get(class_id)).map(|m| {
-            let mask = render_alone_mask(&intr, &RenderObject { mesh: &m.mesh, pose: *pose, instance_id: 1 });
+            let mask = render_alone_mask(
+                &intr,
+                &RenderObject {
+                    mesh: &m.mesh,
+                    pose: *pose,
+                    instance_id: 1,
+                },
+            );
             let alone = mask.iter().filter(|&&v| v).count();
-            let visible = label.data.iter().zip(&mask).filter(|(l, m)| **m && **l as u32 == class_id).count();
-            if alone == 0 { 0.0 } else { visible as f64 / alone as f64 }
+            let visible = label
+                .data
+                .iter()
+                .zip(&mask)
+                .filter(|(l, m)| **m && **l as u32 == class_id)
+                .count();
+            if alone == 0 {
+                0.0
+            } else {
+                (visible as f64 / alone as f64).min(1.0)
+            }
         });
-        instances.push(Instance { id: class_id as u16, class_id, cad_to_cam: *pose, visibility });
+        instances.push(Instance {
+            id: class_id as u16,
+            class_id,
+            cad_to_cam: *pose,
+            visibility,
+        });
     }
     let f = Frame {
         id: prefix.display().to_string(),
         intrinsics: intr,
         rgb: color.data,
-        depth: depth.data.iter().map(|&d| (d as f64 / meta.factor_depth) as f32).collect(),
+        depth: depth
+            .data
+            .iter()
+            .map(|&d| (d as f64 / meta.factor_depth) as f32)
+            .collect(),
         label: label.data,
         cam_to_world: None,
         instances,

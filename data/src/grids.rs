@@ -26,13 +26,21 @@ impl GridFrame {
     /// The standard frame (notes §0): `origin = centre - (dim / 2 - 0.5) * pitch`.
     pub fn centred(centre: &Point3<f64>, pitch: f64, dim: usize) -> Self {
         let half = (dim as f64 / 2.0 - 0.5) * pitch;
-        Self { origin: [centre.x - half, centre.y - half, centre.z - half], pitch, dim }
+        Self {
+            origin: [centre.x - half, centre.y - half, centre.z - half],
+            pitch,
+            dim,
+        }
     }
 
     /// Centre of the grid (between the two middle voxels), camera frame.
     pub fn centre(&self) -> Point3<f64> {
         let half = (self.dim as f64 / 2.0 - 0.5) * self.pitch;
-        Point3::new(self.origin[0] + half, self.origin[1] + half, self.origin[2] + half)
+        Point3::new(
+            self.origin[0] + half,
+            self.origin[1] + half,
+            self.origin[2] + half,
+        )
     }
 
     pub fn len(&self) -> usize {
@@ -57,18 +65,28 @@ impl GridFrame {
 
     /// Continuous voxel coordinates of a point: `(p - origin) / pitch`.
     pub fn to_voxel(&self, p: &Point3<f64>) -> Vector3<f64> {
-        Vector3::new((p.x - self.origin[0]) / self.pitch, (p.y - self.origin[1]) / self.pitch, (p.z - self.origin[2]) / self.pitch)
+        Vector3::new(
+            (p.x - self.origin[0]) / self.pitch,
+            (p.y - self.origin[1]) / self.pitch,
+            (p.z - self.origin[2]) / self.pitch,
+        )
     }
 
     /// Index of the voxel holding `p` (nearest centre), if inside the grid.
+    #[inline]
     pub fn voxel_of(&self, p: &Point3<f64>) -> Option<usize> {
-        let v = self.to_voxel(p);
+        // round() is a libm call on baseline x86-64; for a >= 0, `a as usize` is floor(a).
         let d = self.dim as f64;
-        let (i, j, k) = (v.x.round(), v.y.round(), v.z.round());
-        if i < 0.0 || j < 0.0 || k < 0.0 || i >= d || j >= d || k >= d {
+        let inv = 1.0 / self.pitch;
+        let a = [
+            (p.x - self.origin[0]) * inv + 0.5,
+            (p.y - self.origin[1]) * inv + 0.5,
+            (p.z - self.origin[2]) * inv + 0.5,
+        ];
+        if a.iter().any(|&c| !(0.0..d).contains(&c)) {
             return None;
         }
-        Some(self.index(i as usize, j as usize, k as usize))
+        Some(self.index(a[0] as usize, a[1] as usize, a[2] as usize))
     }
 
     /// Calls `f(index, centre)` for every voxel.
@@ -100,7 +118,9 @@ pub struct ObservedGrids {
 impl ObservedGrids {
     /// Voxels that are none of the three.
     pub fn unknown(&self) -> Grid {
-        (0..self.target.len()).map(|i| !(self.target[i] || self.nontarget[i] || self.free[i])).collect()
+        (0..self.target.len())
+            .map(|i| !(self.target[i] || self.nontarget[i] || self.free[i]))
+            .collect()
     }
 }
 
@@ -109,7 +129,12 @@ impl ObservedGrids {
 const FREE_MARGIN_VOXELS: f64 = 0.87;
 
 /// Builds the observed grids of instance `target_id` from one view.
-pub fn observed_grids(frame: &Frame, cloud: &OrganizedCloud, target_id: u16, gf: &GridFrame) -> ObservedGrids {
+pub fn observed_grids(
+    frame: &Frame,
+    cloud: &OrganizedCloud,
+    target_id: u16,
+    gf: &GridFrame,
+) -> ObservedGrids {
     let n = gf.len();
     let mut target = vec![false; n];
     let mut nontarget = vec![false; n];
@@ -135,9 +160,14 @@ pub fn observed_grids(frame: &Frame, cloud: &OrganizedCloud, target_id: u16, gf:
         if nontarget[idx] {
             return;
         }
-        let Some((u, v)) = intr.project(&c) else { return };
-        let (u, v) = (u.round() as i64, v.round() as i64);
-        if u < 0 || v < 0 || u >= w || v >= h {
+        let Some((u, v)) = intr.project(&c) else {
+            return;
+        };
+        if u < -0.5 || v < -0.5 {
+            return;
+        }
+        let (u, v) = ((u + 0.5) as i64, (v + 0.5) as i64);
+        if u >= w || v >= h {
             return;
         }
         let d = frame.depth[(v * w + u) as usize] as f64;
@@ -145,7 +175,11 @@ pub fn observed_grids(frame: &Frame, cloud: &OrganizedCloud, target_id: u16, gf:
             free[idx] = true;
         }
     });
-    ObservedGrids { target, nontarget, free }
+    ObservedGrids {
+        target,
+        nontarget,
+        free,
+    }
 }
 
 /// Ground-truth solid occupancy of CAD models at their true poses.
@@ -161,37 +195,61 @@ pub struct FullGrids {
     pub background: Grid,
 }
 
-fn solid_into(model: &ObjectModel, cad_to_cam: &crate::geometry::Pose, gf: &GridFrame, mut mark: impl FnMut(usize)) {
-    let solid = model.solid_occupancy();
-    let to_cad = cad_to_cam.inverse();
-    // Only voxels whose centres can be inside: the model's bounding sphere in the grid.
+/// Marks the target-grid voxels holding any solid cell of `model` at `cad_to_cam` (the authors'
+/// binvox solid voxel centres binned into the grid with rounding).
+fn solid_into(
+    model: &ObjectModel,
+    cad_to_cam: &crate::geometry::Pose,
+    gf: &GridFrame,
+    mut mark: impl FnMut(usize),
+) {
+    // Skip objects whose bounding sphere misses the grid.
     let c = cad_to_cam * model.aabb().center();
     let r = model.diagonal() / 2.0 + gf.pitch;
-    let lo = gf.to_voxel(&(c - Vector3::repeat(r)));
-    let hi = gf.to_voxel(&(c + Vector3::repeat(r)));
-    let span = |a: f64, b: f64| -> std::ops::Range<usize> {
-        let start = a.floor().max(0.0);
-        let end = (b.ceil() + 1.0).min(gf.dim as f64);
-        if end <= start { 0..0 } else { start as usize..end as usize }
-    };
-    for i in span(lo.x, hi.x) {
-        for j in span(lo.y, hi.y) {
-            for k in span(lo.z, hi.z) {
-                let p = to_cad * gf.voxel_centre(i, j, k);
-                if solid.contains(&p) {
-                    mark(gf.index(i, j, k));
-                }
-            }
+    let (lo, hi) = (
+        gf.to_voxel(&(c - Vector3::repeat(r))),
+        gf.to_voxel(&(c + Vector3::repeat(r))),
+    );
+    let d = gf.dim as f64;
+    if (0..3).any(|k| hi[k] < -0.5 || lo[k] > d - 0.5) {
+        return;
+    }
+    // Fold the grid transform into the pose: voxel coordinates + 0.5 = A p + b.
+    let inv = (1.0 / gf.pitch) as f32;
+    let r = cad_to_cam
+        .rotation
+        .to_rotation_matrix()
+        .into_inner()
+        .cast::<f32>()
+        * inv;
+    let t = cad_to_cam.translation.vector.cast::<f32>();
+    let b = Vector3::new(
+        (t.x - gf.origin[0] as f32) * inv + 0.5,
+        (t.y - gf.origin[1] as f32) * inv + 0.5,
+        (t.z - gf.origin[2] as f32) * inv + 0.5,
+    );
+    let dim = gf.dim as f32;
+    for p in &model.solid_occupancy().centres {
+        let a = r * p.coords + b;
+        if a.x >= 0.0 && a.y >= 0.0 && a.z >= 0.0 && a.x < dim && a.y < dim && a.z < dim {
+            mark(gf.index(a.x as usize, a.y as usize, a.z as usize));
         }
     }
 }
 
 /// Builds the full grids of the instance at `target` (an index into `frame.instances`).
-pub fn full_grids(frame: &Frame, target: usize, models: &ModelSet, gf: &GridFrame) -> Result<FullGrids> {
+pub fn full_grids(
+    frame: &Frame,
+    target: usize,
+    models: &ModelSet,
+    gf: &GridFrame,
+) -> Result<FullGrids> {
     let n = gf.len();
     let t = &frame.instances[target];
     let mut target_grid = vec![false; n];
-    solid_into(models.require(t.class_id)?, &t.cad_to_cam, gf, |i| target_grid[i] = true);
+    solid_into(models.require(t.class_id)?, &t.cad_to_cam, gf, |i| {
+        target_grid[i] = true
+    });
     let mut nontarget = vec![0u16; n];
     let mut others = Vec::new();
     for (k, inst) in frame.instances.iter().enumerate() {
@@ -199,7 +257,10 @@ pub fn full_grids(frame: &Frame, target: usize, models: &ModelSet, gf: &GridFram
             continue;
         }
         let Some(model) = models.get(inst.class_id) else {
-            return Err(DataError::invalid(format!("frame {}: instance {} has class {} without a model", frame.id, inst.id, inst.class_id)));
+            return Err(DataError::invalid(format!(
+                "frame {}: instance {} has class {} without a model",
+                frame.id, inst.id, inst.class_id
+            )));
         };
         others.push(inst.id);
         let label = others.len() as u16;
@@ -223,7 +284,12 @@ pub fn full_grids(frame: &Frame, target: usize, models: &ModelSet, gf: &GridFram
             }
         });
     }
-    Ok(FullGrids { target: target_grid, nontarget, others, background })
+    Ok(FullGrids {
+        target: target_grid,
+        nontarget,
+        others,
+        background,
+    })
 }
 
 /// The occupancy the network is given, by channel: self (the target's observed voxels),
@@ -238,11 +304,17 @@ pub struct OccupancyInput {
 impl OccupancyInput {
     /// The authors' single "impenetrable" channel: other or free.
     pub fn impenetrable(&self) -> Grid {
-        self.other.iter().zip(&self.free).map(|(a, b)| *a || *b).collect()
+        self.other
+            .iter()
+            .zip(&self.free)
+            .map(|(a, b)| *a || *b)
+            .collect()
     }
 
     pub fn unknown(&self) -> Grid {
-        (0..self.self_.len()).map(|i| !(self.self_[i] || self.other[i] || self.free[i])).collect()
+        (0..self.self_.len())
+            .map(|i| !(self.self_[i] || self.other[i] || self.free[i]))
+            .collect()
     }
 }
 
@@ -293,19 +365,29 @@ impl OccupancyCase {
             "observed" => Ok(Self::EmptyNontarget),
             "target" => Ok(Self::TargetOracle),
             "target+bg" => Ok(Self::TargetBgOracle),
-            _ => Err(DataError::invalid(format!("occupancy case `{name}`: expected none, observed, target or target+bg"))),
+            _ => Err(DataError::invalid(format!(
+                "occupancy case `{name}`: expected none, observed, target or target+bg"
+            ))),
         }
     }
 
     pub fn needs_full(&self) -> bool {
-        !matches!(self, Self::None | Self::Empty | Self::Nontarget | Self::EmptyNontarget)
+        !matches!(
+            self,
+            Self::None | Self::Empty | Self::Nontarget | Self::EmptyNontarget
+        )
     }
 }
 
 /// Combines observed and full grids into the network's occupancy input for `case`. "Minus
 /// target" is an and-not (the authors' code used XOR, which leaked target voxels in).
 /// `rng` picks the subset of other instances for the `*_full` training cases.
-pub fn occupancy_input(obs: &ObservedGrids, full: Option<&FullGrids>, case: OccupancyCase, rng: &mut impl Rng) -> Result<OccupancyInput> {
+pub fn occupancy_input(
+    obs: &ObservedGrids,
+    full: Option<&FullGrids>,
+    case: OccupancyCase,
+    rng: &mut impl Rng,
+) -> Result<OccupancyInput> {
     let n = obs.target.len();
     let t = &obs.target;
     let e: Grid = (0..n).map(|i| obs.free[i] && !t[i]).collect();
@@ -318,9 +400,17 @@ pub fn occupancy_input(obs: &ObservedGrids, full: Option<&FullGrids>, case: Occu
             OccupancyCase::Nontarget => (nn, zeros),
             _ => (nn, e),
         };
-        return Ok(OccupancyInput { self_: t.clone(), other, free });
+        return Ok(OccupancyInput {
+            self_: t.clone(),
+            other,
+            free,
+        });
     }
-    let full = full.ok_or_else(|| DataError::invalid(format!("occupancy case {case:?} needs the full ground-truth grids")))?;
+    let full = full.ok_or_else(|| {
+        DataError::invalid(format!(
+            "occupancy case {case:?} needs the full ground-truth grids"
+        ))
+    })?;
     let tf = &full.target;
     let k = full.others.len();
     // Nf: all other instances for the oracles, a random non-empty subset for training.
@@ -340,8 +430,12 @@ pub fn occupancy_input(obs: &ObservedGrids, full: Option<&FullGrids>, case: Occu
             c
         }
     };
-    let nf: Grid = (0..n).map(|i| full.nontarget[i] != 0 && chosen[full.nontarget[i] as usize] && !tf[i] && !t[i]).collect();
-    let o: Grid = (0..n).map(|i| !tf[i] && !nf[i] && !e[i] && !t[i] && !nn[i]).collect();
+    let nf: Grid = (0..n)
+        .map(|i| full.nontarget[i] != 0 && chosen[full.nontarget[i] as usize] && !tf[i] && !t[i])
+        .collect();
+    let o: Grid = (0..n)
+        .map(|i| !tf[i] && !nf[i] && !e[i] && !t[i] && !nn[i])
+        .collect();
     let or = |a: &Grid, b: &Grid| -> Grid { a.iter().zip(b).map(|(x, y)| *x || *y).collect() };
     let (other, free) = match case {
         OccupancyCase::NontargetFull => (nf, zeros),
@@ -354,14 +448,20 @@ pub fn occupancy_input(obs: &ObservedGrids, full: Option<&FullGrids>, case: Occu
         }
         OccupancyCase::TargetOracle => (nf, e),
         OccupancyCase::TargetBgOracle => {
-            let bg: Grid = (0..n).map(|i| full.background[i] && !t[i] && !e[i]).collect();
+            let bg: Grid = (0..n)
+                .map(|i| full.background[i] && !t[i] && !e[i])
+                .collect();
             (or(&nf, &bg), e)
         }
         _ => unreachable!("observed-only cases returned above"),
     };
     // Free space wins over other only where it was observed; keep the channels disjoint.
     let other: Grid = other.iter().zip(&free).map(|(o, f)| *o && !*f).collect();
-    Ok(OccupancyInput { self_: t.clone(), other, free })
+    Ok(OccupancyInput {
+        self_: t.clone(),
+        other,
+        free,
+    })
 }
 
 /// Side of the solid occupancy grid a model is voxelised into (along its longest axis), as the
@@ -375,6 +475,8 @@ pub struct SolidGrid {
     pub cell: f64,
     pub dims: [usize; 3],
     pub bits: Vec<bool>,
+    /// Centres of the solid cells, CAD frame.
+    pub centres: Vec<Point3<f32>>,
 }
 
 impl SolidGrid {
@@ -388,12 +490,35 @@ impl SolidGrid {
         let bits: Vec<bool> = (0..dims[0] * dims[1] * dims[2])
             .into_par_iter()
             .map(|idx| {
-                let (i, j, k) = (idx / (dims[1] * dims[2]), (idx / dims[2]) % dims[1], idx % dims[2]);
-                let p = aabb.min + Vector3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5) * cell;
+                let (i, j, k) = (
+                    idx / (dims[1] * dims[2]),
+                    (idx / dims[2]) % dims[1],
+                    idx % dims[2],
+                );
+                let p =
+                    aabb.min + Vector3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5) * cell;
                 sdf.contains(&p.cast())
             })
             .collect();
-        Self { min: aabb.min, cell, dims, bits }
+        let centres = (0..bits.len())
+            .filter(|&idx| bits[idx])
+            .map(|idx| {
+                let (i, j, k) = (
+                    idx / (dims[1] * dims[2]),
+                    (idx / dims[2]) % dims[1],
+                    idx % dims[2],
+                );
+                (aabb.min + Vector3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5) * cell)
+                    .cast::<f32>()
+            })
+            .collect();
+        Self {
+            min: aabb.min,
+            cell,
+            dims,
+            bits,
+            centres,
+        }
     }
 
     pub fn contains(&self, p: &Point3<f64>) -> bool {
@@ -422,10 +547,26 @@ mod tests {
 
     fn plane_frame() -> (Frame, GridFrame) {
         // A wide box whose front face is the plane z = 0.6 facing the camera, labelled 2.
-        let intr = Intrinsics { fx: 300.0, fy: 300.0, cx: 80.0, cy: 60.0, width: 160, height: 120 };
+        let intr = Intrinsics {
+            fx: 300.0,
+            fy: 300.0,
+            cx: 80.0,
+            cy: 60.0,
+            width: 160,
+            height: 120,
+        };
         let mesh = cuboid(Vector3::new(2.0, 2.0, 0.2), [0.0, 1.0, 0.0, 1.0]);
         let pose = Pose::translation(0.0, 0.0, 0.7);
-        let out = render(&intr, &[RenderObject { mesh: &mesh, pose, instance_id: 2 }], None, &Light::default());
+        let out = render(
+            &intr,
+            &[RenderObject {
+                mesh: &mesh,
+                pose,
+                instance_id: 2,
+            }],
+            None,
+            &Light::default(),
+        );
         let frame = Frame {
             id: "plane".into(),
             intrinsics: intr,
@@ -433,7 +574,12 @@ mod tests {
             depth: out.depth,
             label: out.label,
             cam_to_world: None,
-            instances: vec![Instance { id: 2, class_id: 1, cad_to_cam: pose, visibility: Some(1.0) }],
+            instances: vec![Instance {
+                id: 2,
+                class_id: 1,
+                cad_to_cam: pose,
+                visibility: Some(1.0),
+            }],
             layout: None,
         };
         let gf = GridFrame::centred(&Point3::new(0.0, 0.0, 0.6), 0.005, 32);
@@ -450,10 +596,18 @@ mod tests {
         let (mut checked_front, mut checked_behind) = (0, 0);
         gf.for_each_voxel(|i, c| {
             if c.z < 0.6 - 0.006 {
-                assert!(g.free[i], "voxel at z {} in front of the plane is not free", c.z);
+                assert!(
+                    g.free[i],
+                    "voxel at z {} in front of the plane is not free",
+                    c.z
+                );
                 checked_front += 1;
             } else if c.z > 0.6 + 0.006 {
-                assert!(unknown[i], "voxel at z {} behind the plane is not unknown", c.z);
+                assert!(
+                    unknown[i],
+                    "voxel at z {} behind the plane is not unknown",
+                    c.z
+                );
                 checked_behind += 1;
             } else if (c.z - 0.6).abs() < 0.002 {
                 assert!(g.nontarget[i], "plane voxel at z {} not occupied", c.z);
@@ -473,7 +627,12 @@ mod tests {
         let cloud = frame.cloud();
         let obs = observed_grids(&frame, &cloud, 2, &gf);
         let n = gf.len();
-        let full = FullGrids { target: obs.target.clone(), nontarget: vec![0; n], others: vec![], background: vec![false; n] };
+        let full = FullGrids {
+            target: obs.target.clone(),
+            nontarget: vec![0; n],
+            others: vec![],
+            background: vec![false; n],
+        };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         use rand::SeedableRng;
         for case in OccupancyCase::TRAINING {
@@ -483,7 +642,9 @@ mod tests {
                 assert!(!(inp.other[i] && inp.free[i]), "{case:?}");
             }
         }
-        assert!(OccupancyCase::from_eval_name("target+bg").unwrap() == OccupancyCase::TargetBgOracle);
+        assert!(
+            OccupancyCase::from_eval_name("target+bg").unwrap() == OccupancyCase::TargetBgOracle
+        );
         assert!(OccupancyCase::from_eval_name("x").is_err());
     }
 }

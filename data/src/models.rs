@@ -153,7 +153,8 @@ impl ObjectModel {
     /// The solid as a fine voxel grid in the CAD frame (64 cells along the longest axis), built on
     /// first use: fast inside queries for the "full" occupancy grids.
     pub fn solid_occupancy(&self) -> &crate::grids::SolidGrid {
-        self.solid.get_or_init(|| crate::grids::SolidGrid::build(self.sdf()))
+        self.solid
+            .get_or_init(|| crate::grids::SolidGrid::build(self.sdf()))
     }
 
     /// Signed distance to the surface, metres, positive inside.

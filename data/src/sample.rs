@@ -33,7 +33,13 @@ pub struct SampleConfig {
 
 impl Default for SampleConfig {
     fn default() -> Self {
-        Self { crop: 256, points: 1000, min_points: 50, grid_dim: 32, full_grids: true }
+        Self {
+            crop: 256,
+            points: 1000,
+            min_points: 50,
+            grid_dim: 32,
+            full_grids: true,
+        }
     }
 }
 
@@ -55,7 +61,11 @@ impl Crop {
 }
 
 /// Tight box of the pixels where `mask` holds: `(y1, x1, y2, x2)`, ends exclusive.
-pub fn mask_bbox(mask: impl Fn(usize, usize) -> bool, width: usize, height: usize) -> Option<(usize, usize, usize, usize)> {
+pub fn mask_bbox(
+    mask: impl Fn(usize, usize) -> bool,
+    width: usize,
+    height: usize,
+) -> Option<(usize, usize, usize, usize)> {
     let (mut y1, mut x1, mut y2, mut x2) = (usize::MAX, usize::MAX, 0, 0);
     for y in 0..height {
         for x in 0..width {
@@ -82,40 +92,58 @@ pub fn centerize(
     let (y1, x1, y2, x2) = bbox;
     let (h, w) = ((y2 - y1) as f64, (x2 - x1) as f64);
     let scale = (size as f64 / h).min(size as f64 / w);
-    let (nh, nw) = (((h * scale).round() as usize).clamp(1, size), ((w * scale).round() as usize).clamp(1, size));
+    let (nh, nw) = (
+        ((h * scale).round() as usize).clamp(1, size),
+        ((w * scale).round() as usize).clamp(1, size),
+    );
     let (oy, ox) = ((size - nh) / 2, (size - nw) / 2);
     let mut out_rgb = vec![0u8; size * size * 3];
     let mut out_pcd = vec![None; size * size];
     let (sy, sx) = (h / nh as f64, w / nw as f64);
     for y in 0..nh {
         let fy = ((y as f64 + 0.5) * sy - 0.5).clamp(0.0, h - 1.0);
-        let (y0, wy) = (fy.floor() as usize, fy - fy.floor());
+        let y0 = fy as usize; // fy >= 0: truncation is floor
+        let wy = fy - y0 as f64;
         let y1b = (y0 + 1).min(h as usize - 1);
-        let ny = ((y as f64 * sy).floor() as usize).min(h as usize - 1);
+        let ny = ((y as f64 * sy) as usize).min(h as usize - 1);
         for x in 0..nw {
             let fx = ((x as f64 + 0.5) * sx - 0.5).clamp(0.0, w - 1.0);
-            let (x0, wx) = (fx.floor() as usize, fx - fx.floor());
+            let x0 = fx as usize;
+            let wx = fx - x0 as f64;
             let x1b = (x0 + 1).min(w as usize - 1);
             let o = (oy + y) * size + ox + x;
             for c in 0..3 {
                 let px = |yy: usize, xx: usize| rgb[((y1 + yy) * width + x1 + xx) * 3 + c] as f64;
-                let v = (px(y0, x0) * (1.0 - wx) + px(y0, x1b) * wx) * (1.0 - wy) + (px(y1b, x0) * (1.0 - wx) + px(y1b, x1b) * wx) * wy;
-                out_rgb[o * 3 + c] = v.round().clamp(0.0, 255.0) as u8;
+                let v = (px(y0, x0) * (1.0 - wx) + px(y0, x1b) * wx) * (1.0 - wy)
+                    + (px(y1b, x0) * (1.0 - wx) + px(y1b, x1b) * wx) * wy;
+                out_rgb[o * 3 + c] = (v + 0.5).clamp(0.0, 255.0) as u8;
             }
-            let nx = ((x as f64 * sx).floor() as usize).min(w as usize - 1);
+            let nx = ((x as f64 * sx) as usize).min(w as usize - 1);
             out_pcd[o] = pcd[(y1 + ny) * width + x1 + nx];
         }
     }
-    Crop { size, rgb: out_rgb, pcd: out_pcd }
+    Crop {
+        size,
+        rgb: out_rgb,
+        pcd: out_pcd,
+    }
 }
 
 /// The masked crop of instance `id`: RGB and points outside its mask removed before resizing.
 pub fn crop_instance(frame: &Frame, cloud: &OrganizedCloud, id: u16, size: usize) -> Result<Crop> {
     let (w, h) = (frame.width() as usize, frame.height() as usize);
-    let bbox = mask_bbox(|x, y| frame.label[y * w + x] == id, w, h)
-        .ok_or_else(|| DataError::invalid(format!("frame {}: instance {id} has an empty mask", frame.id)))?;
+    let bbox = mask_bbox(|x, y| frame.label[y * w + x] == id, w, h).ok_or_else(|| {
+        DataError::invalid(format!(
+            "frame {}: instance {id} has an empty mask",
+            frame.id
+        ))
+    })?;
     let mut rgb = frame.rgb.clone();
-    let mut pcd: Vec<Option<[f32; 3]>> = cloud.points.iter().map(|p| p.map(|p| [p.x, p.y, p.z])).collect();
+    let mut pcd: Vec<Option<[f32; 3]>> = cloud
+        .points
+        .iter()
+        .map(|p| p.map(|p| [p.x, p.y, p.z]))
+        .collect();
     for i in 0..w * h {
         if frame.label[i] != id {
             rgb[i * 3..i * 3 + 3].fill(0);
@@ -133,9 +161,14 @@ pub fn median(points: &[[f32; 3]]) -> Option<Point3<f64>> {
     let mut c = [0.0; 3];
     for (k, ck) in c.iter_mut().enumerate() {
         let mut v: Vec<f64> = points.iter().map(|p| p[k] as f64).collect();
-        v.sort_by(f64::total_cmp);
         let n = v.len();
-        *ck = if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) };
+        let (lower, upper, _) = v.select_nth_unstable_by(n / 2, f64::total_cmp);
+        let upper = *upper;
+        *ck = if n % 2 == 1 {
+            upper
+        } else {
+            0.5 * (lower.iter().copied().fold(f64::MIN, f64::max) + upper)
+        };
     }
     Some(Point3::new(c[0], c[1], c[2]))
 }
@@ -143,7 +176,9 @@ pub fn median(points: &[[f32; 3]]) -> Option<Point3<f64>> {
 /// Indices of `n` valid crop pixels: a random subset without replacement when there are
 /// enough, else all of them topped up with repeats drawn uniformly (notes §1.5).
 pub fn sample_pixels(crop: &Crop, n: usize, rng: &mut impl Rng) -> Vec<u32> {
-    let mut valid: Vec<u32> = (0..crop.pcd.len() as u32).filter(|&i| crop.pcd[i as usize].is_some()).collect();
+    let mut valid: Vec<u32> = (0..crop.pcd.len() as u32)
+        .filter(|&i| crop.pcd[i as usize].is_some())
+        .collect();
     if valid.is_empty() {
         return Vec::new();
     }
@@ -188,7 +223,10 @@ pub struct Sample {
 /// How a sample is drawn.
 pub enum Mode<'a> {
     /// Training: skip small instances, augment, random points.
-    Train { rng: &'a mut ChaCha8Rng, augmentation: &'a Augmentation },
+    Train {
+        rng: &'a mut ChaCha8Rng,
+        augmentation: &'a Augmentation,
+    },
     /// Evaluation: every instance with a point, no augmentation, points drawn from a stream seeded
     /// by the frame and instance (deterministic).
     Eval,
@@ -213,13 +251,22 @@ fn eval_seed(frame_id: &str, instance: u16) -> u64 {
 }
 
 /// Extracts the sample of `frame.instances[index]`.
-pub fn extract_sample(frame: &Frame, cloud: &OrganizedCloud, index: usize, models: &ModelSet, cfg: &SampleConfig, mode: Mode) -> Result<Extracted> {
-    let inst = frame
-        .instances
-        .get(index)
-        .ok_or_else(|| DataError::invalid(format!("frame {}: no instance number {index}", frame.id)))?;
+pub fn extract_sample(
+    frame: &Frame,
+    cloud: &OrganizedCloud,
+    index: usize,
+    models: &ModelSet,
+    cfg: &SampleConfig,
+    mode: Mode,
+) -> Result<Extracted> {
+    let inst = frame.instances.get(index).ok_or_else(|| {
+        DataError::invalid(format!("frame {}: no instance number {index}", frame.id))
+    })?;
     if inst.class_id == 0 {
-        return Ok(Extracted::Skipped(format!("frame {}: instance {} is the bin, not a target", frame.id, inst.id)));
+        return Ok(Extracted::Skipped(format!(
+            "frame {}: instance {} is the bin, not a target",
+            frame.id, inst.id
+        )));
     }
     let Some(model) = models.get(inst.class_id) else {
         return Ok(Extracted::Skipped(format!(
@@ -231,7 +278,10 @@ pub fn extract_sample(frame: &Frame, cloud: &OrganizedCloud, index: usize, model
         )));
     };
     if !frame.label.contains(&inst.id) {
-        return Ok(Extracted::Skipped(format!("frame {}: instance {} is not visible (empty mask)", frame.id, inst.id)));
+        return Ok(Extracted::Skipped(format!(
+            "frame {}: instance {} is not visible (empty mask)",
+            frame.id, inst.id
+        )));
     }
     let crop = crop_instance(frame, cloud, inst.id, cfg.crop)?;
     let valid: Vec<[f32; 3]> = crop.pcd.iter().flatten().copied().collect();
@@ -256,12 +306,22 @@ pub fn extract_sample(frame: &Frame, cloud: &OrganizedCloud, index: usize, model
     };
     let valid_points = crop.valid();
     if valid_points == 0 {
-        return Ok(Extracted::Skipped(format!("frame {}: instance {} lost every point to augmentation", frame.id, inst.id)));
+        return Ok(Extracted::Skipped(format!(
+            "frame {}: instance {} lost every point to augmentation",
+            frame.id, inst.id
+        )));
     }
     let pixels = sample_pixels(&crop, cfg.points, rng);
-    let points = pixels.iter().map(|&i| crop.pcd[i as usize].expect("sampled pixels are valid")).collect();
+    let points = pixels
+        .iter()
+        .map(|&i| crop.pcd[i as usize].expect("sampled pixels are valid"))
+        .collect();
     let observed = observed_grids(frame, cloud, inst.id, &grid);
-    let full = if cfg.full_grids { Some(full_grids(frame, index, models, &grid)?) } else { None };
+    let full = if cfg.full_grids {
+        Some(full_grids(frame, index, models, &grid)?)
+    } else {
+        None
+    };
     Ok(Extracted::Sample(Box::new(Sample {
         frame_id: frame.id.clone(),
         instance_id: inst.id,
@@ -288,8 +348,18 @@ mod tests {
         let (w, h) = (20usize, 10usize);
         let inside = |x: usize, y: usize| (4..10).contains(&x) && (2..5).contains(&y);
         assert_eq!(mask_bbox(inside, w, h), Some((2, 4, 5, 10)));
-        let rgb: Vec<u8> = (0..w * h).flat_map(|i| if inside(i % w, i / w) { [200, 100, 50] } else { [0, 0, 0] }).collect();
-        let pcd: Vec<Option<[f32; 3]>> = (0..w * h).map(|i| inside(i % w, i / w).then_some([i as f32, 0.0, 1.0])).collect();
+        let rgb: Vec<u8> = (0..w * h)
+            .flat_map(|i| {
+                if inside(i % w, i / w) {
+                    [200, 100, 50]
+                } else {
+                    [0, 0, 0]
+                }
+            })
+            .collect();
+        let pcd: Vec<Option<[f32; 3]>> = (0..w * h)
+            .map(|i| inside(i % w, i / w).then_some([i as f32, 0.0, 1.0]))
+            .collect();
         let crop = centerize(w, &rgb, &pcd, (2, 4, 5, 10), 12);
         // Longer side 6 -> 12: scale 2, so 12 x 6 pasted at rows 3..9.
         for y in 0..12 {
@@ -306,7 +376,13 @@ mod tests {
 
     #[test]
     fn point_sampling_tops_up_with_repeats() {
-        let crop = Crop { size: 4, rgb: vec![0; 48], pcd: (0..16).map(|i| (i % 3 == 0).then_some([i as f32; 3])).collect() };
+        let crop = Crop {
+            size: 4,
+            rgb: vec![0; 48],
+            pcd: (0..16)
+                .map(|i| (i % 3 == 0).then_some([i as f32; 3]))
+                .collect(),
+        };
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let s = sample_pixels(&crop, 10, &mut rng);
         assert_eq!(s.len(), 10);
@@ -314,7 +390,14 @@ mod tests {
         let mut distinct = s.clone();
         distinct.sort();
         distinct.dedup();
-        assert_eq!(distinct.len(), 6, "all 6 valid pixels are used before repeats");
-        assert_eq!(median(&[[1.0, 5.0, 0.0], [3.0, 1.0, 0.0]]).unwrap(), Point3::new(2.0, 3.0, 0.0));
+        assert_eq!(
+            distinct.len(),
+            6,
+            "all 6 valid pixels are used before repeats"
+        );
+        assert_eq!(
+            median(&[[1.0, 5.0, 0.0], [3.0, 1.0, 0.0]]).unwrap(),
+            Point3::new(2.0, 3.0, 0.0)
+        );
     }
 }
