@@ -1,1 +1,4 @@
-//! placeholder
+//! `morefusion-train`: Burn datasets and batching of MoreFusion samples (training and evaluation
+//! inputs). Training loop, checkpoints and evaluation come with the training issue.
+
+pub mod data;

@@ -1,0 +1,149 @@
+//! The network's batched input and ground truth, as Burn tensors.
+
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use morefusion_data::sample::Sample;
+
+/// ImageNet normalisation of the RGB crop (notes §1.2), in RGB order.
+pub const RGB_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
+pub const RGB_STD: [f32; 3] = [0.229, 0.224, 0.225];
+/// Occupancy channels, in order: self, other, free, unknown.
+pub const OCCUPANCY_CHANNELS: usize = 4;
+
+/// A batch of samples for the pose network.
+#[derive(Debug, Clone)]
+pub struct PoseBatch {
+    /// Masked crops, normalised: `[batch, 3, crop, crop]`.
+    pub rgb: Tensor<4>,
+    /// Crop pixel index (`y * crop + x`) of each sampled point: `[batch, points]`.
+    pub pixels: Tensor<2, Int>,
+    /// Sampled points in the camera frame, metres: `[batch, points, 3]`.
+    pub points: Tensor<3>,
+    /// Centre of voxel (0, 0, 0), camera frame: `[batch, 3]`.
+    pub origin: Tensor<2>,
+    /// Voxel pitch, metres: `[batch]`.
+    pub pitch: Tensor<1>,
+    /// Class ids 1..=21: `[batch]`.
+    pub class_ids: Tensor<1, Int>,
+    /// Occupancy of the surroundings (self, other, free, unknown): `[batch, 4, D, D, D]`.
+    pub occupancy: Tensor<5>,
+    /// Ground-truth rotation (w, x, y, z): `[batch, 4]`.
+    pub quaternion: Tensor<2>,
+    /// Ground-truth translation, metres: `[batch, 3]`.
+    pub translation: Tensor<2>,
+    /// Model points for the loss, CAD frame: `[batch, model_points, 3]`.
+    pub model_points: Tensor<3>,
+    /// 1 for classes evaluated with ADD-S: `[batch]`.
+    pub symmetric: Tensor<1>,
+}
+
+/// One sample turned into flat arrays, before stacking.
+#[derive(Debug, Clone)]
+pub struct FlatSample {
+    pub rgb: Vec<f32>,
+    pub pixels: Vec<i64>,
+    pub points: Vec<f32>,
+    pub origin: [f32; 3],
+    pub pitch: f32,
+    pub class_id: i64,
+    pub occupancy: Vec<f32>,
+    pub quaternion: [f32; 4],
+    pub translation: [f32; 3],
+    pub model_points: Vec<f32>,
+    pub symmetric: f32,
+}
+
+impl FlatSample {
+    /// Flattens a sample; `occupancy` is `[self, other, free]` grids (unknown is derived) and
+    /// `model_points` the CAD points for the loss.
+    pub fn new(s: &Sample, occupancy: [&[bool]; 3], model_points: &[[f32; 3]], symmetric: bool) -> Self {
+        let n = s.crop.size * s.crop.size;
+        let mut rgb = vec![0f32; 3 * n];
+        for c in 0..3 {
+            for i in 0..n {
+                rgb[c * n + i] = (s.crop.rgb[i * 3 + c] as f32 / 255.0 - RGB_MEAN[c]) / RGB_STD[c];
+            }
+        }
+        let g = occupancy[0].len();
+        let mut occ = vec![0f32; OCCUPANCY_CHANNELS * g];
+        for i in 0..g {
+            let (a, b, c) = (occupancy[0][i], occupancy[1][i], occupancy[2][i]);
+            occ[i] = a as u8 as f32;
+            occ[g + i] = b as u8 as f32;
+            occ[2 * g + i] = c as u8 as f32;
+            occ[3 * g + i] = (!(a || b || c)) as u8 as f32;
+        }
+        let q = morefusion_data::geometry::quat_to_wxyz(&s.pose.rotation);
+        let t = s.pose.translation.vector;
+        Self {
+            rgb,
+            pixels: s.pixels.iter().map(|&p| p as i64).collect(),
+            points: s.points.iter().flatten().copied().collect(),
+            origin: s.grid.origin.map(|v| v as f32),
+            pitch: s.grid.pitch as f32,
+            class_id: s.class_id as i64,
+            occupancy: occ,
+            quaternion: q.map(|v| v as f32),
+            translation: [t.x as f32, t.y as f32, t.z as f32],
+            model_points: model_points.iter().flatten().copied().collect(),
+            symmetric: symmetric as u8 as f32,
+        }
+    }
+}
+
+impl PoseBatch {
+    /// Stacks flat samples of equal shapes. `crop`, `points`, `grid` and `model_points` are the
+    /// per-sample sizes; a sample of another size is an error naming it.
+    pub fn stack(items: &[FlatSample], crop: usize, grid: usize, device: &Device) -> Result<Self, String> {
+        let b = items.len();
+        if b == 0 {
+            return Err("cannot batch zero samples".to_string());
+        }
+        let p = items[0].pixels.len();
+        let m = items[0].model_points.len() / 3;
+        for (k, it) in items.iter().enumerate() {
+            let ok = it.rgb.len() == 3 * crop * crop
+                && it.pixels.len() == p
+                && it.points.len() == 3 * p
+                && it.occupancy.len() == OCCUPANCY_CHANNELS * grid * grid * grid
+                && it.model_points.len() == 3 * m;
+            if !ok {
+                return Err(format!(
+                    "sample {k} of the batch has mismatched shapes: rgb {}, pixels {}, points {}, occupancy {}, model points {} \
+                     (expected {} / {p} / {} / {} / {})",
+                    it.rgb.len(),
+                    it.pixels.len(),
+                    it.points.len(),
+                    it.occupancy.len(),
+                    it.model_points.len(),
+                    3 * crop * crop,
+                    3 * p,
+                    OCCUPANCY_CHANNELS * grid * grid * grid,
+                    3 * m
+                ));
+            }
+            if !(1..=21).contains(&it.class_id) {
+                return Err(format!("sample {k} of the batch has class id {}: expected 1..=21", it.class_id));
+            }
+        }
+        let cat_f = |f: &dyn Fn(&FlatSample) -> &[f32]| items.iter().flat_map(|it| f(it).iter().copied()).collect::<Vec<f32>>();
+        let rgb = Tensor::<4>::from_data(TensorData::new(cat_f(&|it| &it.rgb), [b, 3, crop, crop]), device);
+        let pixels = Tensor::<2, Int>::from_data(
+            TensorData::new(items.iter().flat_map(|it| it.pixels.iter().copied()).collect::<Vec<i64>>(), [b, p]),
+            device,
+        );
+        let points = Tensor::<3>::from_data(TensorData::new(cat_f(&|it| &it.points), [b, p, 3]), device);
+        let origin = Tensor::<2>::from_data(TensorData::new(cat_f(&|it| &it.origin), [b, 3]), device);
+        let pitch = Tensor::<1>::from_data(TensorData::new(items.iter().map(|it| it.pitch).collect::<Vec<f32>>(), [b]), device);
+        let class_ids =
+            Tensor::<1, Int>::from_data(TensorData::new(items.iter().map(|it| it.class_id).collect::<Vec<i64>>(), [b]), device);
+        let occupancy = Tensor::<5>::from_data(
+            TensorData::new(cat_f(&|it| &it.occupancy), [b, OCCUPANCY_CHANNELS, grid, grid, grid]),
+            device,
+        );
+        let quaternion = Tensor::<2>::from_data(TensorData::new(cat_f(&|it| &it.quaternion), [b, 4]), device);
+        let translation = Tensor::<2>::from_data(TensorData::new(cat_f(&|it| &it.translation), [b, 3]), device);
+        let model_points = Tensor::<3>::from_data(TensorData::new(cat_f(&|it| &it.model_points), [b, m, 3]), device);
+        let symmetric = Tensor::<1>::from_data(TensorData::new(items.iter().map(|it| it.symmetric).collect::<Vec<f32>>(), [b]), device);
+        Ok(Self { rgb, pixels, points, origin, pitch, class_ids, occupancy, quaternion, translation, model_points, symmetric })
+    }
+}
