@@ -74,6 +74,29 @@ fn bench(c: &mut Criterion) {
     group.bench_function(format!("extract_train_with_grids_{kind}"), |b| {
         b.iter(|| run(1))
     });
+    // As the data loader does it: every item reads and decodes its frame's PNGs first.
+    let keys: Vec<(u32, u32)> = ds.frames(morefusion_data::frame::SplitName::All);
+    let from_disk = |seed: u64| -> usize {
+        jobs.par_iter()
+            .map(|&(i, k)| {
+                let (s, f) = keys[i];
+                let frame = ds.read_frame(s, f).unwrap();
+                let cloud = frame.cloud();
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed + (i * 100 + k) as u64);
+                let m = Mode::Train {
+                    rng: &mut rng,
+                    augmentation: &aug,
+                };
+                matches!(
+                    extract_sample(&frame, &cloud, k, &models, &scfg, m).unwrap(),
+                    Extracted::Sample(_)
+                ) as usize
+            })
+            .sum()
+    };
+    group.bench_function(format!("read_frame_and_extract_{kind}"), |b| {
+        b.iter(|| from_disk(1))
+    });
     group.finish();
 }
 

@@ -252,11 +252,13 @@ fn resize_rgb(rgb: &[u8], from: usize, to: usize) -> Vec<u8> {
     out
 }
 
-/// Standard normal sample (Box-Muller).
-fn normal(rng: &mut impl Rng) -> f64 {
+/// A pair of independent standard normal samples (Box-Muller).
+fn normal_pair(rng: &mut impl Rng) -> (f64, f64) {
     let u1: f64 = rng.random::<f64>().max(1e-300);
     let u2: f64 = rng.random();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    let r = (-2.0 * u1.ln()).sqrt();
+    let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
+    (r * c, r * s)
 }
 
 /// Applies the augmentation (mask, then RGB, then points) to a crop.
@@ -292,9 +294,11 @@ pub fn augment_crop(crop: Crop, cfg: &Augmentation, rng: &mut impl Rng) -> Crop 
             *p = None;
         }
         if let Some(q) = p {
-            for v in q.iter_mut() {
-                *v += (normal(rng) * cfg.point_noise) as f32;
-            }
+            let (a, b) = normal_pair(rng);
+            let (c, _) = normal_pair(rng);
+            q[0] += (a * cfg.point_noise) as f32;
+            q[1] += (b * cfg.point_noise) as f32;
+            q[2] += (c * cfg.point_noise) as f32;
         }
     }
     crop

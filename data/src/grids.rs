@@ -138,18 +138,45 @@ pub fn observed_grids(
     let n = gf.len();
     let mut target = vec![false; n];
     let mut nontarget = vec![false; n];
-    for (i, p) in cloud.points.iter().enumerate() {
-        let Some(p) = p else { continue };
-        if let Some(v) = gf.voxel_of(&p.cast()) {
-            if frame.label[i] == target_id {
-                target[v] = true;
-            } else {
-                nontarget[v] = true;
+    let intr = &frame.intrinsics;
+    let (w, h) = (intr.width as i64, intr.height as i64);
+    // Only pixels whose rays can reach the grid: the image box of its projected corners.
+    let (mut u0, mut v0, mut u1, mut v1) = (0i64, 0i64, w - 1, h - 1);
+    let ext = gf.pitch * (gf.dim as f64 - 1.0) + gf.pitch;
+    let lo = Point3::new(
+        gf.origin[0] - gf.pitch / 2.0,
+        gf.origin[1] - gf.pitch / 2.0,
+        gf.origin[2] - gf.pitch / 2.0,
+    );
+    let corners: Vec<Option<(f64, f64)>> = (0..8)
+        .map(|c| {
+            intr.project(
+                &(lo + Vector3::new((c & 1) as f64, ((c >> 1) & 1) as f64, ((c >> 2) & 1) as f64)
+                    * ext),
+            )
+        })
+        .collect();
+    if corners.iter().all(|c| c.is_some()) {
+        let us = corners.iter().flatten().map(|c| c.0);
+        let vs = corners.iter().flatten().map(|c| c.1);
+        u0 = (us.clone().fold(f64::MAX, f64::min).floor() as i64).max(0);
+        u1 = (us.fold(f64::MIN, f64::max).ceil() as i64).min(w - 1);
+        v0 = (vs.clone().fold(f64::MAX, f64::min).floor() as i64).max(0);
+        v1 = (vs.fold(f64::MIN, f64::max).ceil() as i64).min(h - 1);
+    }
+    for v in v0..=v1 {
+        for u in u0..=u1 {
+            let i = (v * w + u) as usize;
+            let Some(p) = cloud.points[i] else { continue };
+            if let Some(vx) = gf.voxel_of(&p.cast()) {
+                if frame.label[i] == target_id {
+                    target[vx] = true;
+                } else {
+                    nontarget[vx] = true;
+                }
             }
         }
     }
-    let intr = &frame.intrinsics;
-    let (w, h) = (intr.width as i64, intr.height as i64);
     let mut free = vec![false; n];
     let margin = FREE_MARGIN_VOXELS * gf.pitch;
     gf.for_each_voxel(|idx, c| {

@@ -18,7 +18,7 @@ pub struct Image<T> {
 
 fn encode(width: u32, height: u32, bytes: &[u8], color: ExtendedColorType) -> Result<Vec<u8>> {
     let mut out = Vec::new();
-    PngEncoder::new_with_quality(&mut out, CompressionType::Fast, FilterType::Adaptive)
+    PngEncoder::new_with_quality(&mut out, CompressionType::Fast, FilterType::Sub)
         .write_image(bytes, width, height, color)
         .map_err(|e| DataError::invalid(format!("PNG encoding failed: {e}")))?;
     Ok(out)

@@ -132,25 +132,28 @@ pub fn centerize(
 /// The masked crop of instance `id`: RGB and points outside its mask removed before resizing.
 pub fn crop_instance(frame: &Frame, cloud: &OrganizedCloud, id: u16, size: usize) -> Result<Crop> {
     let (w, h) = (frame.width() as usize, frame.height() as usize);
-    let bbox = mask_bbox(|x, y| frame.label[y * w + x] == id, w, h).ok_or_else(|| {
-        DataError::invalid(format!(
-            "frame {}: instance {id} has an empty mask",
-            frame.id
-        ))
-    })?;
-    let mut rgb = frame.rgb.clone();
-    let mut pcd: Vec<Option<[f32; 3]>> = cloud
-        .points
-        .iter()
-        .map(|p| p.map(|p| [p.x, p.y, p.z]))
-        .collect();
-    for i in 0..w * h {
-        if frame.label[i] != id {
-            rgb[i * 3..i * 3 + 3].fill(0);
-            pcd[i] = None;
+    let (y1, x1, y2, x2) =
+        mask_bbox(|x, y| frame.label[y * w + x] == id, w, h).ok_or_else(|| {
+            DataError::invalid(format!(
+                "frame {}: instance {id} has an empty mask",
+                frame.id
+            ))
+        })?;
+    // Masked copy of the box only.
+    let (bw, bh) = (x2 - x1, y2 - y1);
+    let mut rgb = vec![0u8; bw * bh * 3];
+    let mut pcd = vec![None; bw * bh];
+    for y in 0..bh {
+        for x in 0..bw {
+            let src = (y1 + y) * w + x1 + x;
+            if frame.label[src] == id {
+                let o = y * bw + x;
+                rgb[o * 3..o * 3 + 3].copy_from_slice(&frame.rgb[src * 3..src * 3 + 3]);
+                pcd[o] = cloud.points[src].map(|p| [p.x, p.y, p.z]);
+            }
         }
     }
-    Ok(centerize(w, &rgb, &pcd, bbox, size))
+    Ok(centerize(bw, &rgb, &pcd, (0, 0, bh, bw), size))
 }
 
 /// Per-axis median of points (mean of the two middle values for an even count).

@@ -290,3 +290,95 @@ pub fn models_sheet(models: &crate::models::ModelSet) -> Canvas {
     }
     sheet
 }
+
+/// A picture of what the network gets for one sample. Top row: the crop with the sampled points
+/// (green dots), the four-state middle slice across z (self red, other blue, free light green,
+/// unknown grey), and projections along the camera z axis of self, other and free. Bottom row
+/// (when built): projections of the full target, other-targets and background solids.
+pub fn sample_sheet(s: &crate::sample::Sample) -> Canvas {
+    let tile = 256u32;
+    let d = s.grid.dim;
+    let rows = if s.full.is_some() { 2 } else { 1 };
+    let mut sheet = Canvas::new(5 * tile + 6 * 4, rows * (tile + 4) + 4, [255, 255, 255]);
+    let at = |col: u32, row: u32| (4 + col * (tile + 4), 4 + row * (tile + 4));
+    // Crop and points.
+    let size = s.crop.size as u32;
+    let mut crop = Canvas {
+        width: size,
+        height: size,
+        rgb: s.crop.rgb.clone(),
+    };
+    for &p in &s.pixels {
+        let (x, y) = ((p % size) as i64, (p / size) as i64);
+        crop.put(x, y, [0, 255, 0]);
+    }
+    let (x0, y0) = at(0, 0);
+    for y in 0..tile.min(size) {
+        for x in 0..tile.min(size) {
+            let i = ((y * size + x) * 3) as usize;
+            sheet.put(
+                (x0 + x) as i64,
+                (y0 + y) as i64,
+                [crop.rgb[i], crop.rgb[i + 1], crop.rgb[i + 2]],
+            );
+        }
+    }
+    let scale = tile as usize / d;
+    let mut draw_grid = |col: u32, row: u32, colour: &dyn Fn(usize, usize) -> [u8; 3]| {
+        let (x0, y0) = at(col, row);
+        for gy in 0..d {
+            for gx in 0..d {
+                let c = colour(gx, gy);
+                for dy in 0..scale {
+                    for dx in 0..scale {
+                        sheet.put(
+                            (x0 as usize + gx * scale + dx) as i64,
+                            (y0 as usize + gy * scale + dy) as i64,
+                            c,
+                        );
+                    }
+                }
+            }
+        }
+    };
+    let idx = |x: usize, y: usize, z: usize| (x * d + y) * d + z;
+    let o = &s.observed;
+    let unknown = o.unknown();
+    draw_grid(1, 0, &|x, y| {
+        let i = idx(x, y, d / 2);
+        if o.target[i] {
+            [220, 40, 40]
+        } else if o.nontarget[i] {
+            [40, 80, 220]
+        } else if o.free[i] {
+            [190, 240, 190]
+        } else if unknown[i] {
+            [150, 150, 150]
+        } else {
+            [0, 0, 0]
+        }
+    });
+    let project = |g: &[bool], x: usize, y: usize| (0..d).filter(|&z| g[idx(x, y, z)]).count();
+    let shade = |n: usize, base: [u8; 3]| {
+        if n == 0 {
+            [250, 250, 250]
+        } else {
+            let t = (n as f64 / d as f64).sqrt().min(1.0);
+            base.map(|c| (255.0 - (255.0 - c as f64) * (0.35 + 0.65 * t)) as u8)
+        }
+    };
+    draw_grid(2, 0, &|x, y| shade(project(&o.target, x, y), [220, 40, 40]));
+    draw_grid(3, 0, &|x, y| {
+        shade(project(&o.nontarget, x, y), [40, 80, 220])
+    });
+    draw_grid(4, 0, &|x, y| shade(project(&o.free, x, y), [30, 160, 30]));
+    if let Some(f) = &s.full {
+        let others: Vec<bool> = f.nontarget.iter().map(|&l| l != 0).collect();
+        draw_grid(2, 1, &|x, y| shade(project(&f.target, x, y), [200, 30, 30]));
+        draw_grid(3, 1, &|x, y| shade(project(&others, x, y), [30, 60, 200]));
+        draw_grid(4, 1, &|x, y| {
+            shade(project(&f.background, x, y), [120, 90, 40])
+        });
+    }
+    sheet
+}

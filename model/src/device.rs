@@ -30,7 +30,10 @@ impl DeviceChoice {
             #[cfg(feature = "wgpu")]
             Self::Wgpu => Ok(Device::wgpu(burn::tensor::DeviceKind::DefaultDevice)),
             #[cfg(not(feature = "wgpu"))]
-            Self::Wgpu => Err("--device wgpu: this build has no wgpu backend; rebuild with `--features wgpu`".to_string()),
+            Self::Wgpu => Err(
+                "--device wgpu: this build has no wgpu backend; rebuild with `--features wgpu`"
+                    .to_string(),
+            ),
         }
     }
 }

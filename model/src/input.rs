@@ -55,7 +55,12 @@ pub struct FlatSample {
 impl FlatSample {
     /// Flattens a sample; `occupancy` is `[self, other, free]` grids (unknown is derived) and
     /// `model_points` the CAD points for the loss.
-    pub fn new(s: &Sample, occupancy: [&[bool]; 3], model_points: &[[f32; 3]], symmetric: bool) -> Self {
+    pub fn new(
+        s: &Sample,
+        occupancy: [&[bool]; 3],
+        model_points: &[[f32; 3]],
+        symmetric: bool,
+    ) -> Self {
         let n = s.crop.size * s.crop.size;
         let mut rgb = vec![0f32; 3 * n];
         for c in 0..3 {
@@ -93,7 +98,12 @@ impl FlatSample {
 impl PoseBatch {
     /// Stacks flat samples of equal shapes. `crop`, `points`, `grid` and `model_points` are the
     /// per-sample sizes; a sample of another size is an error naming it.
-    pub fn stack(items: &[FlatSample], crop: usize, grid: usize, device: &Device) -> Result<Self, String> {
+    pub fn stack(
+        items: &[FlatSample],
+        crop: usize,
+        grid: usize,
+        device: &Device,
+    ) -> Result<Self, String> {
         let b = items.len();
         if b == 0 {
             return Err("cannot batch zero samples".to_string());
@@ -122,28 +132,83 @@ impl PoseBatch {
                 ));
             }
             if !(1..=21).contains(&it.class_id) {
-                return Err(format!("sample {k} of the batch has class id {}: expected 1..=21", it.class_id));
+                return Err(format!(
+                    "sample {k} of the batch has class id {}: expected 1..=21",
+                    it.class_id
+                ));
             }
         }
-        let cat_f = |f: &dyn Fn(&FlatSample) -> &[f32]| items.iter().flat_map(|it| f(it).iter().copied()).collect::<Vec<f32>>();
-        let rgb = Tensor::<4>::from_data(TensorData::new(cat_f(&|it| &it.rgb), [b, 3, crop, crop]), device);
+        let cat_f = |f: &dyn Fn(&FlatSample) -> &[f32]| {
+            items
+                .iter()
+                .flat_map(|it| f(it).iter().copied())
+                .collect::<Vec<f32>>()
+        };
+        let rgb = Tensor::<4>::from_data(
+            TensorData::new(cat_f(&|it| &it.rgb), [b, 3, crop, crop]),
+            device,
+        );
         let pixels = Tensor::<2, Int>::from_data(
-            TensorData::new(items.iter().flat_map(|it| it.pixels.iter().copied()).collect::<Vec<i64>>(), [b, p]),
+            TensorData::new(
+                items
+                    .iter()
+                    .flat_map(|it| it.pixels.iter().copied())
+                    .collect::<Vec<i64>>(),
+                [b, p],
+            ),
             device,
         );
-        let points = Tensor::<3>::from_data(TensorData::new(cat_f(&|it| &it.points), [b, p, 3]), device);
-        let origin = Tensor::<2>::from_data(TensorData::new(cat_f(&|it| &it.origin), [b, 3]), device);
-        let pitch = Tensor::<1>::from_data(TensorData::new(items.iter().map(|it| it.pitch).collect::<Vec<f32>>(), [b]), device);
-        let class_ids =
-            Tensor::<1, Int>::from_data(TensorData::new(items.iter().map(|it| it.class_id).collect::<Vec<i64>>(), [b]), device);
+        let points =
+            Tensor::<3>::from_data(TensorData::new(cat_f(&|it| &it.points), [b, p, 3]), device);
+        let origin =
+            Tensor::<2>::from_data(TensorData::new(cat_f(&|it| &it.origin), [b, 3]), device);
+        let pitch = Tensor::<1>::from_data(
+            TensorData::new(items.iter().map(|it| it.pitch).collect::<Vec<f32>>(), [b]),
+            device,
+        );
+        let class_ids = Tensor::<1, Int>::from_data(
+            TensorData::new(
+                items.iter().map(|it| it.class_id).collect::<Vec<i64>>(),
+                [b],
+            ),
+            device,
+        );
         let occupancy = Tensor::<5>::from_data(
-            TensorData::new(cat_f(&|it| &it.occupancy), [b, OCCUPANCY_CHANNELS, grid, grid, grid]),
+            TensorData::new(
+                cat_f(&|it| &it.occupancy),
+                [b, OCCUPANCY_CHANNELS, grid, grid, grid],
+            ),
             device,
         );
-        let quaternion = Tensor::<2>::from_data(TensorData::new(cat_f(&|it| &it.quaternion), [b, 4]), device);
-        let translation = Tensor::<2>::from_data(TensorData::new(cat_f(&|it| &it.translation), [b, 3]), device);
-        let model_points = Tensor::<3>::from_data(TensorData::new(cat_f(&|it| &it.model_points), [b, m, 3]), device);
-        let symmetric = Tensor::<1>::from_data(TensorData::new(items.iter().map(|it| it.symmetric).collect::<Vec<f32>>(), [b]), device);
-        Ok(Self { rgb, pixels, points, origin, pitch, class_ids, occupancy, quaternion, translation, model_points, symmetric })
+        let quaternion =
+            Tensor::<2>::from_data(TensorData::new(cat_f(&|it| &it.quaternion), [b, 4]), device);
+        let translation = Tensor::<2>::from_data(
+            TensorData::new(cat_f(&|it| &it.translation), [b, 3]),
+            device,
+        );
+        let model_points = Tensor::<3>::from_data(
+            TensorData::new(cat_f(&|it| &it.model_points), [b, m, 3]),
+            device,
+        );
+        let symmetric = Tensor::<1>::from_data(
+            TensorData::new(
+                items.iter().map(|it| it.symmetric).collect::<Vec<f32>>(),
+                [b],
+            ),
+            device,
+        );
+        Ok(Self {
+            rgb,
+            pixels,
+            points,
+            origin,
+            pitch,
+            class_ids,
+            occupancy,
+            quaternion,
+            translation,
+            model_points,
+            symmetric,
+        })
     }
 }

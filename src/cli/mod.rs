@@ -2,6 +2,7 @@
 
 mod generate;
 mod inspect;
+mod inspect_sample;
 mod models;
 
 use clap::{Parser, Subcommand};
@@ -20,6 +21,8 @@ pub enum Command {
     Generate(generate::Args),
     /// Write a contact-sheet PNG of a generated dataset's scene.
     Inspect(inspect::Args),
+    /// Write a PNG of one network input: crop, sampled points and occupancy grids.
+    InspectSample(inspect_sample::Args),
     /// Render every object model into one PNG and list their sizes and grid pitches.
     Models(models::Args),
 }
@@ -29,5 +32,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Generate(a) => generate::run(a),
         Command::Inspect(a) => inspect::run(a),
         Command::Models(a) => models::run(a),
+        Command::InspectSample(a) => inspect_sample::run(a),
     }
 }

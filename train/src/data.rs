@@ -24,7 +24,7 @@ use rand_chacha::ChaCha8Rng;
 #[derive(Debug, Clone)]
 pub enum FrameSource {
     /// A generated Cluttered-YCB dataset.
-    Cluttered(ClutteredYcb),
+    Cluttered(Box<ClutteredYcb>),
     /// Real YCB-Video with the frame ids of an image set.
     YcbVideo(YcbVideo, Vec<String>),
 }
@@ -58,7 +58,12 @@ pub struct DatasetConfig {
 
 impl Default for DatasetConfig {
     fn default() -> Self {
-        Self { sample: SampleConfig::default(), model_points: 500, classes: Vec::new(), seed: 0 }
+        Self {
+            sample: SampleConfig::default(),
+            model_points: 500,
+            classes: Vec::new(),
+            seed: 0,
+        }
     }
 }
 
@@ -80,14 +85,28 @@ const SKIP_RETRIES: usize = 16;
 impl SampleDataset {
     /// Indexes the candidate targets of a split: objects (class > 0) with some visibility, of the
     /// selected classes, that have a model.
-    pub fn new(source: FrameSource, split: SplitName, models: Arc<ModelSet>, cfg: DatasetConfig, mode: DrawMode) -> Result<Self, DataError> {
-        let keep = |class_id: u32| class_id > 0 && models.get(class_id).is_some() && (cfg.classes.is_empty() || cfg.classes.contains(&class_id));
+    pub fn new(
+        source: FrameSource,
+        split: SplitName,
+        models: Arc<ModelSet>,
+        cfg: DatasetConfig,
+        mode: DrawMode,
+    ) -> Result<Self, DataError> {
+        let keep = |class_id: u32| {
+            class_id > 0
+                && models.get(class_id).is_some()
+                && (cfg.classes.is_empty() || cfg.classes.contains(&class_id))
+        };
         let mut index = Vec::new();
         match &source {
             FrameSource::Cluttered(ds) => {
                 for (s, f) in ds.frames(split) {
                     let dir = morefusion_data::format::scene_dir(&ds.root, s);
-                    let meta = FrameMeta::read(&morefusion_data::format::frame_file(&dir, f, "meta.json"))?;
+                    let meta = FrameMeta::read(&morefusion_data::format::frame_file(
+                        &dir,
+                        f,
+                        "meta.json",
+                    ))?;
                     for (k, inst) in meta.instances.iter().enumerate() {
                         if keep(inst.class_id) && inst.visibility > 0.0 {
                             index.push((FrameKey::Cluttered(s, f), k));
@@ -97,7 +116,9 @@ impl SampleDataset {
             }
             FrameSource::YcbVideo(ds, ids) => {
                 for (i, id) in ids.iter().enumerate() {
-                    let meta = morefusion_data::ycb_video::YcbVideoMeta::read(&ds.root.join("data").join(format!("{id}-meta.mat")))?;
+                    let meta = morefusion_data::ycb_video::YcbVideoMeta::read(
+                        &ds.root.join("data").join(format!("{id}-meta.mat")),
+                    )?;
                     for (k, &c) in meta.class_ids.iter().enumerate() {
                         if keep(c) {
                             index.push((FrameKey::YcbVideo(i), k));
@@ -109,7 +130,14 @@ impl SampleDataset {
         if index.is_empty() {
             return Err(DataError::invalid("the dataset split has no target instances (no frames, or no visible objects of the chosen classes)".to_string()));
         }
-        Ok(Self { source, models, cfg, mode, index, epoch: AtomicU64::new(0) })
+        Ok(Self {
+            source,
+            models,
+            cfg,
+            mode,
+            index,
+            epoch: AtomicU64::new(0),
+        })
     }
 
     /// Sets the epoch mixed into the training random streams.
@@ -127,7 +155,14 @@ impl SampleDataset {
 
     /// The flattened item `index`, or why it could not be made.
     pub fn item(&self, index: usize) -> Result<FlatSample, DataError> {
-        let seed = scene_seed(self.cfg.seed ^ self.epoch.load(Ordering::Relaxed).wrapping_mul(0xA24B_AED4_963E_E407), index as u32);
+        let seed = scene_seed(
+            self.cfg.seed
+                ^ self
+                    .epoch
+                    .load(Ordering::Relaxed)
+                    .wrapping_mul(0xA24B_AED4_963E_E407),
+            index as u32,
+        );
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let tries = match self.mode {
             DrawMode::Train { .. } => SKIP_RETRIES,
@@ -139,21 +174,31 @@ impl SampleDataset {
             let frame = self.read(key)?;
             let cloud = frame.cloud();
             let mode = match &self.mode {
-                DrawMode::Train { augmentation } => Mode::Train { rng: &mut rng, augmentation },
+                DrawMode::Train { augmentation } => Mode::Train {
+                    rng: &mut rng,
+                    augmentation,
+                },
                 DrawMode::Eval { .. } => Mode::Eval,
             };
-            let sample = match extract_sample(&frame, &cloud, k, &self.models, &self.cfg.sample, mode)? {
-                Extracted::Sample(s) => s,
-                Extracted::Skipped(reason) => {
-                    why = reason;
-                    continue;
-                }
-            };
+            let sample =
+                match extract_sample(&frame, &cloud, k, &self.models, &self.cfg.sample, mode)? {
+                    Extracted::Sample(s) => s,
+                    Extracted::Skipped(reason) => {
+                        why = reason;
+                        continue;
+                    }
+                };
             let case = match &self.mode {
-                DrawMode::Train { .. } => OccupancyCase::TRAINING[rng.random_range(0..OccupancyCase::TRAINING.len())],
+                DrawMode::Train { .. } => {
+                    OccupancyCase::TRAINING[rng.random_range(0..OccupancyCase::TRAINING.len())]
+                }
                 DrawMode::Eval { case } => *case,
             };
-            let case = if case.needs_full() && sample.full.is_none() { OccupancyCase::EmptyNontarget } else { case };
+            let case = if case.needs_full() && sample.full.is_none() {
+                OccupancyCase::EmptyNontarget
+            } else {
+                case
+            };
             let occ = occupancy_input(&sample.observed, sample.full.as_ref(), case, &mut rng)?;
             let model = self.models.require(sample.class_id)?;
             let m = self.cfg.model_points;
@@ -167,9 +212,16 @@ impl SampleDataset {
                     [pts[j].x, pts[j].y, pts[j].z]
                 })
                 .collect();
-            return Ok(FlatSample::new(&sample, [&occ.self_, &occ.other, &occ.free], &chosen, model.class.symmetric));
+            return Ok(FlatSample::new(
+                &sample,
+                [&occ.self_, &occ.other, &occ.free],
+                &chosen,
+                model.class.symmetric,
+            ));
         }
-        Err(DataError::invalid(format!("item {index}: no usable instance in {tries} tries (last: {why})")))
+        Err(DataError::invalid(format!(
+            "item {index}: no usable instance in {tries} tries (last: {why})"
+        )))
     }
 }
 
@@ -193,7 +245,8 @@ pub struct PoseBatcher {
 impl Batcher<FlatSample, PoseBatch> for PoseBatcher {
     fn batch(&self, items: Vec<FlatSample>, device: &Device) -> PoseBatch {
         // Items come from SampleDataset, whose shapes are fixed by its config.
-        PoseBatch::stack(&items, self.crop, self.grid, device).expect("items of one dataset share their shapes")
+        PoseBatch::stack(&items, self.crop, self.grid, device)
+            .expect("items of one dataset share their shapes")
     }
 }
 
@@ -207,16 +260,40 @@ mod tests {
     fn worker_threads_deliver_batches_of_the_right_shapes() {
         let tmp = tempfile::tempdir().unwrap();
         let models = Arc::new(ModelSet::procedural());
-        let gen_cfg = GeneratorConfig { frames: 2, ..GeneratorConfig::default() };
-        generate(&models, &gen_cfg, &GenerateOptions { out: tmp.path().into(), scenes: 1, seed: 2, jobs: 0 }, &|_, _, _| {}).unwrap();
+        let gen_cfg = GeneratorConfig {
+            frames: 2,
+            ..GeneratorConfig::default()
+        };
+        generate(
+            &models,
+            &gen_cfg,
+            &GenerateOptions {
+                out: tmp.path().into(),
+                scenes: 1,
+                seed: 2,
+                jobs: 0,
+            },
+            &|_, _, _| {},
+        )
+        .unwrap();
         let ds = ClutteredYcb::open(tmp.path()).unwrap();
-        let cfg = DatasetConfig { sample: SampleConfig { crop: 64, points: 100, ..SampleConfig::default() }, model_points: 50, ..Default::default() };
+        let cfg = DatasetConfig {
+            sample: SampleConfig {
+                crop: 64,
+                points: 100,
+                ..SampleConfig::default()
+            },
+            model_points: 50,
+            ..Default::default()
+        };
         let train = SampleDataset::new(
-            FrameSource::Cluttered(ds.clone()),
+            FrameSource::Cluttered(Box::new(ds.clone())),
             SplitName::All,
             models.clone(),
             cfg.clone(),
-            DrawMode::Train { augmentation: Augmentation::default() },
+            DrawMode::Train {
+                augmentation: Augmentation::default(),
+            },
         )
         .unwrap();
         assert!(train.len() >= 4);
@@ -226,7 +303,12 @@ mod tests {
         train.set_epoch(1);
         assert_ne!(a.points, train.item(0).unwrap().points);
         let device = Device::flex();
-        let loader = DataLoaderBuilder::new(PoseBatcher { crop: 64, grid: 32 }).batch_size(4).shuffle(0).num_workers(2).set_device(device).build(train);
+        let loader = DataLoaderBuilder::new(PoseBatcher { crop: 64, grid: 32 })
+            .batch_size(4)
+            .shuffle(0)
+            .num_workers(2)
+            .set_device(device)
+            .build(train);
         let batch = loader.iter().next().expect("a batch").expect("no error");
         assert_eq!(batch.rgb.dims(), [4, 3, 64, 64]);
         assert_eq!(batch.pixels.dims(), [4, 100]);
@@ -237,7 +319,16 @@ mod tests {
         let total: f32 = batch.occupancy.clone().sum().into_scalar();
         assert_eq!(total, (4 * 32 * 32 * 32) as f32);
         // Evaluation items are deterministic.
-        let eval = SampleDataset::new(FrameSource::Cluttered(ds), SplitName::All, models, cfg, DrawMode::Eval { case: OccupancyCase::EmptyNontarget }).unwrap();
+        let eval = SampleDataset::new(
+            FrameSource::Cluttered(Box::new(ds)),
+            SplitName::All,
+            models,
+            cfg,
+            DrawMode::Eval {
+                case: OccupancyCase::EmptyNontarget,
+            },
+        )
+        .unwrap();
         assert_eq!(eval.item(1).unwrap().pixels, eval.item(1).unwrap().pixels);
     }
 }
