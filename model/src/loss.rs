@@ -1,0 +1,142 @@
+//! Pose losses (paper eqs. 1-3; notes §2.4-2.5): per-point ADD or ADD-S on model points,
+//! weighted by confidence, `L = mean_i (D_i c_i - lambda log c_i)` with lambda = 0.015, and the
+//! warm-up that uses plain ADD for every class before switching symmetric classes to ADD-S.
+
+use burn::tensor::{Int, Tensor, TensorData};
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::quaternion::quaternion_to_matrix;
+
+/// Confidence regulariser lambda of paper eq. 3.
+pub const CONFIDENCE_LAMBDA: f64 = 0.015;
+
+/// When symmetric classes switch from ADD to ADD-S.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Warmup {
+    /// Iterations of plain ADD for all classes (the authors: one epoch).
+    pub iterations: usize,
+}
+
+impl Warmup {
+    /// Whether ADD-S is used for symmetric classes at `iteration`.
+    pub fn symmetric_active(&self, iteration: usize) -> bool {
+        iteration >= self.iterations
+    }
+}
+
+/// Transforms model points `[b, m, 3]` by per-point poses: rotations `[b, p, 3, 3]`,
+/// translations `[b, p, 3]`, giving `[b, p, m, 3]` (`R x + t`).
+pub fn transform_points(points: Tensor<3>, rot: Tensor<4>, trans: Tensor<3>) -> Tensor<4> {
+    let [b, m, _] = points.dims();
+    let [_, p, _, _] = rot.dims();
+    // (R x)^T = x^T R^T: [b, 1, m, 3] x [b, p, 3, 3]^T
+    let x = points.reshape([b, 1, m, 3]).expand([b, p, m, 3]);
+    x.matmul(rot.swap_dims(2, 3)) + trans.reshape([b, p, 1, 3])
+}
+
+/// Per-point pose distance `[b, p]`: ADD (corresponding points) for rows with `symmetric = 0`,
+/// ADD-S (each predicted point to its nearest ground-truth point, the index found without
+/// gradient by a k-d tree) for rows with `symmetric = 1`.
+///
+/// - `q`: predicted quaternions `[b, p, 4]`, `t`: translations `[b, p, 3]`
+/// - `q_true` `[b, 4]`, `t_true` `[b, 3]`, `model_points` `[b, m, 3]`, `symmetric` per row.
+pub fn pose_distance(q: Tensor<3>, t: Tensor<3>, q_true: Tensor<2>, t_true: Tensor<2>, model_points: Tensor<3>, symmetric: &[bool]) -> Tensor<2> {
+    let [b, p, _] = q.dims();
+    let [_, m, _] = model_points.dims();
+    let device = q.device();
+    let rot = quaternion_to_matrix(q.reshape([b * p, 4])).reshape([b, p, 3, 3]);
+    let pred = transform_points(model_points.clone(), rot, t); // [b, p, m, 3]
+    let rot_true = quaternion_to_matrix(q_true).reshape([b, 1, 3, 3]);
+    let gt = transform_points(model_points, rot_true, t_true.reshape([b, 1, 3])).reshape([b, m, 3]); // [b, m, 3]
+    // Correspondence index into gt per predicted point.
+    let idx: Vec<i64> = if symmetric.iter().any(|&s| s) {
+        let pred_host = pred.clone().detach().into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 points");
+        let gt_host = gt.clone().detach().into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 points");
+        (0..b)
+            .into_par_iter()
+            .flat_map_iter(|bi| {
+                let base = (bi * m) as i64;
+                if !symmetric[bi] {
+                    return (0..p * m).map(|k| base + (k % m) as i64).collect::<Vec<_>>().into_iter();
+                }
+                let pts: Vec<[f32; 3]> = (0..m).map(|k| {
+                    let o = (bi * m + k) * 3;
+                    [gt_host[o], gt_host[o + 1], gt_host[o + 2]]
+                }).collect();
+                let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&pts).expect("model points");
+                let out: Vec<i64> = (0..p * m)
+                    .map(|k| {
+                        let o = (bi * p * m + k) * 3;
+                        let qp = [pred_host[o], pred_host[o + 1], pred_host[o + 2]];
+                        base + tree.query(&qp).nearest_one::<SquaredEuclidean<f32>>().execute().item as i64
+                    })
+                    .collect();
+                out.into_iter()
+            })
+            .collect()
+    } else {
+        (0..b).flat_map(|bi| (0..p * m).map(move |k| (bi * m + k % m) as i64)).collect()
+    };
+    let idx = Tensor::<1, Int>::from_data(TensorData::new(idx, [b * p * m]), &device);
+    let target = gt.reshape([b * m, 3]).select(0, idx).reshape([b, p, m, 3]);
+    let d = (pred - target).powi_scalar(2).sum_dim(3).add_scalar(1e-12).sqrt(); // [b, p, m, 1]
+    d.mean_dim(2).reshape([b, p])
+}
+
+/// Confidence-weighted loss of paper eq. 3: `mean(D c - lambda log c)` over points and batch.
+/// `distance` and `confidence` are `[b, p]`, confidence in (0, 1).
+pub fn confidence_loss(distance: Tensor<2>, confidence: Tensor<2>, lambda: f64) -> Tensor<1> {
+    let c = confidence.clamp(1e-6, 1.0);
+    (distance * c.clone() - c.log().mul_scalar(lambda)).mean()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::Device;
+
+    fn setup(device: &Device) -> (Tensor<2>, Tensor<2>, Tensor<3>) {
+        let q = Tensor::<2>::from_data(TensorData::new(vec![0.9f32, 0.1, -0.3, 0.2, 1.0, 0.0, 0.0, 0.0], [2, 4]), device);
+        let t = Tensor::<2>::from_data(TensorData::new(vec![0.1f32, -0.05, 0.7, 0.0, 0.02, 0.6], [2, 3]), device);
+        // A rod-like point set, symmetric under a half turn about z.
+        let pts: Vec<f32> = (0..2).flat_map(|_| (0..40).flat_map(|i| {
+            let a = i as f32 / 40.0 * std::f32::consts::TAU;
+            [0.03 * a.cos(), 0.03 * a.sin(), if i % 2 == 0 { 0.05 } else { -0.05 }]
+        })).collect();
+        let pts = Tensor::<3>::from_data(TensorData::new(pts, [2, 40, 3]), device);
+        (q, t, pts)
+    }
+
+    #[test]
+    fn zero_at_the_true_pose_and_add_s_not_above_add() {
+        let device = Device::flex();
+        let (q, t, pts) = setup(&device);
+        let qp = q.clone().reshape([2, 1, 4]).repeat_dim(1, 3);
+        let tp = t.clone().reshape([2, 1, 3]).repeat_dim(1, 3);
+        let d = pose_distance(qp, tp, q.clone(), t.clone(), pts.clone(), &[false, true]);
+        assert!(d.into_data().try_to_vec::<f32>().unwrap().iter().all(|&v| v < 1e-4));
+        // A perturbed prediction: ADD-S <= ADD for every point.
+        let noise = Tensor::<3>::from_data(TensorData::new((0..24).map(|i| ((i * 7 % 5) as f32 - 2.0) * 0.05).collect::<Vec<f32>>(), [2, 3, 4]), &device);
+        let qp = q.clone().reshape([2, 1, 4]).repeat_dim(1, 3) + noise;
+        let tp = t.clone().reshape([2, 1, 3]).repeat_dim(1, 3).add_scalar(0.01);
+        let add = pose_distance(qp.clone(), tp.clone(), q.clone(), t.clone(), pts.clone(), &[false, false]).into_data().try_to_vec::<f32>().unwrap();
+        let adds = pose_distance(qp, tp, q, t, pts, &[true, true]).into_data().try_to_vec::<f32>().unwrap();
+        for (a, s) in add.iter().zip(&adds) {
+            assert!(*s <= *a + 1e-6 && *a > 0.005, "ADD {a} ADD-S {s}");
+        }
+        let w = Warmup { iterations: 10 };
+        assert!(!w.symmetric_active(9) && w.symmetric_active(10));
+    }
+
+    #[test]
+    fn confidence_loss_follows_eq_3() {
+        let device = Device::flex();
+        let d = Tensor::<2>::from_data(TensorData::new(vec![0.1f32, 0.2], [1, 2]), &device);
+        let c = Tensor::<2>::from_data(TensorData::new(vec![0.5f32, 0.25], [1, 2]), &device);
+        let l: f32 = confidence_loss(d, c, CONFIDENCE_LAMBDA).into_scalar();
+        let want = ((0.1 * 0.5 - 0.015 * 0.5f32.ln()) + (0.2 * 0.25 - 0.015 * 0.25f32.ln())) / 2.0;
+        assert!((l - want).abs() < 1e-6);
+    }
+}
