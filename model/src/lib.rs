@@ -1,9 +1,17 @@
 //! `morefusion-model`: the MoreFusion network, the DenseFusion* baseline and the pose losses,
 //! in Burn 0.22 (backend chosen at run time by the `Device`: flex on CPU, wgpu on GPU).
 
+pub mod densefusion;
 pub mod device;
+pub mod heads;
 pub mod input;
 pub mod loss;
+pub mod mlp;
+pub mod network;
+pub mod morefusion;
+pub mod pixel_features;
+pub mod psp;
 pub mod quaternion;
+pub mod resnet;
 pub mod trilinear;
 pub mod voxelize;

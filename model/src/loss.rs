@@ -140,3 +140,22 @@ mod tests {
         assert!((l - want).abs() < 1e-6);
     }
 }
+
+/// The training loss of a batch (eq. 3 over eq. 1 / 2): ADD-S for symmetric samples when
+/// `symmetric_active` (after the warm-up), ADD otherwise.
+pub fn pose_loss(out: &crate::heads::PoseOutput, batch: &crate::input::PoseBatch, symmetric_active: bool, lambda: f64) -> Tensor<1> {
+    let symmetric: Vec<bool> = if symmetric_active {
+        batch.symmetric.clone().into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 flags").iter().map(|&s| s > 0.5).collect()
+    } else {
+        vec![false; batch.symmetric.dims()[0]]
+    };
+    let d = pose_distance(
+        out.quaternion.clone(),
+        out.translation.clone(),
+        batch.quaternion.clone(),
+        batch.translation.clone(),
+        batch.model_points.clone(),
+        &symmetric,
+    );
+    confidence_loss(d, out.confidence.clone(), lambda)
+}

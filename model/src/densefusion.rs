@@ -1,0 +1,78 @@
+//! The DenseFusion* baseline (paper Table 1; notes §1.14): the same 2D branch and heads, with
+//! DenseFusion's point-feature fusion (Wang et al., "DenseFusion", CVPR 2019) and a global
+//! feature averaged over the points; the point cloud is centred on its median.
+
+use burn::config::Config;
+use burn::module::Module;
+use burn::tensor::Tensor;
+use burn::tensor::Device;
+
+use crate::heads::{PoseHeads, PoseOutput};
+use crate::input::PoseBatch;
+use crate::mlp::Mlp;
+use crate::pixel_features::{PixelFeatures, PixelFeaturesConfig};
+
+#[derive(Config, Debug)]
+pub struct DenseFusionConfig {
+    #[config(default = "PixelFeaturesConfig::new()")]
+    pub pixel: PixelFeaturesConfig,
+    /// Per-branch widths of the two fused layers (rgb and points each).
+    #[config(default = "[64, 128]")]
+    pub fused: [usize; 2],
+    /// Widths of the layers before the global average.
+    #[config(default = "[512, 1024]")]
+    pub global: [usize; 2],
+    #[config(default = "[640, 256, 128]")]
+    pub heads: [usize; 3],
+    #[config(default = 21)]
+    pub classes: usize,
+    #[config(default = 32)]
+    pub grid: usize,
+}
+
+#[derive(Module, Debug)]
+pub struct DenseFusion {
+    pixel: PixelFeatures,
+    rgb: Mlp,
+    pcd: Mlp,
+    global: Mlp,
+    heads: PoseHeads,
+    grid: usize,
+}
+
+impl DenseFusionConfig {
+    pub fn init(&self, device: &Device) -> DenseFusion {
+        let [f1, f2] = self.fused;
+        let [g1, g2] = self.global;
+        DenseFusion {
+            pixel: self.pixel.init(device),
+            rgb: Mlp::new(&[self.pixel.channels, f1, f2], true, device),
+            pcd: Mlp::new(&[3, f1, f2], true, device),
+            global: Mlp::new(&[2 * f2, g1, g2], true, device),
+            heads: PoseHeads::new(&[2 * f1 + 2 * f2 + g2, self.heads[0], self.heads[1], self.heads[2]], self.classes, device),
+            grid: self.grid,
+        }
+    }
+}
+
+impl DenseFusion {
+    pub fn forward(&self, batch: &PoseBatch) -> PoseOutput {
+        let [b, p, _] = batch.points.dims();
+        let pix = self.pixel.forward(batch.rgb.clone(), batch.pixels.clone());
+        // The grid centre is the per-axis median of the crop's valid points (the centerize-pcd trick).
+        let centre = batch.origin.clone() + batch.pitch.clone().reshape([b, 1]).mul_scalar(self.grid as f64 / 2.0 - 0.5);
+        let centred = batch.points.clone() - centre.reshape([b, 1, 3]);
+        let rgb = self.rgb.forward_all(pix);
+        let pcd = self.pcd.forward_all(centred);
+        let feat1 = Tensor::cat(vec![rgb[0].clone(), pcd[0].clone()], 2);
+        let feat2 = Tensor::cat(vec![rgb[1].clone(), pcd[1].clone()], 2);
+        let g = self.global.forward(feat2.clone()).mean_dim(1); // [b, 1, g2]
+        let [_, _, gc] = g.dims();
+        let feat3 = g.expand([b, p, gc]);
+        let feat = Tensor::cat(vec![feat1, feat2, feat3], 2);
+        let (quaternion, offset, confidence) = self.heads.forward(feat, &batch.class_ids);
+        // Offsets in metres (no pitch scaling) from the uncentred point.
+        let translation = batch.points.clone() + offset;
+        PoseOutput { quaternion, translation, confidence }
+    }
+}

@@ -1,0 +1,142 @@
+//! The MoreFusion pose network (paper §3.2.2, Figure 4; notes §1.7-1.11): pixel features and
+//! point-wise encoding of the sampled points, average voxelisation into the target's 32^3 grid
+//! with the encoded occupancy of its surroundings, a 3D CNN (32 -> 16 -> 8) sampled back at the
+//! points trilinearly, and per-point pose heads.
+
+use burn::config::Config;
+use burn::module::Module;
+use burn::nn::PaddingConfig3d;
+use burn::nn::conv::{Conv3d, Conv3dConfig};
+use burn::tensor::activation::relu;
+use burn::tensor::{Device, Tensor};
+
+use crate::heads::{PoseHeads, PoseOutput};
+use crate::input::PoseBatch;
+use crate::mlp::Mlp;
+use crate::pixel_features::{PixelFeatures, PixelFeaturesConfig};
+use crate::resnet::lecun;
+use crate::trilinear::trilinear_sample;
+use crate::voxelize::average_voxelize;
+
+/// What the network sees of the target's surroundings.
+#[derive(Config, Debug, Copy, PartialEq)]
+pub enum OccupancyMode {
+    /// No occupancy input (paper "-occ").
+    None,
+    /// One channel, other or free: what the authors' code feeds (notes §1.9).
+    Impenetrable,
+    /// Self, other, free and unknown channels, as the paper's text describes.
+    FourState,
+}
+
+#[derive(Config, Debug)]
+pub struct MoreFusionConfig {
+    #[config(default = "PixelFeaturesConfig::new()")]
+    pub pixel: PixelFeaturesConfig,
+    /// Widths of the two RGB-feature encoder layers.
+    #[config(default = "[64, 128]")]
+    pub rgb_encoder: [usize; 2],
+    /// Widths of the two geometry encoder layers.
+    #[config(default = "[8, 16]")]
+    pub pcd_encoder: [usize; 2],
+    #[config(default = "OccupancyMode::Impenetrable")]
+    pub occupancy: OccupancyMode,
+    /// Channels of the two occupancy convolutions.
+    #[config(default = "[8, 16]")]
+    pub occupancy_encoder: [usize; 2],
+    /// Channels of the stride-2 3D convolutions (32^3 -> 16^3 -> 8^3).
+    #[config(default = "[256, 512]")]
+    pub conv3d: [usize; 2],
+    /// Hidden widths of the heads.
+    #[config(default = "[640, 256, 128]")]
+    pub heads: [usize; 3],
+    #[config(default = 21)]
+    pub classes: usize,
+    #[config(default = 32)]
+    pub grid: usize,
+}
+
+#[derive(Module, Debug)]
+pub struct MoreFusion {
+    pixel: PixelFeatures,
+    rgb_encoder: Mlp,
+    pcd_encoder: Mlp,
+    occ1: Option<Conv3d>,
+    occ2: Option<Conv3d>,
+    conv3: Conv3d,
+    conv4: Conv3d,
+    heads: PoseHeads,
+    grid: usize,
+    occupancy_channels: usize,
+}
+
+impl MoreFusionConfig {
+    pub fn init(&self, device: &Device) -> MoreFusion {
+        let c3 = |cin: usize, cout: usize, k: usize, stride: usize, pad: usize, dil: usize| {
+            Conv3dConfig::new([cin, cout], [k, k, k])
+                .with_stride([stride; 3])
+                .with_dilation([dil; 3])
+                .with_padding(PaddingConfig3d::Explicit(pad, pad, pad))
+                .with_initializer(lecun())
+                .init(device)
+        };
+        let occ_in = match self.occupancy {
+            OccupancyMode::None => 0,
+            OccupancyMode::Impenetrable => 1,
+            OccupancyMode::FourState => 4,
+        };
+        let [r1, r2] = self.rgb_encoder;
+        let [g1, g2] = self.pcd_encoder;
+        let [o1, o2] = self.occupancy_encoder;
+        let voxel_channels = r2 + g2 + if occ_in > 0 { o2 } else { 0 };
+        let [v3, v4] = self.conv3d;
+        let feat = r1 + g1 + r2 + g2 + v3 + v4;
+        MoreFusion {
+            pixel: self.pixel.init(device),
+            rgb_encoder: Mlp::new(&[self.pixel.channels, r1, r2], true, device),
+            pcd_encoder: Mlp::new(&[3, g1, g2], true, device),
+            occ1: (occ_in > 0).then(|| c3(occ_in, o1, 3, 1, 1, 1)),
+            occ2: (occ_in > 0).then(|| c3(o1, o2, 3, 1, 2, 2)),
+            conv3: c3(voxel_channels, v3, 4, 2, 1, 1),
+            conv4: c3(v3, v4, 4, 2, 1, 1),
+            heads: PoseHeads::new(&[feat, self.heads[0], self.heads[1], self.heads[2]], self.classes, device),
+            grid: self.grid,
+            occupancy_channels: occ_in,
+        }
+    }
+}
+
+impl MoreFusion {
+    /// Per-point poses for a batch.
+    pub fn forward(&self, batch: &PoseBatch) -> PoseOutput {
+        let [b, p, _] = batch.points.dims();
+        let d = self.grid;
+        let pix = self.pixel.forward(batch.rgb.clone(), batch.pixels.clone()); // [b, p, 32]
+        // Continuous voxel coordinates (p - origin) / pitch, and the vector to the grid centre.
+        let vox = (batch.points.clone() - batch.origin.clone().reshape([b, 1, 3])) / batch.pitch.clone().reshape([b, 1, 1]);
+        let to_centre = vox.clone().neg().add_scalar(d as f64 / 2.0 - 0.5);
+        let rgb = self.rgb_encoder.forward_all(pix);
+        let pcd = self.pcd_encoder.forward_all(to_centre);
+        let feat1 = Tensor::cat(vec![rgb[0].clone(), pcd[0].clone()], 2);
+        let feat2 = Tensor::cat(vec![rgb[1].clone(), pcd[1].clone()], 2);
+        let mut grid = average_voxelize(feat2.clone(), vox.clone(), d); // [b, c, d, d, d]
+        if let (Some(o1), Some(o2)) = (&self.occ1, &self.occ2) {
+            let occ = match self.occupancy_channels {
+                1 => (batch.occupancy.clone().narrow(1, 1, 1) + batch.occupancy.clone().narrow(1, 2, 1)).clamp_max(1.0),
+                _ => batch.occupancy.clone(),
+            };
+            let occ = relu(o2.forward(relu(o1.forward(occ))));
+            grid = Tensor::cat(vec![grid, occ], 1);
+        }
+        let h3 = relu(self.conv3.forward(grid));
+        let feat3 = trilinear_sample(h3.clone(), vox.clone().div_scalar(2.0));
+        let h4 = relu(self.conv4.forward(h3));
+        let feat4 = trilinear_sample(h4, vox.div_scalar(4.0));
+        let feat = Tensor::cat(vec![feat1, feat2, feat3, feat4], 2);
+        let (quaternion, offset, confidence) = self.heads.forward(feat, &batch.class_ids);
+        // Translation = point + pitch * offset (notes §1.11).
+        let translation = batch.points.clone() + offset * batch.pitch.clone().reshape([b, 1, 1]);
+        let _ = p;
+        PoseOutput { quaternion, translation, confidence }
+    }
+}

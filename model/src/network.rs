@@ -1,0 +1,110 @@
+//! The pose network of a run, MoreFusion or DenseFusion*, its configuration (TOML) with the
+//! paper, CPU-small and test-tiny presets, and checked saving / loading through `burn::store`.
+
+use std::path::Path;
+
+use burn::module::Module;
+use burn::tensor::Device;
+use serde::{Deserialize, Serialize};
+
+use crate::densefusion::{DenseFusion, DenseFusionConfig};
+use crate::heads::PoseOutput;
+use crate::input::PoseBatch;
+use crate::morefusion::{MoreFusion, MoreFusionConfig, OccupancyMode};
+use crate::pixel_features::PixelFeaturesConfig;
+use crate::resnet::ResNetConfig;
+
+/// Which network, with its sizes.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum NetworkConfig {
+    MoreFusion(MoreFusionConfig),
+    DenseFusion(DenseFusionConfig),
+}
+
+impl NetworkConfig {
+    /// The paper's MoreFusion (notes §1).
+    pub fn paper() -> Self {
+        Self::MoreFusion(MoreFusionConfig::new())
+    }
+
+    /// The paper's DenseFusion*.
+    pub fn paper_densefusion() -> Self {
+        Self::DenseFusion(DenseFusionConfig::new())
+    }
+
+    fn small_pixel() -> PixelFeaturesConfig {
+        PixelFeaturesConfig::new().with_resnet(ResNetConfig::new().with_widths([32, 64, 128, 256])).with_bottleneck(256).with_up([64, 32, 32]).with_stages(2)
+    }
+
+    /// A reduced MoreFusion for CPU experiments: half-width ResNet, 256-wide PSP bottleneck,
+    /// features read at 1/2 resolution, 3D CNN 64/128, heads 256/128/64.
+    pub fn small() -> Self {
+        Self::MoreFusion(MoreFusionConfig::new().with_pixel(Self::small_pixel()).with_conv3d([64, 128]).with_heads([256, 128, 64]))
+    }
+
+    /// DenseFusion* reduced like [`Self::small`].
+    pub fn small_densefusion() -> Self {
+        Self::DenseFusion(DenseFusionConfig::new().with_pixel(Self::small_pixel()).with_global([128, 256]).with_heads([256, 128, 64]))
+    }
+
+    /// A very small network for tests (seconds per step).
+    pub fn tiny() -> Self {
+        let pixel = PixelFeaturesConfig::new().with_resnet(ResNetConfig::new().with_widths([8, 8, 16, 16])).with_bottleneck(16).with_up([16, 8, 8]).with_channels(8).with_stages(1);
+        Self::MoreFusion(
+            MoreFusionConfig::new()
+                .with_pixel(pixel)
+                .with_rgb_encoder([16, 16])
+                .with_occupancy_encoder([4, 4])
+                .with_conv3d([16, 16])
+                .with_heads([32, 32, 16])
+                .with_occupancy(OccupancyMode::Impenetrable),
+        )
+    }
+
+    pub fn init(&self, device: &Device) -> PoseNet {
+        match self {
+            Self::MoreFusion(c) => PoseNet::MoreFusion(c.init(device)),
+            Self::DenseFusion(c) => PoseNet::DenseFusion(c.init(device)),
+        }
+    }
+
+    /// Parses a TOML table (`kind = "more_fusion" | "dense_fusion"` and the sizes).
+    pub fn from_toml(text: &str) -> Result<Self, String> {
+        toml::from_str(text).map_err(|e| e.to_string())
+    }
+}
+
+/// MoreFusion or DenseFusion*.
+#[derive(Module, Debug)]
+pub enum PoseNet {
+    MoreFusion(MoreFusion),
+    DenseFusion(DenseFusion),
+}
+
+impl PoseNet {
+    pub fn forward(&self, batch: &PoseBatch) -> PoseOutput {
+        match self {
+            Self::MoreFusion(m) => m.forward(batch),
+            Self::DenseFusion(m) => m.forward(batch),
+        }
+    }
+
+    /// Saves the weights (burnpack) to `path` atomically.
+    pub fn save(&self, path: &Path) -> Result<(), String> {
+        let tmp = path.with_extension("tmp.bpk");
+        self.clone().save_file(&tmp).map_err(|e| format!("{}: cannot save the model: {e}", tmp.display()))?;
+        // burn may add its extension; find what it wrote.
+        let written = if tmp.exists() { tmp.clone() } else { tmp.with_extension("bpk") };
+        std::fs::rename(&written, path).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    /// Loads weights saved by [`Self::save`] into a network of the same configuration; a file of
+    /// another configuration or a damaged file is an error, not a panic.
+    pub fn load(self, path: &Path) -> Result<Self, String> {
+        if !path.exists() {
+            return Err(format!("{}: checkpoint not found", path.display()));
+        }
+        self.try_load_file(path).map_err(|e| format!("{}: not a checkpoint of this network configuration: {e}", path.display()))
+    }
+}

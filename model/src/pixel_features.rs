@@ -1,0 +1,72 @@
+//! The 2D branch shared by MoreFusion and DenseFusion*: dilated ResNet-18 + PSP on the masked
+//! crop, and the per-pixel features read at the sampled points' pixels.
+
+use burn::config::Config;
+use burn::module::Module;
+use burn::tensor::{Device, Int, Tensor};
+
+use crate::psp::{Psp, PspConfig};
+use crate::resnet::{ResNet, ResNetConfig};
+
+#[derive(Config, Debug)]
+pub struct PixelFeaturesConfig {
+    #[config(default = "ResNetConfig::new()")]
+    pub resnet: ResNetConfig,
+    /// Bottleneck width of the PSP module.
+    #[config(default = 1024)]
+    pub bottleneck: usize,
+    #[config(default = "[256, 64, 64]")]
+    pub up: [usize; 3],
+    /// Channels per pixel (notes: 32).
+    #[config(default = 32)]
+    pub channels: usize,
+    /// PSP upsampling stages: 3 = features at full crop resolution; 2 or 1 read each point's
+    /// feature (nearest) from the 1/2 or 1/4 resolution decoder output instead (faster).
+    #[config(default = 3)]
+    pub stages: usize,
+    /// Cut the gradient after the stem and stage 1 (the authors freeze them).
+    #[config(default = false)]
+    pub freeze_stem: bool,
+}
+
+#[derive(Module, Debug)]
+pub struct PixelFeatures {
+    resnet: ResNet,
+    psp: Psp,
+    freeze_stem: bool,
+}
+
+impl PixelFeaturesConfig {
+    pub fn init(&self, device: &Device) -> PixelFeatures {
+        let psp = PspConfig::new(self.resnet.widths[3])
+            .with_bottleneck(self.bottleneck)
+            .with_up(self.up)
+            .with_out_channels(self.channels)
+            .with_stages(self.stages)
+            .init(device);
+        PixelFeatures { resnet: self.resnet.init(device), psp, freeze_stem: self.freeze_stem }
+    }
+}
+
+impl PixelFeatures {
+    /// Features at the sampled pixels.
+    ///
+    /// - `rgb`: `[b, 3, s, s]`; `pixels`: `[b, p]` indices `y * s + x` into the crop
+    /// - returns `[b, p, channels]`
+    pub fn forward(&self, rgb: Tensor<4>, pixels: Tensor<2, Int>) -> Tensor<3> {
+        let [b, _, s, _] = rgb.dims();
+        let f = self.psp.forward(self.resnet.forward(rgb, self.freeze_stem)); // [b, c, s/r, s/r]
+        let [_, c, h, w] = f.dims();
+        let r = (s / h.max(1)) as i64;
+        let idx = if r == 1 {
+            pixels
+        } else {
+            let y = pixels.clone().div_scalar(s as i64).div_scalar(r);
+            let x = pixels.remainder_scalar(s as i64).div_scalar(r);
+            y.mul_scalar(w as i64) + x
+        };
+        let [_, p] = idx.dims();
+        let f = f.reshape([b, c, h * w]).swap_dims(1, 2); // [b, hw, c]
+        f.gather(1, idx.reshape([b, p, 1]).expand([b, p, c]))
+    }
+}

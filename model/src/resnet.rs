@@ -1,0 +1,119 @@
+//! ResNet-18 with output stride 8 (He et al., "Deep Residual Learning for Image Recognition",
+//! CVPR 2016; dilated as in Yu & Koltun / PSPNet): stages 3 and 4 keep stride 1, the second
+//! block of each uses dilation 2 and 4 (notes §1.2). Layout follows torchvision's resnet18, so
+//! its ImageNet weights load by name.
+
+use burn::config::Config;
+use burn::module::Module;
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
+use burn::nn::{BatchNorm, BatchNormConfig, Initializer, PaddingConfig2d};
+use burn::tensor::activation::relu;
+use burn::tensor::{Device, Tensor};
+
+/// LeCun normal (std = sqrt(1 / fan_in)), Chainer's default the authors trained with (notes §1.13).
+pub fn lecun() -> Initializer {
+    Initializer::KaimingNormal { gain: 1.0, fan_out_only: false }
+}
+
+fn conv(cin: usize, cout: usize, k: usize, stride: usize, dilation: usize, device: &Device) -> Conv2d {
+    let pad = dilation * (k / 2);
+    Conv2dConfig::new([cin, cout], [k, k])
+        .with_stride([stride, stride])
+        .with_dilation([dilation, dilation])
+        .with_padding(PaddingConfig2d::Explicit(pad, pad, pad, pad))
+        .with_bias(false)
+        .with_initializer(lecun())
+        .init(device)
+}
+
+/// Two 3x3 conv-BN layers with a residual connection (1x1 conv-BN projection when the shape
+/// changes).
+#[derive(Module, Debug)]
+pub struct BasicBlock {
+    conv1: Conv2d,
+    bn1: BatchNorm,
+    conv2: Conv2d,
+    bn2: BatchNorm,
+    downsample: Option<(Conv2d, BatchNorm)>,
+}
+
+impl BasicBlock {
+    pub fn new(cin: usize, cout: usize, stride: usize, dilation: usize, device: &Device) -> Self {
+        let downsample = (cin != cout || stride != 1).then(|| (conv(cin, cout, 1, stride, 1, device), BatchNormConfig::new(cout).init(device)));
+        Self {
+            conv1: conv(cin, cout, 3, stride, dilation, device),
+            bn1: BatchNormConfig::new(cout).init(device),
+            conv2: conv(cout, cout, 3, 1, dilation, device),
+            bn2: BatchNormConfig::new(cout).init(device),
+            downsample,
+        }
+    }
+
+    /// `[b, cin, h, w]` -> `[b, cout, h / stride, w / stride]`.
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let identity = match &self.downsample {
+            Some((c, bn)) => bn.forward(c.forward(x.clone())),
+            None => x.clone(),
+        };
+        let y = relu(self.bn1.forward(self.conv1.forward(x)));
+        relu(self.bn2.forward(self.conv2.forward(y)) + identity)
+    }
+}
+
+/// Channel widths of the four stages.
+#[derive(Config, Debug)]
+pub struct ResNetConfig {
+    #[config(default = "[64, 128, 256, 512]")]
+    pub widths: [usize; 4],
+}
+
+/// The dilated ResNet-18 trunk.
+#[derive(Module, Debug)]
+pub struct ResNet {
+    conv1: Conv2d,
+    bn1: BatchNorm,
+    maxpool: MaxPool2d,
+    layer1: Vec<BasicBlock>,
+    layer2: Vec<BasicBlock>,
+    layer3: Vec<BasicBlock>,
+    layer4: Vec<BasicBlock>,
+}
+
+impl ResNetConfig {
+    pub fn init(&self, device: &Device) -> ResNet {
+        let [w1, w2, w3, w4] = self.widths;
+        ResNet {
+            conv1: Conv2dConfig::new([3, w1], [7, 7])
+                .with_stride([2, 2])
+                .with_padding(PaddingConfig2d::Explicit(3, 3, 3, 3))
+                .with_bias(false)
+                .with_initializer(lecun())
+                .init(device),
+            bn1: BatchNormConfig::new(w1).init(device),
+            maxpool: MaxPool2dConfig::new([3, 3]).with_strides([2, 2]).with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1)).init(),
+            layer1: vec![BasicBlock::new(w1, w1, 1, 1, device), BasicBlock::new(w1, w1, 1, 1, device)],
+            layer2: vec![BasicBlock::new(w1, w2, 2, 1, device), BasicBlock::new(w2, w2, 1, 1, device)],
+            layer3: vec![BasicBlock::new(w2, w3, 1, 1, device), BasicBlock::new(w3, w3, 1, 2, device)],
+            layer4: vec![BasicBlock::new(w3, w4, 1, 1, device), BasicBlock::new(w4, w4, 1, 4, device)],
+        }
+    }
+}
+
+impl ResNet {
+    /// `[b, 3, h, w]` -> `[b, widths[3], h / 8, w / 8]`. With `freeze_stem`, the gradient is cut
+    /// after stage 1 (the authors' `unchain`).
+    pub fn forward(&self, x: Tensor<4>, freeze_stem: bool) -> Tensor<4> {
+        let mut x = self.maxpool.forward(relu(self.bn1.forward(self.conv1.forward(x))));
+        for b in &self.layer1 {
+            x = b.forward(x);
+        }
+        if freeze_stem {
+            x = x.detach();
+        }
+        for b in self.layer2.iter().chain(&self.layer3).chain(&self.layer4) {
+            x = b.forward(x);
+        }
+        x
+    }
+}

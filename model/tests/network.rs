@@ -1,0 +1,116 @@
+//! Network-level checks on flex: shapes of the paper configs, overfitting one batch, saving and
+//! loading, and bad batches.
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::Device;
+use morefusion_model::input::{FlatSample, PoseBatch, synthetic_batch};
+use morefusion_model::loss::{CONFIDENCE_LAMBDA, pose_loss};
+use morefusion_model::network::NetworkConfig;
+
+fn check_output(cfg: NetworkConfig, b: usize, crop: usize, points: usize) {
+    let device = Device::flex();
+    let net = cfg.init(&device);
+    let batch = synthetic_batch(b, crop, points, 32, 100, 1, &device);
+    let out = net.forward(&batch);
+    assert_eq!(out.quaternion.dims(), [b, points, 4]);
+    assert_eq!(out.translation.dims(), [b, points, 3]);
+    assert_eq!(out.confidence.dims(), [b, points]);
+    let norms = out.quaternion.clone().powi_scalar(2).sum_dim(2).sqrt().into_data().try_to_vec::<f32>().unwrap();
+    assert!(norms.iter().all(|n| (n - 1.0).abs() < 1e-3));
+    let c = out.confidence.clone().into_data().try_to_vec::<f32>().unwrap();
+    assert!(c.iter().all(|&v| v > 0.0 && v < 1.0));
+    let (q, t, conf) = out.best();
+    assert_eq!((q.dims(), t.dims(), conf.dims()), ([b, 4], [b, 3], [b]));
+}
+
+#[test]
+fn paper_configs_give_per_point_poses() {
+    check_output(NetworkConfig::paper(), 1, 256, 1000);
+    check_output(NetworkConfig::paper_densefusion(), 1, 256, 1000);
+    check_output(NetworkConfig::small(), 2, 128, 500);
+}
+
+#[test]
+fn tiny_model_overfits_one_batch() {
+    let device = Device::flex().autodiff();
+    let mut net = NetworkConfig::tiny().init(&device);
+    let batch = synthetic_batch(2, 32, 64, 32, 50, 3, &device);
+    let mut optim = AdamConfig::new().init();
+    let mut first = None;
+    let mut last = f32::MAX;
+    for step in 0..300 {
+        let out = net.forward(&batch);
+        let loss = pose_loss(&out, &batch, step >= 100, CONFIDENCE_LAMBDA);
+        let value: f32 = loss.clone().into_scalar();
+        first.get_or_insert(value);
+        last = value;
+        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        net = optim.step(3e-3, net, grads);
+        if value < first.unwrap() / 10.0 {
+            eprintln!("loss {} -> {value} at step {step}", first.unwrap());
+            return;
+        }
+    }
+    panic!("loss went from {} to {last} in 300 steps, not 10x lower", first.unwrap());
+}
+
+#[test]
+fn saved_and_loaded_model_gives_identical_outputs() {
+    let device = Device::flex();
+    let cfg = NetworkConfig::tiny();
+    let net = cfg.init(&device);
+    let batch = synthetic_batch(2, 32, 64, 32, 50, 4, &device);
+    let before = net.forward(&batch).translation.into_data().try_to_vec::<f32>().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("net.bpk");
+    net.save(&path).unwrap();
+    let fresh = cfg.init(&device);
+    assert_ne!(fresh.forward(&batch).translation.into_data().try_to_vec::<f32>().unwrap(), before);
+    let loaded = fresh.load(&path).unwrap();
+    let after = loaded.forward(&batch).translation.into_data().try_to_vec::<f32>().unwrap();
+    assert!(before.iter().zip(&after).all(|(a, b)| a.to_bits() == b.to_bits()));
+    // Another configuration or a truncated file is an error, not a panic.
+    let other = NetworkConfig::small().init(&device);
+    assert!(other.load(&path).is_err());
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+    assert!(cfg.init(&device).load(&path).is_err());
+    assert!(cfg.init(&device).load(&dir.path().join("missing.bpk")).unwrap_err().contains("not found"));
+    let _ = net.num_params();
+}
+
+#[test]
+fn bad_batches_are_errors() {
+    let device = Device::flex();
+    let ok = FlatSample {
+        rgb: vec![0.0; 3 * 8 * 8],
+        pixels: vec![0; 4],
+        points: vec![0.0; 12],
+        origin: [0.0; 3],
+        pitch: 0.01,
+        class_id: 3,
+        occupancy: vec![0.0; 4 * 32 * 32 * 32],
+        quaternion: [1.0, 0.0, 0.0, 0.0],
+        translation: [0.0; 3],
+        model_points: vec![0.0; 6],
+        symmetric: 0.0,
+    };
+    assert!(PoseBatch::stack(std::slice::from_ref(&ok), 8, 32, &device).is_ok());
+    let mut short = ok.clone();
+    short.points.pop();
+    let err = PoseBatch::stack(&[ok.clone(), short], 8, 32, &device).unwrap_err();
+    assert!(err.contains("sample 1") && err.contains("mismatched"), "{err}");
+    let mut unknown = ok;
+    unknown.class_id = 40;
+    assert!(PoseBatch::stack(&[unknown], 8, 32, &device).unwrap_err().contains("class id 40"));
+}
+
+#[test]
+fn configs_round_trip_through_toml() {
+    for cfg in [NetworkConfig::paper(), NetworkConfig::small_densefusion(), NetworkConfig::tiny()] {
+        let text = toml::to_string(&cfg).unwrap();
+        let back = NetworkConfig::from_toml(&text).unwrap();
+        assert_eq!(format!("{back:?}"), format!("{cfg:?}"));
+    }
+}
