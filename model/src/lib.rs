@@ -13,5 +13,6 @@ pub mod pixel_features;
 pub mod psp;
 pub mod quaternion;
 pub mod resnet;
+pub mod sparse_conv;
 pub mod trilinear;
 pub mod voxelize;

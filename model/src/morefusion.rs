@@ -16,7 +16,10 @@ use crate::mlp::Mlp;
 use crate::pixel_features::{PixelFeatures, PixelFeaturesConfig};
 use crate::resnet::lecun;
 use crate::trilinear::trilinear_sample;
+use crate::sparse_conv::{average_voxelize_sparse, sparse_conv3d};
 use crate::voxelize::average_voxelize;
+use burn::tensor::module::conv3d;
+use burn::tensor::ops::ConvOptions;
 
 /// What the network sees of the target's surroundings.
 #[derive(Config, Debug, Copy, PartialEq)]
@@ -54,6 +57,10 @@ pub struct MoreFusionConfig {
     pub classes: usize,
     #[config(default = 32)]
     pub grid: usize,
+    /// Convolve the voxelised point features only where points are (same weights and result
+    /// as the dense layer, far fewer operations; see `sparse_conv`).
+    #[config(default = true)]
+    pub sparse_voxels: bool,
 }
 
 #[derive(Module, Debug)]
@@ -68,6 +75,8 @@ pub struct MoreFusion {
     heads: PoseHeads,
     grid: usize,
     occupancy_channels: usize,
+    voxel_channels: usize,
+    sparse_voxels: bool,
 }
 
 impl MoreFusionConfig {
@@ -102,14 +111,22 @@ impl MoreFusionConfig {
             heads: PoseHeads::new(&[feat, self.heads[0], self.heads[1], self.heads[2]], self.classes, device),
             grid: self.grid,
             occupancy_channels: occ_in,
+            voxel_channels: r2 + g2,
+            sparse_voxels: self.sparse_voxels,
         }
     }
 }
 
 impl MoreFusion {
+    /// Switches between the sparse and dense path of the first 3D convolution.
+    pub fn with_sparse_voxels(mut self, sparse: bool) -> Self {
+        self.sparse_voxels = sparse;
+        self
+    }
+
     /// Per-point poses for a batch.
     pub fn forward(&self, batch: &PoseBatch) -> PoseOutput {
-        let [b, p, _] = batch.points.dims();
+        let [b, _, _] = batch.points.dims();
         let d = self.grid;
         let pix = self.pixel.forward(batch.rgb.clone(), batch.pixels.clone()); // [b, p, 32]
         // Continuous voxel coordinates (p - origin) / pitch, and the vector to the grid centre.
@@ -119,16 +136,38 @@ impl MoreFusion {
         let pcd = self.pcd_encoder.forward_all(to_centre);
         let feat1 = Tensor::cat(vec![rgb[0].clone(), pcd[0].clone()], 2);
         let feat2 = Tensor::cat(vec![rgb[1].clone(), pcd[1].clone()], 2);
-        let mut grid = average_voxelize(feat2.clone(), vox.clone(), d); // [b, c, d, d, d]
-        if let (Some(o1), Some(o2)) = (&self.occ1, &self.occ2) {
-            let occ = match self.occupancy_channels {
-                1 => (batch.occupancy.clone().narrow(1, 1, 1) + batch.occupancy.clone().narrow(1, 2, 1)).clamp_max(1.0),
-                _ => batch.occupancy.clone(),
-            };
-            let occ = relu(o2.forward(relu(o1.forward(occ))));
-            grid = Tensor::cat(vec![grid, occ], 1);
-        }
-        let h3 = relu(self.conv3.forward(grid));
+        let occ = match (&self.occ1, &self.occ2) {
+            (Some(o1), Some(o2)) => {
+                let occ = match self.occupancy_channels {
+                    1 => (batch.occupancy.clone().narrow(1, 1, 1) + batch.occupancy.clone().narrow(1, 2, 1)).clamp_max(1.0),
+                    _ => batch.occupancy.clone(),
+                };
+                Some(relu(o2.forward(relu(o1.forward(occ)))))
+            }
+            _ => None,
+        };
+        let h3 = if self.sparse_voxels {
+            // conv3(cat(voxels, occ)) = conv3_v(voxels) + conv3_o(occ) + bias, voxels sparse.
+            let w = self.conv3.weight.val();
+            let cv = self.voxel_channels;
+            let sparse = average_voxelize_sparse(feat2.clone(), vox.clone(), d);
+            let mut h = sparse_conv3d(&sparse, w.clone().narrow(1, 0, cv), 2, 1);
+            if let Some(occ) = occ {
+                let [_, c_all, _, _, _] = w.dims();
+                h = h + conv3d(occ, w.narrow(1, cv, c_all - cv), None, ConvOptions::new([2; 3], [1; 3], [1; 3], 1));
+            }
+            if let Some(bias) = &self.conv3.bias {
+                let [c_out] = bias.dims();
+                h = h + bias.val().reshape([1, c_out, 1, 1, 1]);
+            }
+            relu(h)
+        } else {
+            let mut grid = average_voxelize(feat2.clone(), vox.clone(), d); // [b, c, d, d, d]
+            if let Some(occ) = occ {
+                grid = Tensor::cat(vec![grid, occ], 1);
+            }
+            relu(self.conv3.forward(grid))
+        };
         let feat3 = trilinear_sample(h3.clone(), vox.clone().div_scalar(2.0));
         let h4 = relu(self.conv4.forward(h3));
         let feat4 = trilinear_sample(h4, vox.div_scalar(4.0));
@@ -136,7 +175,26 @@ impl MoreFusion {
         let (quaternion, offset, confidence) = self.heads.forward(feat, &batch.class_ids);
         // Translation = point + pitch * offset (notes §1.11).
         let translation = batch.points.clone() + offset * batch.pitch.clone().reshape([b, 1, 1]);
-        let _ = p;
         PoseOutput { quaternion, translation, confidence }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::input::synthetic_batch;
+
+    #[test]
+    fn sparse_and_dense_paths_agree() {
+        let device = Device::flex();
+        for occupancy in [OccupancyMode::None, OccupancyMode::Impenetrable, OccupancyMode::FourState] {
+            let crate::network::NetworkConfig::MoreFusion(cfg) = crate::network::NetworkConfig::tiny() else { unreachable!() };
+            let net = cfg.with_occupancy(occupancy).init(&device);
+            let batch = synthetic_batch(2, 32, 64, 32, 20, 5, &device);
+            let a = net.forward(&batch).translation.into_data().try_to_vec::<f32>().unwrap();
+            let b = net.with_sparse_voxels(false).forward(&batch).translation.into_data().try_to_vec::<f32>().unwrap();
+            let err = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+            assert!(err < 1e-5, "{occupancy:?}: {err}");
+        }
     }
 }

@@ -1,5 +1,6 @@
 //! Subcommands, one file each.
 
+mod bench;
 mod generate;
 mod inspect;
 mod inspect_sample;
@@ -23,6 +24,8 @@ pub enum Command {
     Inspect(inspect::Args),
     /// Write a PNG of one network input: crop, sampled points and occupancy grids.
     InspectSample(inspect_sample::Args),
+    /// Time the pose network (forward, forward + backward) on a synthetic batch.
+    BenchNetwork(bench::Args),
     /// Render every object model into one PNG and list their sizes and grid pitches.
     Models(models::Args),
 }
@@ -32,6 +35,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Generate(a) => generate::run(a),
         Command::Inspect(a) => inspect::run(a),
         Command::Models(a) => models::run(a),
+        Command::BenchNetwork(a) => bench::run(a),
         Command::InspectSample(a) => inspect_sample::run(a),
     }
 }

@@ -1,0 +1,109 @@
+//! `morefusion bench-network`: forward and training-step timings of a network preset on a
+//! synthetic batch, with peak memory.
+
+use std::time::Instant;
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use morefusion_model::device::DeviceChoice;
+use morefusion_model::input::synthetic_batch;
+use morefusion_model::loss::{CONFIDENCE_LAMBDA, pose_loss};
+use morefusion_model::network::NetworkConfig;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// paper, paper-densefusion, small, small-densefusion or tiny.
+    #[arg(long, default_value = "small")]
+    preset: String,
+    #[arg(long, default_value_t = 16)]
+    batch: usize,
+    /// Crop side (default: 256 for paper presets, 128 otherwise).
+    #[arg(long)]
+    crop: Option<usize>,
+    /// Points per sample (default: 1000 for paper presets, 500 otherwise).
+    #[arg(long)]
+    points: Option<usize>,
+    /// Timed iterations after one warm-up.
+    #[arg(long, default_value_t = 3)]
+    iters: usize,
+    /// cpu (flex) or wgpu.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+    /// Skip the training step.
+    #[arg(long)]
+    forward_only: bool,
+}
+
+/// Peak resident memory of this process so far, MiB (Linux `VmHWM`).
+fn peak_rss_mib() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let cfg = match a.preset.as_str() {
+        "paper" => NetworkConfig::paper(),
+        "paper-densefusion" => NetworkConfig::paper_densefusion(),
+        "small" => NetworkConfig::small(),
+        "small-densefusion" => NetworkConfig::small_densefusion(),
+        "tiny" => NetworkConfig::tiny(),
+        other => anyhow::bail!("--preset {other}: expected paper, paper-densefusion, small, small-densefusion or tiny"),
+    };
+    let paper = a.preset.starts_with("paper");
+    let crop = a.crop.unwrap_or(if paper { 256 } else { 128 });
+    let points = a.points.unwrap_or(if paper { 1000 } else { 500 });
+    let device = a.device.parse::<DeviceChoice>().map_err(anyhow::Error::msg)?.device().map_err(anyhow::Error::msg)?;
+    let iters = a.iters.max(1);
+    let net = cfg.init(&device);
+    println!("{} (preset {}), {} parameters, batch {}, crop {crop}, {points} points, device {:?}", match cfg { NetworkConfig::MoreFusion(_) => "MoreFusion", NetworkConfig::DenseFusion(_) => "DenseFusion*" }, a.preset, net.num_params(), a.batch, device);
+    let batch = synthetic_batch(a.batch, crop, points, 32, 500, 0, &device);
+    let mut fwd = Vec::new();
+    for i in 0..=iters {
+        let t = Instant::now();
+        let out = net.forward(&batch);
+        let _: f32 = out.confidence.sum().into_scalar();
+        if i > 0 {
+            fwd.push(t.elapsed().as_secs_f64());
+        }
+    }
+    let mem_fwd = peak_rss_mib();
+    println!("forward:            median {:.3} s over {iters} ({:.1} samples/s), peak RSS {:.0} MiB", median(fwd.clone()), a.batch as f64 / median(fwd), mem_fwd.unwrap_or(f64::NAN));
+    if a.forward_only {
+        return Ok(());
+    }
+    let ad = device.clone().autodiff();
+    let mut net = cfg.init(&ad);
+    let batch = synthetic_batch(a.batch, crop, points, 32, 500, 0, &ad);
+    let mut optim = AdamConfig::new().init();
+    let (mut fb, mut step) = (Vec::new(), Vec::new());
+    for i in 0..=iters {
+        let t = Instant::now();
+        let out = net.forward(&batch);
+        // ADD for every sample, so the work matches tools/pytorch_twin.py (ADD-S adds a k-d tree search).
+        let loss = pose_loss(&out, &batch, false, CONFIDENCE_LAMBDA);
+        let grads = loss.backward();
+        let t_fb = t.elapsed().as_secs_f64();
+        let grads = GradientsParams::from_grads(grads, &net);
+        net = optim.step(1e-4, net, grads);
+        let _: f32 = net.forward(&batch).confidence.narrow(1, 0, 1).sum().into_scalar();
+        if i > 0 {
+            fb.push(t_fb);
+            step.push(t.elapsed().as_secs_f64());
+        }
+    }
+    println!(
+        "forward + backward: median {:.3} s ({:.1} samples/s); with the Adam step {:.3} s; peak RSS {:.0} MiB",
+        median(fb.clone()),
+        a.batch as f64 / median(fb),
+        median(step),
+        peak_rss_mib().unwrap_or(f64::NAN)
+    );
+    Ok(())
+}

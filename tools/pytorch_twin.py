@@ -1,0 +1,134 @@
+"""PyTorch twin of morefusion-rs's pose networks, for speed comparisons on the same CPU only.
+
+Same layers and sizes as `NetworkConfig::{paper, small}` in model/src/network.rs (dilated
+ResNet-18, adaptive PSP, point encoders, average voxelisation by index_add, occupancy convs,
+strided 3D convs, trilinear sampling by grid_sample, heads) and the same ADD + confidence loss on
+500 model points. Not used by the Rust code.
+
+    python tools/pytorch_twin.py --preset small --batch 16 --iters 2
+"""
+import argparse, resource, time
+import torch, torch.nn as nn, torch.nn.functional as F
+
+PRESETS = {
+    #        resnet widths,        psp bottleneck, up, channels, stages, rgb enc, pcd enc, occ enc, conv3d, heads
+    "paper": ([64, 128, 256, 512], 1024, [256, 64, 64], 32, 3, [64, 128], [8, 16], [8, 16], [256, 512], [640, 256, 128], 256, 1000),
+    "small": ([32, 64, 128, 256], 256, [64, 32, 32], 32, 2, [64, 128], [8, 16], [8, 16], [64, 128], [256, 128, 64], 128, 500),
+}
+
+class Block(nn.Module):
+    def __init__(s, cin, cout, stride, dil):
+        super().__init__()
+        s.c1 = nn.Conv2d(cin, cout, 3, stride, dil, dil, bias=False); s.b1 = nn.BatchNorm2d(cout)
+        s.c2 = nn.Conv2d(cout, cout, 3, 1, dil, dil, bias=False); s.b2 = nn.BatchNorm2d(cout)
+        s.down = nn.Sequential(nn.Conv2d(cin, cout, 1, stride, bias=False), nn.BatchNorm2d(cout)) if cin != cout or stride != 1 else None
+    def forward(s, x):
+        i = s.down(x) if s.down is not None else x
+        return F.relu(s.b2(s.c2(F.relu(s.b1(s.c1(x))))) + i)
+
+class Pixel(nn.Module):
+    def __init__(s, w, bott, up, ch, stages):
+        super().__init__()
+        s.stem = nn.Sequential(nn.Conv2d(3, w[0], 7, 2, 3, bias=False), nn.BatchNorm2d(w[0]), nn.ReLU(), nn.MaxPool2d(3, 2, 1))
+        s.layers = nn.Sequential(Block(w[0], w[0], 1, 1), Block(w[0], w[0], 1, 1), Block(w[0], w[1], 2, 1), Block(w[1], w[1], 1, 1),
+                                 Block(w[1], w[2], 1, 1), Block(w[2], w[2], 1, 2), Block(w[2], w[3], 1, 1), Block(w[3], w[3], 1, 4))
+        c = w[3]
+        s.levels = nn.ModuleList([nn.Conv2d(c, c, 1, bias=False) for _ in range(4)])
+        s.bott = nn.Conv2d(5 * c, bott, 1); s.drop = nn.Dropout(0.3)
+        ups, cin = [], bott
+        for cout in up[:stages]:
+            ups.append(nn.Sequential(nn.Conv2d(cin, cout, 3, 1, 1), nn.PReLU())); cin = cout
+        s.ups = nn.ModuleList(ups); s.last = nn.Conv2d(cin, ch, 1)
+    def forward(s, rgb, pixels):
+        b, _, size, _ = rgb.shape
+        x = s.layers(s.stem(rgb)); h, w = x.shape[2:]
+        parts = [x] + [F.interpolate(l(F.adaptive_avg_pool2d(x, n)), (h, w), mode="bilinear", align_corners=True) for l, n in zip(s.levels, [1, 2, 3, 6])]
+        y = s.drop(F.relu(s.bott(torch.cat(parts, 1))))
+        for i, u in enumerate(s.ups):
+            y = u(F.interpolate(y, scale_factor=2, mode="bilinear", align_corners=True))
+            if i + 1 < len(s.ups): y = F.dropout(y, 0.15, s.training)
+        f = F.log_softmax(s.last(y), 1)
+        c, hh, ww = f.shape[1:]; r = size // hh
+        idx = (pixels // size // r) * ww + (pixels % size) // r
+        return f.reshape(b, c, hh * ww).gather(2, idx[:, None, :].expand(b, c, idx.shape[1])).transpose(1, 2)
+
+def mlp(ws, relu_last=True):
+    layers = []
+    for i in range(len(ws) - 1):
+        layers.append(nn.Linear(ws[i], ws[i + 1]))
+        if i + 2 < len(ws) or relu_last: layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+class MoreFusion(nn.Module):
+    def __init__(s, p):
+        super().__init__()
+        w, bott, up, ch, stages, renc, penc, oenc, c3, heads = p[:10]
+        s.pixel = Pixel(w, bott, up, ch, stages)
+        s.rgb1, s.rgb2 = mlp([ch, renc[0]]), mlp([renc[0], renc[1]])
+        s.pcd1, s.pcd2 = mlp([3, penc[0]]), mlp([penc[0], penc[1]])
+        s.occ = nn.Sequential(nn.Conv3d(1, oenc[0], 3, 1, 1), nn.ReLU(), nn.Conv3d(oenc[0], oenc[1], 3, 1, 2, 2), nn.ReLU())
+        s.conv3 = nn.Conv3d(renc[1] + penc[1] + oenc[1], c3[0], 4, 2, 1); s.conv4 = nn.Conv3d(c3[0], c3[1], 4, 2, 1)
+        feat = renc[0] + penc[0] + renc[1] + penc[1] + c3[0] + c3[1]
+        s.rot, s.trans, s.conf = (mlp([feat] + heads + [21 * k], False) for k in (4, 3, 1))
+    def forward(s, rgb, pixels, points, origin, pitch, cls, occ, D=32):
+        b, p, _ = points.shape
+        vox = (points - origin[:, None]) / pitch[:, None, None]
+        pix = s.pixel(rgb, pixels)
+        r1 = s.rgb1(pix); r2 = s.rgb2(r1); g1 = s.pcd1(D / 2 - 0.5 - vox); g2 = s.pcd2(g1)
+        f1, f2 = torch.cat([r1, g1], 2), torch.cat([r2, g2], 2)
+        idx = (vox + 0.5).floor().long(); inside = ((idx >= 0) & (idx < D)).all(2)
+        flat = torch.arange(b)[:, None] * D ** 3 + (idx[..., 0] * D + idx[..., 1]) * D + idx[..., 2]
+        flat = torch.where(inside, flat, torch.full_like(flat, b * D ** 3)).reshape(-1)
+        c = f2.shape[2]
+        sums = torch.zeros(b * D ** 3 + 1, c).index_add(0, flat, f2.reshape(-1, c))
+        cnt = torch.zeros(b * D ** 3 + 1, 1).index_add(0, flat, torch.ones(b * p, 1))
+        grid = (sums / cnt.clamp(min=1))[:-1].reshape(b, D, D, D, c).permute(0, 4, 1, 2, 3)
+        grid = torch.cat([grid, s.occ(occ)], 1)
+        def sample(g, x):  # x in voxel units of g; grid_sample wants (z, y, x) order in [-1, 1]
+            n = g.shape[2]; coords = (x / (n - 1)) * 2 - 1
+            return F.grid_sample(g, coords.flip(-1)[:, :, None, None, :], align_corners=True).reshape(b, g.shape[1], p).transpose(1, 2)
+        h3 = F.relu(s.conv3(grid)); h4 = F.relu(s.conv4(h3))
+        feat = torch.cat([f1, f2, sample(h3, vox / 2), sample(h4, vox / 4)], 2)
+        def pick(x, k): return x.reshape(b, p, 21, k).gather(2, (cls - 1)[:, None, None, None].expand(b, p, 1, k)).reshape(b, p, k)
+        q = pick(s.rot(feat), 4); q = q / (q.norm(dim=2, keepdim=True) + 1e-5)
+        t = points + pick(s.trans(feat), 3) * pitch[:, None, None]
+        return q, t, torch.sigmoid(pick(s.conf(feat), 1))[..., 0]
+
+def quat_to_mat(q):
+    q = q * (2 / (q * q).sum(-1, keepdim=True).clamp(min=1e-12)).sqrt()
+    w, x, y, z = q.unbind(-1)
+    return torch.stack([1 - (y*y + z*z), x*y - z*w, x*z + y*w, x*y + z*w, 1 - (x*x + z*z), y*z - x*w, x*z - y*w, y*z + x*w, 1 - (x*x + y*y)], -1).reshape(*q.shape[:-1], 3, 3)
+
+def loss_fn(q, t, q_true, t_true, pts):
+    pred = pts[:, None] @ quat_to_mat(q).transpose(-1, -2) + t[:, :, None]
+    gt = pts @ quat_to_mat(q_true).transpose(-1, -2) + t_true[:, None]
+    return pred, ((pred - gt[:, None]).pow(2).sum(-1) + 1e-12).sqrt().mean(-1)
+
+def main():
+    ap = argparse.ArgumentParser(); ap.add_argument("--preset", default="small"); ap.add_argument("--batch", type=int, default=16)
+    ap.add_argument("--iters", type=int, default=2); a = ap.parse_args()
+    torch.set_num_threads(2); p = PRESETS[a.preset]; crop, pts = p[10], p[11]; b = a.batch
+    net = MoreFusion(p)
+    rgb = torch.randn(b, 3, crop, crop); pixels = torch.randint(0, crop * crop, (b, pts))
+    centre = torch.tensor([0.0, 0.0, 0.6]).repeat(b, 1); pitch = torch.full((b,), 0.006)
+    points = centre[:, None] + (torch.rand(b, pts, 3) - 0.5) * 0.1; origin = centre - 15.5 * 0.006
+    cls = torch.arange(b) % 21 + 1; occ = (torch.rand(b, 1, 32, 32, 32) > 0.5).float()
+    q_true = F.normalize(torch.randn(b, 4), dim=1); t_true = centre; model_pts = (torch.rand(b, 500, 3) - 0.5) * 0.1
+    print(f"PyTorch {torch.__version__}, {sum(x.numel() for x in net.parameters())} parameters, batch {b}, crop {crop}, {pts} points")
+    net.eval(); times = []
+    with torch.no_grad():
+        for i in range(a.iters + 1):
+            t0 = time.time(); net(rgb, pixels, points, origin, pitch, cls, occ)
+            if i: times.append(time.time() - t0)
+    print(f"forward: median {sorted(times)[len(times)//2]:.3f} s, peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss/1024:.0f} MiB")
+    net.train(); opt = torch.optim.Adam(net.parameters(), 1e-4); fb = []
+    for i in range(a.iters + 1):
+        t0 = time.time(); q, t, c = net(rgb, pixels, points, origin, pitch, cls, occ)
+        _, d = loss_fn(q, t, q_true, t_true, model_pts)
+        loss = (d * c - 0.015 * c.clamp(min=1e-6).log()).mean(); opt.zero_grad(); loss.backward()
+        if i: fb.append(time.time() - t0)
+        opt.step()
+    print(f"forward + backward: median {sorted(fb)[len(fb)//2]:.3f} s, peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss/1024:.0f} MiB")
+
+if __name__ == "__main__":
+    main()
