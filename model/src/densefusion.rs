@@ -4,8 +4,8 @@
 
 use burn::config::Config;
 use burn::module::Module;
-use burn::tensor::Tensor;
 use burn::tensor::Device;
+use burn::tensor::Tensor;
 
 use crate::heads::{PoseHeads, PoseOutput};
 use crate::input::PoseBatch;
@@ -49,18 +49,42 @@ impl DenseFusionConfig {
             rgb: Mlp::new(&[self.pixel.channels, f1, f2], true, device),
             pcd: Mlp::new(&[3, f1, f2], true, device),
             global: Mlp::new(&[2 * f2, g1, g2], true, device),
-            heads: PoseHeads::new(&[2 * f1 + 2 * f2 + g2, self.heads[0], self.heads[1], self.heads[2]], self.classes, device),
+            heads: PoseHeads::new(
+                &[
+                    2 * f1 + 2 * f2 + g2,
+                    self.heads[0],
+                    self.heads[1],
+                    self.heads[2],
+                ],
+                self.classes,
+                device,
+            ),
             grid: self.grid,
         }
     }
 }
 
 impl DenseFusion {
+    pub fn map_pixel(
+        self,
+        f: impl FnOnce(PixelFeatures) -> Result<PixelFeatures, String>,
+    ) -> Result<Self, String> {
+        Ok(Self {
+            pixel: f(self.pixel)?,
+            ..self
+        })
+    }
+
     pub fn forward(&self, batch: &PoseBatch) -> PoseOutput {
         let [b, p, _] = batch.points.dims();
         let pix = self.pixel.forward(batch.rgb.clone(), batch.pixels.clone());
         // The grid centre is the per-axis median of the crop's valid points (the centerize-pcd trick).
-        let centre = batch.origin.clone() + batch.pitch.clone().reshape([b, 1]).mul_scalar(self.grid as f64 / 2.0 - 0.5);
+        let centre = batch.origin.clone()
+            + batch
+                .pitch
+                .clone()
+                .reshape([b, 1])
+                .mul_scalar(self.grid as f64 / 2.0 - 0.5);
         let centred = batch.points.clone() - centre.reshape([b, 1, 3]);
         let rgb = self.rgb.forward_all(pix);
         let pcd = self.pcd.forward_all(centred);
@@ -73,6 +97,10 @@ impl DenseFusion {
         let (quaternion, offset, confidence) = self.heads.forward(feat, &batch.class_ids);
         // Offsets in metres (no pitch scaling) from the uncentred point.
         let translation = batch.points.clone() + offset;
-        PoseOutput { quaternion, translation, confidence }
+        PoseOutput {
+            quaternion,
+            translation,
+            confidence,
+        }
     }
 }

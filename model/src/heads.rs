@@ -24,8 +24,16 @@ impl PoseOutput {
     pub fn best(&self) -> (Tensor<2>, Tensor<2>, Tensor<1>) {
         let [b, _, _] = self.quaternion.dims();
         let idx = self.confidence.clone().argmax(1); // [b, 1]
-        let q = self.quaternion.clone().gather(1, idx.clone().reshape([b, 1, 1]).repeat_dim(2, 4)).reshape([b, 4]);
-        let t = self.translation.clone().gather(1, idx.clone().reshape([b, 1, 1]).repeat_dim(2, 3)).reshape([b, 3]);
+        let q = self
+            .quaternion
+            .clone()
+            .gather(1, idx.clone().reshape([b, 1, 1]).repeat_dim(2, 4))
+            .reshape([b, 4]);
+        let t = self
+            .translation
+            .clone()
+            .gather(1, idx.clone().reshape([b, 1, 1]).repeat_dim(2, 3))
+            .reshape([b, 3]);
         let c = self.confidence.clone().gather(1, idx).reshape([b]);
         (q, t, c)
     }
@@ -42,8 +50,15 @@ pub struct PoseHeads {
 /// Picks block `class - 1` of `k` channels from `[b, p, classes * k]`.
 fn select_class(x: Tensor<3>, class_ids: &Tensor<1, Int>, classes: usize, k: usize) -> Tensor<3> {
     let [b, p, _] = x.dims();
-    let idx = class_ids.clone().sub_scalar(1).clamp(0, classes as i64 - 1).reshape([b, 1, 1, 1]).expand([b, p, 1, k]);
-    x.reshape([b, p, classes, k]).gather(2, idx).reshape([b, p, k])
+    let idx = class_ids
+        .clone()
+        .sub_scalar(1)
+        .clamp(0, classes as i64 - 1)
+        .reshape([b, 1, 1, 1])
+        .expand([b, p, 1, k]);
+    x.reshape([b, p, classes, k])
+        .gather(2, idx)
+        .reshape([b, p, k])
 }
 
 impl PoseHeads {
@@ -54,17 +69,31 @@ impl PoseHeads {
             w.push(out * classes);
             Mlp::new(&w, false, device)
         };
-        Self { rot: with(4), trans: with(3), conf: with(1), classes }
+        Self {
+            rot: with(4),
+            trans: with(3),
+            conf: with(1),
+            classes,
+        }
     }
 
     /// Per-point features `[b, p, c]` -> (normalised quaternion, offset, confidence) of the
     /// sample's class: `[b, p, 4]`, `[b, p, 3]`, `[b, p]`.
-    pub fn forward(&self, feat: Tensor<3>, class_ids: &Tensor<1, Int>) -> (Tensor<3>, Tensor<3>, Tensor<2>) {
+    pub fn forward(
+        &self,
+        feat: Tensor<3>,
+        class_ids: &Tensor<1, Int>,
+    ) -> (Tensor<3>, Tensor<3>, Tensor<2>) {
         let q = select_class(self.rot.forward(feat.clone()), class_ids, self.classes, 4);
         let norm = q.clone().powi_scalar(2).sum_dim(2).sqrt().add_scalar(1e-5);
         let q = q / norm;
         let t = select_class(self.trans.forward(feat.clone()), class_ids, self.classes, 3);
-        let c = sigmoid(select_class(self.conf.forward(feat), class_ids, self.classes, 1));
+        let c = sigmoid(select_class(
+            self.conf.forward(feat),
+            class_ids,
+            self.classes,
+            1,
+        ));
         let [b, p, _] = c.dims();
         (q, t, c.reshape([b, p]))
     }

@@ -215,28 +215,55 @@ impl PoseBatch {
 
 /// A synthetic batch with plausible geometry (points around a centre 0.6 m ahead, grid frame
 /// around them, random pixels and crops), for tests and benchmarks.
-pub fn synthetic_batch(batch: usize, crop: usize, points: usize, grid: usize, model_points: usize, seed: u64, device: &Device) -> PoseBatch {
+pub fn synthetic_batch(
+    batch: usize,
+    crop: usize,
+    points: usize,
+    grid: usize,
+    model_points: usize,
+    seed: u64,
+    device: &Device,
+) -> PoseBatch {
     use rand::{RngExt, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let pitch = 0.006f32;
     let items: Vec<FlatSample> = (0..batch)
         .map(|b| {
-            let centre = [rng.random_range(-0.1..0.1f32), rng.random_range(-0.1..0.1f32), 0.6 + rng.random_range(-0.05..0.05f32)];
+            let centre = [
+                rng.random_range(-0.1..0.1f32),
+                rng.random_range(-0.1..0.1f32),
+                0.6 + rng.random_range(-0.05..0.05f32),
+            ];
             let half = (grid as f32 / 2.0 - 0.5) * pitch;
-            let pts: Vec<f32> = (0..points).flat_map(|_| (0..3).map(|k| centre[k] + rng.random_range(-0.05..0.05f32)).collect::<Vec<_>>()).collect();
+            let pts: Vec<f32> = (0..points)
+                .flat_map(|_| {
+                    (0..3)
+                        .map(|k| centre[k] + rng.random_range(-0.05..0.05f32))
+                        .collect::<Vec<_>>()
+                })
+                .collect();
             let g = grid * grid * grid;
             let mut occupancy = vec![0f32; OCCUPANCY_CHANNELS * g];
             for i in 0..g {
                 occupancy[rng.random_range(0..OCCUPANCY_CHANNELS) * g + i] = 1.0;
             }
             let q: [f32; 4] = {
-                let v: [f32; 4] = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+                let v: [f32; 4] = [
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                ];
                 let n = v.iter().map(|x| x * x).sum::<f32>().sqrt().max(1e-3);
                 v.map(|x| x / n)
             };
             FlatSample {
-                rgb: (0..3 * crop * crop).map(|_| rng.random_range(-2.0..2.0f32)).collect(),
-                pixels: (0..points).map(|_| rng.random_range(0..(crop * crop) as i64)).collect(),
+                rgb: (0..3 * crop * crop)
+                    .map(|_| rng.random_range(-2.0..2.0f32))
+                    .collect(),
+                pixels: (0..points)
+                    .map(|_| rng.random_range(0..(crop * crop) as i64))
+                    .collect(),
                 points: pts,
                 origin: [centre[0] - half, centre[1] - half, centre[2] - half],
                 pitch,
@@ -244,7 +271,9 @@ pub fn synthetic_batch(batch: usize, crop: usize, points: usize, grid: usize, mo
                 occupancy,
                 quaternion: q,
                 translation: centre,
-                model_points: (0..3 * model_points).map(|_| rng.random_range(-0.05..0.05f32)).collect(),
+                model_points: (0..3 * model_points)
+                    .map(|_| rng.random_range(-0.05..0.05f32))
+                    .collect(),
                 symmetric: (b % 2) as f32,
             }
         })

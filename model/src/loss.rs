@@ -42,7 +42,14 @@ pub fn transform_points(points: Tensor<3>, rot: Tensor<4>, trans: Tensor<3>) -> 
 ///
 /// - `q`: predicted quaternions `[b, p, 4]`, `t`: translations `[b, p, 3]`
 /// - `q_true` `[b, 4]`, `t_true` `[b, 3]`, `model_points` `[b, m, 3]`, `symmetric` per row.
-pub fn pose_distance(q: Tensor<3>, t: Tensor<3>, q_true: Tensor<2>, t_true: Tensor<2>, model_points: Tensor<3>, symmetric: &[bool]) -> Tensor<2> {
+pub fn pose_distance(
+    q: Tensor<3>,
+    t: Tensor<3>,
+    q_true: Tensor<2>,
+    t_true: Tensor<2>,
+    model_points: Tensor<3>,
+    symmetric: &[bool],
+) -> Tensor<2> {
     let [b, p, _] = q.dims();
     let [_, m, _] = model_points.dims();
     let device = q.device();
@@ -52,36 +59,63 @@ pub fn pose_distance(q: Tensor<3>, t: Tensor<3>, q_true: Tensor<2>, t_true: Tens
     let gt = transform_points(model_points, rot_true, t_true.reshape([b, 1, 3])).reshape([b, m, 3]); // [b, m, 3]
     // Correspondence index into gt per predicted point.
     let idx: Vec<i64> = if symmetric.iter().any(|&s| s) {
-        let pred_host = pred.clone().detach().into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 points");
-        let gt_host = gt.clone().detach().into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 points");
+        let pred_host = pred
+            .clone()
+            .detach()
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .expect("f32 points");
+        let gt_host = gt
+            .clone()
+            .detach()
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .expect("f32 points");
         (0..b)
             .into_par_iter()
             .flat_map_iter(|bi| {
                 let base = (bi * m) as i64;
                 if !symmetric[bi] {
-                    return (0..p * m).map(|k| base + (k % m) as i64).collect::<Vec<_>>().into_iter();
+                    return (0..p * m)
+                        .map(|k| base + (k % m) as i64)
+                        .collect::<Vec<_>>()
+                        .into_iter();
                 }
-                let pts: Vec<[f32; 3]> = (0..m).map(|k| {
-                    let o = (bi * m + k) * 3;
-                    [gt_host[o], gt_host[o + 1], gt_host[o + 2]]
-                }).collect();
+                let pts: Vec<[f32; 3]> = (0..m)
+                    .map(|k| {
+                        let o = (bi * m + k) * 3;
+                        [gt_host[o], gt_host[o + 1], gt_host[o + 2]]
+                    })
+                    .collect();
                 let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&pts).expect("model points");
                 let out: Vec<i64> = (0..p * m)
                     .map(|k| {
                         let o = (bi * p * m + k) * 3;
                         let qp = [pred_host[o], pred_host[o + 1], pred_host[o + 2]];
-                        base + tree.query(&qp).nearest_one::<SquaredEuclidean<f32>>().execute().item as i64
+                        base + tree
+                            .query(&qp)
+                            .nearest_one::<SquaredEuclidean<f32>>()
+                            .execute()
+                            .item as i64
                     })
                     .collect();
                 out.into_iter()
             })
             .collect()
     } else {
-        (0..b).flat_map(|bi| (0..p * m).map(move |k| (bi * m + k % m) as i64)).collect()
+        (0..b)
+            .flat_map(|bi| (0..p * m).map(move |k| (bi * m + k % m) as i64))
+            .collect()
     };
     let idx = Tensor::<1, Int>::from_data(TensorData::new(idx, [b * p * m]), &device);
     let target = gt.reshape([b * m, 3]).select(0, idx).reshape([b, p, m, 3]);
-    let d = (pred - target).powi_scalar(2).sum_dim(3).add_scalar(1e-12).sqrt(); // [b, p, m, 1]
+    let d = (pred - target)
+        .powi_scalar(2)
+        .sum_dim(3)
+        .add_scalar(1e-12)
+        .sqrt(); // [b, p, m, 1]
     d.mean_dim(2).reshape([b, p])
 }
 
@@ -92,19 +126,66 @@ pub fn confidence_loss(distance: Tensor<2>, confidence: Tensor<2>, lambda: f64) 
     (distance * c.clone() - c.log().mul_scalar(lambda)).mean()
 }
 
+/// The training loss of a batch (eq. 3 over eq. 1 / 2): ADD-S for symmetric samples when
+/// `symmetric_active` (after the warm-up), ADD otherwise.
+pub fn pose_loss(
+    out: &crate::heads::PoseOutput,
+    batch: &crate::input::PoseBatch,
+    symmetric_active: bool,
+    lambda: f64,
+) -> Tensor<1> {
+    let symmetric: Vec<bool> = if symmetric_active {
+        batch
+            .symmetric
+            .clone()
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .expect("f32 flags")
+            .iter()
+            .map(|&s| s > 0.5)
+            .collect()
+    } else {
+        vec![false; batch.symmetric.dims()[0]]
+    };
+    let d = pose_distance(
+        out.quaternion.clone(),
+        out.translation.clone(),
+        batch.quaternion.clone(),
+        batch.translation.clone(),
+        batch.model_points.clone(),
+        &symmetric,
+    );
+    confidence_loss(d, out.confidence.clone(), lambda)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use burn::tensor::Device;
 
     fn setup(device: &Device) -> (Tensor<2>, Tensor<2>, Tensor<3>) {
-        let q = Tensor::<2>::from_data(TensorData::new(vec![0.9f32, 0.1, -0.3, 0.2, 1.0, 0.0, 0.0, 0.0], [2, 4]), device);
-        let t = Tensor::<2>::from_data(TensorData::new(vec![0.1f32, -0.05, 0.7, 0.0, 0.02, 0.6], [2, 3]), device);
+        let q = Tensor::<2>::from_data(
+            TensorData::new(vec![0.9f32, 0.1, -0.3, 0.2, 1.0, 0.0, 0.0, 0.0], [2, 4]),
+            device,
+        );
+        let t = Tensor::<2>::from_data(
+            TensorData::new(vec![0.1f32, -0.05, 0.7, 0.0, 0.02, 0.6], [2, 3]),
+            device,
+        );
         // A rod-like point set, symmetric under a half turn about z.
-        let pts: Vec<f32> = (0..2).flat_map(|_| (0..40).flat_map(|i| {
-            let a = i as f32 / 40.0 * std::f32::consts::TAU;
-            [0.03 * a.cos(), 0.03 * a.sin(), if i % 2 == 0 { 0.05 } else { -0.05 }]
-        })).collect();
+        let pts: Vec<f32> = (0..2)
+            .flat_map(|_| {
+                (0..40).flat_map(|i| {
+                    let a = i as f32 / 40.0 * std::f32::consts::TAU;
+                    [
+                        0.03 * a.cos(),
+                        0.03 * a.sin(),
+                        if i % 2 == 0 { 0.05 } else { -0.05 },
+                    ]
+                })
+            })
+            .collect();
         let pts = Tensor::<3>::from_data(TensorData::new(pts, [2, 40, 3]), device);
         (q, t, pts)
     }
@@ -116,13 +197,44 @@ mod tests {
         let qp = q.clone().reshape([2, 1, 4]).repeat_dim(1, 3);
         let tp = t.clone().reshape([2, 1, 3]).repeat_dim(1, 3);
         let d = pose_distance(qp, tp, q.clone(), t.clone(), pts.clone(), &[false, true]);
-        assert!(d.into_data().try_to_vec::<f32>().unwrap().iter().all(|&v| v < 1e-4));
+        assert!(
+            d.into_data()
+                .try_to_vec::<f32>()
+                .unwrap()
+                .iter()
+                .all(|&v| v < 1e-4)
+        );
         // A perturbed prediction: ADD-S <= ADD for every point.
-        let noise = Tensor::<3>::from_data(TensorData::new((0..24).map(|i| ((i * 7 % 5) as f32 - 2.0) * 0.05).collect::<Vec<f32>>(), [2, 3, 4]), &device);
+        let noise = Tensor::<3>::from_data(
+            TensorData::new(
+                (0..24)
+                    .map(|i| ((i * 7 % 5) as f32 - 2.0) * 0.05)
+                    .collect::<Vec<f32>>(),
+                [2, 3, 4],
+            ),
+            &device,
+        );
         let qp = q.clone().reshape([2, 1, 4]).repeat_dim(1, 3) + noise;
-        let tp = t.clone().reshape([2, 1, 3]).repeat_dim(1, 3).add_scalar(0.01);
-        let add = pose_distance(qp.clone(), tp.clone(), q.clone(), t.clone(), pts.clone(), &[false, false]).into_data().try_to_vec::<f32>().unwrap();
-        let adds = pose_distance(qp, tp, q, t, pts, &[true, true]).into_data().try_to_vec::<f32>().unwrap();
+        let tp = t
+            .clone()
+            .reshape([2, 1, 3])
+            .repeat_dim(1, 3)
+            .add_scalar(0.01);
+        let add = pose_distance(
+            qp.clone(),
+            tp.clone(),
+            q.clone(),
+            t.clone(),
+            pts.clone(),
+            &[false, false],
+        )
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+        let adds = pose_distance(qp, tp, q, t, pts, &[true, true])
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
         for (a, s) in add.iter().zip(&adds) {
             assert!(*s <= *a + 1e-6 && *a > 0.005, "ADD {a} ADD-S {s}");
         }
@@ -139,23 +251,4 @@ mod tests {
         let want = ((0.1 * 0.5 - 0.015 * 0.5f32.ln()) + (0.2 * 0.25 - 0.015 * 0.25f32.ln())) / 2.0;
         assert!((l - want).abs() < 1e-6);
     }
-}
-
-/// The training loss of a batch (eq. 3 over eq. 1 / 2): ADD-S for symmetric samples when
-/// `symmetric_active` (after the warm-up), ADD otherwise.
-pub fn pose_loss(out: &crate::heads::PoseOutput, batch: &crate::input::PoseBatch, symmetric_active: bool, lambda: f64) -> Tensor<1> {
-    let symmetric: Vec<bool> = if symmetric_active {
-        batch.symmetric.clone().into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 flags").iter().map(|&s| s > 0.5).collect()
-    } else {
-        vec![false; batch.symmetric.dims()[0]]
-    };
-    let d = pose_distance(
-        out.quaternion.clone(),
-        out.translation.clone(),
-        batch.quaternion.clone(),
-        batch.translation.clone(),
-        batch.model_points.clone(),
-        &symmetric,
-    );
-    confidence_loss(d, out.confidence.clone(), lambda)
 }

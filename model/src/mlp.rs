@@ -17,7 +17,14 @@ pub struct Mlp {
 impl Mlp {
     /// Widths `[in, h1, ..., out]`.
     pub fn new(widths: &[usize], relu_last: bool, device: &Device) -> Self {
-        let layers = widths.windows(2).map(|w| LinearConfig::new(w[0], w[1]).with_initializer(lecun()).init(device)).collect();
+        let layers = widths
+            .windows(2)
+            .map(|w| {
+                LinearConfig::new(w[0], w[1])
+                    .with_initializer(lecun())
+                    .init(device)
+            })
+            .collect();
         Self { layers, relu_last }
     }
 

@@ -15,8 +15,8 @@ use crate::input::PoseBatch;
 use crate::mlp::Mlp;
 use crate::pixel_features::{PixelFeatures, PixelFeaturesConfig};
 use crate::resnet::lecun;
-use crate::trilinear::trilinear_sample;
 use crate::sparse_conv::{average_voxelize_sparse, sparse_conv3d};
+use crate::trilinear::trilinear_sample;
 use crate::voxelize::average_voxelize;
 use burn::tensor::module::conv3d;
 use burn::tensor::ops::ConvOptions;
@@ -108,7 +108,11 @@ impl MoreFusionConfig {
             occ2: (occ_in > 0).then(|| c3(o1, o2, 3, 1, 2, 2)),
             conv3: c3(voxel_channels, v3, 4, 2, 1, 1),
             conv4: c3(v3, v4, 4, 2, 1, 1),
-            heads: PoseHeads::new(&[feat, self.heads[0], self.heads[1], self.heads[2]], self.classes, device),
+            heads: PoseHeads::new(
+                &[feat, self.heads[0], self.heads[1], self.heads[2]],
+                self.classes,
+                device,
+            ),
             grid: self.grid,
             occupancy_channels: occ_in,
             voxel_channels: r2 + g2,
@@ -124,13 +128,24 @@ impl MoreFusion {
         self
     }
 
+    pub fn map_pixel(
+        self,
+        f: impl FnOnce(PixelFeatures) -> Result<PixelFeatures, String>,
+    ) -> Result<Self, String> {
+        Ok(Self {
+            pixel: f(self.pixel)?,
+            ..self
+        })
+    }
+
     /// Per-point poses for a batch.
     pub fn forward(&self, batch: &PoseBatch) -> PoseOutput {
         let [b, _, _] = batch.points.dims();
         let d = self.grid;
         let pix = self.pixel.forward(batch.rgb.clone(), batch.pixels.clone()); // [b, p, 32]
         // Continuous voxel coordinates (p - origin) / pitch, and the vector to the grid centre.
-        let vox = (batch.points.clone() - batch.origin.clone().reshape([b, 1, 3])) / batch.pitch.clone().reshape([b, 1, 1]);
+        let vox = (batch.points.clone() - batch.origin.clone().reshape([b, 1, 3]))
+            / batch.pitch.clone().reshape([b, 1, 1]);
         let to_centre = vox.clone().neg().add_scalar(d as f64 / 2.0 - 0.5);
         let rgb = self.rgb_encoder.forward_all(pix);
         let pcd = self.pcd_encoder.forward_all(to_centre);
@@ -139,7 +154,9 @@ impl MoreFusion {
         let occ = match (&self.occ1, &self.occ2) {
             (Some(o1), Some(o2)) => {
                 let occ = match self.occupancy_channels {
-                    1 => (batch.occupancy.clone().narrow(1, 1, 1) + batch.occupancy.clone().narrow(1, 2, 1)).clamp_max(1.0),
+                    1 => (batch.occupancy.clone().narrow(1, 1, 1)
+                        + batch.occupancy.clone().narrow(1, 2, 1))
+                    .clamp_max(1.0),
                     _ => batch.occupancy.clone(),
                 };
                 Some(relu(o2.forward(relu(o1.forward(occ)))))
@@ -154,7 +171,12 @@ impl MoreFusion {
             let mut h = sparse_conv3d(&sparse, w.clone().narrow(1, 0, cv), 2, 1);
             if let Some(occ) = occ {
                 let [_, c_all, _, _, _] = w.dims();
-                h = h + conv3d(occ, w.narrow(1, cv, c_all - cv), None, ConvOptions::new([2; 3], [1; 3], [1; 3], 1));
+                h = h + conv3d(
+                    occ,
+                    w.narrow(1, cv, c_all - cv),
+                    None,
+                    ConvOptions::new([2; 3], [1; 3], [1; 3], 1),
+                );
             }
             if let Some(bias) = &self.conv3.bias {
                 let [c_out] = bias.dims();
@@ -175,7 +197,11 @@ impl MoreFusion {
         let (quaternion, offset, confidence) = self.heads.forward(feat, &batch.class_ids);
         // Translation = point + pitch * offset (notes §1.11).
         let translation = batch.points.clone() + offset * batch.pitch.clone().reshape([b, 1, 1]);
-        PoseOutput { quaternion, translation, confidence }
+        PoseOutput {
+            quaternion,
+            translation,
+            confidence,
+        }
     }
 }
 
@@ -187,13 +213,36 @@ mod tests {
     #[test]
     fn sparse_and_dense_paths_agree() {
         let device = Device::flex();
-        for occupancy in [OccupancyMode::None, OccupancyMode::Impenetrable, OccupancyMode::FourState] {
-            let crate::network::NetworkConfig::MoreFusion(cfg) = crate::network::NetworkConfig::tiny() else { unreachable!() };
+        for occupancy in [
+            OccupancyMode::None,
+            OccupancyMode::Impenetrable,
+            OccupancyMode::FourState,
+        ] {
+            let crate::network::NetworkConfig::MoreFusion(cfg) =
+                crate::network::NetworkConfig::tiny()
+            else {
+                unreachable!()
+            };
             let net = cfg.with_occupancy(occupancy).init(&device);
             let batch = synthetic_batch(2, 32, 64, 32, 20, 5, &device);
-            let a = net.forward(&batch).translation.into_data().try_to_vec::<f32>().unwrap();
-            let b = net.with_sparse_voxels(false).forward(&batch).translation.into_data().try_to_vec::<f32>().unwrap();
-            let err = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+            let a = net
+                .forward(&batch)
+                .translation
+                .into_data()
+                .try_to_vec::<f32>()
+                .unwrap();
+            let b = net
+                .with_sparse_voxels(false)
+                .forward(&batch)
+                .translation
+                .into_data()
+                .try_to_vec::<f32>()
+                .unwrap();
+            let err = a
+                .iter()
+                .zip(&b)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0f32, f32::max);
             assert!(err < 1e-5, "{occupancy:?}: {err}");
         }
     }

@@ -34,23 +34,42 @@ impl NetworkConfig {
     }
 
     fn small_pixel() -> PixelFeaturesConfig {
-        PixelFeaturesConfig::new().with_resnet(ResNetConfig::new().with_widths([32, 64, 128, 256])).with_bottleneck(256).with_up([64, 32, 32]).with_stages(2)
+        PixelFeaturesConfig::new()
+            .with_resnet(ResNetConfig::new().with_widths([32, 64, 128, 256]))
+            .with_bottleneck(256)
+            .with_up([64, 32, 32])
+            .with_stages(2)
     }
 
     /// A reduced MoreFusion for CPU experiments: half-width ResNet, 256-wide PSP bottleneck,
     /// features read at 1/2 resolution, 3D CNN 64/128, heads 256/128/64.
     pub fn small() -> Self {
-        Self::MoreFusion(MoreFusionConfig::new().with_pixel(Self::small_pixel()).with_conv3d([64, 128]).with_heads([256, 128, 64]))
+        Self::MoreFusion(
+            MoreFusionConfig::new()
+                .with_pixel(Self::small_pixel())
+                .with_conv3d([64, 128])
+                .with_heads([256, 128, 64]),
+        )
     }
 
     /// DenseFusion* reduced like [`Self::small`].
     pub fn small_densefusion() -> Self {
-        Self::DenseFusion(DenseFusionConfig::new().with_pixel(Self::small_pixel()).with_global([128, 256]).with_heads([256, 128, 64]))
+        Self::DenseFusion(
+            DenseFusionConfig::new()
+                .with_pixel(Self::small_pixel())
+                .with_global([128, 256])
+                .with_heads([256, 128, 64]),
+        )
     }
 
     /// A very small network for tests (seconds per step).
     pub fn tiny() -> Self {
-        let pixel = PixelFeaturesConfig::new().with_resnet(ResNetConfig::new().with_widths([8, 8, 16, 16])).with_bottleneck(16).with_up([16, 8, 8]).with_channels(8).with_stages(1);
+        let pixel = PixelFeaturesConfig::new()
+            .with_resnet(ResNetConfig::new().with_widths([8, 8, 16, 16]))
+            .with_bottleneck(16)
+            .with_up([16, 8, 8])
+            .with_channels(8)
+            .with_stages(1);
         Self::MoreFusion(
             MoreFusionConfig::new()
                 .with_pixel(pixel)
@@ -75,7 +94,9 @@ impl NetworkConfig {
     }
 }
 
-/// MoreFusion or DenseFusion*.
+/// MoreFusion or DenseFusion*. (Both variants are small handles to tensors; boxing one would
+/// only add an indirection.)
+#[allow(clippy::large_enum_variant)]
 #[derive(Module, Debug)]
 pub enum PoseNet {
     MoreFusion(MoreFusion),
@@ -90,12 +111,42 @@ impl PoseNet {
         }
     }
 
+    fn map_pixel(
+        self,
+        f: impl FnOnce(
+            crate::pixel_features::PixelFeatures,
+        ) -> Result<crate::pixel_features::PixelFeatures, String>,
+    ) -> Result<Self, String> {
+        Ok(match self {
+            Self::MoreFusion(m) => Self::MoreFusion(m.map_pixel(f)?),
+            Self::DenseFusion(m) => Self::DenseFusion(m.map_pixel(f)?),
+        })
+    }
+
+    /// Loads torchvision ResNet-18 ImageNet weights (a `.pth` or `.safetensors` file the user
+    /// supplies; nothing is downloaded) into the 2D branch.
+    pub fn load_imagenet(self, path: &Path) -> Result<Self, String> {
+        self.map_pixel(|p| p.load_imagenet(path))
+    }
+
+    /// Freezes the stem and stage 1 and / or every batch norm of the 2D branch, as the authors.
+    pub fn freeze_pretrained(self, stem: bool, batch_norm: bool) -> Self {
+        self.map_pixel(|p| Ok(p.freeze_pretrained(stem, batch_norm)))
+            .expect("freezing cannot fail")
+    }
+
     /// Saves the weights (burnpack) to `path` atomically.
     pub fn save(&self, path: &Path) -> Result<(), String> {
         let tmp = path.with_extension("tmp.bpk");
-        self.clone().save_file(&tmp).map_err(|e| format!("{}: cannot save the model: {e}", tmp.display()))?;
+        self.clone()
+            .save_file(&tmp)
+            .map_err(|e| format!("{}: cannot save the model: {e}", tmp.display()))?;
         // burn may add its extension; find what it wrote.
-        let written = if tmp.exists() { tmp.clone() } else { tmp.with_extension("bpk") };
+        let written = if tmp.exists() {
+            tmp.clone()
+        } else {
+            tmp.with_extension("bpk")
+        };
         std::fs::rename(&written, path).map_err(|e| format!("{}: {e}", path.display()))
     }
 
@@ -105,6 +156,11 @@ impl PoseNet {
         if !path.exists() {
             return Err(format!("{}: checkpoint not found", path.display()));
         }
-        self.try_load_file(path).map_err(|e| format!("{}: not a checkpoint of this network configuration: {e}", path.display()))
+        self.try_load_file(path).map_err(|e| {
+            format!(
+                "{}: not a checkpoint of this network configuration: {e}",
+                path.display()
+            )
+        })
     }
 }

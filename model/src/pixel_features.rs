@@ -44,11 +44,40 @@ impl PixelFeaturesConfig {
             .with_out_channels(self.channels)
             .with_stages(self.stages)
             .init(device);
-        PixelFeatures { resnet: self.resnet.init(device), psp, freeze_stem: self.freeze_stem }
+        PixelFeatures {
+            resnet: self.resnet.init(device),
+            psp,
+            freeze_stem: self.freeze_stem,
+        }
     }
 }
 
 impl PixelFeatures {
+    /// Loads torchvision ResNet-18 ImageNet weights into the trunk (see [`ResNet::load_torchvision`]).
+    pub fn load_imagenet(self, path: &std::path::Path) -> Result<Self, String> {
+        Ok(Self {
+            resnet: self.resnet.load_torchvision(path)?,
+            ..self
+        })
+    }
+
+    /// The authors' fine-tuning: stem and stage 1 frozen (and the gradient cut after them), every
+    /// batch norm frozen.
+    pub fn freeze_pretrained(self, stem: bool, batch_norm: bool) -> Self {
+        let mut resnet = self.resnet;
+        if batch_norm {
+            resnet = resnet.freeze_batch_norm();
+        }
+        if stem {
+            resnet = resnet.freeze_stem();
+        }
+        Self {
+            resnet,
+            freeze_stem: self.freeze_stem || stem,
+            psp: self.psp,
+        }
+    }
+
     /// Features at the sampled pixels.
     ///
     /// - `rgb`: `[b, 3, s, s]`; `pixels`: `[b, p]` indices `y * s + x` into the crop

@@ -50,7 +50,11 @@ pub struct Psp {
 
 fn conv(cin: usize, cout: usize, k: usize, bias: bool, device: &Device) -> Conv2d {
     let p = k / 2;
-    Conv2dConfig::new([cin, cout], [k, k]).with_padding(PaddingConfig2d::Explicit(p, p, p, p)).with_bias(bias).with_initializer(lecun()).init(device)
+    Conv2dConfig::new([cin, cout], [k, k])
+        .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
+        .with_bias(bias)
+        .with_initializer(lecun())
+        .init(device)
 }
 
 impl PspConfig {
@@ -67,7 +71,9 @@ impl PspConfig {
             bins: self.bins,
             bottleneck: conv(5 * c, self.bottleneck, 1, true, device),
             drop: DropoutConfig::new(self.dropout).init(),
-            up_acts: (0..up_convs.len()).map(|_| PReluConfig::new().init(device)).collect(),
+            up_acts: (0..up_convs.len())
+                .map(|_| PReluConfig::new().init(device))
+                .collect(),
             up_convs,
             up_drop: DropoutConfig::new(self.up_dropout).init(),
             last: conv(cin, self.out_channels, 1, true, device),
@@ -79,12 +85,24 @@ impl Psp {
     /// `[b, in, h, w]` -> `[b, out, h * 2^stages, w * 2^stages]` (log-probabilities over channels).
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let [_, _, h, w] = x.dims();
-        let bilinear = |t: Tensor<4>, size: [usize; 2]| interpolate(t, InterpolateOptions::new(InterpolateMode::Bilinear).with_align_corners(true).with_output_size(size));
+        let bilinear = |t: Tensor<4>, size: [usize; 2]| {
+            interpolate(
+                t,
+                InterpolateOptions::new(InterpolateMode::Bilinear)
+                    .with_align_corners(true)
+                    .with_output_size(size),
+            )
+        };
         let mut parts = vec![x.clone()];
         for (conv, &bins) in self.levels.iter().zip(&self.bins) {
-            parts.push(bilinear(conv.forward(adaptive_avg_pool2d(x.clone(), [bins, bins])), [h, w]));
+            parts.push(bilinear(
+                conv.forward(adaptive_avg_pool2d(x.clone(), [bins, bins])),
+                [h, w],
+            ));
         }
-        let mut y = self.drop.forward(relu(self.bottleneck.forward(Tensor::cat(parts, 1))));
+        let mut y = self
+            .drop
+            .forward(relu(self.bottleneck.forward(Tensor::cat(parts, 1))));
         let n = self.up_convs.len();
         for (i, (conv, act)) in self.up_convs.iter().zip(&self.up_acts).enumerate() {
             let [_, _, hh, ww] = y.dims();

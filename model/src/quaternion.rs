@@ -34,10 +34,25 @@ mod tests {
     #[test]
     fn matches_nalgebra_and_ignores_scale() {
         let device = Device::flex();
-        let q = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.7) * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -1.2);
+        let q = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.7)
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -1.2);
         let w = morefusion_data::geometry::quat_to_wxyz(&q);
-        let t = Tensor::<2>::from_data(TensorData::new(vec![w[0] as f32 * 3.0, w[1] as f32 * 3.0, w[2] as f32 * 3.0, w[3] as f32 * 3.0], [1, 4]), &device);
-        let m = quaternion_to_matrix(t).into_data().try_to_vec::<f32>().unwrap();
+        let t = Tensor::<2>::from_data(
+            TensorData::new(
+                vec![
+                    w[0] as f32 * 3.0,
+                    w[1] as f32 * 3.0,
+                    w[2] as f32 * 3.0,
+                    w[3] as f32 * 3.0,
+                ],
+                [1, 4],
+            ),
+            &device,
+        );
+        let m = quaternion_to_matrix(t)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
         let r = q.to_rotation_matrix();
         for i in 0..3 {
             for j in 0..3 {

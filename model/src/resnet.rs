@@ -13,10 +13,20 @@ use burn::tensor::{Device, Tensor};
 
 /// LeCun normal (std = sqrt(1 / fan_in)), Chainer's default the authors trained with (notes §1.13).
 pub fn lecun() -> Initializer {
-    Initializer::KaimingNormal { gain: 1.0, fan_out_only: false }
+    Initializer::KaimingNormal {
+        gain: 1.0,
+        fan_out_only: false,
+    }
 }
 
-fn conv(cin: usize, cout: usize, k: usize, stride: usize, dilation: usize, device: &Device) -> Conv2d {
+fn conv(
+    cin: usize,
+    cout: usize,
+    k: usize,
+    stride: usize,
+    dilation: usize,
+    device: &Device,
+) -> Conv2d {
     let pad = dilation * (k / 2);
     Conv2dConfig::new([cin, cout], [k, k])
         .with_stride([stride, stride])
@@ -40,7 +50,12 @@ pub struct BasicBlock {
 
 impl BasicBlock {
     pub fn new(cin: usize, cout: usize, stride: usize, dilation: usize, device: &Device) -> Self {
-        let downsample = (cin != cout || stride != 1).then(|| (conv(cin, cout, 1, stride, 1, device), BatchNormConfig::new(cout).init(device)));
+        let downsample = (cin != cout || stride != 1).then(|| {
+            (
+                conv(cin, cout, 1, stride, 1, device),
+                BatchNormConfig::new(cout).init(device),
+            )
+        });
         Self {
             conv1: conv(cin, cout, 3, stride, dilation, device),
             bn1: BatchNormConfig::new(cout).init(device),
@@ -91,12 +106,106 @@ impl ResNetConfig {
                 .with_initializer(lecun())
                 .init(device),
             bn1: BatchNormConfig::new(w1).init(device),
-            maxpool: MaxPool2dConfig::new([3, 3]).with_strides([2, 2]).with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1)).init(),
-            layer1: vec![BasicBlock::new(w1, w1, 1, 1, device), BasicBlock::new(w1, w1, 1, 1, device)],
-            layer2: vec![BasicBlock::new(w1, w2, 2, 1, device), BasicBlock::new(w2, w2, 1, 1, device)],
-            layer3: vec![BasicBlock::new(w2, w3, 1, 1, device), BasicBlock::new(w3, w3, 1, 2, device)],
-            layer4: vec![BasicBlock::new(w3, w4, 1, 1, device), BasicBlock::new(w4, w4, 1, 4, device)],
+            maxpool: MaxPool2dConfig::new([3, 3])
+                .with_strides([2, 2])
+                .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+                .init(),
+            layer1: vec![
+                BasicBlock::new(w1, w1, 1, 1, device),
+                BasicBlock::new(w1, w1, 1, 1, device),
+            ],
+            layer2: vec![
+                BasicBlock::new(w1, w2, 2, 1, device),
+                BasicBlock::new(w2, w2, 1, 1, device),
+            ],
+            layer3: vec![
+                BasicBlock::new(w2, w3, 1, 1, device),
+                BasicBlock::new(w3, w3, 1, 2, device),
+            ],
+            layer4: vec![
+                BasicBlock::new(w3, w4, 1, 1, device),
+                BasicBlock::new(w4, w4, 1, 4, device),
+            ],
         }
+    }
+}
+
+impl BasicBlock {
+    fn freeze_batch_norm(self) -> Self {
+        Self {
+            bn1: self.bn1.freeze(),
+            bn2: self.bn2.freeze(),
+            downsample: self.downsample.map(|(c, bn)| (c, bn.freeze())),
+            ..self
+        }
+    }
+}
+
+impl ResNet {
+    /// Freezes every batch norm (scale, shift and running statistics), as the authors train
+    /// with ImageNet weights (notes §1.2).
+    pub fn freeze_batch_norm(self) -> Self {
+        let all = |v: Vec<BasicBlock>| v.into_iter().map(BasicBlock::freeze_batch_norm).collect();
+        Self {
+            bn1: self.bn1.freeze(),
+            layer1: all(self.layer1),
+            layer2: all(self.layer2),
+            layer3: all(self.layer3),
+            layer4: all(self.layer4),
+            ..self
+        }
+    }
+
+    /// Freezes the stem and stage 1 (their weights are not trained).
+    pub fn freeze_stem(self) -> Self {
+        Self {
+            conv1: self.conv1.freeze(),
+            bn1: self.bn1.freeze(),
+            layer1: self.layer1.into_iter().map(|b| b.freeze()).collect(),
+            ..self
+        }
+    }
+
+    /// Loads torchvision `resnet18` ImageNet weights (the user's file: PyTorch `.pth` / `.pt` state
+    /// dict or `.safetensors`); `fc.*` is ignored. Names match torchvision's, so no remapping is
+    /// needed beyond batch norm's weight/bias -> gamma/beta, which the PyTorch adapter does.
+    pub fn load_torchvision(mut self, path: &std::path::Path) -> Result<Self, String> {
+        use burn::store::{ModuleSnapshot, PytorchStore, SafetensorsStore};
+        if !path.exists() {
+            return Err(format!(
+                "{}: ImageNet weights file not found",
+                path.display()
+            ));
+        }
+        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+        let result = match ext {
+            "pth" | "pt" => {
+                let mut store = PytorchStore::from_file(path).allow_partial(true);
+                self.load_from(&mut store).map_err(|e| e.to_string())
+            }
+            "safetensors" => {
+                let mut store = SafetensorsStore::from_file(path)
+                    .with_from_adapter(burn::store::PyTorchToBurnAdapter)
+                    .allow_partial(true);
+                self.load_from(&mut store).map_err(|e| e.to_string())
+            }
+            _ => {
+                return Err(format!(
+                    "{}: expected a .pth, .pt or .safetensors file of torchvision's resnet18",
+                    path.display()
+                ));
+            }
+        }
+        .map_err(|e| format!("{}: cannot load ResNet-18 weights: {e}", path.display()))?;
+        if !result.errors.is_empty() || result.applied.is_empty() {
+            return Err(format!(
+                "{}: not torchvision resnet18 weights of this width ({} tensors applied, errors: {:?})",
+                path.display(),
+                result.applied.len(),
+                result.errors
+            ));
+        }
+        Ok(self)
     }
 }
 
@@ -104,7 +213,9 @@ impl ResNet {
     /// `[b, 3, h, w]` -> `[b, widths[3], h / 8, w / 8]`. With `freeze_stem`, the gradient is cut
     /// after stage 1 (the authors' `unchain`).
     pub fn forward(&self, x: Tensor<4>, freeze_stem: bool) -> Tensor<4> {
-        let mut x = self.maxpool.forward(relu(self.bn1.forward(self.conv1.forward(x))));
+        let mut x = self
+            .maxpool
+            .forward(relu(self.bn1.forward(self.conv1.forward(x))));
         for b in &self.layer1 {
             x = b.forward(x);
         }

@@ -8,7 +8,7 @@
 
 use std::collections::HashMap;
 
-use burn::tensor::{Int, IndexingUpdateOp, Tensor, TensorData};
+use burn::tensor::{IndexingUpdateOp, Int, Tensor, TensorData};
 
 /// Voxelised features stored only at occupied voxels.
 #[derive(Debug, Clone)]
@@ -27,7 +27,12 @@ pub struct SparseVoxels {
 pub fn average_voxelize_sparse(features: Tensor<3>, vox: Tensor<3>, dim: usize) -> SparseVoxels {
     let [b, p, c] = features.dims();
     let device = features.device();
-    let v = vox.detach().into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 coordinates");
+    let v = vox
+        .detach()
+        .into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("f32 coordinates");
     let mut rows: HashMap<[usize; 4], usize> = HashMap::new();
     let mut coords = Vec::new();
     let mut point_rows = Vec::with_capacity(b * p);
@@ -58,9 +63,19 @@ pub fn average_voxelize_sparse(features: Tensor<3>, vox: Tensor<3>, dim: usize) 
         }
     }
     let idx = Tensor::<1, Int>::from_data(TensorData::new(point_rows, [b * p]), &device);
-    let sums = Tensor::<2>::zeros([n + 1, c], &device).select_assign(0, idx, features.reshape([b * p, c]), IndexingUpdateOp::Add);
+    let sums = Tensor::<2>::zeros([n + 1, c], &device).select_assign(
+        0,
+        idx,
+        features.reshape([b * p, c]),
+        IndexingUpdateOp::Add,
+    );
     let counts = Tensor::<2>::from_data(TensorData::new(counts, [n, 1]), &device);
-    SparseVoxels { values: sums.narrow(0, 0, n) / counts, coords, batch: b, dim }
+    SparseVoxels {
+        values: sums.narrow(0, 0, n) / counts,
+        coords,
+        batch: b,
+        dim,
+    }
 }
 
 impl SparseVoxels {
@@ -69,7 +84,11 @@ impl SparseVoxels {
         let [n, c] = self.values.dims();
         let d = self.dim;
         let device = self.values.device();
-        let flat: Vec<i64> = self.coords.iter().map(|&[b, i, j, k]| (((b * d + i) * d + j) * d + k) as i64).collect();
+        let flat: Vec<i64> = self
+            .coords
+            .iter()
+            .map(|&[b, i, j, k]| (((b * d + i) * d + j) * d + k) as i64)
+            .collect();
         let idx = Tensor::<1, Int>::from_data(TensorData::new(flat, [n]), &device);
         Tensor::<2>::zeros([self.batch * d * d * d, c], &device)
             .select_assign(0, idx, self.values.clone(), IndexingUpdateOp::Add)
@@ -88,7 +107,8 @@ pub fn sparse_conv3d(x: &SparseVoxels, weight: Tensor<5>, stride: usize, pad: us
     let mut out = Tensor::<2>::zeros([x.batch * o * o * o + 1, c_out], &device);
     let out_of = |v: usize, kk: usize| -> Option<usize> {
         let num = v as i64 + pad as i64 - kk as i64;
-        (num >= 0 && num % stride as i64 == 0 && ((num / stride as i64) as usize) < o).then(|| (num / stride as i64) as usize)
+        (num >= 0 && num % stride as i64 == 0 && ((num / stride as i64) as usize) < o)
+            .then(|| (num / stride as i64) as usize)
     };
     for kd in 0..k {
         for kh in 0..k {
@@ -96,7 +116,9 @@ pub fn sparse_conv3d(x: &SparseVoxels, weight: Tensor<5>, stride: usize, pad: us
                 let mut src = Vec::new();
                 let mut dst = Vec::new();
                 for (r, &[b, i, j, l]) in x.coords.iter().enumerate() {
-                    if let (Some(a), Some(bb), Some(cc)) = (out_of(i, kd), out_of(j, kh), out_of(l, kw)) {
+                    if let (Some(a), Some(bb), Some(cc)) =
+                        (out_of(i, kd), out_of(j, kh), out_of(l, kw))
+                    {
                         src.push(r as i64);
                         dst.push((((b * o + a) * o + bb) * o + cc) as i64);
                     }
@@ -105,14 +127,30 @@ pub fn sparse_conv3d(x: &SparseVoxels, weight: Tensor<5>, stride: usize, pad: us
                     continue;
                 }
                 let m = src.len();
-                let w = weight.clone().narrow(2, kd, 1).narrow(3, kh, 1).narrow(4, kw, 1).reshape([c_out, c_in]).transpose();
-                let rows = x.values.clone().select(0, Tensor::<1, Int>::from_data(TensorData::new(src, [m]), &device));
+                let w = weight
+                    .clone()
+                    .narrow(2, kd, 1)
+                    .narrow(3, kh, 1)
+                    .narrow(4, kw, 1)
+                    .reshape([c_out, c_in])
+                    .transpose();
+                let rows = x.values.clone().select(
+                    0,
+                    Tensor::<1, Int>::from_data(TensorData::new(src, [m]), &device),
+                );
                 let contrib = rows.matmul(w); // [m, c_out]
-                out = out.select_assign(0, Tensor::<1, Int>::from_data(TensorData::new(dst, [m]), &device), contrib, IndexingUpdateOp::Add);
+                out = out.select_assign(
+                    0,
+                    Tensor::<1, Int>::from_data(TensorData::new(dst, [m]), &device),
+                    contrib,
+                    IndexingUpdateOp::Add,
+                );
             }
         }
     }
-    out.narrow(0, 0, x.batch * o * o * o).reshape([x.batch, o, o, o, c_out]).permute([0, 4, 1, 2, 3])
+    out.narrow(0, 0, x.batch * o * o * o)
+        .reshape([x.batch, o, o, o, c_out])
+        .permute([0, 4, 1, 2, 3])
 }
 
 #[cfg(test)]
@@ -128,36 +166,77 @@ mod tests {
         let device = Device::flex().autodiff();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         let (b, p, c, d) = (2, 60, 5, 8);
-        let vox: Vec<f32> = (0..b * p * 3).map(|_| rng.random_range(-1.0..8.5f32)).collect();
-        let feats: Vec<f32> = (0..b * p * c).map(|_| rng.random_range(-1.0..1.0f32)).collect();
-        let w: Vec<f32> = (0..3 * c * 64).map(|_| rng.random_range(-1.0..1.0f32)).collect();
+        let vox: Vec<f32> = (0..b * p * 3)
+            .map(|_| rng.random_range(-1.0..8.5f32))
+            .collect();
+        let feats: Vec<f32> = (0..b * p * c)
+            .map(|_| rng.random_range(-1.0..1.0f32))
+            .collect();
+        let w: Vec<f32> = (0..3 * c * 64)
+            .map(|_| rng.random_range(-1.0..1.0f32))
+            .collect();
         let run = |sparse: bool| {
-            let f = Tensor::<3>::from_data(TensorData::new(feats.clone(), [b, p, c]), &device).require_grad();
-            let wt = Tensor::<5>::from_data(TensorData::new(w.clone(), [3, c, 4, 4, 4]), &device).require_grad();
+            let f = Tensor::<3>::from_data(TensorData::new(feats.clone(), [b, p, c]), &device)
+                .require_grad();
+            let wt = Tensor::<5>::from_data(TensorData::new(w.clone(), [3, c, 4, 4, 4]), &device)
+                .require_grad();
             let v = Tensor::<3>::from_data(TensorData::new(vox.clone(), [b, p, 3]), &device);
             let out = if sparse {
                 let s = average_voxelize_sparse(f.clone(), v, d);
-                let dense = crate::voxelize::average_voxelize(f.clone(), Tensor::<3>::from_data(TensorData::new(vox.clone(), [b, p, 3]), &device), d);
+                let dense = crate::voxelize::average_voxelize(
+                    f.clone(),
+                    Tensor::<3>::from_data(TensorData::new(vox.clone(), [b, p, 3]), &device),
+                    d,
+                );
                 let diff: f32 = (s.to_dense() - dense).abs().max().into_scalar();
                 assert!(diff < 1e-6, "voxelisation differs by {diff}");
                 sparse_conv3d(&s, wt.clone(), 2, 1)
             } else {
                 let g = crate::voxelize::average_voxelize(f.clone(), v, d);
-                conv3d(g, wt.clone(), None, ConvOptions::new([2; 3], [1; 3], [1; 3], 1))
+                conv3d(
+                    g,
+                    wt.clone(),
+                    None,
+                    ConvOptions::new([2; 3], [1; 3], [1; 3], 1),
+                )
             };
-            let weights = Tensor::<5>::from_data(TensorData::new((0..b * 3 * 64).map(|i| (i % 7) as f32 - 3.0).collect::<Vec<f32>>(), [b, 3, 4, 4, 4]), &device);
+            let weights = Tensor::<5>::from_data(
+                TensorData::new(
+                    (0..b * 3 * 64)
+                        .map(|i| (i % 7) as f32 - 3.0)
+                        .collect::<Vec<f32>>(),
+                    [b, 3, 4, 4, 4],
+                ),
+                &device,
+            );
             let loss = (out.clone() * weights).sum();
             let grads = loss.backward();
             (
                 out.into_data().try_to_vec::<f32>().unwrap(),
-                f.grad(&grads).unwrap().into_data().try_to_vec::<f32>().unwrap(),
-                wt.grad(&grads).unwrap().into_data().try_to_vec::<f32>().unwrap(),
+                f.grad(&grads)
+                    .unwrap()
+                    .into_data()
+                    .try_to_vec::<f32>()
+                    .unwrap(),
+                wt.grad(&grads)
+                    .unwrap()
+                    .into_data()
+                    .try_to_vec::<f32>()
+                    .unwrap(),
             )
         };
         let (so, sf, sw) = run(true);
         let (do_, df, dw) = run(false);
-        for (name, a, bb) in [("output", so, do_), ("feature grad", sf, df), ("weight grad", sw, dw)] {
-            let err = a.iter().zip(&bb).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+        for (name, a, bb) in [
+            ("output", so, do_),
+            ("feature grad", sf, df),
+            ("weight grad", sw, dw),
+        ] {
+            let err = a
+                .iter()
+                .zip(&bb)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0f32, f32::max);
             assert!(err < 1e-4, "{name} differs by {err}");
         }
     }

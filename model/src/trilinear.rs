@@ -16,22 +16,35 @@ pub fn trilinear_sample(grid: Tensor<5>, coords: Tensor<3>) -> Tensor<3> {
     let base = coords.clone().detach().floor(); // [B, P, 3]
     let frac = coords - base.clone(); // gradient to the coordinates flows through here
     let base = base.int();
-    let batch = Tensor::<1, Int>::arange(0..b as i64, &device).reshape([b, 1, 1]).mul_scalar(dims[0] * dims[1] * dims[2]);
+    let batch = Tensor::<1, Int>::arange(0..b as i64, &device)
+        .reshape([b, 1, 1])
+        .mul_scalar(dims[0] * dims[1] * dims[2]);
     let mut out = Tensor::<2>::zeros([b * p, c], &device);
     for corner in 0..8 {
-        let offs = [(corner & 1) as i64, ((corner >> 1) & 1) as i64, ((corner >> 2) & 1) as i64];
+        let offs = [
+            (corner & 1) as i64,
+            ((corner >> 1) & 1) as i64,
+            ((corner >> 2) & 1) as i64,
+        ];
         let mut weight: Option<Tensor<3>> = None;
         let mut valid: Option<Tensor<3, burn::tensor::Bool>> = None;
         let mut flat_idx = batch.clone();
         for axis in 0..3 {
             let f = frac.clone().narrow(2, axis, 1); // [B, P, 1]
-            let w = if offs[axis] == 1 { f } else { f.neg().add_scalar(1.0) };
+            let w = if offs[axis] == 1 {
+                f
+            } else {
+                f.neg().add_scalar(1.0)
+            };
             weight = Some(match weight {
                 Some(acc) => acc * w,
                 None => w,
             });
             let i = base.clone().narrow(2, axis, 1).add_scalar(offs[axis]);
-            let ok = i.clone().greater_equal_elem(0).bool_and(i.clone().lower_elem(dims[axis]));
+            let ok = i
+                .clone()
+                .greater_equal_elem(0)
+                .bool_and(i.clone().lower_elem(dims[axis]));
             valid = Some(match valid {
                 Some(acc) => acc.bool_and(ok),
                 None => ok,
@@ -39,7 +52,9 @@ pub fn trilinear_sample(grid: Tensor<5>, coords: Tensor<3>) -> Tensor<3> {
             let stride = dims[axis + 1..].iter().product::<i64>();
             flat_idx = flat_idx + i.clamp(0, dims[axis] - 1).mul_scalar(stride);
         }
-        let weight = weight.expect("three axes").mask_fill(valid.expect("three axes").bool_not(), 0.0);
+        let weight = weight
+            .expect("three axes")
+            .mask_fill(valid.expect("three axes").bool_not(), 0.0);
         let values = flat.clone().select(0, flat_idx.reshape([b * p]));
         out = out + values * weight.reshape([b * p, 1]);
     }
@@ -52,7 +67,9 @@ mod tests {
     use burn::tensor::{Device, TensorData};
 
     fn grid_data() -> Vec<f32> {
-        (0..2 * 27).map(|i| ((i * 13 % 11) as f32 - 5.0) / 3.0).collect()
+        (0..2 * 27)
+            .map(|i| ((i * 13 % 11) as f32 - 5.0) / 3.0)
+            .collect()
     }
 
     #[test]
@@ -68,8 +85,19 @@ mod tests {
             }
         }
         let grid = Tensor::<5>::from_data(TensorData::new(v, [1, 1, 3, 3, 3]), &device);
-        let pts = Tensor::<3>::from_data(TensorData::new(vec![1.0f32, 1.0, 1.0, 0.25, 1.5, 0.75, 1.9, 0.1, 1.3, -1.5, 0.0, 0.0], [1, 4, 3]), &device);
-        let s = trilinear_sample(grid, pts).into_data().try_to_vec::<f32>().unwrap();
+        let pts = Tensor::<3>::from_data(
+            TensorData::new(
+                vec![
+                    1.0f32, 1.0, 1.0, 0.25, 1.5, 0.75, 1.9, 0.1, 1.3, -1.5, 0.0, 0.0,
+                ],
+                [1, 4, 3],
+            ),
+            &device,
+        );
+        let s = trilinear_sample(grid, pts)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
         assert!((s[0] - 6.0).abs() < 1e-5);
         assert!((s[1] - (0.25 + 3.0 + 2.25)).abs() < 1e-5);
         assert!((s[2] - (1.9 + 0.2 + 3.9)).abs() < 1e-5);
@@ -88,13 +116,30 @@ mod tests {
                 grid = grid.require_grad();
                 coords = coords.require_grad();
             }
-            let w = Tensor::<3>::from_data(TensorData::new(vec![0.5f32, -1.0, 2.0, 0.3, -0.7, 1.1], [1, 3, 2]), &device);
-            ((trilinear_sample(grid.clone(), coords.clone()) * w).sum(), grid, coords)
+            let w = Tensor::<3>::from_data(
+                TensorData::new(vec![0.5f32, -1.0, 2.0, 0.3, -0.7, 1.1], [1, 3, 2]),
+                &device,
+            );
+            (
+                (trilinear_sample(grid.clone(), coords.clone()) * w).sum(),
+                grid,
+                coords,
+            )
         };
         let (l, grid, coords) = run(g0.clone(), c0.clone(), true);
         let grads = l.backward();
-        let gg = grid.grad(&grads).unwrap().into_data().try_to_vec::<f32>().unwrap();
-        let gc = coords.grad(&grads).unwrap().into_data().try_to_vec::<f32>().unwrap();
+        let gg = grid
+            .grad(&grads)
+            .unwrap()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let gc = coords
+            .grad(&grads)
+            .unwrap()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
         let eps = 1e-2;
         let f = |g: Vec<f32>, c: Vec<f32>| run(g, c, false).0.into_scalar::<f32>();
         for i in (0..g0.len()).step_by(5) {

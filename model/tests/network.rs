@@ -16,9 +16,22 @@ fn check_output(cfg: NetworkConfig, b: usize, crop: usize, points: usize) {
     assert_eq!(out.quaternion.dims(), [b, points, 4]);
     assert_eq!(out.translation.dims(), [b, points, 3]);
     assert_eq!(out.confidence.dims(), [b, points]);
-    let norms = out.quaternion.clone().powi_scalar(2).sum_dim(2).sqrt().into_data().try_to_vec::<f32>().unwrap();
+    let norms = out
+        .quaternion
+        .clone()
+        .powi_scalar(2)
+        .sum_dim(2)
+        .sqrt()
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
     assert!(norms.iter().all(|n| (n - 1.0).abs() < 1e-3));
-    let c = out.confidence.clone().into_data().try_to_vec::<f32>().unwrap();
+    let c = out
+        .confidence
+        .clone()
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
     assert!(c.iter().all(|&v| v > 0.0 && v < 1.0));
     let (q, t, conf) = out.best();
     assert_eq!((q.dims(), t.dims(), conf.dims()), ([b, 4], [b, 3], [b]));
@@ -52,7 +65,10 @@ fn tiny_model_overfits_one_batch() {
             return;
         }
     }
-    panic!("loss went from {} to {last} in 300 steps, not 10x lower", first.unwrap());
+    panic!(
+        "loss went from {} to {last} in 300 steps, not 10x lower",
+        first.unwrap()
+    );
 }
 
 #[test]
@@ -61,22 +77,50 @@ fn saved_and_loaded_model_gives_identical_outputs() {
     let cfg = NetworkConfig::tiny();
     let net = cfg.init(&device);
     let batch = synthetic_batch(2, 32, 64, 32, 50, 4, &device);
-    let before = net.forward(&batch).translation.into_data().try_to_vec::<f32>().unwrap();
+    let before = net
+        .forward(&batch)
+        .translation
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("net.bpk");
     net.save(&path).unwrap();
     let fresh = cfg.init(&device);
-    assert_ne!(fresh.forward(&batch).translation.into_data().try_to_vec::<f32>().unwrap(), before);
+    assert_ne!(
+        fresh
+            .forward(&batch)
+            .translation
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap(),
+        before
+    );
     let loaded = fresh.load(&path).unwrap();
-    let after = loaded.forward(&batch).translation.into_data().try_to_vec::<f32>().unwrap();
-    assert!(before.iter().zip(&after).all(|(a, b)| a.to_bits() == b.to_bits()));
+    let after = loaded
+        .forward(&batch)
+        .translation
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    assert!(
+        before
+            .iter()
+            .zip(&after)
+            .all(|(a, b)| a.to_bits() == b.to_bits())
+    );
     // Another configuration or a truncated file is an error, not a panic.
     let other = NetworkConfig::small().init(&device);
     assert!(other.load(&path).is_err());
     let bytes = std::fs::read(&path).unwrap();
     std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
     assert!(cfg.init(&device).load(&path).is_err());
-    assert!(cfg.init(&device).load(&dir.path().join("missing.bpk")).unwrap_err().contains("not found"));
+    assert!(
+        cfg.init(&device)
+            .load(&dir.path().join("missing.bpk"))
+            .unwrap_err()
+            .contains("not found")
+    );
     let _ = net.num_params();
 }
 
@@ -100,15 +144,26 @@ fn bad_batches_are_errors() {
     let mut short = ok.clone();
     short.points.pop();
     let err = PoseBatch::stack(&[ok.clone(), short], 8, 32, &device).unwrap_err();
-    assert!(err.contains("sample 1") && err.contains("mismatched"), "{err}");
+    assert!(
+        err.contains("sample 1") && err.contains("mismatched"),
+        "{err}"
+    );
     let mut unknown = ok;
     unknown.class_id = 40;
-    assert!(PoseBatch::stack(&[unknown], 8, 32, &device).unwrap_err().contains("class id 40"));
+    assert!(
+        PoseBatch::stack(&[unknown], 8, 32, &device)
+            .unwrap_err()
+            .contains("class id 40")
+    );
 }
 
 #[test]
 fn configs_round_trip_through_toml() {
-    for cfg in [NetworkConfig::paper(), NetworkConfig::small_densefusion(), NetworkConfig::tiny()] {
+    for cfg in [
+        NetworkConfig::paper(),
+        NetworkConfig::small_densefusion(),
+        NetworkConfig::tiny(),
+    ] {
         let text = toml::to_string(&cfg).unwrap();
         let back = NetworkConfig::from_toml(&text).unwrap();
         assert_eq!(format!("{back:?}"), format!("{cfg:?}"));

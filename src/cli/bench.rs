@@ -54,15 +54,32 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "small" => NetworkConfig::small(),
         "small-densefusion" => NetworkConfig::small_densefusion(),
         "tiny" => NetworkConfig::tiny(),
-        other => anyhow::bail!("--preset {other}: expected paper, paper-densefusion, small, small-densefusion or tiny"),
+        other => anyhow::bail!(
+            "--preset {other}: expected paper, paper-densefusion, small, small-densefusion or tiny"
+        ),
     };
     let paper = a.preset.starts_with("paper");
     let crop = a.crop.unwrap_or(if paper { 256 } else { 128 });
     let points = a.points.unwrap_or(if paper { 1000 } else { 500 });
-    let device = a.device.parse::<DeviceChoice>().map_err(anyhow::Error::msg)?.device().map_err(anyhow::Error::msg)?;
+    let device = a
+        .device
+        .parse::<DeviceChoice>()
+        .map_err(anyhow::Error::msg)?
+        .device()
+        .map_err(anyhow::Error::msg)?;
     let iters = a.iters.max(1);
     let net = cfg.init(&device);
-    println!("{} (preset {}), {} parameters, batch {}, crop {crop}, {points} points, device {:?}", match cfg { NetworkConfig::MoreFusion(_) => "MoreFusion", NetworkConfig::DenseFusion(_) => "DenseFusion*" }, a.preset, net.num_params(), a.batch, device);
+    println!(
+        "{} (preset {}), {} parameters, batch {}, crop {crop}, {points} points, device {:?}",
+        match cfg {
+            NetworkConfig::MoreFusion(_) => "MoreFusion",
+            NetworkConfig::DenseFusion(_) => "DenseFusion*",
+        },
+        a.preset,
+        net.num_params(),
+        a.batch,
+        device
+    );
     let batch = synthetic_batch(a.batch, crop, points, 32, 500, 0, &device);
     let mut fwd = Vec::new();
     for i in 0..=iters {
@@ -74,7 +91,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
     }
     let mem_fwd = peak_rss_mib();
-    println!("forward:            median {:.3} s over {iters} ({:.1} samples/s), peak RSS {:.0} MiB", median(fwd.clone()), a.batch as f64 / median(fwd), mem_fwd.unwrap_or(f64::NAN));
+    println!(
+        "forward:            median {:.3} s over {iters} ({:.1} samples/s), peak RSS {:.0} MiB",
+        median(fwd.clone()),
+        a.batch as f64 / median(fwd),
+        mem_fwd.unwrap_or(f64::NAN)
+    );
     if a.forward_only {
         return Ok(());
     }
@@ -92,7 +114,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         let t_fb = t.elapsed().as_secs_f64();
         let grads = GradientsParams::from_grads(grads, &net);
         net = optim.step(1e-4, net, grads);
-        let _: f32 = net.forward(&batch).confidence.narrow(1, 0, 1).sum().into_scalar();
         if i > 0 {
             fb.push(t_fb);
             step.push(t.elapsed().as_secs_f64());
