@@ -169,3 +169,37 @@ fn configs_round_trip_through_toml() {
         assert_eq!(format!("{back:?}"), format!("{cfg:?}"));
     }
 }
+
+/// The shipped `configs/network-*.toml` are the presets (regenerate them with
+/// `MOREFUSION_WRITE_CONFIGS=1 cargo test -p morefusion-model --release shipped`).
+#[test]
+fn shipped_network_configs_are_the_presets() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+    let presets = [
+        ("paper", NetworkConfig::paper()),
+        ("paper-densefusion", NetworkConfig::paper_densefusion()),
+        ("small", NetworkConfig::small()),
+        ("small-densefusion", NetworkConfig::small_densefusion()),
+        ("tiny", NetworkConfig::tiny()),
+    ];
+    for (name, cfg) in presets {
+        let path = dir.join(format!("network-{name}.toml"));
+        if std::env::var("MOREFUSION_WRITE_CONFIGS").is_ok() {
+            let text = format!(
+                "# Network preset `{name}` (NetworkConfig::{}).\n{}",
+                name.replace('-', "_"),
+                toml::to_string(&cfg).unwrap()
+            );
+            std::fs::write(&path, text).unwrap();
+        }
+        let text =
+            std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let parsed = NetworkConfig::from_toml(&text).unwrap();
+        assert_eq!(
+            format!("{parsed:?}"),
+            format!("{cfg:?}"),
+            "{}",
+            path.display()
+        );
+    }
+}
