@@ -158,14 +158,7 @@ impl Mesh {
                 *edges.entry((a.min(b), a.max(b))).or_insert(0) += if a < b { 1 } else { -1 };
             }
         }
-        let volume: f64 = self
-            .triangles
-            .iter()
-            .map(|t| {
-                let [a, b, c] = t.map(|i| self.positions[i as usize].coords.cast::<f64>());
-                a.dot(&b.cross(&c))
-            })
-            .sum();
+        let volume = self.signed_volume();
         !edges.is_empty() && edges.values().all(|&v| v == 0) && volume > 0.0
     }
 
@@ -202,6 +195,17 @@ impl Mesh {
         self.triangles
             .extend(other.triangles.iter().map(|t| t.map(|i| i + off)));
         self.closed = self.check_closed();
+    }
+
+    /// Signed enclosed volume (positive when the triangles wind outward), cubic metres.
+    pub fn signed_volume(&self) -> f64 {
+        self.triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| self.positions[i as usize].coords.cast::<f64>());
+                a.dot(&b.cross(&c)) / 6.0
+            })
+            .sum()
     }
 
     /// Total surface area, square metres.

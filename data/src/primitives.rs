@@ -23,14 +23,7 @@ fn placeholder_texture() -> Arc<Texture> {
 
 /// Flips every triangle when the mesh's signed volume is negative, so normals point outward.
 pub fn orient_outward(mesh: &mut Mesh) {
-    let vol: f64 = mesh
-        .triangles
-        .iter()
-        .map(|t| {
-            let [a, b, c] = t.map(|i| mesh.positions[i as usize].coords.cast::<f64>());
-            a.dot(&b.cross(&c))
-        })
-        .sum();
+    let vol = mesh.signed_volume();
     if vol < 0.0 {
         for t in &mut mesh.triangles {
             t.swap(1, 2);
@@ -293,29 +286,19 @@ pub fn transformed(mut mesh: Mesh, f: impl Fn(Point3<f32>) -> Point3<f32>) -> Me
 mod tests {
     use super::*;
 
-    fn signed_volume(m: &Mesh) -> f64 {
-        m.triangles
-            .iter()
-            .map(|t| {
-                let [a, b, c] = t.map(|i| m.positions[i as usize].coords.cast::<f64>());
-                a.dot(&b.cross(&c)) / 6.0
-            })
-            .sum()
-    }
-
     #[test]
     fn primitive_volumes_are_right() {
         let full = [0.0, 1.0, 0.0, 1.0];
         let b = cuboid(Vector3::new(0.1, 0.2, 0.3), full);
-        assert!((signed_volume(&b) - 0.006).abs() < 1e-9);
+        assert!((b.signed_volume() - 0.006).abs() < 1e-9);
         let cyl = solid_of_revolution(&[(0.05, 0.0), (0.05, 0.1)], 256, full);
         let v = std::f64::consts::PI * 0.05f64.powi(2) * 0.1;
-        assert!((signed_volume(&cyl) - v).abs() / v < 1e-3);
+        assert!((cyl.signed_volume() - v).abs() / v < 1e-3);
         let p = prism(&rounded_rect(0.1, 0.06, 0.0, 1), 0.0, 0.1, full);
-        assert!((signed_volume(&p) - 0.0006).abs() < 1e-8);
+        assert!((p.signed_volume() - 0.0006).abs() < 1e-8);
         let c = cup(&[(0.05, 0.0), (0.05, 0.1)], 0.005, 0.005, 256, full);
         let vc = v - std::f64::consts::PI * 0.045f64.powi(2) * 0.095;
-        assert!((signed_volume(&c) - vc).abs() / vc < 1e-2);
+        assert!((c.signed_volume() - vc).abs() / vc < 1e-2);
         let t = tube(
             &[Point3::origin(), Point3::new(0.0, 0.0, 0.1)],
             &[0.01, 0.01],
@@ -323,6 +306,6 @@ mod tests {
             full,
         );
         let vt = std::f64::consts::PI * 0.01f64.powi(2) * 0.1;
-        assert!((signed_volume(&t) - vt).abs() / vt < 1e-2);
+        assert!((t.signed_volume() - vt).abs() / vt < 1e-2);
     }
 }
