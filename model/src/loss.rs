@@ -59,20 +59,15 @@ pub fn pose_distance(
     let gt = transform_points(model_points, rot_true, t_true.reshape([b, 1, 3])).reshape([b, m, 3]); // [b, m, 3]
     // Correspondence index into gt per predicted point.
     let idx: Vec<i64> = if symmetric.iter().any(|&s| s) {
-        let pred_host = pred
-            .clone()
-            .detach()
-            .into_data()
-            .convert::<f32>()
-            .try_into_vec::<f32>()
-            .expect("f32 points");
-        let gt_host = gt
-            .clone()
-            .detach()
-            .into_data()
-            .convert::<f32>()
-            .try_into_vec::<f32>()
-            .expect("f32 points");
+        let to_host = |t: &Tensor<3>| {
+            t.clone()
+                .detach()
+                .into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .expect("f32 points")
+        };
+        let (pred_host, gt_host) = (to_host(&pred.clone().reshape([b, p * m, 3])), to_host(&gt));
         (0..b)
             .into_par_iter()
             .flat_map_iter(|bi| {
