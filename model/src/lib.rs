@@ -9,6 +9,7 @@ pub mod loss;
 pub mod mlp;
 pub mod morefusion;
 pub mod network;
+pub mod occupancy_voxelize;
 pub mod pixel_features;
 pub mod psp;
 pub mod quaternion;
