@@ -142,7 +142,7 @@ mod tests {
                     t.clone(),
                     t.clone()
                         + Tensor::<3>::from_data(
-                            TensorData::new(vec![0.5f32, 0.0, 0.0].repeat(3), [1, 3, 3]),
+                            TensorData::new([0.5f32, 0.0, 0.0].repeat(3), [1, 3, 3]),
                             &device,
                         ),
                 ],
