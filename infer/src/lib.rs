@@ -1,1 +1,5 @@
-//! placeholder
+//! `morefusion-infer`: pose refinement and (planned) the multi-view system.
+//!
+//! Built so far: point-to-point ICP ([`icp`]).
+
+pub mod icp;
