@@ -42,22 +42,35 @@ pub enum IcpError {
     NonFinitePose,
 }
 
-/// Mean of the points in each `voxel`-sized cell.
+/// One point per `voxel`-sized cell: the input point nearest the cell's mean (a real surface
+/// point; the mean itself falls inside the surface at edges and on curved parts).
 pub fn voxel_downsample(points: &[Point3<f64>], voxel: f64) -> Vec<Point3<f64>> {
+    let finite = || {
+        points
+            .iter()
+            .filter(|p| p.coords.iter().all(|v| v.is_finite()))
+    };
+    let key = |p: &Point3<f64>| [0, 1, 2].map(|k| (p[k] / voxel).floor() as i64);
     let mut cells: HashMap<[i64; 3], (Vector3<f64>, usize)> = HashMap::new();
-    for p in points
-        .iter()
-        .filter(|p| p.coords.iter().all(|v| v.is_finite()))
-    {
-        let key = [0, 1, 2].map(|k| (p[k] / voxel).floor() as i64);
-        let e = cells.entry(key).or_insert((Vector3::zeros(), 0));
+    for p in finite() {
+        let e = cells.entry(key(p)).or_insert((Vector3::zeros(), 0));
         e.0 += p.coords;
         e.1 += 1;
     }
-    let mut out: Vec<(_, Point3<f64>)> = cells
-        .into_iter()
-        .map(|(k, (s, n))| (k, Point3::from(s / n as f64)))
-        .collect();
+    let mut chosen: HashMap<[i64; 3], (f64, Point3<f64>)> = HashMap::new();
+    for p in finite() {
+        let k = key(p);
+        let (s, n) = cells[&k];
+        let d = (p.coords - s / n as f64).norm_squared();
+        match chosen.get(&k) {
+            Some(&(bd, _)) if bd <= d => {}
+            _ => {
+                chosen.insert(k, (d, *p));
+            }
+        }
+    }
+    let mut out: Vec<([i64; 3], Point3<f64>)> =
+        chosen.into_iter().map(|(k, (_, p))| (k, p)).collect();
     out.sort_by_key(|(k, _)| *k); // deterministic order
     out.into_iter().map(|(_, p)| p).collect()
 }
