@@ -1,4 +1,5 @@
-//! Point-to-point ICP (Besl & McKay 1992, closed-form step of Arun et al. 1987) between an
+//! ICP, point-to-point (Besl & McKay 1992, closed-form step of Arun et al. 1987) or
+//! point-to-plane (Chen & Medioni 1992), between an
 //! object's observed depth points and its model points, as the authors' ICPRegistration
 //! (notes §3.8): the observed points voxel-downsampled at 1 cm, correspondences gated at 2 cm,
 //! nearest neighbours by k-d tree (kiddo). Unlike the authors, the model points are not
@@ -20,6 +21,17 @@ pub struct IcpConfig {
     pub max_iterations: usize,
     /// Stop when an iteration moves the pose by less than this (metres, and radians).
     pub tolerance: f64,
+    pub metric: IcpMetric,
+}
+
+/// What each iteration minimises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IcpMetric {
+    /// Squared distances between matched points (the authors' choice).
+    PointToPoint,
+    /// Squared distances along the model's surface normal at the match (Chen & Medioni 1992):
+    /// slides less on flat faces. Normals from the 10 nearest model points (PCA).
+    PointToPlane,
 }
 
 impl Default for IcpConfig {
@@ -29,8 +41,54 @@ impl Default for IcpConfig {
             max_distance: 0.02,
             max_iterations: 100,
             tolerance: 1e-6,
+            metric: IcpMetric::PointToPoint,
         }
     }
+}
+
+/// Unit normals of a point set by PCA of each point's `k` nearest neighbours.
+fn pca_normals(
+    points: &[Point3<f64>],
+    tree: &ImmutableKdTree<f64, 3>,
+    k: usize,
+) -> Vec<Vector3<f64>> {
+    let k = std::num::NonZero::new(k.min(points.len()).max(1)).expect("k >= 1");
+    points
+        .iter()
+        .map(|p| {
+            let nn = tree
+                .query(&[p.x, p.y, p.z])
+                .nearest_n::<SquaredEuclidean<f64>>(k)
+                .execute();
+            let c = nn
+                .iter()
+                .fold(Vector3::zeros(), |s, r| s + points[r.item as usize].coords)
+                / nn.len() as f64;
+            let mut cov = Matrix3::zeros();
+            for r in &nn {
+                let d = points[r.item as usize].coords - c;
+                cov += d * d.transpose();
+            }
+            let eig = cov.symmetric_eigen();
+            eig.eigenvectors.column(eig.eigenvalues.imin()).into_owned()
+        })
+        .collect()
+}
+
+/// The small rigid motion minimising sum ((R a_i + t - b_i) . n_i)^2, linearised in the rotation;
+/// `None` for degenerate geometry (e.g. a single plane).
+fn point_to_plane_step(a: &[Point3<f64>], b: &[Point3<f64>], n: &[Vector3<f64>]) -> Option<Pose> {
+    let mut ata = nalgebra::Matrix6::<f64>::zeros();
+    let mut atb = nalgebra::Vector6::<f64>::zeros();
+    for ((p, q), nv) in a.iter().zip(b).zip(n) {
+        let c = p.coords.cross(nv);
+        let row = nalgebra::Vector6::new(c.x, c.y, c.z, nv.x, nv.y, nv.z);
+        ata += row * row.transpose();
+        atb += row * (q - p).dot(nv);
+    }
+    let x = ata.cholesky()?.solve(&atb);
+    let rot = UnitQuaternion::from_scaled_axis(Vector3::new(x[0], x[1], x[2]));
+    Some(Pose::from_parts(Translation3::new(x[3], x[4], x[5]), rot))
 }
 
 /// Why ICP could not refine a pose.
@@ -121,11 +179,15 @@ pub fn icp(
     let tree_pts: Vec<[f64; 3]> = dst.iter().map(|p| [p.x, p.y, p.z]).collect();
     let tree =
         ImmutableKdTree::<f64, 3>::new_from_slice(&tree_pts).expect("non-empty model points");
+    let normals = match cfg.metric {
+        IcpMetric::PointToPlane => pca_normals(&dst, &tree, 10),
+        IcpMetric::PointToPoint => Vec::new(),
+    };
     // Work in the CAD frame: T = cam -> cad, starting at the inverse of the hypothesis.
     let mut cam_to_cad = cad_to_cam.inverse();
     let gate = cfg.max_distance * cfg.max_distance;
     for _ in 0..cfg.max_iterations {
-        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let (mut a, mut b, mut n) = (Vec::new(), Vec::new(), Vec::new());
         for p in &src {
             let q = cam_to_cad * p;
             let nn = tree
@@ -135,12 +197,21 @@ pub fn icp(
             if nn.distance < gate {
                 a.push(q);
                 b.push(dst[nn.item as usize]);
+                if let Some(nv) = normals.get(nn.item as usize) {
+                    n.push(*nv);
+                }
             }
         }
-        if a.len() < 3 {
+        if a.len() < 6 {
             break;
         }
-        let step = best_fit(&a, &b);
+        let step = match cfg.metric {
+            IcpMetric::PointToPoint => best_fit(&a, &b),
+            IcpMetric::PointToPlane => match point_to_plane_step(&a, &b, &n) {
+                Some(s) => s,
+                None => break,
+            },
+        };
         cam_to_cad = step * cam_to_cad;
         if step.translation.vector.norm() < cfg.tolerance && step.rotation.angle() < cfg.tolerance {
             break;
@@ -202,19 +273,30 @@ mod tests {
                 );
                 let start = inst.cad_to_cam * delta;
                 let before = add(&pts, &start, &inst.cad_to_cam);
-                let refined = icp(&observed, &pts, &start, &IcpConfig::default()).unwrap();
-                let after = add(&pts, &refined, &inst.cad_to_cam);
-                eprintln!(
-                    "scene {scene} class {}: ADD {:.1} mm -> {:.2} mm",
-                    inst.class_id,
-                    before * 1e3,
-                    after * 1e3
-                );
-                assert!(
-                    before > 0.008 && after < 0.002,
-                    "class {}: ADD {before} -> {after}",
-                    inst.class_id
-                );
+                for metric in [IcpMetric::PointToPoint, IcpMetric::PointToPlane] {
+                    let refined = icp(
+                        &observed,
+                        &pts,
+                        &start,
+                        &IcpConfig {
+                            metric,
+                            ..IcpConfig::default()
+                        },
+                    )
+                    .unwrap();
+                    let after = add(&pts, &refined, &inst.cad_to_cam);
+                    eprintln!(
+                        "scene {scene} class {} {metric:?}: ADD {:.1} mm -> {:.2} mm",
+                        inst.class_id,
+                        before * 1e3,
+                        after * 1e3
+                    );
+                    assert!(
+                        before > 0.008 && after < 0.002,
+                        "class {} {metric:?}: ADD {before} -> {after}",
+                        inst.class_id
+                    );
+                }
                 checked += 1;
             }
             if checked >= 3 {
