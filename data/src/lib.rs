@@ -13,6 +13,7 @@ pub mod geometry;
 pub mod grids;
 pub mod imageio;
 pub mod mesh;
+pub mod metrics;
 pub mod models;
 pub mod primitives;
 pub mod procedural;

@@ -15,6 +15,9 @@ pub struct Args {
     /// paper, paper-densefusion, small, small-densefusion or tiny.
     #[arg(long, default_value = "small")]
     preset: String,
+    /// A network TOML (as in `configs/network-*.toml`) instead of a preset.
+    #[arg(long)]
+    network: Option<std::path::PathBuf>,
     #[arg(long, default_value_t = 16)]
     batch: usize,
     /// Crop side (default: 256 for paper presets, 128 otherwise).
@@ -48,15 +51,21 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let cfg = match a.preset.as_str() {
-        "paper" => NetworkConfig::paper(),
-        "paper-densefusion" => NetworkConfig::paper_densefusion(),
-        "small" => NetworkConfig::small(),
-        "small-densefusion" => NetworkConfig::small_densefusion(),
-        "tiny" => NetworkConfig::tiny(),
-        other => anyhow::bail!(
-            "--preset {other}: expected paper, paper-densefusion, small, small-densefusion or tiny"
-        ),
+    let cfg = if let Some(path) = &a.network {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        NetworkConfig::from_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
+    } else {
+        match a.preset.as_str() {
+            "paper" => NetworkConfig::paper(),
+            "paper-densefusion" => NetworkConfig::paper_densefusion(),
+            "small" => NetworkConfig::small(),
+            "small-densefusion" => NetworkConfig::small_densefusion(),
+            "tiny" => NetworkConfig::tiny(),
+            other => anyhow::bail!(
+                "--preset {other}: expected paper, paper-densefusion, small, small-densefusion or tiny"
+            ),
+        }
     };
     let paper = a.preset.starts_with("paper");
     let crop = a.crop.unwrap_or(if paper { 256 } else { 128 });

@@ -5,6 +5,7 @@ mod generate;
 mod inspect;
 mod inspect_sample;
 mod models;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -26,6 +27,8 @@ pub enum Command {
     InspectSample(inspect_sample::Args),
     /// Time the pose network (forward, forward + backward) on a synthetic batch.
     BenchNetwork(bench::Args),
+    /// Train MoreFusion or DenseFusion* (resumable; checkpoints, metrics log, validation AUC).
+    Train(train::Args),
     /// Render every object model into one PNG and list their sizes and grid pitches.
     Models(models::Args),
 }
@@ -37,5 +40,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Models(a) => models::run(a),
         Command::BenchNetwork(a) => bench::run(a),
         Command::InspectSample(a) => inspect_sample::run(a),
+        Command::Train(a) => train::run(a),
     }
 }

@@ -75,6 +75,8 @@ pub struct SampleDataset {
     mode: DrawMode,
     /// (frame, instance index) of every candidate target.
     index: Vec<(FrameKey, usize)>,
+    /// Class id and visibility (NaN when unknown) of every candidate target.
+    targets: Vec<(u32, f64)>,
     /// Training epoch, mixed into each item's random stream (set by the trainer).
     epoch: AtomicU64,
 }
@@ -98,6 +100,7 @@ impl SampleDataset {
                 && (cfg.classes.is_empty() || cfg.classes.contains(&class_id))
         };
         let mut index = Vec::new();
+        let mut targets = Vec::new();
         match &source {
             FrameSource::Cluttered(ds) => {
                 for (s, f) in ds.frames(split) {
@@ -110,6 +113,7 @@ impl SampleDataset {
                     for (k, inst) in meta.instances.iter().enumerate() {
                         if keep(inst.class_id) && inst.visibility > 0.0 {
                             index.push((FrameKey::Cluttered(s, f), k));
+                            targets.push((inst.class_id, inst.visibility));
                         }
                     }
                 }
@@ -122,6 +126,7 @@ impl SampleDataset {
                     for (k, &c) in meta.class_ids.iter().enumerate() {
                         if keep(c) {
                             index.push((FrameKey::YcbVideo(i), k));
+                            targets.push((c, f64::NAN));
                         }
                     }
                 }
@@ -136,8 +141,19 @@ impl SampleDataset {
             cfg,
             mode,
             index,
+            targets,
             epoch: AtomicU64::new(0),
         })
+    }
+
+    /// Class id of target `index`.
+    pub fn target_class(&self, index: usize) -> u32 {
+        self.targets[index % self.targets.len()].0
+    }
+
+    /// Visibility of target `index` (NaN when the dataset does not store it).
+    pub fn target_visibility(&self, index: usize) -> f64 {
+        self.targets[index % self.targets.len()].1
     }
 
     /// Sets the epoch mixed into the training random streams.

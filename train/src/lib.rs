@@ -1,4 +1,15 @@
-//! `morefusion-train`: Burn datasets and batching of MoreFusion samples (training and evaluation
-//! inputs). Training loop, checkpoints and evaluation come with the training issue.
+//! `morefusion-train`: training, validation, evaluation and network files.
+//!
+//! - [`config`]: the experiment TOML (strict parsing).
+//! - [`data`]: Burn datasets of pose samples and their batcher.
+//! - [`source`]: opening a dataset split.
+//! - [`trainer`]: the training loop, validation and resumable checkpoints.
+//! - [`checkpoint`]: checkpoint / exported-model files.
+//! - [`predict`]: single-view inference over a frame.
 
+pub mod checkpoint;
+pub mod config;
 pub mod data;
+pub mod predict;
+pub mod source;
+pub mod trainer;

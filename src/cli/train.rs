@@ -1,0 +1,118 @@
+//! `morefusion train`: trains MoreFusion or DenseFusion* as an experiment config says.
+
+use std::path::PathBuf;
+
+use anyhow::anyhow;
+use morefusion_model::device::DeviceChoice;
+use morefusion_train::config::TrainConfig;
+use morefusion_train::trainer::{TrainOptions, train};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Experiment TOML (configs/cluttered_ycb.toml, configs/cpu_small.toml, configs/test_tiny.toml).
+    #[arg(long)]
+    config: PathBuf,
+    /// Run folder (checkpoints, metrics.jsonl, config.toml); default runs/<config name>.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue the run in --out from its latest checkpoint.
+    #[arg(long)]
+    resume: bool,
+    /// cpu (burn-flex) or wgpu.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+    /// Override the config's dataset folder.
+    #[arg(long)]
+    dataset: Option<PathBuf>,
+    /// Override the config's models folder ("procedural" for the embedded objects).
+    #[arg(long)]
+    models: Option<PathBuf>,
+    /// Override the number of iterations.
+    #[arg(long)]
+    iterations: Option<usize>,
+    /// Devices for data-parallel training. Only 1 is supported by this build (see README).
+    #[arg(long, default_value_t = 1)]
+    devices: usize,
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let mut cfg = TrainConfig::read(&a.config).map_err(|e| anyhow!(e))?;
+    if let Some(d) = a.dataset {
+        cfg.data.dataset = d;
+    }
+    if let Some(m) = a.models {
+        cfg.data.models = (m.as_os_str() != "procedural").then_some(m);
+    }
+    if let Some(n) = a.iterations {
+        cfg.train.iterations = Some(n);
+    }
+    if a.devices != 1 {
+        anyhow::bail!(
+            "--devices {}: this build trains on one device; multi-device training is not wired up yet",
+            a.devices
+        );
+    }
+    let out = a.out.unwrap_or_else(|| {
+        PathBuf::from("runs").join(
+            a.config
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "run".into()),
+        )
+    });
+    let device = a
+        .device
+        .parse::<DeviceChoice>()
+        .map_err(anyhow::Error::msg)?
+        .device()
+        .map_err(anyhow::Error::msg)?;
+    let kind = match cfg.network {
+        morefusion_model::network::NetworkConfig::MoreFusion(_) => "MoreFusion",
+        morefusion_model::network::NetworkConfig::DenseFusion(_) => "DenseFusion*",
+    };
+    println!(
+        "training {kind} on {} ({} / {}), batch {}, lr {}, into {}",
+        cfg.data.dataset.display(),
+        cfg.data.train_split,
+        cfg.data.val_split,
+        cfg.train.batch,
+        cfg.train.lr,
+        out.display()
+    );
+    let s = train(
+        &cfg,
+        &TrainOptions {
+            out: out.clone(),
+            resume: a.resume,
+            device,
+            progress: true,
+            stop_after: None,
+        },
+    )
+    .map_err(|e| anyhow!(e))?;
+    println!(
+        "done: iterations {}..{} of {} ({} per epoch) in {:.0} s, {:.1} samples/s",
+        s.start_iteration,
+        s.end_iteration,
+        s.total_iterations,
+        s.iterations_per_epoch,
+        s.seconds,
+        s.samples_per_s
+    );
+    if let (Some(a), Some(b)) = (s.first_loss, s.last_loss) {
+        println!("loss: first {a:.4}, last {b:.4}");
+    }
+    if let Some((auc, it)) = s.best_auc {
+        println!(
+            "best validation ADD(-S) AUC {:.2} at iteration {it} -> {}",
+            auc * 100.0,
+            out.join(morefusion_train::trainer::BEST).display()
+        );
+    }
+    println!(
+        "checkpoint: {}; metrics: {}",
+        out.join(morefusion_train::trainer::LATEST).display(),
+        out.join(morefusion_train::trainer::METRICS).display()
+    );
+    Ok(())
+}

@@ -1,0 +1,205 @@
+//! Checkpoints and exported models: one file holding a JSON header (what network, which
+//! classes, which sample settings, where training stood) and the `burn::store` burnpack bytes of
+//! the weights and, for training checkpoints, of the Adam state.
+//!
+//! Layout: `MFPOSE01`, then three sections, each a little-endian `u64` length and its bytes:
+//! header JSON, model burnpack, optimiser burnpack (empty in an exported model). Files are
+//! written to a temporary name and renamed, so a killed process never leaves half a file.
+
+use std::io::Write;
+use std::path::Path;
+
+use burn::module::Module;
+use burn::optim::OptimizerRecord;
+use burn::store::ModuleRecord;
+use burn::tensor::{Bytes, Device};
+use morefusion_data::models::ModelSet;
+use morefusion_model::network::{NetworkConfig, PoseNet};
+use serde::{Deserialize, Serialize};
+
+use crate::config::TrainConfig;
+
+const MAGIC: &[u8; 8] = b"MFPOSE01";
+
+/// Per class what inference needs without the model folder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClassEntry {
+    pub id: u32,
+    pub name: String,
+    pub symmetric: bool,
+    /// Grid pitch the network was trained with, metres (class diagonal / 32).
+    pub pitch: f64,
+}
+
+/// Everything about a network file but its weights.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Header {
+    /// `checkpoint` (resumable) or `model` (exported for inference).
+    pub kind: String,
+    pub network: NetworkConfig,
+    /// Crop side and points per instance the network expects.
+    pub crop: usize,
+    pub points: usize,
+    pub grid: usize,
+    pub classes: Vec<ClassEntry>,
+    /// The experiment (checkpoints only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub config: Option<TrainConfig>,
+    /// Iterations done.
+    pub iteration: usize,
+    /// Best validation class-mean ADD(-S) AUC so far, and the iteration it came at.
+    #[serde(default)]
+    pub best_auc: Option<(f64, usize)>,
+}
+
+impl Header {
+    /// The class table of a model set at the pitches the samples use.
+    pub fn class_table(models: &ModelSet) -> Vec<ClassEntry> {
+        models
+            .iter()
+            .map(|m| ClassEntry {
+                id: m.class.id,
+                name: m.class.name.clone(),
+                symmetric: m.class.symmetric,
+                pitch: m.pitch(),
+            })
+            .collect()
+    }
+}
+
+/// A loaded network file.
+pub struct NetworkFile {
+    pub header: Header,
+    pub model: Vec<u8>,
+    pub optimizer: Vec<u8>,
+}
+
+fn section(out: &mut Vec<u8>, bytes: &[u8]) {
+    out.extend_from_slice(&(bytes.len() as u64).to_le_bytes());
+    out.extend_from_slice(bytes);
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), String> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty());
+    if let Some(d) = dir {
+        std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+    }
+    let name = path
+        .file_name()
+        .ok_or_else(|| format!("{}: not a file path", path.display()))?;
+    let tmp = path.with_file_name(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    result.map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        format!("{}: cannot write: {e}", path.display())
+    })
+}
+
+impl NetworkFile {
+    /// Packs a network (and optionally the optimiser state) under `header`.
+    pub fn pack(
+        header: Header,
+        net: &PoseNet,
+        optimizer: Option<OptimizerRecord>,
+    ) -> Result<Self, String> {
+        let model = net
+            .clone()
+            .into_record()
+            .into_bytes()
+            .map_err(|e| format!("cannot serialise the weights: {e}"))?
+            .to_vec();
+        let optimizer = match optimizer {
+            Some(r) => r
+                .into_bytes()
+                .map_err(|e| format!("cannot serialise the optimiser state: {e}"))?
+                .to_vec(),
+            None => Vec::new(),
+        };
+        Ok(Self {
+            header,
+            model,
+            optimizer,
+        })
+    }
+
+    pub fn write(&self, path: &Path) -> Result<(), String> {
+        let header = serde_json::to_vec_pretty(&self.header).map_err(|e| e.to_string())?;
+        let mut out = Vec::with_capacity(header.len() + self.model.len() + self.optimizer.len() + 32);
+        out.extend_from_slice(MAGIC);
+        section(&mut out, &header);
+        section(&mut out, &self.model);
+        section(&mut out, &self.optimizer);
+        write_atomic(path, &out)
+    }
+
+    /// Reads a file written by [`Self::write`]; a missing, foreign or truncated file is an
+    /// error saying so.
+    pub fn read(path: &Path) -> Result<Self, String> {
+        let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let err = |what: &str| format!("{}: {what}", path.display());
+        if bytes.len() < 8 || &bytes[..8] != MAGIC {
+            return Err(err(
+                "not a morefusion checkpoint or model file (wrong magic bytes)",
+            ));
+        }
+        let mut at = 8usize;
+        let mut take = |name: &str| -> Result<Vec<u8>, String> {
+            let len_end = at.checked_add(8).filter(|&e| e <= bytes.len());
+            let Some(len_end) = len_end else {
+                return Err(err(&format!("truncated before the {name} section")));
+            };
+            let len = u64::from_le_bytes(bytes[at..len_end].try_into().expect("8 bytes")) as usize;
+            let end = len_end
+                .checked_add(len)
+                .filter(|&e| e <= bytes.len())
+                .ok_or_else(|| {
+                    err(&format!(
+                        "truncated: the {name} section needs {len} bytes, {} are left",
+                        bytes.len() - len_end
+                    ))
+                })?;
+            at = end;
+            Ok(bytes[len_end..end].to_vec())
+        };
+        let header = take("header")?;
+        let model = take("weights")?;
+        let optimizer = take("optimiser")?;
+        let header: Header = serde_json::from_slice(&header)
+            .map_err(|e| err(&format!("damaged header: {e}")))?;
+        Ok(Self {
+            header,
+            model,
+            optimizer,
+        })
+    }
+
+    /// Builds the network of the header on `device` and loads the weights; weights of another
+    /// configuration are an error.
+    pub fn network(&self, device: &Device) -> Result<PoseNet, String> {
+        self.load_into(self.header.network.init(device))
+    }
+
+    /// Loads the weights into `net`, which must have the header's configuration.
+    pub fn load_into(&self, net: PoseNet) -> Result<PoseNet, String> {
+        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(self.model.clone()))
+            .map_err(|e| format!("damaged weights: {e}"))?;
+        net.try_load_record(record)
+            .map_err(|e| format!("weights do not fit the network configuration: {e}"))
+    }
+
+    /// The optimiser state, when the file has one.
+    pub fn optimizer_record(&self) -> Result<Option<OptimizerRecord>, String> {
+        if self.optimizer.is_empty() {
+            return Ok(None);
+        }
+        OptimizerRecord::from_bytes(Bytes::from_bytes_vec(self.optimizer.clone()))
+            .map(Some)
+            .map_err(|e| format!("damaged optimiser state: {e}"))
+    }
+}

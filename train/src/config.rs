@@ -1,0 +1,370 @@
+//! The experiment configuration of `morefusion train` (`configs/*.toml`): network, data and
+//! schedule. Parsing is strict: an unknown key or a wrong type is an error naming it.
+
+use std::path::{Path, PathBuf};
+
+use morefusion_data::augment::Augmentation;
+use morefusion_data::sample::SampleConfig;
+use morefusion_model::network::NetworkConfig;
+use serde::{Deserialize, Serialize};
+
+/// Where training and validation data come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DatasetFormat {
+    /// A dataset written by `morefusion generate`.
+    ClutteredYcb,
+    /// A YCB-Video root (`data/`, `image_sets/`); splits are image-set names.
+    YcbVideo,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    /// Dataset root; a relative path is taken from the config file's folder's parent when it
+    /// exists there, else from the working directory (see [`TrainConfig::resolve_paths`]).
+    pub dataset: PathBuf,
+    #[serde(default = "default_format")]
+    pub format: DatasetFormat,
+    /// YCB-Video-style models folder; absent = the embedded procedural objects.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub models: Option<PathBuf>,
+    #[serde(default = "default_train_split")]
+    pub train_split: String,
+    #[serde(default = "default_val_split")]
+    pub val_split: String,
+    /// Class ids to train on (empty = all).
+    #[serde(default)]
+    pub classes: Vec<u32>,
+    /// Side of the masked crop, pixels (paper 256).
+    #[serde(default = "default_crop")]
+    pub crop: usize,
+    /// Points sampled per instance (paper 1000).
+    #[serde(default = "default_points")]
+    pub points: usize,
+    /// Model points per sample in the loss (notes §2.4: 500).
+    #[serde(default = "default_model_points")]
+    pub model_points: usize,
+    /// Colour and mask augmentation in training.
+    #[serde(default = "default_true")]
+    pub augment: bool,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduleConfig {
+    /// Global batch size (paper 16).
+    #[serde(default = "default_batch")]
+    pub batch: usize,
+    /// Adam learning rate, constant (paper 1e-4).
+    #[serde(default = "default_lr")]
+    pub lr: f64,
+    /// Length of training in epochs over the training instances (paper 30) ...
+    #[serde(default = "default_epochs")]
+    pub epochs: f64,
+    /// ... or in iterations, which wins when set.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iterations: Option<usize>,
+    /// Plain ADD for every class during this many epochs, then ADD-S for symmetric ones
+    /// (notes §2.5: 1).
+    #[serde(default = "default_warmup")]
+    pub warmup_epochs: f64,
+    /// Validation interval in epochs (the authors: 0.25) ...
+    #[serde(default = "default_val_every")]
+    pub val_every_epochs: f64,
+    /// ... or in iterations, which wins when set.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub val_every: Option<usize>,
+    /// Validation instances (a fixed, evenly spaced subset of the val split; 0 = all).
+    #[serde(default = "default_val_instances")]
+    pub val_instances: usize,
+    /// Occupancy case of validation: none, observed, target, target+bg.
+    #[serde(default = "default_val_occupancy")]
+    pub val_occupancy: String,
+    /// Write the `latest` checkpoint every this many iterations.
+    #[serde(default = "default_checkpoint_every")]
+    pub checkpoint_every: usize,
+    #[serde(default)]
+    pub seed: u64,
+    /// torchvision ResNet-18 ImageNet weights (`.pth` or `.safetensors`) for the 2D branch.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub imagenet: Option<PathBuf>,
+    /// Freeze the ResNet stem and stage 1 (the authors, with ImageNet weights).
+    #[serde(default)]
+    pub freeze_stem: bool,
+    /// Freeze every batch norm of the 2D branch (the authors, with ImageNet weights).
+    #[serde(default)]
+    pub freeze_batch_norm: bool,
+    /// Data-loading threads.
+    #[serde(default = "default_workers")]
+    pub workers: usize,
+}
+
+/// A whole experiment.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    pub network: NetworkConfig,
+    pub data: DataConfig,
+    pub train: ScheduleConfig,
+}
+
+fn default_format() -> DatasetFormat {
+    DatasetFormat::ClutteredYcb
+}
+fn default_train_split() -> String {
+    "train".into()
+}
+fn default_val_split() -> String {
+    "val".into()
+}
+fn default_crop() -> usize {
+    256
+}
+fn default_points() -> usize {
+    1000
+}
+fn default_model_points() -> usize {
+    500
+}
+fn default_true() -> bool {
+    true
+}
+fn default_batch() -> usize {
+    16
+}
+fn default_lr() -> f64 {
+    1e-4
+}
+fn default_epochs() -> f64 {
+    30.0
+}
+fn default_warmup() -> f64 {
+    1.0
+}
+fn default_val_every() -> f64 {
+    0.25
+}
+fn default_val_instances() -> usize {
+    1000
+}
+fn default_val_occupancy() -> String {
+    "observed".into()
+}
+fn default_checkpoint_every() -> usize {
+    100
+}
+fn default_workers() -> usize {
+    2
+}
+
+/// Network presets that `[network] preset = "..."` may name.
+pub fn network_preset(name: &str) -> Result<NetworkConfig, String> {
+    Ok(match name {
+        "paper" => NetworkConfig::paper(),
+        "paper_densefusion" | "paper-densefusion" => NetworkConfig::paper_densefusion(),
+        "small" => NetworkConfig::small(),
+        "small_densefusion" | "small-densefusion" => NetworkConfig::small_densefusion(),
+        "tiny" => NetworkConfig::tiny(),
+        other => {
+            return Err(format!(
+                "network preset `{other}`: expected paper, paper_densefusion, small, \
+                 small_densefusion or tiny"
+            ));
+        }
+    })
+}
+
+/// Keys of `given` absent from `canonical` (what the parsed value serialises back to): the
+/// unknown keys, as dotted paths.
+fn unknown_keys(given: &toml::Value, canonical: &toml::Value, path: &str, out: &mut Vec<String>) {
+    if let (toml::Value::Table(g), toml::Value::Table(c)) = (given, canonical) {
+        for (k, v) in g {
+            let p = if path.is_empty() {
+                k.clone()
+            } else {
+                format!("{path}.{k}")
+            };
+            match c.get(k) {
+                None => out.push(p),
+                Some(cv) => unknown_keys(v, cv, &p, out),
+            }
+        }
+    }
+}
+
+/// Parses a network table strictly: `preset = "name"` alone, or a full [`NetworkConfig`].
+pub fn parse_network(value: toml::Value) -> Result<NetworkConfig, String> {
+    if let Some(table) = value.as_table()
+        && let Some(preset) = table.get("preset")
+    {
+        if table.len() > 1 {
+            return Err(
+                "[network]: `preset` cannot be combined with other keys (copy the preset's \
+                 table from configs/network-*.toml to change sizes)"
+                    .into(),
+            );
+        }
+        let name = preset
+            .as_str()
+            .ok_or("[network] preset: expected a string")?;
+        return network_preset(name);
+    }
+    let cfg: NetworkConfig = value
+        .clone()
+        .try_into()
+        .map_err(|e: toml::de::Error| format!("[network]: {e}"))?;
+    let canonical = toml::Value::try_from(&cfg).map_err(|e| e.to_string())?;
+    let mut unknown = Vec::new();
+    unknown_keys(&value, &canonical, "network", &mut unknown);
+    if !unknown.is_empty() {
+        return Err(format!("unknown key(s): {}", unknown.join(", ")));
+    }
+    Ok(cfg)
+}
+
+impl TrainConfig {
+    /// Parses a config's text; `origin` names it in messages.
+    pub fn from_toml(text: &str, origin: &str) -> Result<Self, String> {
+        let mut table: toml::Table = text.parse().map_err(|e| format!("{origin}: {e}"))?;
+        let network = table
+            .remove("network")
+            .ok_or_else(|| format!("{origin}: missing [network] table"))?;
+        let network = parse_network(network).map_err(|e| format!("{origin}: {e}"))?;
+        // Re-insert the resolved network so the strict parse of the rest sees every section.
+        table.insert(
+            "network".into(),
+            toml::Value::try_from(&network).map_err(|e| e.to_string())?,
+        );
+        let cfg: Self = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| format!("{origin}: {e}"))?;
+        cfg.validate().map_err(|e| format!("{origin}: {e}"))?;
+        Ok(cfg)
+    }
+
+    /// Reads and parses a config file; relative dataset / models / weights paths are resolved
+    /// against the working directory.
+    pub fn read(path: &Path) -> Result<Self, String> {
+        let text =
+            std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+
+    /// Checks values a type cannot express.
+    pub fn validate(&self) -> Result<(), String> {
+        let d = &self.data;
+        let t = &self.train;
+        if d.crop < 16 || d.crop > 1024 {
+            return Err(format!("[data] crop = {}: expected 16..=1024 pixels", d.crop));
+        }
+        if d.points == 0 || d.model_points == 0 {
+            return Err("[data] points and model_points must be positive".into());
+        }
+        if t.batch == 0 {
+            return Err("[train] batch must be positive".into());
+        }
+        if !(t.lr > 0.0 && t.lr.is_finite()) {
+            return Err(format!("[train] lr = {}: expected a positive number", t.lr));
+        }
+        if t.iterations.is_none() && !(t.epochs > 0.0 && t.epochs.is_finite()) {
+            return Err(format!(
+                "[train] epochs = {}: expected a positive number (or set iterations)",
+                t.epochs
+            ));
+        }
+        if t.warmup_epochs < 0.0 || t.val_every_epochs <= 0.0 {
+            return Err("[train] warmup_epochs must be >= 0 and val_every_epochs > 0".into());
+        }
+        if t.checkpoint_every == 0 {
+            return Err("[train] checkpoint_every must be positive".into());
+        }
+        morefusion_data::grids::OccupancyCase::from_eval_name(&t.val_occupancy)
+            .map_err(|e| format!("[train] val_occupancy: {e}"))?;
+        Ok(())
+    }
+
+    /// Sample extraction settings of this experiment.
+    pub fn sample_config(&self) -> SampleConfig {
+        SampleConfig {
+            crop: self.data.crop,
+            points: self.data.points,
+            ..SampleConfig::default()
+        }
+    }
+
+    /// Training augmentation (the authors' defaults, or none).
+    pub fn augmentation(&self) -> Augmentation {
+        if self.data.augment {
+            Augmentation::default()
+        } else {
+            Augmentation {
+                enabled: false,
+                ..Augmentation::default()
+            }
+        }
+    }
+
+    /// The config as TOML (stored in checkpoints and run folders).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a config serialises")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BASE: &str = r#"
+[network]
+preset = "tiny"
+
+[data]
+dataset = "cy"
+crop = 64
+points = 100
+
+[train]
+batch = 2
+iterations = 3
+"#;
+
+    #[test]
+    fn parses_and_round_trips() {
+        let cfg = TrainConfig::from_toml(BASE, "base").unwrap();
+        assert_eq!(cfg.data.crop, 64);
+        assert_eq!(cfg.train.iterations, Some(3));
+        assert_eq!(cfg.train.lr, 1e-4);
+        let again = TrainConfig::from_toml(&cfg.to_toml(), "again").unwrap();
+        assert_eq!(again.to_toml(), cfg.to_toml());
+    }
+
+    #[test]
+    fn unknown_keys_and_wrong_types_are_errors_that_name_them() {
+        let e = TrainConfig::from_toml(&BASE.replace("crop = 64", "crop = 64\ncorp = 3"), "x")
+            .unwrap_err();
+        assert!(e.contains("corp"), "{e}");
+        let e = TrainConfig::from_toml(&BASE.replace("crop = 64", "crop = \"big\""), "x")
+            .unwrap_err();
+        assert!(e.contains("crop"), "{e}");
+        let e = TrainConfig::from_toml(&BASE.replace("batch = 2", "bacth = 2"), "x").unwrap_err();
+        assert!(e.contains("bacth"), "{e}");
+        let e = TrainConfig::from_toml(&BASE.replace("\"tiny\"", "\"huge\""), "x").unwrap_err();
+        assert!(e.contains("huge"), "{e}");
+        // Inside an inline network table too.
+        let inline = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/network-tiny.toml"),
+        )
+        .unwrap();
+        let text = BASE.replace(
+            "[network]\npreset = \"tiny\"",
+            &format!("[network]\n{}", inline.replace("[pixel", "[network.pixel")),
+        );
+        TrainConfig::from_toml(&text, "inline").unwrap();
+        let bad = text.replace("grid = 32", "grid = 32\ngird = 1");
+        let e = TrainConfig::from_toml(&bad, "x").unwrap_err();
+        assert!(e.contains("network.gird"), "{e}");
+        let e = TrainConfig::from_toml(&BASE.replace("batch = 2", "batch = 0"), "x").unwrap_err();
+        assert!(e.contains("batch"), "{e}");
+    }
+}

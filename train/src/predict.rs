@@ -1,0 +1,190 @@
+//! Single-view inference: every target instance of a frame through the network, the pose of
+//! the most confident point (paper §3.2.2) per instance.
+
+use std::sync::Arc;
+
+use burn::module::Module;
+use burn::tensor::Device;
+use morefusion_data::frame::Frame;
+use morefusion_data::geometry::Pose;
+use nalgebra::{Quaternion, Translation3, UnitQuaternion};
+use morefusion_data::grids::{OccupancyCase, occupancy_input};
+use morefusion_data::models::ModelSet;
+use morefusion_data::sample::{Extracted, Mode, SampleConfig, extract_sample};
+use morefusion_model::input::{FlatSample, PoseBatch};
+use morefusion_model::network::PoseNet;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// The network's pose of one instance.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Prediction {
+    pub instance_id: u16,
+    pub class_id: u32,
+    /// `T_cad2cam`, camera frame, metres.
+    #[serde(with = "morefusion_data::format::pose_rows")]
+    pub pose: Pose,
+    /// Confidence of the chosen point, in (0, 1).
+    pub confidence: f32,
+}
+
+/// What happened to one target instance of a frame.
+#[derive(Debug, Clone)]
+pub enum Outcome {
+    Predicted(Prediction),
+    /// Not enough valid points (or similar): no estimate, a missed detection in evaluation.
+    Skipped { instance_id: u16, reason: String },
+}
+
+/// A network ready for inference with its sample settings.
+pub struct Predictor {
+    net: PoseNet,
+    device: Device,
+    pub sample: SampleConfig,
+    pub case: OccupancyCase,
+    models: Arc<ModelSet>,
+    /// Instances per forward pass.
+    pub max_batch: usize,
+}
+
+impl Predictor {
+    /// `net` may live on an autodiff device; inference runs on a validation snapshot.
+    pub fn new(
+        net: &PoseNet,
+        device: Device,
+        sample: SampleConfig,
+        case: OccupancyCase,
+        models: Arc<ModelSet>,
+    ) -> Self {
+        let sample = SampleConfig {
+            full_grids: case.needs_full(),
+            ..sample
+        };
+        Self {
+            net: net.valid(),
+            device,
+            sample,
+            case,
+            models,
+            max_batch: 16,
+        }
+    }
+
+    pub fn models(&self) -> &ModelSet {
+        &self.models
+    }
+
+    /// Flattened network inputs of instance `k` of `frame`, or why there are none.
+    fn input(&self, frame: &Frame, cloud: &morefusion_data::geometry::OrganizedCloud, k: usize) -> Result<FlatSample, String> {
+        let extracted = extract_sample(frame, cloud, k, &self.models, &self.sample, Mode::Eval)
+            .map_err(|e| e.to_string())?;
+        let sample = match extracted {
+            Extracted::Sample(s) => s,
+            Extracted::Skipped(reason) => return Err(reason),
+        };
+        let case = if self.case.needs_full() && sample.full.is_none() {
+            OccupancyCase::EmptyNontarget
+        } else {
+            self.case
+        };
+        // Evaluation cases draw nothing at random; the stream only satisfies the signature.
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let occ = occupancy_input(&sample.observed, sample.full.as_ref(), case, &mut rng)
+            .map_err(|e| e.to_string())?;
+        let symmetric = self
+            .models
+            .get(sample.class_id)
+            .is_some_and(|m| m.class.symmetric);
+        Ok(FlatSample::new(
+            &sample,
+            [&occ.self_, &occ.other, &occ.free],
+            &[[0.0; 3]],
+            symmetric,
+        ))
+    }
+
+    /// Runs the network on every object instance of `frame` (instances of classes without a
+    /// model are skipped), in label order.
+    pub fn predict_frame(&self, frame: &Frame) -> Vec<Outcome> {
+        let cloud = frame.cloud();
+        let targets: Vec<usize> = (0..frame.instances.len())
+            .filter(|&k| {
+                let c = frame.instances[k].class_id;
+                c > 0 && self.models.get(c).is_some()
+            })
+            .collect();
+        let inputs: Vec<(usize, Result<FlatSample, String>)> = targets
+            .par_iter()
+            .map(|&k| (k, self.input(frame, &cloud, k)))
+            .collect();
+        let mut outcomes = Vec::with_capacity(inputs.len());
+        let mut ready: Vec<(u16, u32, FlatSample)> = Vec::new();
+        for (k, r) in inputs {
+            let inst = &frame.instances[k];
+            match r {
+                Ok(s) => ready.push((inst.id, inst.class_id, s)),
+                Err(reason) => outcomes.push(Outcome::Skipped {
+                    instance_id: inst.id,
+                    reason,
+                }),
+            }
+        }
+        for chunk in ready.chunks(self.max_batch.max(1)) {
+            let items: Vec<FlatSample> = chunk.iter().map(|(_, _, s)| s.clone()).collect();
+            match self.run(&items) {
+                Ok(poses) => {
+                    for ((id, class_id, _), (pose, confidence)) in chunk.iter().zip(poses) {
+                        outcomes.push(Outcome::Predicted(Prediction {
+                            instance_id: *id,
+                            class_id: *class_id,
+                            pose,
+                            confidence,
+                        }));
+                    }
+                }
+                Err(reason) => {
+                    for (id, _, _) in chunk {
+                        outcomes.push(Outcome::Skipped {
+                            instance_id: *id,
+                            reason: reason.clone(),
+                        });
+                    }
+                }
+            }
+        }
+        outcomes.sort_by_key(|o| match o {
+            Outcome::Predicted(p) => p.instance_id,
+            Outcome::Skipped { instance_id, .. } => *instance_id,
+        });
+        outcomes
+    }
+
+    /// Best-point poses of stacked items.
+    pub fn run(&self, items: &[FlatSample]) -> Result<Vec<(Pose, f32)>, String> {
+        let batch = PoseBatch::stack(items, self.sample.crop, self.sample.grid_dim, &self.device)?;
+        Ok(best_poses(&self.net, &batch))
+    }
+}
+
+/// A pose from a (possibly unnormalised) quaternion (w, x, y, z) and a translation.
+pub fn pose_from_wxyz(q: [f64; 4], t: [f64; 3]) -> Pose {
+    let q = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
+    Pose::from_parts(Translation3::new(t[0], t[1], t[2]), q)
+}
+
+/// The most confident point's pose of every sample of `batch`.
+pub fn best_poses(net: &PoseNet, batch: &PoseBatch) -> Vec<(Pose, f32)> {
+    let out = net.forward(batch);
+    let (q, t, c) = out.best();
+    let host = |x: burn::tensor::TensorData| x.convert::<f32>().try_into_vec::<f32>().expect("f32");
+    let (q, t, c) = (host(q.into_data()), host(t.into_data()), host(c.into_data()));
+    (0..c.len())
+        .map(|i| {
+            let wxyz = [q[4 * i], q[4 * i + 1], q[4 * i + 2], q[4 * i + 3]].map(f64::from);
+            let tr = [t[3 * i], t[3 * i + 1], t[3 * i + 2]].map(f64::from);
+            (pose_from_wxyz(wxyz, tr), c[i])
+        })
+        .collect()
+}

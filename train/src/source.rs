@@ -1,0 +1,90 @@
+//! Opening the dataset and split an experiment names, as a sample source and as a frame list.
+
+use std::path::Path;
+
+use morefusion_data::frame::{ClutteredYcb, Frame, SplitName, YcbVideo};
+use morefusion_data::models::ModelSet;
+
+use crate::config::DatasetFormat;
+use crate::data::FrameSource;
+
+/// The frames of one split, readable one by one.
+#[derive(Debug, Clone)]
+pub struct FrameList {
+    pub source: FrameSource,
+    pub split: SplitName,
+    /// `(scene id, image id)` per frame, as BOP numbers them (YCB-Video: sequence and frame).
+    pub ids: Vec<(u32, u32)>,
+}
+
+/// Opens `dataset` as `format` and selects `split` (train / val / all for generated data, an
+/// image-set name for YCB-Video). A dataset without frames in the split is an error.
+pub fn open_split(format: DatasetFormat, dataset: &Path, split: &str) -> Result<FrameList, String> {
+    let list = match format {
+        DatasetFormat::ClutteredYcb => {
+            if !dataset.join("dataset.json").exists() {
+                return Err(format!(
+                    "{}: not a generated Cluttered-YCB dataset (no dataset.json; make one with \
+                     `morefusion generate`)",
+                    dataset.display()
+                ));
+            }
+            let ds = ClutteredYcb::open(dataset).map_err(|e| e.to_string())?;
+            let split_name: SplitName = split.parse().map_err(|e: morefusion_data::DataError| e.to_string())?;
+            let ids = ds.frames(split_name);
+            FrameList {
+                source: FrameSource::Cluttered(Box::new(ds)),
+                split: split_name,
+                ids,
+            }
+        }
+        DatasetFormat::YcbVideo => {
+            let ds = YcbVideo::open(dataset).map_err(|e| e.to_string())?;
+            let frames = ds.image_set(split).map_err(|e| e.to_string())?;
+            let ids = frames
+                .iter()
+                .map(|id| {
+                    let mut parts = id.split('/');
+                    let scene = parts.next().and_then(|s| s.parse().ok()).unwrap_or(0);
+                    let image = parts.next().and_then(|s| s.parse().ok()).unwrap_or(0);
+                    (scene, image)
+                })
+                .collect();
+            FrameList {
+                source: FrameSource::YcbVideo(ds, frames),
+                split: SplitName::All,
+                ids,
+            }
+        }
+    };
+    if list.ids.is_empty() {
+        return Err(format!(
+            "{}: the `{split}` split has no frames",
+            dataset.display()
+        ));
+    }
+    Ok(list)
+}
+
+impl FrameList {
+    pub fn len(&self) -> usize {
+        self.ids.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.ids.is_empty()
+    }
+
+    /// Reads frame `i` of the list.
+    pub fn read(&self, i: usize, models: &ModelSet) -> Result<Frame, String> {
+        match &self.source {
+            FrameSource::Cluttered(ds) => {
+                let (s, f) = self.ids[i];
+                ds.read_frame(s, f).map_err(|e| e.to_string())
+            }
+            FrameSource::YcbVideo(ds, frames) => ds
+                .read_frame(&frames[i], Some(models))
+                .map_err(|e| e.to_string()),
+        }
+    }
+}

@@ -1,0 +1,532 @@
+//! The training loop of `morefusion train`: Adam at a constant learning rate on the
+//! confidence-weighted pose loss (paper eq. 3) with the ADD -> ADD-S warm-up, validation on a
+//! fixed subset by class-mean ADD(-S) AUC, and resumable checkpoints (`latest.mfpose`,
+//! `best.mfpose`) holding the weights and the Adam state.
+//!
+//! The data order is a pure function of (seed, epoch, position), and each item's random draws
+//! of (seed, epoch, index), so a resumed run sees exactly the batches it would have seen.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::mpsc::sync_channel;
+use std::time::Instant;
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::Device;
+use indicatif::{ProgressBar, ProgressStyle};
+use morefusion_data::grids::OccupancyCase;
+use morefusion_data::metrics::{AUC_MAX_THRESHOLD, PoseErrors, vocap_auc};
+use morefusion_data::models::ModelSet;
+use morefusion_model::input::{FlatSample, PoseBatch};
+use morefusion_model::loss::{CONFIDENCE_LAMBDA, Warmup, pose_loss};
+use morefusion_model::network::PoseNet;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::checkpoint::{Header, NetworkFile};
+use crate::config::TrainConfig;
+use crate::data::{DatasetConfig, DrawMode, SampleDataset};
+use burn::data::dataset::Dataset;
+use crate::predict::{best_poses, pose_from_wxyz};
+use crate::source::open_split;
+
+/// File names inside a run folder.
+pub const LATEST: &str = "latest.mfpose";
+pub const BEST: &str = "best.mfpose";
+pub const METRICS: &str = "metrics.jsonl";
+pub const CONFIG: &str = "config.toml";
+
+/// How to run a training job.
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    pub out: PathBuf,
+    pub resume: bool,
+    /// Base (non-autodiff) device; training runs on its autodiff wrapper.
+    pub device: Device,
+    pub progress: bool,
+    /// Stop after this many iterations of this invocation (tests; a stand-in for a kill).
+    pub stop_after: Option<usize>,
+}
+
+/// One line of `metrics.jsonl`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum LogRow {
+    Train {
+        iteration: usize,
+        epoch: f64,
+        loss: f64,
+        /// Mean ADD(-S) of the most confident point over the batch, metres.
+        add_or_add_s: f64,
+        samples_per_s: f64,
+        symmetric_loss: bool,
+    },
+    Val {
+        iteration: usize,
+        epoch: f64,
+        /// Class-mean ADD(-S) AUC in [0, 1].
+        auc: f64,
+        /// Class-mean ADD-S AUC.
+        auc_add_s: f64,
+        instances: usize,
+        missed: usize,
+    },
+}
+
+impl LogRow {
+    pub fn iteration(&self) -> usize {
+        match self {
+            Self::Train { iteration, .. } | Self::Val { iteration, .. } => *iteration,
+        }
+    }
+}
+
+/// What a training run did.
+#[derive(Debug, Clone)]
+pub struct TrainSummary {
+    pub start_iteration: usize,
+    pub end_iteration: usize,
+    pub total_iterations: usize,
+    pub iterations_per_epoch: usize,
+    pub last_loss: Option<f64>,
+    pub first_loss: Option<f64>,
+    pub best_auc: Option<(f64, usize)>,
+    pub samples_per_s: f64,
+    pub seconds: f64,
+}
+
+/// Fixed schedule numbers derived from the config and the dataset size.
+#[derive(Debug, Clone, Copy)]
+pub struct Schedule {
+    pub iterations_per_epoch: usize,
+    pub total: usize,
+    pub warmup: usize,
+    pub val_every: usize,
+}
+
+impl Schedule {
+    pub fn new(cfg: &TrainConfig, instances: usize) -> Self {
+        let t = &cfg.train;
+        let ipe = instances.div_ceil(t.batch).max(1);
+        let total = t
+            .iterations
+            .unwrap_or_else(|| (t.epochs * ipe as f64).ceil() as usize)
+            .max(1);
+        Self {
+            iterations_per_epoch: ipe,
+            total,
+            warmup: (t.warmup_epochs * ipe as f64).round() as usize,
+            val_every: t
+                .val_every
+                .unwrap_or_else(|| (t.val_every_epochs * ipe as f64).round() as usize)
+                .max(1),
+        }
+    }
+}
+
+/// The dataset indices of training iteration `it`: position `it % ipe` of epoch `it / ipe`'s
+/// permutation (seeded by the run seed and the epoch), wrapping at the end.
+pub fn batch_indices(seed: u64, len: usize, batch: usize, ipe: usize, it: usize) -> Vec<usize> {
+    let epoch = it / ipe;
+    let pos = it % ipe;
+    let mut perm: Vec<usize> = (0..len).collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    perm.shuffle(&mut rng);
+    (0..batch).map(|j| perm[(pos * batch + j) % len]).collect()
+}
+
+/// Evenly spaced fixed validation subset of `n` of `len` items (all when `n` is 0 or larger).
+pub fn val_subset(len: usize, n: usize) -> Vec<usize> {
+    if n == 0 || n >= len {
+        return (0..len).collect();
+    }
+    (0..n).map(|i| i * len / n).collect()
+}
+
+/// Validation result: class-mean AUCs of ADD(-S) and ADD-S.
+#[derive(Debug, Clone, Copy)]
+pub struct ValResult {
+    pub auc: f64,
+    pub auc_add_s: f64,
+    pub instances: usize,
+    pub missed: usize,
+}
+
+/// Runs the network (validation snapshot) on `indices` of an evaluation dataset and returns the
+/// class-mean AUCs; instances that yield no sample count as missed (infinite error).
+pub fn validate(
+    net: &PoseNet,
+    ds: &SampleDataset,
+    indices: &[usize],
+    models: &ModelSet,
+    crop: usize,
+    grid: usize,
+    device: &Device,
+) -> Result<ValResult, String> {
+    let net = net.valid();
+    let mut per_class: std::collections::BTreeMap<u32, (Vec<f64>, Vec<f64>)> = Default::default();
+    let mut missed = 0;
+    for chunk in indices.chunks(16) {
+        let items: Vec<(usize, Result<FlatSample, String>)> = chunk
+            .par_iter()
+            .map(|&i| (i, ds.item(i).map_err(|e| e.to_string())))
+            .collect();
+        let mut ok = Vec::new();
+        for (i, r) in items {
+            match r {
+                Ok(s) => ok.push(s),
+                Err(_) => {
+                    missed += 1;
+                    let class = ds.target_class(i);
+                    let e = per_class.entry(class).or_default();
+                    e.0.push(f64::INFINITY);
+                    e.1.push(f64::INFINITY);
+                }
+            }
+        }
+        if ok.is_empty() {
+            continue;
+        }
+        let batch = PoseBatch::stack(&ok, crop, grid, device)?;
+        let poses = best_poses(&net, &batch);
+        for (s, (pose, _)) in ok.iter().zip(poses) {
+            let class = s.class_id as u32;
+            let model = models.require(class).map_err(|e| e.to_string())?;
+            let truth = pose_from_wxyz(
+                s.quaternion.map(f64::from),
+                s.translation.map(f64::from),
+            );
+            let err = PoseErrors::compute(&model.points, &truth, &pose, model.class.symmetric);
+            let e = per_class.entry(class).or_default();
+            e.0.push(err.add_or_add_s);
+            e.1.push(err.add_s);
+        }
+    }
+    let n = per_class.len().max(1) as f64;
+    let auc = per_class
+        .values()
+        .map(|(a, _)| vocap_auc(a, AUC_MAX_THRESHOLD))
+        .sum::<f64>()
+        / n;
+    let auc_add_s = per_class
+        .values()
+        .map(|(_, s)| vocap_auc(s, AUC_MAX_THRESHOLD))
+        .sum::<f64>()
+        / n;
+    Ok(ValResult {
+        auc,
+        auc_add_s,
+        instances: indices.len(),
+        missed,
+    })
+}
+
+/// Mean ADD(-S) of the most confident points of a training batch (host side, no gradient).
+fn batch_add(out: &morefusion_model::heads::PoseOutput, items: &[FlatSample]) -> f64 {
+    let (q, t, _) = out.best();
+    let host = |x: burn::tensor::TensorData| x.convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
+    let (q, t) = (host(q.detach().into_data()), host(t.detach().into_data()));
+    let mut sum = 0.0;
+    for (i, s) in items.iter().enumerate() {
+        if q.len() < 4 * (i + 1) {
+            break;
+        }
+        let pred = pose_from_wxyz(
+            [q[4 * i], q[4 * i + 1], q[4 * i + 2], q[4 * i + 3]].map(f64::from),
+            [t[3 * i], t[3 * i + 1], t[3 * i + 2]].map(f64::from),
+        );
+        let truth = pose_from_wxyz(s.quaternion.map(f64::from), s.translation.map(f64::from));
+        let pts: Vec<nalgebra::Point3<f32>> = s
+            .model_points
+            .chunks_exact(3)
+            .map(|c| nalgebra::Point3::new(c[0], c[1], c[2]))
+            .collect();
+        let e = PoseErrors::compute(&pts, &truth, &pred, s.symmetric > 0.5);
+        sum += e.add_or_add_s;
+    }
+    sum / items.len().max(1) as f64
+}
+
+fn append_rows(path: &Path, rows: &[LogRow]) -> Result<(), String> {
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    for r in rows {
+        let line = serde_json::to_string(r).map_err(|e| e.to_string())?;
+        writeln!(f, "{line}").map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// Reads a metrics log (lines that do not parse are reported).
+pub fn read_log(path: &Path) -> Result<Vec<LogRow>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            serde_json::from_str(l).map_err(|e| format!("{}:{}: {e}", path.display(), i + 1))
+        })
+        .collect()
+}
+
+/// Keeps only the log rows up to `iteration` (used on resume: later rows were not checkpointed).
+fn truncate_log(path: &Path, iteration: usize) -> Result<(), String> {
+    if !path.exists() {
+        return Ok(());
+    }
+    // A partly written last line (a kill mid-write) is dropped with the later rows.
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut keep = String::new();
+    for line in text.lines() {
+        if let Ok(row) = serde_json::from_str::<LogRow>(line)
+            && row.iteration() <= iteration
+        {
+            keep.push_str(line);
+            keep.push('\n');
+        }
+    }
+    crate::checkpoint::write_atomic(path, keep.as_bytes())
+}
+
+fn adam() -> ModuleOptimizer {
+    // Chainer's Adam defaults (notes §2.6): eps 1e-8, no weight decay.
+    AdamConfig::new().with_epsilon(1e-8).init()
+}
+
+/// Trains according to `cfg` into `opts.out`.
+pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, String> {
+    let models = Arc::new(
+        ModelSet::from_option(cfg.data.models.as_deref()).map_err(|e| e.to_string())?,
+    );
+    let train_list = open_split(cfg.data.format, &cfg.data.dataset, &cfg.data.train_split)?;
+    let val_list = open_split(cfg.data.format, &cfg.data.dataset, &cfg.data.val_split)?;
+    let sample = cfg.sample_config();
+    let ds_cfg = DatasetConfig {
+        sample: sample.clone(),
+        model_points: cfg.data.model_points,
+        classes: cfg.data.classes.clone(),
+        seed: cfg.train.seed,
+    };
+    let train_ds = Arc::new(
+        SampleDataset::new(
+            train_list.source,
+            train_list.split,
+            models.clone(),
+            ds_cfg.clone(),
+            DrawMode::Train {
+                augmentation: cfg.augmentation(),
+            },
+        )
+        .map_err(|e| format!("{} ({}): {e}", cfg.data.dataset.display(), cfg.data.train_split))?,
+    );
+    let case = OccupancyCase::from_eval_name(&cfg.train.val_occupancy).map_err(|e| e.to_string())?;
+    let val_ds = SampleDataset::new(
+        val_list.source,
+        val_list.split,
+        models.clone(),
+        DatasetConfig {
+            sample: morefusion_data::sample::SampleConfig {
+                full_grids: case.needs_full(),
+                ..sample.clone()
+            },
+            ..ds_cfg.clone()
+        },
+        DrawMode::Eval { case },
+    )
+    .map_err(|e| format!("{} ({}): {e}", cfg.data.dataset.display(), cfg.data.val_split))?;
+    let val_idx = val_subset(val_ds.len(), cfg.train.val_instances);
+    let sched = Schedule::new(cfg, train_ds.len());
+    let warmup = Warmup {
+        iterations: sched.warmup,
+    };
+
+    // Run folder.
+    std::fs::create_dir_all(&opts.out).map_err(|e| format!("{}: {e}", opts.out.display()))?;
+    let latest = opts.out.join(LATEST);
+    let log_path = opts.out.join(METRICS);
+    if latest.exists() && !opts.resume {
+        return Err(format!(
+            "{}: a run is already there; pass --resume to continue it or choose another --out",
+            opts.out.display()
+        ));
+    }
+    let device = opts.device.clone();
+    let ad = device.clone().autodiff();
+    let fresh = || -> Result<PoseNet, String> {
+        let mut net = cfg.network.init(&ad);
+        if let Some(w) = &cfg.train.imagenet {
+            net = net.load_imagenet(w)?;
+        }
+        Ok(net.freeze_pretrained(cfg.train.freeze_stem, cfg.train.freeze_batch_norm))
+    };
+    let (mut net, mut optim, start, mut best) = if opts.resume && latest.exists() {
+        let file = NetworkFile::read(&latest)?;
+        let saved = serde_json::to_string(&file.header.network).map_err(|e| e.to_string())?;
+        let now = serde_json::to_string(&cfg.network).map_err(|e| e.to_string())?;
+        if saved != now {
+            return Err(format!(
+                "{}: the checkpoint's network differs from the config's [network]",
+                latest.display()
+            ));
+        }
+        let net = file.load_into(fresh()?)?;
+        let optim = match file.optimizer_record()? {
+            Some(r) => adam().load_record(r),
+            None => adam(),
+        };
+        truncate_log(&log_path, file.header.iteration)?;
+        (net, optim, file.header.iteration, file.header.best_auc)
+    } else {
+        if log_path.exists() {
+            std::fs::remove_file(&log_path).map_err(|e| format!("{}: {e}", log_path.display()))?;
+        }
+        (fresh()?, adam(), 0, None)
+    };
+    crate::checkpoint::write_atomic(&opts.out.join(CONFIG), cfg.to_toml().as_bytes())?;
+
+    let header = |iteration: usize, best: Option<(f64, usize)>| Header {
+        kind: "checkpoint".into(),
+        network: cfg.network.clone(),
+        crop: cfg.data.crop,
+        points: cfg.data.points,
+        grid: sample.grid_dim,
+        classes: Header::class_table(&models),
+        config: Some(cfg.clone()),
+        iteration,
+        best_auc: best,
+    };
+
+    let end = match opts.stop_after {
+        Some(n) => (start + n).min(sched.total),
+        None => sched.total,
+    };
+    // Prefetch: one thread builds the next batches (items in parallel) while the network runs.
+    let (tx, rx) = sync_channel::<(usize, Result<Vec<FlatSample>, String>)>(2);
+    let producer = {
+        let ds = train_ds.clone();
+        let (seed, batch, ipe) = (cfg.train.seed, cfg.train.batch, sched.iterations_per_epoch);
+        std::thread::spawn(move || {
+            for it in start..end {
+                ds.set_epoch((it / ipe) as u64);
+                let idx = batch_indices(seed, ds.len(), batch, ipe, it);
+                let items: Result<Vec<FlatSample>, String> = idx
+                    .par_iter()
+                    .map(|&i| ds.item(i).map_err(|e| e.to_string()))
+                    .collect();
+                if tx.send((it, items)).is_err() {
+                    return;
+                }
+            }
+        })
+    };
+
+    let bar = if opts.progress {
+        let b = ProgressBar::new(sched.total as u64);
+        b.set_style(
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} it  {msg}  ETA {eta}",
+            )
+            .expect("template"),
+        );
+        b.set_position(start as u64);
+        b.reset_eta();
+        b
+    } else {
+        ProgressBar::hidden()
+    };
+    let t0 = Instant::now();
+    let (mut first_loss, mut last_loss) = (None, None);
+    let mut samples = 0usize;
+    let mut it = start;
+    let lr = cfg.train.lr;
+    let save_latest = |net: &PoseNet, optim: &ModuleOptimizer, it: usize, best| {
+        NetworkFile::pack(header(it, best), net, Some(optim.to_record()))?.write(&latest)
+    };
+    for (k, items) in rx.iter() {
+        debug_assert_eq!(k, it);
+        let items = items?;
+        let ts = Instant::now();
+        let batch = PoseBatch::stack(&items, cfg.data.crop, sample.grid_dim, &ad)?;
+        let symmetric = warmup.symmetric_active(it);
+        let out = net.forward(&batch);
+        let loss = pose_loss(&out, &batch, symmetric, CONFIDENCE_LAMBDA);
+        let loss_value: f32 = loss.clone().into_scalar();
+        let loss_value = f64::from(loss_value);
+        if !loss_value.is_finite() {
+            return Err(format!(
+                "iteration {it}: the loss is {loss_value}; stopping (the last checkpoint is intact)"
+            ));
+        }
+        let add = batch_add(&out, &items);
+        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        net = optim.step(lr, net, grads);
+        it += 1;
+        samples += items.len();
+        let rate = items.len() as f64 / ts.elapsed().as_secs_f64();
+        first_loss.get_or_insert(loss_value);
+        last_loss = Some(loss_value);
+        let mut rows = vec![LogRow::Train {
+            iteration: it,
+            epoch: it as f64 / sched.iterations_per_epoch as f64,
+            loss: loss_value,
+            add_or_add_s: add,
+            samples_per_s: rate,
+            symmetric_loss: symmetric,
+        }];
+        bar.set_position(it as u64);
+        bar.set_message(format!(
+            "loss {loss_value:.4}  ADD(-S) {:.1} mm  {rate:.1} samples/s",
+            add * 1000.0
+        ));
+        let validate_now = it % sched.val_every == 0 || it == sched.total;
+        if validate_now {
+            let v = validate(&net, &val_ds, &val_idx, &models, cfg.data.crop, sample.grid_dim, &device)?;
+            rows.push(LogRow::Val {
+                iteration: it,
+                epoch: it as f64 / sched.iterations_per_epoch as f64,
+                auc: v.auc,
+                auc_add_s: v.auc_add_s,
+                instances: v.instances,
+                missed: v.missed,
+            });
+            bar.println(format!(
+                "iteration {it}: validation ADD(-S) AUC {:.2}, ADD-S AUC {:.2} ({} instances, {} missed)",
+                v.auc * 100.0,
+                v.auc_add_s * 100.0,
+                v.instances,
+                v.missed
+            ));
+            if best.is_none_or(|(b, _)| v.auc > b) {
+                best = Some((v.auc, it));
+                NetworkFile::pack(header(it, best), &net, None)?.write(&opts.out.join(BEST))?;
+            }
+        }
+        append_rows(&log_path, &rows)?;
+        if validate_now || it % cfg.train.checkpoint_every == 0 || it == end {
+            save_latest(&net, &optim, it, best)?;
+        }
+    }
+    drop(rx);
+    let _ = producer.join();
+    bar.finish_and_clear();
+    let seconds = t0.elapsed().as_secs_f64();
+    Ok(TrainSummary {
+        start_iteration: start,
+        end_iteration: it,
+        total_iterations: sched.total,
+        iterations_per_epoch: sched.iterations_per_epoch,
+        first_loss,
+        last_loss,
+        best_auc: best,
+        samples_per_s: samples as f64 / seconds.max(1e-9),
+        seconds,
+    })
+}
