@@ -310,3 +310,69 @@ pub fn read_ycb_video_frame(prefix: &Path, models: Option<&ModelSet>) -> Result<
     f.validate(&meta_path)?;
     Ok(f)
 }
+
+/// A frame from loose files (`morefusion predict`): an RGB PNG, a 16-bit depth PNG (metres =
+/// value / `depth_scale`) and a label PNG of the same size. `instances` maps label values to
+/// class ids; without it every label value is its own class id (the YCB-Video convention).
+/// Ground-truth poses are unknown (identity) unless the instances carry them.
+pub fn read_loose_frame(
+    color: &Path,
+    depth: &Path,
+    label: &Path,
+    intrinsics: Intrinsics,
+    depth_scale: f64,
+    instances: Option<Vec<Instance>>,
+) -> Result<Frame> {
+    if !(depth_scale > 0.0 && depth_scale.is_finite()) {
+        return Err(DataError::invalid(format!(
+            "depth scale {depth_scale}: expected a positive number (units per metre)"
+        )));
+    }
+    let rgb = imageio::read_rgb(color)?;
+    let (w, h) = (rgb.width, rgb.height);
+    if w != intrinsics.width || h != intrinsics.height {
+        return Err(DataError::format(
+            color,
+            format!(
+                "image is {w}x{h} but the camera is {}x{}",
+                intrinsics.width, intrinsics.height
+            ),
+        ));
+    }
+    let d = imageio::read_u16(depth)?;
+    same_size(depth, &d, w, h)?;
+    let l = imageio::read_label(label)?;
+    same_size(label, &l, w, h)?;
+    let instances = match instances {
+        Some(v) => v,
+        None => {
+            let mut ids: Vec<u16> = l.data.iter().copied().filter(|&v| v > 0).collect();
+            ids.sort_unstable();
+            ids.dedup();
+            ids.into_iter()
+                .map(|id| Instance {
+                    id,
+                    class_id: id as u32,
+                    cad_to_cam: Pose::identity(),
+                    visibility: None,
+                })
+                .collect()
+        }
+    };
+    let f = Frame {
+        id: color.display().to_string(),
+        intrinsics,
+        rgb: rgb.data,
+        depth: d
+            .data
+            .iter()
+            .map(|&v| (v as f64 / depth_scale) as f32)
+            .collect(),
+        label: l.data,
+        cam_to_world: None,
+        instances,
+        layout: None,
+    };
+    f.validate(color)?;
+    Ok(f)
+}

@@ -6,6 +6,7 @@
 
 pub mod augment;
 pub mod error;
+pub mod font;
 pub mod format;
 pub mod frame;
 pub mod generate;
@@ -15,6 +16,7 @@ pub mod imageio;
 pub mod mesh;
 pub mod metrics;
 pub mod models;
+pub mod plot;
 pub mod primitives;
 pub mod procedural;
 pub mod render;

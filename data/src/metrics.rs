@@ -99,7 +99,13 @@ pub fn vocap_auc(errors: &[f64], max: f64) -> f64 {
     }
     let mut d: Vec<f64> = errors
         .iter()
-        .map(|&e| if e.is_nan() || e > max { f64::INFINITY } else { e })
+        .map(|&e| {
+            if e.is_nan() || e > max {
+                f64::INFINITY
+            } else {
+                e
+            }
+        })
         .collect();
     d.sort_by(f64::total_cmp);
     let finite: Vec<f64> = d.iter().copied().take_while(|e| e.is_finite()).collect();

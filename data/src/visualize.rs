@@ -372,3 +372,65 @@ pub fn sample_sheet(s: &crate::sample::Sample) -> Canvas {
     }
     sheet
 }
+
+/// Objects drawn over an image at given poses: each model rendered (shaded, textured) and
+/// blended 60 / 40 over `rgb`, with its silhouette outlined in `colors[i]` and its axes drawn.
+pub fn pose_overlay(
+    intr: &Intrinsics,
+    rgb: &[u8],
+    objects: &[(&crate::mesh::Mesh, Pose)],
+    colors: &[[u8; 3]],
+) -> Canvas {
+    let (w, h) = (intr.width, intr.height);
+    let mut canvas = Canvas {
+        width: w,
+        height: h,
+        rgb: rgb.to_vec(),
+    };
+    let render_objects: Vec<crate::render::RenderObject> = objects
+        .iter()
+        .enumerate()
+        .map(|(i, (mesh, pose))| crate::render::RenderObject {
+            mesh,
+            pose: *pose,
+            instance_id: i as u16 + 1,
+        })
+        .collect();
+    let out = crate::render::render(
+        intr,
+        &render_objects,
+        None,
+        &crate::render::Light::default(),
+    );
+    for i in 0..(w * h) as usize {
+        if out.label[i] > 0 {
+            for c in 0..3 {
+                canvas.rgb[i * 3 + c] =
+                    (0.6 * out.rgb[i * 3 + c] as f64 + 0.4 * rgb[i * 3 + c] as f64) as u8;
+            }
+        }
+    }
+    let (wi, hi) = (w as i64, h as i64);
+    for y in 0..hi {
+        for x in 0..wi {
+            let l = out.label[(y * wi + x) as usize];
+            if l == 0 {
+                continue;
+            }
+            let edge = [(-1, 0), (1, 0), (0, -1), (0, 1)].iter().any(|(dx, dy)| {
+                let (nx, ny) = (x + dx, y + dy);
+                nx < 0 || ny < 0 || nx >= wi || ny >= hi || out.label[(ny * wi + nx) as usize] != l
+            });
+            if edge {
+                let c = colors[(l as usize - 1) % colors.len().max(1)];
+                for (dx, dy) in [(0, 0), (1, 0), (0, 1)] {
+                    canvas.put(x + dx, y + dy, c);
+                }
+            }
+        }
+    }
+    for (_, pose) in objects {
+        draw_axes(&mut canvas, intr, pose, 0.05);
+    }
+    canvas
+}

@@ -1,10 +1,14 @@
 //! Subcommands, one file each.
 
 mod bench;
+mod eval;
+mod export;
 mod generate;
 mod inspect;
 mod inspect_sample;
 mod models;
+mod plot;
+mod predict;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -29,6 +33,14 @@ pub enum Command {
     BenchNetwork(bench::Args),
     /// Train MoreFusion or DenseFusion* (resumable; checkpoints, metrics log, validation AUC).
     Train(train::Args),
+    /// Evaluate a checkpoint: ADD / ADD-S / ADD(-S) AUC per class, BOP results, curves.
+    Eval(eval::Args),
+    /// Export a checkpoint as a self-contained model file for inference.
+    Export(export::Args),
+    /// Single-view poses of one RGB-D frame, as JSON and an overlay PNG.
+    Predict(predict::Args),
+    /// Draw the loss and validation curves of training runs as PNG.
+    Plot(plot::Args),
     /// Render every object model into one PNG and list their sizes and grid pitches.
     Models(models::Args),
 }
@@ -41,5 +53,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::BenchNetwork(a) => bench::run(a),
         Command::InspectSample(a) => inspect_sample::run(a),
         Command::Train(a) => train::run(a),
+        Command::Eval(a) => eval::run(a),
+        Command::Export(a) => export::run(a),
+        Command::Predict(a) => predict::run(a),
+        Command::Plot(a) => plot::run(a),
     }
 }

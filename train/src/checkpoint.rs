@@ -88,7 +88,11 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), String> {
     let name = path
         .file_name()
         .ok_or_else(|| format!("{}: not a file path", path.display()))?;
-    let tmp = path.with_file_name(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
+    let tmp = path.with_file_name(format!(
+        ".{}.tmp{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
@@ -130,7 +134,8 @@ impl NetworkFile {
 
     pub fn write(&self, path: &Path) -> Result<(), String> {
         let header = serde_json::to_vec_pretty(&self.header).map_err(|e| e.to_string())?;
-        let mut out = Vec::with_capacity(header.len() + self.model.len() + self.optimizer.len() + 32);
+        let mut out =
+            Vec::with_capacity(header.len() + self.model.len() + self.optimizer.len() + 32);
         out.extend_from_slice(MAGIC);
         section(&mut out, &header);
         section(&mut out, &self.model);
@@ -170,8 +175,8 @@ impl NetworkFile {
         let header = take("header")?;
         let model = take("weights")?;
         let optimizer = take("optimiser")?;
-        let header: Header = serde_json::from_slice(&header)
-            .map_err(|e| err(&format!("damaged header: {e}")))?;
+        let header: Header =
+            serde_json::from_slice(&header).map_err(|e| err(&format!("damaged header: {e}")))?;
         Ok(Self {
             header,
             model,
@@ -201,5 +206,59 @@ impl NetworkFile {
         OptimizerRecord::from_bytes(Bytes::from_bytes_vec(self.optimizer.clone()))
             .map(Some)
             .map_err(|e| format!("damaged optimiser state: {e}"))
+    }
+}
+
+impl NetworkFile {
+    /// The object models to use with this network: `override_dir` (`"procedural"` for the
+    /// embedded set), else the models folder of the training config, else the embedded set.
+    /// Models whose grid pitch differs from the training one by more than 1% are an error (the
+    /// network would see grids at another scale).
+    pub fn models(&self, override_dir: Option<&Path>) -> Result<ModelSet, String> {
+        let dir = match override_dir {
+            Some(d) if d.as_os_str() == "procedural" => None,
+            Some(d) => Some(d.to_path_buf()),
+            None => self
+                .header
+                .config
+                .as_ref()
+                .and_then(|c| c.data.models.clone()),
+        };
+        let models = ModelSet::from_option(dir.as_deref()).map_err(|e| e.to_string())?;
+        for entry in &self.header.classes {
+            if let Some(m) = models.get(entry.id) {
+                let p = m.pitch();
+                if (p - entry.pitch).abs() > 0.01 * entry.pitch {
+                    return Err(format!(
+                        "class {} ({}): the models give a grid pitch of {:.2} mm but the network \
+                         was trained at {:.2} mm; pass the models it was trained with (--models)",
+                        entry.id,
+                        entry.name,
+                        p * 1000.0,
+                        entry.pitch * 1000.0
+                    ));
+                }
+            }
+        }
+        Ok(models)
+    }
+
+    /// Classes the network was trained on (empty = all).
+    pub fn trained_classes(&self) -> Vec<u32> {
+        self.header
+            .config
+            .as_ref()
+            .map(|c| c.data.classes.clone())
+            .unwrap_or_default()
+    }
+
+    /// Sample settings of the network.
+    pub fn sample_config(&self) -> morefusion_data::sample::SampleConfig {
+        morefusion_data::sample::SampleConfig {
+            crop: self.header.crop,
+            points: self.header.points,
+            grid_dim: self.header.grid,
+            ..Default::default()
+        }
     }
 }

@@ -246,8 +246,7 @@ impl TrainConfig {
     /// Reads and parses a config file; relative dataset / models / weights paths are resolved
     /// against the working directory.
     pub fn read(path: &Path) -> Result<Self, String> {
-        let text =
-            std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
         Self::from_toml(&text, &path.display().to_string())
     }
 
@@ -256,7 +255,10 @@ impl TrainConfig {
         let d = &self.data;
         let t = &self.train;
         if d.crop < 16 || d.crop > 1024 {
-            return Err(format!("[data] crop = {}: expected 16..=1024 pixels", d.crop));
+            return Err(format!(
+                "[data] crop = {}: expected 16..=1024 pixels",
+                d.crop
+            ));
         }
         if d.points == 0 || d.model_points == 0 {
             return Err("[data] points and model_points must be positive".into());
@@ -344,8 +346,8 @@ iterations = 3
         let e = TrainConfig::from_toml(&BASE.replace("crop = 64", "crop = 64\ncorp = 3"), "x")
             .unwrap_err();
         assert!(e.contains("corp"), "{e}");
-        let e = TrainConfig::from_toml(&BASE.replace("crop = 64", "crop = \"big\""), "x")
-            .unwrap_err();
+        let e =
+            TrainConfig::from_toml(&BASE.replace("crop = 64", "crop = \"big\""), "x").unwrap_err();
         assert!(e.contains("crop"), "{e}");
         let e = TrainConfig::from_toml(&BASE.replace("batch = 2", "bacth = 2"), "x").unwrap_err();
         assert!(e.contains("bacth"), "{e}");

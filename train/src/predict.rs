@@ -7,12 +7,12 @@ use burn::module::Module;
 use burn::tensor::Device;
 use morefusion_data::frame::Frame;
 use morefusion_data::geometry::Pose;
-use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use morefusion_data::grids::{OccupancyCase, occupancy_input};
 use morefusion_data::models::ModelSet;
 use morefusion_data::sample::{Extracted, Mode, SampleConfig, extract_sample};
 use morefusion_model::input::{FlatSample, PoseBatch};
 use morefusion_model::network::PoseNet;
+use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -35,7 +35,10 @@ pub struct Prediction {
 pub enum Outcome {
     Predicted(Prediction),
     /// Not enough valid points (or similar): no estimate, a missed detection in evaluation.
-    Skipped { instance_id: u16, reason: String },
+    Skipped {
+        instance_id: u16,
+        reason: String,
+    },
 }
 
 /// A network ready for inference with its sample settings.
@@ -77,7 +80,12 @@ impl Predictor {
     }
 
     /// Flattened network inputs of instance `k` of `frame`, or why there are none.
-    fn input(&self, frame: &Frame, cloud: &morefusion_data::geometry::OrganizedCloud, k: usize) -> Result<FlatSample, String> {
+    fn input(
+        &self,
+        frame: &Frame,
+        cloud: &morefusion_data::geometry::OrganizedCloud,
+        k: usize,
+    ) -> Result<FlatSample, String> {
         let extracted = extract_sample(frame, cloud, k, &self.models, &self.sample, Mode::Eval)
             .map_err(|e| e.to_string())?;
         let sample = match extracted {
@@ -179,7 +187,11 @@ pub fn best_poses(net: &PoseNet, batch: &PoseBatch) -> Vec<(Pose, f32)> {
     let out = net.forward(batch);
     let (q, t, c) = out.best();
     let host = |x: burn::tensor::TensorData| x.convert::<f32>().try_into_vec::<f32>().expect("f32");
-    let (q, t, c) = (host(q.into_data()), host(t.into_data()), host(c.into_data()));
+    let (q, t, c) = (
+        host(q.into_data()),
+        host(t.into_data()),
+        host(c.into_data()),
+    );
     (0..c.len())
         .map(|i| {
             let wxyz = [q[4 * i], q[4 * i + 1], q[4 * i + 2], q[4 * i + 3]].map(f64::from);

@@ -30,7 +30,9 @@ pub fn open_split(format: DatasetFormat, dataset: &Path, split: &str) -> Result<
                 ));
             }
             let ds = ClutteredYcb::open(dataset).map_err(|e| e.to_string())?;
-            let split_name: SplitName = split.parse().map_err(|e: morefusion_data::DataError| e.to_string())?;
+            let split_name: SplitName = split
+                .parse()
+                .map_err(|e: morefusion_data::DataError| e.to_string())?;
             let ids = ds.frames(split_name);
             FrameList {
                 source: FrameSource::Cluttered(Box::new(ds)),

@@ -31,9 +31,9 @@ use serde::{Deserialize, Serialize};
 use crate::checkpoint::{Header, NetworkFile};
 use crate::config::TrainConfig;
 use crate::data::{DatasetConfig, DrawMode, SampleDataset};
-use burn::data::dataset::Dataset;
 use crate::predict::{best_poses, pose_from_wxyz};
 use crate::source::open_split;
+use burn::data::dataset::Dataset;
 
 /// File names inside a run folder.
 pub const LATEST: &str = "latest.mfpose";
@@ -135,7 +135,8 @@ pub fn batch_indices(seed: u64, len: usize, batch: usize, ipe: usize, it: usize)
     let epoch = it / ipe;
     let pos = it % ipe;
     let mut perm: Vec<usize> = (0..len).collect();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let mut rng =
+        ChaCha8Rng::seed_from_u64(seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
     perm.shuffle(&mut rng);
     (0..batch).map(|j| perm[(pos * batch + j) % len]).collect()
 }
@@ -197,10 +198,7 @@ pub fn validate(
         for (s, (pose, _)) in ok.iter().zip(poses) {
             let class = s.class_id as u32;
             let model = models.require(class).map_err(|e| e.to_string())?;
-            let truth = pose_from_wxyz(
-                s.quaternion.map(f64::from),
-                s.translation.map(f64::from),
-            );
+            let truth = pose_from_wxyz(s.quaternion.map(f64::from), s.translation.map(f64::from));
             let err = PoseErrors::compute(&model.points, &truth, &pose, model.class.symmetric);
             let e = per_class.entry(class).or_default();
             e.0.push(err.add_or_add_s);
@@ -229,7 +227,8 @@ pub fn validate(
 /// Mean ADD(-S) of the most confident points of a training batch (host side, no gradient).
 fn batch_add(out: &morefusion_model::heads::PoseOutput, items: &[FlatSample]) -> f64 {
     let (q, t, _) = out.best();
-    let host = |x: burn::tensor::TensorData| x.convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
+    let host =
+        |x: burn::tensor::TensorData| x.convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
     let (q, t) = (host(q.detach().into_data()), host(t.detach().into_data()));
     let mut sum = 0.0;
     for (i, s) in items.iter().enumerate() {
@@ -303,9 +302,8 @@ fn adam() -> ModuleOptimizer {
 
 /// Trains according to `cfg` into `opts.out`.
 pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, String> {
-    let models = Arc::new(
-        ModelSet::from_option(cfg.data.models.as_deref()).map_err(|e| e.to_string())?,
-    );
+    let models =
+        Arc::new(ModelSet::from_option(cfg.data.models.as_deref()).map_err(|e| e.to_string())?);
     let train_list = open_split(cfg.data.format, &cfg.data.dataset, &cfg.data.train_split)?;
     let val_list = open_split(cfg.data.format, &cfg.data.dataset, &cfg.data.val_split)?;
     let sample = cfg.sample_config();
@@ -325,9 +323,16 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
                 augmentation: cfg.augmentation(),
             },
         )
-        .map_err(|e| format!("{} ({}): {e}", cfg.data.dataset.display(), cfg.data.train_split))?,
+        .map_err(|e| {
+            format!(
+                "{} ({}): {e}",
+                cfg.data.dataset.display(),
+                cfg.data.train_split
+            )
+        })?,
     );
-    let case = OccupancyCase::from_eval_name(&cfg.train.val_occupancy).map_err(|e| e.to_string())?;
+    let case =
+        OccupancyCase::from_eval_name(&cfg.train.val_occupancy).map_err(|e| e.to_string())?;
     let val_ds = SampleDataset::new(
         val_list.source,
         val_list.split,
@@ -341,7 +346,13 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
         },
         DrawMode::Eval { case },
     )
-    .map_err(|e| format!("{} ({}): {e}", cfg.data.dataset.display(), cfg.data.val_split))?;
+    .map_err(|e| {
+        format!(
+            "{} ({}): {e}",
+            cfg.data.dataset.display(),
+            cfg.data.val_split
+        )
+    })?;
     let val_idx = val_subset(val_ds.len(), cfg.train.val_instances);
     let sched = Schedule::new(cfg, train_ds.len());
     let warmup = Warmup {
@@ -488,7 +499,15 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
         ));
         let validate_now = it % sched.val_every == 0 || it == sched.total;
         if validate_now {
-            let v = validate(&net, &val_ds, &val_idx, &models, cfg.data.crop, sample.grid_dim, &device)?;
+            let v = validate(
+                &net,
+                &val_ds,
+                &val_idx,
+                &models,
+                cfg.data.crop,
+                sample.grid_dim,
+                &device,
+            )?;
             rows.push(LogRow::Val {
                 iteration: it,
                 epoch: it as f64 / sched.iterations_per_epoch as f64,

@@ -1,0 +1,137 @@
+//! `morefusion eval`: ADD / ADD-S / ADD(-S) AUC of a checkpoint or exported model on a split.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::anyhow;
+use morefusion_data::grids::OccupancyCase;
+use morefusion_model::device::DeviceChoice;
+use morefusion_train::checkpoint::NetworkFile;
+use morefusion_train::config::DatasetFormat;
+use morefusion_train::evaluate::{OCCLUDED_VISIBILITY, evaluate, table, write_outputs};
+use morefusion_train::predict::Predictor;
+use morefusion_train::source::open_split;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// A training checkpoint (`runs/<name>/best.mfpose`) or an exported model.
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// Dataset folder (default: the one the network was trained on).
+    #[arg(long)]
+    dataset: Option<PathBuf>,
+    /// cluttered_ycb or ycb_video (default: as in training).
+    #[arg(long)]
+    format: Option<String>,
+    /// Split (train / val / all, or a YCB-Video image set such as keyframe).
+    #[arg(long, default_value = "val")]
+    split: String,
+    /// Occupancy input: none, observed, target (oracle of the target's free space), target+bg.
+    #[arg(long, default_value = "observed")]
+    occupancy: String,
+    /// Models folder ("procedural" for the embedded objects; default: as in training).
+    #[arg(long)]
+    models: Option<PathBuf>,
+    /// Classes to evaluate, comma separated (default: those trained on).
+    #[arg(long, value_delimiter = ',')]
+    classes: Vec<u32>,
+    /// Evaluate only the first N frames.
+    #[arg(long)]
+    max_frames: Option<usize>,
+    /// Output folder (default: <checkpoint folder>/eval-<split>-<occupancy>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// cpu (burn-flex) or wgpu.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let file = NetworkFile::read(&a.checkpoint).map_err(|e| anyhow!(e))?;
+    let device = a
+        .device
+        .parse::<DeviceChoice>()
+        .map_err(anyhow::Error::msg)?
+        .device()
+        .map_err(anyhow::Error::msg)?;
+    let net = file
+        .network(&device)
+        .map_err(|e| anyhow!("{}: {e}", a.checkpoint.display()))?;
+    let models = Arc::new(file.models(a.models.as_deref()).map_err(|e| anyhow!(e))?);
+    let trained = file.header.config.as_ref();
+    let dataset = a
+        .dataset
+        .clone()
+        .or_else(|| trained.map(|c| c.data.dataset.clone()))
+        .ok_or_else(|| anyhow!("--dataset: this model file names no dataset; pass one"))?;
+    let format = match a.format.as_deref() {
+        Some("cluttered_ycb") => DatasetFormat::ClutteredYcb,
+        Some("ycb_video") => DatasetFormat::YcbVideo,
+        Some(other) => anyhow::bail!("--format {other}: expected cluttered_ycb or ycb_video"),
+        None => trained.map_or(DatasetFormat::ClutteredYcb, |c| c.data.format),
+    };
+    let case =
+        OccupancyCase::from_eval_name(&a.occupancy).map_err(|e| anyhow!("--occupancy: {e}"))?;
+    let list = open_split(format, &dataset, &a.split).map_err(|e| anyhow!(e))?;
+    let classes = if a.classes.is_empty() {
+        file.trained_classes()
+    } else {
+        a.classes.clone()
+    };
+    let predictor = Predictor::new(&net, device, file.sample_config(), case, models.clone());
+    let frames = a.max_frames.unwrap_or(usize::MAX).min(list.len());
+    println!(
+        "evaluating {} on {} ({}, {frames} frames, occupancy {})",
+        a.checkpoint.display(),
+        dataset.display(),
+        a.split,
+        a.occupancy
+    );
+    let t = std::time::Instant::now();
+    let results =
+        evaluate(&predictor, &list, &classes, a.max_frames, true).map_err(|e| anyhow!(e))?;
+    let secs = t.elapsed().as_secs_f64();
+    if results.is_empty() {
+        anyhow::bail!(
+            "no target instances of the chosen classes in {} frames",
+            frames
+        );
+    }
+    let all = table(
+        &format!(
+            "All instances ({} split, occupancy {})",
+            a.split, a.occupancy
+        ),
+        &results,
+        &models,
+        |_| true,
+    );
+    let occluded = table(
+        &format!("Visibility < {OCCLUDED_VISIBILITY}"),
+        &results,
+        &models,
+        |r| r.visibility < OCCLUDED_VISIBILITY,
+    );
+    println!("{}", all.markdown());
+    println!("{}", occluded.markdown());
+    let out = a.out.unwrap_or_else(|| {
+        a.checkpoint
+            .parent()
+            .unwrap_or(std::path::Path::new("."))
+            .join(format!(
+                "eval-{}-{}",
+                a.split,
+                a.occupancy.replace('+', "_")
+            ))
+    });
+    write_outputs(&out, &results, &all, &occluded).map_err(|e| anyhow!(e))?;
+    println!(
+        "{} instances in {frames} frames, {secs:.1} s ({:.1} frames/s, {:.1} instances/s); \
+         outputs in {} (table.md, table.csv, occluded.csv, summary.json, results.json, bop.csv, auc.png)",
+        results.len(),
+        frames as f64 / secs,
+        results.len() as f64 / secs,
+        out.display()
+    );
+    Ok(())
+}

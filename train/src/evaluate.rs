@@ -1,0 +1,346 @@
+//! `morefusion eval`: single-view predictions over a split, the YCB-Video metrics per class
+//! (ADD, ADD-S, ADD(-S) AUC up to 0.1 m, < 2 cm rate), for all instances and for the heavily
+//! occluded ones (visibility < 0.3), as text, markdown, JSON, CSV, BOP results and AUC curves.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use morefusion_data::geometry::Pose;
+use morefusion_data::metrics::{
+    AUC_MAX_THRESHOLD, PoseErrors, SUCCESS_THRESHOLD, accuracy_curve, success_rate, vocap_auc,
+};
+use morefusion_data::models::ModelSet;
+use morefusion_data::plot::{LinePlot, PALETTE, Series};
+use serde::{Deserialize, Serialize};
+
+use crate::checkpoint::write_atomic;
+use crate::predict::{Outcome, Predictor};
+use crate::source::FrameList;
+
+/// Visibility below which an instance counts as heavily occluded (paper Table 2).
+pub const OCCLUDED_VISIBILITY: f64 = 0.3;
+
+/// The evaluation of one target instance.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct InstanceResult {
+    pub scene_id: u32,
+    pub image_id: u32,
+    pub instance_id: u16,
+    pub class_id: u32,
+    /// Visible fraction (NaN when unknown).
+    pub visibility: f64,
+    #[serde(with = "morefusion_data::format::pose_rows")]
+    pub truth: Pose,
+    /// `None` for a missed detection.
+    #[serde(default, with = "optional_pose")]
+    pub prediction: Option<Pose>,
+    pub confidence: f32,
+    pub errors: PoseErrors,
+    /// Seconds of inference for the whole image (BOP `time`).
+    pub image_seconds: f64,
+}
+
+mod optional_pose {
+    use morefusion_data::geometry::{Pose, pose_from_rows, pose_to_rows};
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(p: &Option<Pose>, s: S) -> Result<S::Ok, S::Error> {
+        p.as_ref().map(pose_to_rows).serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Pose>, D::Error> {
+        let rows = Option::<[[f64; 4]; 4]>::deserialize(d)?;
+        rows.map(|r| pose_from_rows(&r).map_err(serde::de::Error::custom))
+            .transpose()
+    }
+}
+
+/// Runs `predictor` over every frame of `list` (or the first `max_frames`); targets are the
+/// object instances of `classes` (all when empty) with some visibility.
+pub fn evaluate(
+    predictor: &Predictor,
+    list: &FrameList,
+    classes: &[u32],
+    max_frames: Option<usize>,
+    progress: bool,
+) -> Result<Vec<InstanceResult>, String> {
+    let models = predictor.models();
+    let n = max_frames.unwrap_or(usize::MAX).min(list.len());
+    let bar = if progress {
+        let b = ProgressBar::new(n as u64);
+        b.set_style(
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} frames  {msg} ETA {eta}",
+            )
+            .expect("template"),
+        );
+        b
+    } else {
+        ProgressBar::hidden()
+    };
+    let mut results = Vec::new();
+    for i in 0..n {
+        let frame = list.read(i, models)?;
+        let (scene_id, image_id) = list.ids[i];
+        let t = Instant::now();
+        let outcomes = predictor.predict_frame(&frame);
+        let seconds = t.elapsed().as_secs_f64();
+        for o in outcomes {
+            let id = match &o {
+                Outcome::Predicted(p) => p.instance_id,
+                Outcome::Skipped { instance_id, .. } => *instance_id,
+            };
+            let Some(inst) = frame.instances.iter().find(|x| x.id == id) else {
+                continue;
+            };
+            if !classes.is_empty() && !classes.contains(&inst.class_id) {
+                continue;
+            }
+            let visibility = inst.visibility.unwrap_or(f64::NAN);
+            if visibility == 0.0 {
+                continue;
+            }
+            let model = models.require(inst.class_id).map_err(|e| e.to_string())?;
+            let (prediction, confidence, errors) = match o {
+                Outcome::Predicted(p) => (
+                    Some(p.pose),
+                    p.confidence,
+                    PoseErrors::compute(
+                        &model.points,
+                        &inst.cad_to_cam,
+                        &p.pose,
+                        model.class.symmetric,
+                    ),
+                ),
+                Outcome::Skipped { .. } => (None, 0.0, PoseErrors::MISSED),
+            };
+            results.push(InstanceResult {
+                scene_id,
+                image_id,
+                instance_id: id,
+                class_id: inst.class_id,
+                visibility,
+                truth: inst.cad_to_cam,
+                prediction,
+                confidence,
+                errors,
+                image_seconds: seconds,
+            });
+        }
+        bar.inc(1);
+        bar.set_message(format!("{} instances", results.len()));
+    }
+    bar.finish_and_clear();
+    Ok(results)
+}
+
+/// The metrics of one class (or of the class mean).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ClassRow {
+    pub class_id: u32,
+    pub name: String,
+    pub instances: usize,
+    pub missed: usize,
+    /// AUCs in percent.
+    pub auc_add_or_add_s: f64,
+    pub auc_add_s: f64,
+    pub auc_add: f64,
+    /// Percentage of ADD(-S) below 2 cm.
+    pub below_2cm: f64,
+}
+
+/// Per-class rows and their mean.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Table {
+    pub title: String,
+    pub rows: Vec<ClassRow>,
+    /// The mean over classes (class_id 0).
+    pub mean: ClassRow,
+}
+
+/// Builds the per-class table of the results accepted by `keep`.
+pub fn table(
+    title: &str,
+    results: &[InstanceResult],
+    models: &ModelSet,
+    keep: impl Fn(&InstanceResult) -> bool,
+) -> Table {
+    let mut by_class: BTreeMap<u32, Vec<&InstanceResult>> = BTreeMap::new();
+    for r in results.iter().filter(|r| keep(r)) {
+        by_class.entry(r.class_id).or_default().push(r);
+    }
+    let rows: Vec<ClassRow> = by_class
+        .iter()
+        .map(|(&c, rs)| {
+            let get =
+                |f: fn(&PoseErrors) -> f64| rs.iter().map(|r| f(&r.errors)).collect::<Vec<f64>>();
+            let a = get(|e| e.add_or_add_s);
+            ClassRow {
+                class_id: c,
+                name: models
+                    .get(c)
+                    .map(|m| m.class.name.clone())
+                    .unwrap_or_else(|| format!("class {c}")),
+                instances: rs.len(),
+                missed: rs.iter().filter(|r| r.prediction.is_none()).count(),
+                auc_add_or_add_s: 100.0 * vocap_auc(&a, AUC_MAX_THRESHOLD),
+                auc_add_s: 100.0 * vocap_auc(&get(|e| e.add_s), AUC_MAX_THRESHOLD),
+                auc_add: 100.0 * vocap_auc(&get(|e| e.add), AUC_MAX_THRESHOLD),
+                below_2cm: 100.0 * success_rate(&a, SUCCESS_THRESHOLD),
+            }
+        })
+        .collect();
+    let k = rows.len().max(1) as f64;
+    let mean = ClassRow {
+        class_id: 0,
+        name: "mean".into(),
+        instances: rows.iter().map(|r| r.instances).sum(),
+        missed: rows.iter().map(|r| r.missed).sum(),
+        auc_add_or_add_s: rows.iter().map(|r| r.auc_add_or_add_s).sum::<f64>() / k,
+        auc_add_s: rows.iter().map(|r| r.auc_add_s).sum::<f64>() / k,
+        auc_add: rows.iter().map(|r| r.auc_add).sum::<f64>() / k,
+        below_2cm: rows.iter().map(|r| r.below_2cm).sum::<f64>() / k,
+    };
+    Table {
+        title: title.into(),
+        rows,
+        mean,
+    }
+}
+
+impl Table {
+    /// A markdown table (also readable as plain text).
+    pub fn markdown(&self) -> String {
+        let mut s = format!(
+            "{}\n\n| class | instances | missed | ADD(-S) AUC | ADD-S AUC | ADD AUC | ADD(-S) < 2 cm |\n|---|---:|---:|---:|---:|---:|---:|\n",
+            self.title
+        );
+        for r in self.rows.iter().chain(std::iter::once(&self.mean)) {
+            let name = if r.class_id == 0 {
+                "**mean**".to_string()
+            } else {
+                format!("{:02} {}", r.class_id, r.name)
+            };
+            s.push_str(&format!(
+                "| {name} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} |\n",
+                r.instances, r.missed, r.auc_add_or_add_s, r.auc_add_s, r.auc_add, r.below_2cm
+            ));
+        }
+        s
+    }
+
+    pub fn csv(&self) -> String {
+        let mut s = String::from(
+            "class_id,name,instances,missed,auc_add_or_add_s,auc_add_s,auc_add,below_2cm\n",
+        );
+        for r in self.rows.iter().chain(std::iter::once(&self.mean)) {
+            s.push_str(&format!(
+                "{},{},{},{},{:.4},{:.4},{:.4},{:.4}\n",
+                r.class_id,
+                r.name,
+                r.instances,
+                r.missed,
+                r.auc_add_or_add_s,
+                r.auc_add_s,
+                r.auc_add,
+                r.below_2cm
+            ));
+        }
+        s
+    }
+}
+
+/// BOP results CSV (`scene_id,im_id,obj_id,score,R,t,time`; R row-major, t in millimetres).
+pub fn bop_csv(results: &[InstanceResult]) -> String {
+    let mut s = String::from("scene_id,im_id,obj_id,score,R,t,time\n");
+    for r in results {
+        let Some(p) = &r.prediction else { continue };
+        let m = p.rotation.to_rotation_matrix();
+        let m = m.matrix();
+        let rot: Vec<String> = (0..3)
+            .flat_map(|i| (0..3).map(move |j| (i, j)))
+            .map(|(i, j)| format!("{:.6}", m[(i, j)]))
+            .collect();
+        let t = p.translation.vector * 1000.0;
+        s.push_str(&format!(
+            "{},{},{},{:.6},{},{:.3} {:.3} {:.3},{:.4}\n",
+            r.scene_id,
+            r.image_id,
+            r.class_id,
+            r.confidence,
+            rot.join(" "),
+            t.x,
+            t.y,
+            t.z,
+            r.image_seconds
+        ));
+    }
+    s
+}
+
+/// Accuracy-threshold curves of ADD(-S) (all instances, and visibility < 0.3) as a chart.
+pub fn curves_plot(title: &str, groups: &[(&str, Vec<f64>)]) -> LinePlot {
+    LinePlot {
+        title: title.into(),
+        x_label: "threshold (m)".into(),
+        y_label: "accuracy".into(),
+        series: groups
+            .iter()
+            .enumerate()
+            .map(|(i, (name, errors))| Series {
+                name: format!(
+                    "{name} (pooled AUC {:.1})",
+                    100.0 * vocap_auc(errors, AUC_MAX_THRESHOLD)
+                ),
+                color: PALETTE[i % PALETTE.len()],
+                points: accuracy_curve(errors, AUC_MAX_THRESHOLD, 100),
+            })
+            .collect(),
+        x_range: Some((0.0, AUC_MAX_THRESHOLD)),
+        y_range: Some((0.0, 1.0)),
+    }
+}
+
+/// Writes the evaluation outputs into `dir`: `results.json` (per instance), `table.md`,
+/// `table.csv`, `occluded.csv`, `summary.json`, `bop.csv`, `auc.png`.
+pub fn write_outputs(
+    dir: &Path,
+    results: &[InstanceResult],
+    all: &Table,
+    occluded: &Table,
+) -> Result<(), String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    write_atomic(&dir.join("results.json"), to_json(&results).as_bytes())?;
+    write_atomic(
+        &dir.join("table.md"),
+        format!("{}\n{}", all.markdown(), occluded.markdown()).as_bytes(),
+    )?;
+    write_atomic(&dir.join("table.csv"), all.csv().as_bytes())?;
+    write_atomic(&dir.join("occluded.csv"), occluded.csv().as_bytes())?;
+    write_atomic(
+        &dir.join("summary.json"),
+        to_json(&[all, occluded]).as_bytes(),
+    )?;
+    write_atomic(&dir.join("bop.csv"), bop_csv(results).as_bytes())?;
+    let errs = |occ: bool| -> Vec<f64> {
+        results
+            .iter()
+            .filter(|r| !occ || r.visibility < OCCLUDED_VISIBILITY)
+            .map(|r| r.errors.add_or_add_s)
+            .collect()
+    };
+    let plot = curves_plot(
+        "ADD(-S) accuracy vs threshold",
+        &[("all", errs(false)), ("visibility < 0.3", errs(true))],
+    );
+    plot.render(720, 480)
+        .save_png(&dir.join("auc.png"))
+        .map_err(|e| e.to_string())
+}
+
+fn to_json<T: Serialize>(v: &T) -> String {
+    // Infinite errors (missed detections) and unknown visibilities are written as null.
+    serde_json::to_string_pretty(v).expect("outputs serialise")
+}
