@@ -111,6 +111,15 @@ impl PoseNet {
         }
     }
 
+    /// Folds the latest training updates into the batch-norm running statistics; call on the
+    /// training thread before saving, exporting or validating.
+    pub fn sync_running_stats(&self) {
+        match self {
+            Self::MoreFusion(m) => m.sync_running_stats(),
+            Self::DenseFusion(m) => m.sync_running_stats(),
+        }
+    }
+
     fn map_pixel(
         self,
         f: impl FnOnce(

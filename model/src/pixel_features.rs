@@ -36,6 +36,13 @@ pub struct PixelFeatures {
     freeze_stem: bool,
 }
 
+impl PixelFeatures {
+    /// See [`ResNet::sync_running_stats`].
+    pub fn sync_running_stats(&self) {
+        self.resnet.sync_running_stats();
+    }
+}
+
 impl PixelFeaturesConfig {
     pub fn init(&self, device: &Device) -> PixelFeatures {
         let psp = PspConfig::new(self.resnet.widths[3])

@@ -50,6 +50,60 @@ pub struct Header {
     /// Best validation class-mean ADD(-S) AUC so far, and the iteration it came at.
     #[serde(default)]
     pub best_auc: Option<(f64, usize)>,
+    /// Ids of the float parameters in visiting order, which key the optimiser state; restored on
+    /// load so that the Adam moments find their parameters again.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub param_ids: Vec<(String, u64)>,
+}
+
+/// Float parameter ids by module path.
+#[derive(Default)]
+struct CollectIds {
+    path: Vec<String>,
+    ids: Vec<(String, u64)>,
+}
+
+impl burn::module::ModuleVisitor for CollectIds {
+    fn enter_module(&mut self, name: &str, _: &str) {
+        self.path.push(name.to_string());
+    }
+    fn exit_module(&mut self, _: &str, _: &str) {
+        self.path.pop();
+    }
+    fn visit_float<const D: usize>(&mut self, p: &burn::module::Param<burn::tensor::Tensor<D>>) {
+        self.ids.push((self.path.join("."), p.id.val()));
+    }
+}
+
+/// Sets float parameter ids by module path.
+struct AssignIds<'a> {
+    path: Vec<String>,
+    ids: &'a std::collections::HashMap<String, u64>,
+}
+
+impl burn::module::ModuleMapper for AssignIds<'_> {
+    fn enter_module(&mut self, name: &str, _: &str) {
+        self.path.push(name.to_string());
+    }
+    fn exit_module(&mut self, _: &str, _: &str) {
+        self.path.pop();
+    }
+    fn map_float<const D: usize>(
+        &mut self,
+        mut p: burn::module::Param<burn::tensor::Tensor<D>>,
+    ) -> burn::module::Param<burn::tensor::Tensor<D>> {
+        if let Some(&id) = self.ids.get(&self.path.join(".")) {
+            p.id = burn::module::ParamId::from(id);
+        }
+        p
+    }
+}
+
+/// `(module path, id)` of the float parameters of `net`.
+pub fn param_ids(net: &PoseNet) -> Vec<(String, u64)> {
+    let mut v = CollectIds::default();
+    net.visit(&mut v);
+    v.ids
 }
 
 impl Header {
@@ -108,10 +162,15 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), String> {
 impl NetworkFile {
     /// Packs a network (and optionally the optimiser state) under `header`.
     pub fn pack(
-        header: Header,
+        mut header: Header,
         net: &PoseNet,
         optimizer: Option<OptimizerRecord>,
     ) -> Result<Self, String> {
+        header.param_ids = if optimizer.is_some() {
+            param_ids(net)
+        } else {
+            Vec::new()
+        };
         let model = net
             .clone()
             .into_record()
@@ -194,8 +253,18 @@ impl NetworkFile {
     pub fn load_into(&self, net: PoseNet) -> Result<PoseNet, String> {
         let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(self.model.clone()))
             .map_err(|e| format!("damaged weights: {e}"))?;
-        net.try_load_record(record)
-            .map_err(|e| format!("weights do not fit the network configuration: {e}"))
+        let net = net
+            .try_load_record(record)
+            .map_err(|e| format!("weights do not fit the network configuration: {e}"))?;
+        if self.header.param_ids.is_empty() {
+            return Ok(net);
+        }
+        let ids: std::collections::HashMap<String, u64> =
+            self.header.param_ids.iter().cloned().collect();
+        Ok(net.map(&mut AssignIds {
+            path: Vec::new(),
+            ids: &ids,
+        }))
     }
 
     /// The optimiser state, when the file has one.

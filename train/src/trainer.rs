@@ -41,6 +41,9 @@ pub const BEST: &str = "best.mfpose";
 pub const METRICS: &str = "metrics.jsonl";
 pub const CONFIG: &str = "config.toml";
 
+/// Mixed into the seed of the per-iteration dropout stream.
+const DROPOUT_STREAM: u64 = 0xD50F_0A7E_11C3_5EED;
+
 /// How to run a training job.
 #[derive(Debug, Clone)]
 pub struct TrainOptions {
@@ -372,6 +375,8 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
     let device = opts.device.clone();
     let ad = device.clone().autodiff();
     let fresh = || -> Result<PoseNet, String> {
+        // Seeded initialisation: the same config gives the same initial weights.
+        ad.seed(cfg.train.seed);
         let mut net = cfg.network.init(&ad);
         if let Some(w) = &cfg.train.imagenet {
             net = net.load_imagenet(w)?;
@@ -413,6 +418,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
         config: Some(cfg.clone()),
         iteration,
         best_auc: best,
+        param_ids: Vec::new(),
     };
 
     let end = match opts.stop_after {
@@ -467,6 +473,12 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
         let ts = Instant::now();
         let batch = PoseBatch::stack(&items, cfg.data.crop, sample.grid_dim, &ad)?;
         let symmetric = warmup.symmetric_active(it);
+        // The dropout masks of the PSP decoder come from the backend's generator: seeding it per
+        // iteration makes a resumed run draw the masks an uninterrupted one would.
+        ad.seed(morefusion_data::generate::scene_seed(
+            cfg.train.seed ^ DROPOUT_STREAM,
+            it as u32,
+        ));
         let out = net.forward(&batch);
         let loss = pose_loss(&out, &batch, symmetric, CONFIDENCE_LAMBDA);
         let loss_value: f32 = loss.clone().into_scalar();
@@ -479,6 +491,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
         let add = batch_add(&out, &items);
         let grads = GradientsParams::from_grads(loss.backward(), &net);
         net = optim.step(lr, net, grads);
+        net.sync_running_stats();
         it += 1;
         samples += items.len();
         let rate = items.len() as f64 / ts.elapsed().as_secs_f64();

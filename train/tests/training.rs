@@ -1,0 +1,268 @@
+//! Training, resume, checkpoints, evaluation and bad input, on a tiny generated dataset.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use burn::tensor::Device;
+use morefusion_data::generate::{GenerateOptions, GeneratorConfig, generate};
+use morefusion_data::grids::OccupancyCase;
+use morefusion_data::models::ModelSet;
+use morefusion_train::checkpoint::NetworkFile;
+use morefusion_train::config::TrainConfig;
+use morefusion_train::evaluate::{evaluate, table};
+use morefusion_train::predict::Predictor;
+use morefusion_train::source::open_split;
+use morefusion_train::trainer::{LATEST, LogRow, METRICS, TrainOptions, read_log, train};
+
+fn dataset(dir: &Path) {
+    let cfg = GeneratorConfig {
+        frames: 3,
+        ..GeneratorConfig::default()
+    };
+    generate(
+        &ModelSet::procedural(),
+        &cfg,
+        &GenerateOptions {
+            out: dir.into(),
+            scenes: 6,
+            seed: 5,
+            jobs: 0,
+        },
+        &|_, _, _| {},
+    )
+    .unwrap();
+}
+
+fn config(dataset: &Path, iterations: usize, lr: f64) -> TrainConfig {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/test_tiny.toml"),
+    )
+    .unwrap();
+    let mut cfg = TrainConfig::from_toml(&text, "test_tiny.toml").unwrap();
+    cfg.data.dataset = dataset.to_path_buf();
+    cfg.train.iterations = Some(iterations);
+    cfg.train.lr = lr;
+    cfg.train.val_every = Some(1000);
+    cfg.train.val_instances = 8;
+    cfg.train.checkpoint_every = 2;
+    cfg
+}
+
+fn opts(out: &Path, resume: bool, stop_after: Option<usize>) -> TrainOptions {
+    TrainOptions {
+        out: out.into(),
+        resume,
+        device: Device::flex(),
+        progress: false,
+        stop_after,
+    }
+}
+
+fn losses(run: &Path) -> Vec<f64> {
+    read_log(&run.join(METRICS))
+        .unwrap()
+        .into_iter()
+        .filter_map(|r| match r {
+            LogRow::Train { loss, .. } => Some(loss),
+            LogRow::Val { .. } => None,
+        })
+        .collect()
+}
+
+/// Every float tensor of a network file's weights, by module path.
+fn weights(f: &NetworkFile) -> Vec<(String, Vec<f32>)> {
+    use burn::module::{Module, ModuleVisitor, Param};
+    #[derive(Default)]
+    struct V(Vec<String>, Vec<(String, Vec<f32>)>);
+    impl ModuleVisitor for V {
+        fn enter_module(&mut self, n: &str, _: &str) {
+            self.0.push(n.into());
+        }
+        fn exit_module(&mut self, _: &str, _: &str) {
+            self.0.pop();
+        }
+        fn visit_float<const D: usize>(&mut self, p: &Param<burn::tensor::Tensor<D>>) {
+            let v = p
+                .val()
+                .into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .unwrap();
+            self.1.push((self.0.join("."), v));
+        }
+    }
+    let mut v = V::default();
+    f.network(&Device::flex()).unwrap().visit(&mut v);
+    v.1
+}
+
+#[test]
+fn tiny_training_lowers_the_loss_and_resume_continues_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("cy");
+    dataset(&data);
+
+    // A few steps at a high learning rate lower the loss (deterministic data order and draws).
+    let cfg = config(&data, 24, 2e-3);
+    let run = tmp.path().join("run");
+    let s = train(&cfg, &opts(&run, false, None)).unwrap();
+    assert_eq!((s.start_iteration, s.end_iteration), (0, 24));
+    let l = losses(&run);
+    assert_eq!(l.len(), 24);
+    let first: f64 = l[..6].iter().sum::<f64>() / 6.0;
+    let last: f64 = l[18..].iter().sum::<f64>() / 6.0;
+    assert!(last < first, "loss did not fall: {first:.4} -> {last:.4}");
+    // The last validation wrote `best`; the run refuses to be overwritten without --resume.
+    assert!(run.join("best.mfpose").exists());
+    let e = train(&cfg, &opts(&run, false, None)).unwrap_err();
+    assert!(e.contains("--resume"), "{e}");
+
+    // Interrupted after 3 of 6 iterations, then resumed: same weights and Adam state as one
+    // uninterrupted run.
+    let cfg = config(&data, 6, 1e-3);
+    let whole = tmp.path().join("whole");
+    train(&cfg, &opts(&whole, false, None)).unwrap();
+    let parts = tmp.path().join("parts");
+    let s = train(&cfg, &opts(&parts, false, Some(3))).unwrap();
+    assert_eq!(s.end_iteration, 3);
+    let mid = NetworkFile::read(&parts.join(LATEST)).unwrap();
+    assert_eq!(mid.header.iteration, 3);
+    assert!(!mid.optimizer.is_empty());
+    let s = train(&cfg, &opts(&parts, true, None)).unwrap();
+    assert_eq!((s.start_iteration, s.end_iteration), (3, 6));
+    let a = NetworkFile::read(&whole.join(LATEST)).unwrap();
+    let b = NetworkFile::read(&parts.join(LATEST)).unwrap();
+    assert_eq!(a.header.iteration, 6);
+    assert_eq!(b.header.iteration, 6);
+    let (la, lb) = (losses(&whole), losses(&parts));
+    assert_eq!(
+        la.len(),
+        lb.len(),
+        "the resumed log has one row per iteration"
+    );
+    for (x, y) in la.iter().zip(&lb) {
+        assert!(
+            (x - y).abs() <= 1e-5 * x.abs().max(1e-3),
+            "{la:?} vs {lb:?}"
+        );
+    }
+    // Bit-identical weights, batch-norm running statistics included.
+    let (wa, wb) = (weights(&a), weights(&b));
+    assert_eq!(wa.len(), wb.len());
+    for ((name, x), (_, y)) in wa.iter().zip(&wb) {
+        assert!(x == y, "{name} differs after resuming");
+    }
+    // Same weights: the networks predict the same poses on a validation frame.
+    let models = Arc::new(ModelSet::procedural());
+    let list = open_split(cfg.data.format, &data, "val").unwrap();
+    let device = Device::flex();
+    let poses = |f: &NetworkFile| {
+        let net = f.network(&device).unwrap();
+        let p = Predictor::new(
+            &net,
+            device.clone(),
+            f.sample_config(),
+            OccupancyCase::EmptyNontarget,
+            models.clone(),
+        );
+        let frame = list.read(0, &models).unwrap();
+        p.predict_frame(&frame)
+            .into_iter()
+            .filter_map(|o| match o {
+                morefusion_train::predict::Outcome::Predicted(p) => Some(p.pose),
+                _ => None,
+            })
+            .collect::<Vec<_>>()
+    };
+    let (pa, pb) = (poses(&a), poses(&b));
+    assert!(!pa.is_empty());
+    for (x, y) in pa.iter().zip(&pb) {
+        assert!((x.translation.vector - y.translation.vector).norm() < 1e-4);
+        assert!(
+            x.rotation.angle_to(&y.rotation) < 1e-3,
+            "{} rad, {} m",
+            x.rotation.angle_to(&y.rotation),
+            (x.translation.vector - y.translation.vector).norm()
+        );
+    }
+
+    // Evaluation of the checkpoint: every target gets a row, the table has the class mean.
+    let net = b.network(&device).unwrap();
+    let p = Predictor::new(
+        &net,
+        device.clone(),
+        b.sample_config(),
+        OccupancyCase::EmptyNontarget,
+        models.clone(),
+    );
+    let results = evaluate(&p, &list, &[], Some(2), false).unwrap();
+    assert!(!results.is_empty());
+    let t = table("all", &results, &models, |_| true);
+    assert_eq!(t.mean.instances, results.len());
+    assert!(
+        t.rows
+            .iter()
+            .all(|r| (0.0..=100.0).contains(&r.auc_add_or_add_s))
+    );
+    assert!(
+        t.rows.iter().all(|r| r.auc_add_s >= r.auc_add - 1e-9),
+        "ADD-S <= ADD per instance, so its AUC is at least ADD's"
+    );
+}
+
+#[test]
+fn bad_checkpoints_and_datasets_are_clear_errors() {
+    let tmp = tempfile::tempdir().unwrap();
+    let missing = NetworkFile::read(&tmp.path().join("nope.mfpose"))
+        .err()
+        .unwrap();
+    assert!(missing.contains("nope.mfpose"), "{missing}");
+    let junk = tmp.path().join("junk.mfpose");
+    std::fs::write(&junk, b"hello world, not a model").unwrap();
+    let e = NetworkFile::read(&junk).err().unwrap();
+    assert!(e.contains("magic"), "{e}");
+
+    // A real file, truncated.
+    let device = Device::flex();
+    let cfg = morefusion_model::network::NetworkConfig::tiny();
+    let net = cfg.init(&device);
+    let header = morefusion_train::checkpoint::Header {
+        kind: "model".into(),
+        network: cfg.clone(),
+        crop: 64,
+        points: 200,
+        grid: 32,
+        classes: vec![],
+        config: None,
+        iteration: 0,
+        best_auc: None,
+        param_ids: vec![],
+    };
+    let good = tmp.path().join("good.mfpose");
+    NetworkFile::pack(header.clone(), &net, None)
+        .unwrap()
+        .write(&good)
+        .unwrap();
+    let bytes = std::fs::read(&good).unwrap();
+    let cut = tmp.path().join("cut.mfpose");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let e = NetworkFile::read(&cut).err().unwrap();
+    assert!(e.contains("truncated"), "{e}");
+
+    // Weights of another configuration.
+    let mut other = header;
+    other.network = morefusion_model::network::NetworkConfig::small();
+    let mut f = NetworkFile::read(&good).unwrap();
+    f.header = other;
+    let e = f.network(&device).err().unwrap();
+    assert!(e.contains("do not fit"), "{e}");
+
+    // A dataset folder without frames.
+    let e = open_split(
+        morefusion_train::config::DatasetFormat::ClutteredYcb,
+        tmp.path(),
+        "train",
+    )
+    .unwrap_err();
+    assert!(e.contains("dataset.json"), "{e}");
+}
