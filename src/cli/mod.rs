@@ -1,6 +1,7 @@
 //! Subcommands, one file each.
 
 mod bench;
+mod demo;
 mod eval;
 mod export;
 mod generate;
@@ -23,6 +24,8 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// The whole single-view pipeline on the embedded objects: generate, train tiny, evaluate.
+    Demo(demo::Args),
     /// Generate a synthetic Cluttered-YCB dataset (physics piles in a bin, RGB-D views).
     Generate(generate::Args),
     /// Write a contact-sheet PNG of a generated dataset's scene.
@@ -47,6 +50,7 @@ pub enum Command {
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Demo(a) => demo::run(a),
         Command::Generate(a) => generate::run(a),
         Command::Inspect(a) => inspect::run(a),
         Command::Models(a) => models::run(a),

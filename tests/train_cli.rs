@@ -1,0 +1,237 @@
+//! `morefusion train / eval / export / predict / plot` end to end on a tiny generated dataset,
+//! and their errors on bad input.
+
+mod common;
+
+use std::sync::Arc;
+
+use burn::tensor::Device;
+use common::{morefusion, stderr};
+use morefusion_data::format::FrameMeta;
+use morefusion_data::frame::{Instance, read_loose_frame};
+use morefusion_data::grids::OccupancyCase;
+use morefusion_data::models::ModelSet;
+use morefusion_train::checkpoint::NetworkFile;
+use morefusion_train::predict::{Outcome, Predictor};
+
+#[test]
+fn train_eval_export_predict_round_trip() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
+    let o = morefusion(&[
+        "generate",
+        "--out",
+        &p("cy"),
+        "--scenes",
+        "6",
+        "--frames",
+        "2",
+        "--seed",
+        "3",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/test_tiny.toml");
+    let o = morefusion(&[
+        "train",
+        "--config",
+        config,
+        "--dataset",
+        &p("cy"),
+        "--out",
+        &p("run"),
+        "--iterations",
+        "4",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("best validation ADD(-S) AUC"), "{stdout}");
+
+    let o = morefusion(&[
+        "eval",
+        "--checkpoint",
+        &p("run/best.mfpose"),
+        "--dataset",
+        &p("cy"),
+        "--out",
+        &p("eval"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in [
+        "table.md",
+        "table.csv",
+        "occluded.csv",
+        "summary.json",
+        "results.json",
+        "bop.csv",
+        "auc.png",
+    ] {
+        assert!(tmp.path().join("eval").join(f).exists(), "{f}");
+    }
+    let bop = std::fs::read_to_string(tmp.path().join("eval/bop.csv")).unwrap();
+    assert!(bop.starts_with("scene_id,im_id,obj_id,score,R,t,time\n"));
+    assert!(bop.lines().count() > 1);
+    assert_eq!(bop.lines().nth(1).unwrap().split(',').count(), 7);
+
+    let o = morefusion(&[
+        "export",
+        "--checkpoint",
+        &p("run/best.mfpose"),
+        "--out",
+        &p("model.mfpose"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = morefusion(&["plot", &p("run")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(tmp.path().join("run/loss.png").exists());
+
+    // predict on a val frame = the in-memory network on the same frame.
+    let frame_dir = tmp.path().join("cy/000005");
+    let file = |k: &str| {
+        frame_dir
+            .join(format!("000001-{k}"))
+            .to_str()
+            .unwrap()
+            .to_string()
+    };
+    let o = morefusion(&[
+        "predict",
+        "--model",
+        &p("model.mfpose"),
+        "--color",
+        &file("color.png"),
+        "--depth",
+        &file("depth.png"),
+        "--labels",
+        &file("label.png"),
+        "--camera",
+        &file("meta.json"),
+        "--out",
+        &p("pred"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(tmp.path().join("pred/overlay.png").exists());
+    let doc: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tmp.path().join("pred/poses.json")).unwrap())
+            .unwrap();
+    let poses = doc["poses"].as_array().unwrap();
+    assert!(!poses.is_empty());
+
+    let device = Device::flex();
+    let ckpt = NetworkFile::read(&tmp.path().join("run/best.mfpose")).unwrap();
+    let net = ckpt.network(&device).unwrap();
+    let predictor = Predictor::new(
+        &net,
+        device,
+        ckpt.sample_config(),
+        OccupancyCase::EmptyNontarget,
+        Arc::new(ModelSet::procedural()),
+    );
+    let meta = FrameMeta::read(std::path::Path::new(&file("meta.json"))).unwrap();
+    let instances = meta
+        .instances
+        .iter()
+        .map(|i| Instance {
+            id: i.instance_id,
+            class_id: i.class_id,
+            cad_to_cam: i.cad_to_cam,
+            visibility: Some(i.visibility),
+        })
+        .collect();
+    let frame = read_loose_frame(
+        file("color.png").as_ref(),
+        file("depth.png").as_ref(),
+        file("label.png").as_ref(),
+        meta.intrinsics().unwrap(),
+        meta.depth_scale,
+        Some(instances),
+    )
+    .unwrap();
+    let mine: Vec<_> = predictor
+        .predict_frame(&frame)
+        .into_iter()
+        .filter_map(|o| match o {
+            Outcome::Predicted(p) => Some(p),
+            Outcome::Skipped { .. } => None,
+        })
+        .collect();
+    assert_eq!(mine.len(), poses.len());
+    for (m, j) in mine.iter().zip(poses) {
+        assert_eq!(m.instance_id as u64, j["instance_id"].as_u64().unwrap());
+        let t = m.pose.translation.vector;
+        let jt: Vec<f64> = j["translation"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert!(
+            (t.x - jt[0]).abs() < 1e-9 && (t.y - jt[1]).abs() < 1e-9 && (t.z - jt[2]).abs() < 1e-9
+        );
+    }
+
+    // Bad input: missing and truncated model files, an unknown config key, a wrong camera.
+    let o = morefusion(&[
+        "eval",
+        "--checkpoint",
+        &p("nothing.mfpose"),
+        "--dataset",
+        &p("cy"),
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("nothing.mfpose"), "{}", stderr(&o));
+    let bytes = std::fs::read(tmp.path().join("model.mfpose")).unwrap();
+    std::fs::write(tmp.path().join("cut.mfpose"), &bytes[..bytes.len() - 100]).unwrap();
+    let o = morefusion(&[
+        "export",
+        "--checkpoint",
+        &p("cut.mfpose"),
+        "--out",
+        &p("x.mfpose"),
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("truncated"), "{}", stderr(&o));
+    assert!(!tmp.path().join("x.mfpose").exists());
+    let bad = tmp.path().join("bad.toml");
+    std::fs::write(
+        &bad,
+        std::fs::read_to_string(config)
+            .unwrap()
+            .replace("batch = 4", "batch = 4\nbatchsize = 3"),
+    )
+    .unwrap();
+    let o = morefusion(&[
+        "train",
+        "--config",
+        bad.to_str().unwrap(),
+        "--out",
+        &p("r2"),
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("batchsize"), "{}", stderr(&o));
+    let o = morefusion(&[
+        "train",
+        "--config",
+        config,
+        "--dataset",
+        &p("nowhere"),
+        "--out",
+        &p("r3"),
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("nowhere"), "{}", stderr(&o));
+    let o = morefusion(&[
+        "predict",
+        "--model",
+        &p("model.mfpose"),
+        "--color",
+        &file("color.png"),
+        "--depth",
+        &file("depth.png"),
+        "--labels",
+        &file("label.png"),
+        "--camera",
+        "500,500,320",
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("fx,fy,cx,cy"), "{}", stderr(&o));
+}
