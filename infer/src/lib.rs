@@ -1,5 +1,7 @@
 //! `morefusion-infer`: pose refinement and (planned) the multi-view system.
 //!
-//! Built so far: point-to-point ICP ([`icp`]).
+//! - [`icc`]: Iterative Collision Check, joint refinement of all objects' poses on Burn autodiff.
+//! - [`icp`]: point-to-point and point-to-plane ICP against the observed depth points.
 
+pub mod icc;
 pub mod icp;

@@ -4,8 +4,6 @@
 //! (enough for `delta_t <= 2`). The nearest point per voxel is found without gradient; the
 //! distance to it carries the gradient back to the point (and so to the pose that moved it).
 
-use std::collections::HashMap;
-
 use burn::tensor::{IndexingUpdateOp, Int, Tensor, TensorData};
 
 /// Default truncation `delta_t`, voxels (the authors' `voxel_threshold`).
@@ -18,6 +16,20 @@ pub const DEFAULT_THRESHOLD_VOXELS: f64 = 2.0;
 ///
 /// Returns `[grids, dim, dim, dim]` with values in [0, 1].
 pub fn occupancy_voxelize(vox: Tensor<3>, dim: usize, threshold: f64) -> Tensor<4> {
+    occupancy_voxelize_nearest(vox, dim, threshold).0
+}
+
+/// No point within the threshold of a voxel (see [`occupancy_voxelize_nearest`]).
+pub const NO_POINT: u32 = u32::MAX;
+
+/// [`occupancy_voxelize`], also returning for every voxel (flat index over
+/// `[grids, dim, dim, dim]`) the index of its nearest point within the grid's point list
+/// (`points` axis), or [`NO_POINT`]. Non-finite points are ignored (a way to mask points out).
+pub fn occupancy_voxelize_nearest(
+    vox: Tensor<3>,
+    dim: usize,
+    threshold: f64,
+) -> (Tensor<4>, Vec<u32>) {
     let [g, p, _] = vox.dims();
     let device = vox.device();
     let host = vox
@@ -27,78 +39,97 @@ pub fn occupancy_voxelize(vox: Tensor<3>, dim: usize, threshold: f64) -> Tensor<
         .convert::<f32>()
         .try_into_vec::<f32>()
         .expect("f32 coordinates");
-    // Candidate (point, offset) pairs inside the grid and within the threshold; per voxel keep
-    // the nearest.
-    let mut best: HashMap<usize, (f32, usize)> = HashMap::new(); // voxel -> (distance, candidate)
-    let mut cand_point = Vec::new();
-    let mut cand_voxel = Vec::new();
+    let cells = dim * dim * dim;
+    let n = g * cells;
+    // Per voxel the nearest candidate: (distance, point). Dense arrays: grids are small.
+    let mut dist = vec![f32::INFINITY; n];
+    let mut nearest = vec![NO_POINT; n];
+    let th = threshold as f32;
+    let hi = dim as f32 - 0.5 + 1.0;
     for gi in 0..g {
         for pi in 0..p {
             let o = (gi * p + pi) * 3;
             let q = [host[o], host[o + 1], host[o + 2]];
-            if q.iter().any(|c| !c.is_finite()) {
+            // Points more than one voxel outside the grid reach no voxel (NaN fails too).
+            if !q.iter().all(|&c| c >= -1.5 && c < hi) {
                 continue;
             }
             let base = q.map(|c| (c + 0.5).floor() as i64);
             for dx in -1..=1 {
+                let x = base[0] + dx;
+                if x < 0 || x >= dim as i64 {
+                    continue;
+                }
                 for dy in -1..=1 {
+                    let y = base[1] + dy;
+                    if y < 0 || y >= dim as i64 {
+                        continue;
+                    }
                     for dz in -1..=1 {
-                        let v = [base[0] + dx, base[1] + dy, base[2] + dz];
-                        if v.iter().any(|&c| c < 0 || c >= dim as i64) {
+                        let z = base[2] + dz;
+                        if z < 0 || z >= dim as i64 {
                             continue;
                         }
-                        let d = ((q[0] - v[0] as f32).powi(2)
-                            + (q[1] - v[1] as f32).powi(2)
-                            + (q[2] - v[2] as f32).powi(2))
+                        let d = ((q[0] - x as f32).powi(2)
+                            + (q[1] - y as f32).powi(2)
+                            + (q[2] - z as f32).powi(2))
                         .sqrt();
-                        if (d as f64) >= threshold {
+                        if d >= th {
                             continue;
                         }
-                        let flat = ((gi * dim + v[0] as usize) * dim + v[1] as usize) * dim
-                            + v[2] as usize;
-                        let id = cand_point.len();
-                        cand_point.push((gi * p + pi) as i64);
-                        cand_voxel.push(v.map(|c| c as f32));
-                        match best.get(&flat) {
-                            Some(&(bd, _)) if bd <= d => {}
-                            _ => {
-                                best.insert(flat, (d, id));
-                            }
+                        let flat =
+                            gi * cells + ((x as usize) * dim + y as usize) * dim + z as usize;
+                        if d < dist[flat] {
+                            dist[flat] = d;
+                            nearest[flat] = pi as u32;
                         }
                     }
                 }
             }
         }
     }
-    let n = g * dim * dim * dim;
-    if best.is_empty() {
-        return Tensor::<4>::zeros([g, dim, dim, dim], &device);
+    let voxels: Vec<usize> = (0..n).filter(|&v| nearest[v] != NO_POINT).collect();
+    if voxels.is_empty() {
+        return (Tensor::<4>::zeros([g, dim, dim, dim], &device), nearest);
     }
-    let mut voxels: Vec<(usize, usize)> = best.into_iter().map(|(v, (_, c))| (v, c)).collect();
-    voxels.sort_unstable();
     let m = voxels.len();
-    let point_idx: Vec<i64> = voxels.iter().map(|&(_, c)| cand_point[c]).collect();
-    let centres: Vec<f32> = voxels.iter().flat_map(|&(_, c)| cand_voxel[c]).collect();
-    let target: Vec<i64> = voxels.iter().map(|&(v, _)| v as i64).collect();
+    let point_idx: Vec<i64> = voxels
+        .iter()
+        .map(|&v| ((v / cells) * p + nearest[v] as usize) as i64)
+        .collect();
+    let centres: Vec<f32> = voxels
+        .iter()
+        .flat_map(|&v| {
+            let c = v % cells;
+            [
+                (c / (dim * dim)) as f32,
+                ((c / dim) % dim) as f32,
+                (c % dim) as f32,
+            ]
+        })
+        .collect();
+    let target: Vec<i64> = voxels.iter().map(|&v| v as i64).collect();
     let pts = vox.reshape([g * p, 3]).select(
         0,
         Tensor::<1, Int>::from_data(TensorData::new(point_idx, [m]), &device),
     );
     let centres = Tensor::<2>::from_data(TensorData::new(centres, [m, 3]), &device);
+    // Eq. 5-6: delta = distance to the nearest point, occupancy = 1 - delta / delta_t.
     let d = (pts - centres)
         .powi_scalar(2)
         .sum_dim(1)
         .add_scalar(1e-12)
         .sqrt(); // [m, 1]
     let occ = d.div_scalar(threshold).neg().add_scalar(1.0).clamp_min(0.0);
-    Tensor::<2>::zeros([n, 1], &device)
+    let grid = Tensor::<2>::zeros([n, 1], &device)
         .select_assign(
             0,
             Tensor::<1, Int>::from_data(TensorData::new(target, [m]), &device),
             occ,
             IndexingUpdateOp::Add,
         )
-        .reshape([g, dim, dim, dim])
+        .reshape([g, dim, dim, dim]);
+    (grid, nearest)
 }
 
 #[cfg(test)]

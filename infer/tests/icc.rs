@@ -1,0 +1,278 @@
+//! ICC on rendered views of procedural objects: interpenetrating boxes are separated back onto
+//! their observed surfaces, an object in observed free space is pushed out, bad input is safe.
+
+use burn::tensor::Device;
+use morefusion_data::frame::{Frame, Instance};
+use morefusion_data::geometry::{Intrinsics, Pose, look_at};
+use morefusion_data::grids::{GridFrame, observed_grids};
+use morefusion_data::models::{GRID_DIM, ModelSet, ObjectModel};
+use morefusion_data::render::{Light, RenderObject, render};
+use morefusion_infer::icc::{IccConfig, IccModel, IccObject, icc};
+use morefusion_infer::icp::{IcpConfig, icp};
+use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
+
+/// The sugar box: a plain cuboid 9 x 17.5 x 4.5 cm.
+const BOX_CLASS: u32 = 3;
+
+fn camera() -> (Intrinsics, Pose) {
+    let intr = Intrinsics::default();
+    // World = camera-looking-down frame; objects near the world origin, camera 0.6 m away.
+    let cam_to_world = look_at(
+        &Point3::new(0.0, -0.35, 0.5),
+        &Point3::origin(),
+        &Vector3::z(),
+    )
+    .unwrap();
+    (intr, cam_to_world)
+}
+
+/// Renders `objects` (model, cad-to-world) and returns the frame (camera frame poses).
+fn view(objects: &[(&ObjectModel, Pose)]) -> Frame {
+    let (intr, cam_to_world) = camera();
+    let world_to_cam = cam_to_world.inverse();
+    let render_objects: Vec<RenderObject> = objects
+        .iter()
+        .enumerate()
+        .map(|(i, (m, pose))| RenderObject {
+            mesh: &m.mesh,
+            pose: world_to_cam * pose,
+            instance_id: i as u16 + 1,
+        })
+        .collect();
+    let out = render(&intr, &render_objects, None, &Light::default());
+    Frame {
+        id: "test".into(),
+        intrinsics: intr,
+        rgb: out.rgb,
+        depth: out.depth,
+        label: out.label,
+        cam_to_world: Some(cam_to_world),
+        instances: objects
+            .iter()
+            .enumerate()
+            .map(|(i, (m, pose))| Instance {
+                id: i as u16 + 1,
+                class_id: m.class.id,
+                cad_to_cam: world_to_cam * pose,
+                visibility: None,
+            })
+            .collect(),
+        layout: None,
+    }
+}
+
+/// The ICC input of instance `k` of `frame` with hypothesis `pose`: grid centred at the true
+/// centre, observed target and no-entry (other surfaces + free space) grids.
+fn object<'a>(
+    frame: &Frame,
+    k: usize,
+    model: &ObjectModel,
+    icc_model: &'a IccModel,
+    pose: Pose,
+) -> IccObject<'a> {
+    let truth = frame.instances[k].cad_to_cam;
+    let aabb = model.aabb();
+    let centre = truth * nalgebra::center(&aabb.min, &aabb.max);
+    let grid = GridFrame::centred(&centre, model.pitch(), GRID_DIM);
+    let cloud = frame.cloud();
+    let g = observed_grids(frame, &cloud, frame.instances[k].id, &grid);
+    IccObject {
+        model: icc_model,
+        pose,
+        grid,
+        noentry: (0..grid.len())
+            .map(|i| g.nontarget[i] || g.free[i])
+            .collect(),
+        target: g.target,
+    }
+}
+
+/// Deepest point of `a` (at `pa`) inside `b` (at `pb`), metres.
+fn penetration(a: &IccModel, pa: &Pose, bm: &ObjectModel, pb: &Pose) -> f64 {
+    let to_b = pb.inverse() * pa;
+    a.points
+        .iter()
+        .map(|p| bm.signed_distance(&(to_b * p.cast::<f64>()).cast::<f32>()) as f64)
+        .fold(0.0, f64::max)
+}
+
+fn add(model: &ObjectModel, a: &Pose, b: &Pose) -> f64 {
+    model
+        .points
+        .iter()
+        .map(|p| {
+            let p = p.cast::<f64>();
+            (a * p - b * p).norm()
+        })
+        .sum::<f64>()
+        / model.points.len() as f64
+}
+
+#[test]
+fn interpenetrating_boxes_are_separated_onto_their_observed_surfaces() {
+    let models = ModelSet::procedural();
+    let m = models.require(BOX_CLASS).unwrap();
+    let icc_model = IccModel::from_object(m);
+    let ext = m.aabb();
+    let width = ext.max.x - ext.min.x;
+    // Side by side along x, 5 mm apart, lying flat.
+    let gap = 0.005;
+    let world_a = Pose::from_parts(
+        Translation3::new(-(width + gap) / 2.0, 0.0, 0.0),
+        UnitQuaternion::identity(),
+    );
+    let world_b = Pose::from_parts(
+        Translation3::new((width + gap) / 2.0, 0.0, 0.0),
+        UnitQuaternion::identity(),
+    );
+    let frame = view(&[(m, world_a), (m, world_b)]);
+    let (ta, tb) = (frame.instances[0].cad_to_cam, frame.instances[1].cad_to_cam);
+    // Hypotheses: each pushed 1.25 cm towards the other: 2 cm of interpenetration.
+    let (_, cam_to_world) = camera();
+    let shift = cam_to_world.inverse().rotation * Vector3::new(0.0125, 0.0, 0.0);
+    let ha = Pose::from_parts(
+        Translation3::from(ta.translation.vector + shift),
+        ta.rotation,
+    );
+    let hb = Pose::from_parts(
+        Translation3::from(tb.translation.vector - shift),
+        tb.rotation,
+    );
+    let before = penetration(&icc_model, &ha, m, &hb);
+    // The faces overlap by 2 cm; the deepest solid sample point (voxel centres at the class
+    // pitch, 6 mm) sits a little less deep.
+    assert!(
+        before > 0.012 && before <= 0.02,
+        "set-up penetration {before}"
+    );
+    let objects = vec![
+        object(&frame, 0, m, &icc_model, ha),
+        object(&frame, 1, m, &icc_model, hb),
+    ];
+    let device = Device::flex().autodiff();
+    let r = icc(&objects, &IccConfig::default(), &device).unwrap();
+    assert!(r.warnings.is_empty(), "{:?}", r.warnings);
+    assert!(r.refined.iter().all(|&x| x));
+    let after = penetration(&icc_model, &r.poses[0], m, &r.poses[1]);
+    let (ea, eb) = (add(m, &r.poses[0], &ta), add(m, &r.poses[1], &tb));
+    eprintln!(
+        "penetration {:.1} -> {:.1} mm in {} iterations; ADD {:.1} / {:.1} mm (from {:.1} / {:.1}); loss {:.3} -> {:.3}",
+        before * 1e3,
+        after * 1e3,
+        r.iterations,
+        ea * 1e3,
+        eb * 1e3,
+        add(m, &ha, &ta) * 1e3,
+        add(m, &hb, &tb) * 1e3,
+        r.losses[0],
+        r.losses.last().unwrap()
+    );
+    for (p, t) in r.poses.iter().zip([ta, tb]) {
+        eprintln!(
+            "  translation error {:.1} mm {:?}, rotation error {:.2} deg",
+            (p.translation.vector - t.translation.vector).norm() * 1e3,
+            (cam_to_world.rotation * (p.translation.vector - t.translation.vector) * 1e3)
+                .map(|v| (v * 10.0).round() / 10.0),
+            p.rotation.angle_to(&t.rotation).to_degrees()
+        );
+    }
+    assert!(after <= 0.1 * before, "penetration {before} -> {after}");
+    // ICC alone leaves both boxes about 6 mm towards the camera (the observed surface voxels
+    // are matched at voxel resolution, 6.3 mm here); ICP on the observed points then lands them.
+    assert!(ea < 0.012 && eb < 0.012, "ICC ADD {ea} / {eb}");
+    let cloud = frame.cloud();
+    for (k, (pose, truth)) in r.poses.iter().zip([ta, tb]).enumerate() {
+        let observed: Vec<Point3<f64>> = (0..frame.label.len())
+            .filter(|&i| frame.label[i] == k as u16 + 1)
+            .filter_map(|i| {
+                let w = frame.width();
+                cloud.get(i as u32 % w, i as u32 / w).map(|p| p.cast())
+            })
+            .collect();
+        let pts: Vec<Point3<f64>> = m.points.iter().map(|p| p.cast()).collect();
+        let refined = icp(&observed, &pts, pose, &IcpConfig::default()).unwrap();
+        let e = add(m, &refined, &truth);
+        eprintln!("  ICC + ICP ADD {:.1} mm", e * 1e3);
+        assert!(e < 0.005, "ICC + ICP ADD {e}");
+    }
+}
+
+#[test]
+fn an_object_in_observed_free_space_is_pushed_out() {
+    let models = ModelSet::procedural();
+    let m = models.require(BOX_CLASS).unwrap();
+    let icc_model = IccModel::from_object(m);
+    let frame = view(&[(m, Pose::identity())]);
+    let truth = frame.instances[0].cad_to_cam;
+    // 2 cm towards the camera: into the free space in front of the observed surface.
+    let toward = -truth.translation.vector.normalize() * 0.02;
+    let start = Pose::from_parts(
+        Translation3::from(truth.translation.vector + toward),
+        truth.rotation,
+    );
+    let o = object(&frame, 0, m, &icc_model, start);
+    let free_fraction = |pose: &Pose| {
+        let n = icc_model
+            .points
+            .iter()
+            .filter(|p| {
+                o.grid
+                    .voxel_of(&(pose * p.cast::<f64>()))
+                    .is_some_and(|v| o.noentry[v])
+            })
+            .count();
+        n as f64 / icc_model.points.len() as f64
+    };
+    let before = free_fraction(&start);
+    let device = Device::flex().autodiff();
+    let r = icc(std::slice::from_ref(&o), &IccConfig::default(), &device).unwrap();
+    let after = free_fraction(&r.poses[0]);
+    let (e0, e1) = (add(m, &start, &truth), add(m, &r.poses[0], &truth));
+    eprintln!(
+        "points in no-entry space {before:.3} -> {after:.3}; ADD {:.1} -> {:.1} mm",
+        e0 * 1e3,
+        e1 * 1e3
+    );
+    assert!(before > 0.05, "set-up: {before}");
+    assert!(after < 0.5 * before, "{before} -> {after}");
+    assert!(e1 < 0.5 * e0, "ADD {e0} -> {e1}");
+}
+
+#[test]
+fn bad_input_leaves_objects_unrefined_and_never_yields_nan() {
+    let models = ModelSet::procedural();
+    let m = models.require(BOX_CLASS).unwrap();
+    let icc_model = IccModel::from_object(m);
+    let empty_model = IccModel {
+        points: vec![],
+        sdf: vec![],
+    };
+    let frame = view(&[(m, Pose::identity())]);
+    let truth = frame.instances[0].cad_to_cam;
+    let mut nan = truth;
+    nan.translation.vector.x = f64::NAN;
+    let good = object(&frame, 0, m, &icc_model, truth);
+    let mut no_points = good.clone();
+    no_points.model = &empty_model;
+    let mut bad_pose = good.clone();
+    bad_pose.pose = nan;
+    // An empty grid: nothing observed, nothing forbidden.
+    let mut empty = good.clone();
+    empty.target = vec![false; empty.grid.len()];
+    empty.noentry = vec![false; empty.grid.len()];
+    let device = Device::flex().autodiff();
+    let r = icc(
+        &[bad_pose, no_points, empty],
+        &IccConfig::default(),
+        &device,
+    )
+    .unwrap();
+    assert_eq!(r.refined, vec![false, false, true]);
+    assert_eq!(r.warnings.len(), 2, "{:?}", r.warnings);
+    assert!(r.poses[2].to_homogeneous().iter().all(|v| v.is_finite()));
+    assert!(r.losses.iter().all(|l| l.is_finite()));
+    // A grid of the wrong size is an error.
+    let mut wrong = good.clone();
+    wrong.target.pop();
+    assert!(icc(&[wrong], &IccConfig::default(), &device).is_err());
+}
