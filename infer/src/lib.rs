@@ -5,3 +5,4 @@
 
 pub mod icc;
 pub mod icp;
+pub mod refine;

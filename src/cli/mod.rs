@@ -10,6 +10,7 @@ mod inspect_sample;
 mod models;
 mod plot;
 mod predict;
+mod refine;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -42,6 +43,10 @@ pub enum Command {
     Export(export::Args),
     /// Single-view poses of one RGB-D frame, as JSON and an overlay PNG.
     Predict(predict::Args),
+    /// Refine poses (a results.json of eval) with ICC, ICP or both.
+    Refine(refine::RefineArgs),
+    /// Compare none / ICP / ICC / ICC+ICP by visibility (paper Figure 9) on a generated split.
+    RefineEval(refine::RefineEvalArgs),
     /// Draw the loss and validation curves of training runs as PNG.
     Plot(plot::Args),
     /// Render every object model into one PNG and list their sizes and grid pitches.
@@ -61,5 +66,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Export(a) => export::run(a),
         Command::Predict(a) => predict::run(a),
         Command::Plot(a) => plot::run(a),
+        Command::Refine(a) => refine::run_refine(a),
+        Command::RefineEval(a) => refine::run_refine_eval(a),
     }
 }

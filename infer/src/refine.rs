@@ -1,0 +1,189 @@
+//! Refinement of all pose hypotheses of one frame (paper §3.3, §4.3): ICC jointly over the
+//! objects, ICP per object on its observed depth points, or ICC then ICP.
+
+use std::collections::HashMap;
+use std::str::FromStr;
+
+use burn::tensor::Device;
+use morefusion_data::frame::Frame;
+use morefusion_data::geometry::Pose;
+use morefusion_data::grids::{GridFrame, observed_grids};
+use morefusion_data::models::ModelSet;
+use morefusion_data::sample::median;
+use nalgebra::Point3;
+use serde::{Deserialize, Serialize};
+
+use crate::icc::{IccConfig, IccModel, IccObject, icc};
+use crate::icp::{IcpConfig, icp};
+
+/// A refinement method (paper Figure 9).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    None,
+    Icp,
+    Icc,
+    IccIcp,
+}
+
+impl Method {
+    pub const ALL: [Method; 4] = [Method::None, Method::Icp, Method::Icc, Method::IccIcp];
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Icp => "icp",
+            Self::Icc => "icc",
+            Self::IccIcp => "icc+icp",
+        }
+    }
+}
+
+impl FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Ok(match s {
+            "none" => Self::None,
+            "icp" => Self::Icp,
+            "icc" => Self::Icc,
+            "icc+icp" => Self::IccIcp,
+            _ => return Err(format!("method `{s}`: expected none, icp, icc or icc+icp")),
+        })
+    }
+}
+
+/// One pose hypothesis of a frame's instance.
+#[derive(Debug, Clone, Copy)]
+pub struct Hypothesis {
+    pub instance_id: u16,
+    pub class_id: u32,
+    pub pose: Pose,
+}
+
+/// Refinement settings.
+#[derive(Debug, Clone, Default)]
+pub struct RefineConfig {
+    pub icc: IccConfig,
+    pub icp: IcpConfig,
+    /// ICP iterations after ICC (the authors' evaluation: 30).
+    pub icp_after_icc_iterations: Option<usize>,
+}
+
+/// ICC point sets per class, built once.
+#[derive(Default)]
+pub struct IccModels {
+    by_class: HashMap<u32, IccModel>,
+}
+
+impl IccModels {
+    pub fn get(&mut self, models: &ModelSet, class_id: u32) -> Option<&IccModel> {
+        if let std::collections::hash_map::Entry::Vacant(e) = self.by_class.entry(class_id) {
+            e.insert(IccModel::from_object(models.get(class_id)?));
+        }
+        self.by_class.get(&class_id)
+    }
+}
+
+/// Observed camera-frame points of instance `id`.
+fn observed_points(
+    frame: &Frame,
+    cloud: &morefusion_data::geometry::OrganizedCloud,
+    id: u16,
+) -> Vec<[f32; 3]> {
+    let w = frame.width();
+    (0..frame.label.len())
+        .filter(|&i| frame.label[i] == id)
+        .filter_map(|i| cloud.get(i as u32 % w, i as u32 / w))
+        .map(|p| [p.x, p.y, p.z])
+        .collect()
+}
+
+/// Refines the hypotheses of one frame with `method`; returns one pose per hypothesis (the
+/// input pose where refinement was not possible) and warnings.
+pub fn refine_frame(
+    frame: &Frame,
+    hypotheses: &[Hypothesis],
+    models: &ModelSet,
+    icc_models: &mut IccModels,
+    method: Method,
+    cfg: &RefineConfig,
+    device: &Device,
+) -> (Vec<Pose>, Vec<String>) {
+    let mut poses: Vec<Pose> = hypotheses.iter().map(|h| h.pose).collect();
+    let mut warnings = Vec::new();
+    if method == Method::None || hypotheses.is_empty() {
+        return (poses, warnings);
+    }
+    let cloud = frame.cloud();
+    let observed: Vec<Vec<[f32; 3]>> = hypotheses
+        .iter()
+        .map(|h| observed_points(frame, &cloud, h.instance_id))
+        .collect();
+    if matches!(method, Method::Icc | Method::IccIcp) {
+        // Make sure every class's point set exists before borrowing them together.
+        for h in hypotheses {
+            let _ = icc_models.get(models, h.class_id);
+        }
+        let mut objects = Vec::new();
+        let mut slots = Vec::new();
+        for (k, h) in hypotheses.iter().enumerate() {
+            let (Some(model), Some(icc_model), Some(centre)) = (
+                models.get(h.class_id),
+                icc_models.by_class.get(&h.class_id),
+                median(&observed[k]),
+            ) else {
+                warnings.push(format!(
+                    "instance {}: no model or no observed points; not refined by ICC",
+                    h.instance_id
+                ));
+                continue;
+            };
+            let grid =
+                GridFrame::centred(&centre, model.pitch(), morefusion_data::models::GRID_DIM);
+            let g = observed_grids(frame, &cloud, h.instance_id, &grid);
+            objects.push(IccObject {
+                model: icc_model,
+                pose: h.pose,
+                grid,
+                noentry: (0..grid.len())
+                    .map(|i| g.nontarget[i] || g.free[i])
+                    .collect(),
+                target: g.target,
+            });
+            slots.push(k);
+        }
+        match icc(&objects, &cfg.icc, device) {
+            Ok(r) => {
+                warnings.extend(r.warnings);
+                for (j, &k) in slots.iter().enumerate() {
+                    poses[k] = r.poses[j];
+                }
+            }
+            Err(e) => warnings.push(format!("ICC: {e}")),
+        }
+    }
+    if matches!(method, Method::Icp | Method::IccIcp) {
+        let icp_cfg = match (method, cfg.icp_after_icc_iterations) {
+            (Method::IccIcp, Some(n)) => IcpConfig {
+                max_iterations: n,
+                ..cfg.icp
+            },
+            _ => cfg.icp,
+        };
+        for (k, h) in hypotheses.iter().enumerate() {
+            let Some(model) = models.get(h.class_id) else {
+                continue;
+            };
+            let obs: Vec<Point3<f64>> = observed[k]
+                .iter()
+                .map(|p| Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+                .collect();
+            let pts: Vec<Point3<f64>> = model.points.iter().map(|p| p.cast()).collect();
+            match icp(&obs, &pts, &poses[k], &icp_cfg) {
+                Ok(p) => poses[k] = p,
+                Err(e) => warnings.push(format!("instance {}: ICP: {e}", h.instance_id)),
+            }
+        }
+    }
+    (poses, warnings)
+}
