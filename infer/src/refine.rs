@@ -7,7 +7,7 @@ use std::str::FromStr;
 use burn::tensor::Device;
 use morefusion_data::frame::Frame;
 use morefusion_data::geometry::Pose;
-use morefusion_data::grids::{GridFrame, observed_grids};
+use morefusion_data::grids::{GridFrame, ObservedGrids, observed_grids};
 use morefusion_data::models::ModelSet;
 use morefusion_data::sample::median;
 use nalgebra::Point3;
@@ -98,6 +98,10 @@ fn observed_points(
         .collect()
 }
 
+/// Gives an object's ICC grid frame and observed grids (e.g. from a fused map) instead of the
+/// single view's.
+pub type GridSource<'a> = &'a dyn Fn(&Hypothesis) -> Option<(GridFrame, ObservedGrids)>;
+
 /// Refines the hypotheses of one frame with `method`; returns one pose per hypothesis (the
 /// input pose where refinement was not possible) and warnings.
 pub fn refine_frame(
@@ -108,6 +112,23 @@ pub fn refine_frame(
     method: Method,
     cfg: &RefineConfig,
     device: &Device,
+) -> (Vec<Pose>, Vec<String>) {
+    refine_frame_with(
+        frame, hypotheses, models, icc_models, method, cfg, device, None,
+    )
+}
+
+/// [`refine_frame`] with the ICC grids from `grids` when given.
+#[allow(clippy::too_many_arguments)]
+pub fn refine_frame_with(
+    frame: &Frame,
+    hypotheses: &[Hypothesis],
+    models: &ModelSet,
+    icc_models: &mut IccModels,
+    method: Method,
+    cfg: &RefineConfig,
+    device: &Device,
+    grids: Option<GridSource>,
 ) -> (Vec<Pose>, Vec<String>) {
     let mut poses: Vec<Pose> = hypotheses.iter().map(|h| h.pose).collect();
     let mut warnings = Vec::new();
@@ -138,9 +159,18 @@ pub fn refine_frame(
                 ));
                 continue;
             };
-            let grid =
-                GridFrame::centred(&centre, model.pitch(), morefusion_data::models::GRID_DIM);
-            let g = observed_grids(frame, &cloud, h.instance_id, &grid);
+            let (grid, g) = match grids.and_then(|f| f(h)) {
+                Some(x) => x,
+                None => {
+                    let grid = GridFrame::centred(
+                        &centre,
+                        model.pitch(),
+                        morefusion_data::models::GRID_DIM,
+                    );
+                    let g = observed_grids(frame, &cloud, h.instance_id, &grid);
+                    (grid, g)
+                }
+            };
             objects.push(IccObject {
                 model: icc_model,
                 pose: h.pose,

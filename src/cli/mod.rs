@@ -11,6 +11,7 @@ mod models;
 mod plot;
 mod predict;
 mod refine;
+mod run;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -47,6 +48,8 @@ pub enum Command {
     Refine(refine::RefineArgs),
     /// Compare none / ICP / ICC / ICC+ICP by visibility (paper Figure 9) on a generated split.
     RefineEval(refine::RefineEvalArgs),
+    /// The multi-view system over a sequence: fusion, estimates, ICC, CAD alignment.
+    Run(run::Args),
     /// Draw the loss and validation curves of training runs as PNG.
     Plot(plot::Args),
     /// Render every object model into one PNG and list their sizes and grid pitches.
@@ -66,6 +69,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Export(a) => export::run(a),
         Command::Predict(a) => predict::run(a),
         Command::Plot(a) => plot::run(a),
+        Command::Run(a) => run::run(a),
         Command::Refine(a) => refine::run_refine(a),
         Command::RefineEval(a) => refine::run_refine_eval(a),
     }

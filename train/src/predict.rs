@@ -7,7 +7,7 @@ use burn::module::Module;
 use burn::tensor::Device;
 use morefusion_data::frame::Frame;
 use morefusion_data::geometry::Pose;
-use morefusion_data::grids::{OccupancyCase, occupancy_input};
+use morefusion_data::grids::{GridFrame, ObservedGrids, OccupancyCase, occupancy_input};
 use morefusion_data::models::ModelSet;
 use morefusion_data::sample::{Extracted, Mode, SampleConfig, extract_sample};
 use morefusion_model::input::{FlatSample, PoseBatch};
@@ -79,19 +79,25 @@ impl Predictor {
         &self.models
     }
 
-    /// Flattened network inputs of instance `k` of `frame`, or why there are none.
+    /// Flattened network inputs of instance `k` of `frame`, or why there are none. `observed`
+    /// replaces the single-view occupancy grids (e.g. by grids from a fused map), given the
+    /// sample's grid frame.
     fn input(
         &self,
         frame: &Frame,
         cloud: &morefusion_data::geometry::OrganizedCloud,
         k: usize,
+        observed: Option<&(dyn Fn(&GridFrame) -> ObservedGrids + Sync)>,
     ) -> Result<FlatSample, String> {
         let extracted = extract_sample(frame, cloud, k, &self.models, &self.sample, Mode::Eval)
             .map_err(|e| e.to_string())?;
-        let sample = match extracted {
+        let mut sample = match extracted {
             Extracted::Sample(s) => s,
             Extracted::Skipped(reason) => return Err(reason),
         };
+        if let Some(f) = observed {
+            sample.observed = f(&sample.grid);
+        }
         let case = if self.case.needs_full() && sample.full.is_none() {
             OccupancyCase::EmptyNontarget
         } else {
@@ -125,7 +131,7 @@ impl Predictor {
             .collect();
         let inputs: Vec<(usize, Result<FlatSample, String>)> = targets
             .par_iter()
-            .map(|&k| (k, self.input(frame, &cloud, k)))
+            .map(|&k| (k, self.input(frame, &cloud, k, None)))
             .collect();
         let mut outcomes = Vec::with_capacity(inputs.len());
         let mut ready: Vec<(u16, u32, FlatSample)> = Vec::new();
@@ -167,6 +173,21 @@ impl Predictor {
             Outcome::Skipped { instance_id, .. } => *instance_id,
         });
         outcomes
+    }
+
+    /// The pose of instance `k` of `frame` with the occupancy grids `observed` gives for the
+    /// sample's grid frame (the multi-view system's grids from the fused map).
+    pub fn predict_with_grids(
+        &self,
+        frame: &Frame,
+        cloud: &morefusion_data::geometry::OrganizedCloud,
+        k: usize,
+        observed: &(dyn Fn(&GridFrame) -> ObservedGrids + Sync),
+    ) -> Result<(Pose, f32), String> {
+        let item = self.input(frame, cloud, k, Some(observed))?;
+        self.run(std::slice::from_ref(&item))?
+            .pop()
+            .ok_or_else(|| "no output".to_string())
     }
 
     /// Best-point poses of stacked items.

@@ -1,0 +1,289 @@
+//! Probabilistic occupancy maps (paper §3.1; notes §6.1-6.2): OctoMap's sensor model (log-odds,
+//! hit 0.7, miss 0.4, clamping 0.12-0.97) on a hashed sparse voxel grid of one resolution,
+//! with free space by 3D DDA ray casting from the sensor to each endpoint. As in OctoMap's
+//! `insertPointCloud`, every voxel is updated at most once per scan and an endpoint's voxel is
+//! never cleared by another ray of the same scan.
+
+use std::collections::{HashMap, HashSet};
+use std::hash::{BuildHasherDefault, Hasher};
+
+use nalgebra::Point3;
+
+/// Probability of a hit being occupied (OctoMap default).
+pub const PROB_HIT: f64 = 0.7;
+/// Probability of occupancy after a miss (OctoMap default).
+pub const PROB_MISS: f64 = 0.4;
+/// Clamping of the occupancy probability (OctoMap defaults).
+pub const CLAMP_MIN: f64 = 0.12;
+pub const CLAMP_MAX: f64 = 0.97;
+
+fn logit(p: f64) -> f32 {
+    (p / (1.0 - p)).ln() as f32
+}
+
+/// A fast hasher for voxel keys (three i32 mixed by multiplication).
+#[derive(Default)]
+pub struct KeyHasher(u64);
+
+impl Hasher for KeyHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 ^ b as u64).wrapping_mul(0x100_0000_01b3);
+        }
+    }
+    fn write_i32(&mut self, v: i32) {
+        self.0 = (self.0.rotate_left(21) ^ (v as u32 as u64)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+}
+
+type Build = BuildHasherDefault<KeyHasher>;
+/// Integer voxel coordinates.
+pub type Key = [i32; 3];
+
+/// One occupancy map of a fixed resolution (world frame, metres).
+#[derive(Debug, Clone)]
+pub struct OccupancyMap {
+    pub resolution: f64,
+    cells: HashMap<Key, f32, Build>,
+    hit: f32,
+    miss: f32,
+    min: f32,
+    max: f32,
+}
+
+impl OccupancyMap {
+    pub fn new(resolution: f64) -> Self {
+        Self {
+            resolution,
+            cells: HashMap::default(),
+            hit: logit(PROB_HIT),
+            miss: logit(PROB_MISS),
+            min: logit(CLAMP_MIN),
+            max: logit(CLAMP_MAX),
+        }
+    }
+
+    pub fn key(&self, p: &Point3<f64>) -> Key {
+        [
+            (p.x / self.resolution).floor() as i32,
+            (p.y / self.resolution).floor() as i32,
+            (p.z / self.resolution).floor() as i32,
+        ]
+    }
+
+    pub fn centre(&self, k: &Key) -> Point3<f64> {
+        Point3::new(
+            (k[0] as f64 + 0.5) * self.resolution,
+            (k[1] as f64 + 0.5) * self.resolution,
+            (k[2] as f64 + 0.5) * self.resolution,
+        )
+    }
+
+    /// Number of known voxels.
+    pub fn len(&self) -> usize {
+        self.cells.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
+
+    /// Occupancy probability of the voxel holding `p`, `None` when unknown.
+    pub fn probability(&self, p: &Point3<f64>) -> Option<f64> {
+        self.cells
+            .get(&self.key(p))
+            .map(|&l| 1.0 - 1.0 / (1.0 + (l as f64).exp()))
+    }
+
+    /// Whether the clamped maximum is reached (at least five net hits with the defaults).
+    pub fn is_certain(&self, p: &Point3<f64>) -> bool {
+        self.cells
+            .get(&self.key(p))
+            .is_some_and(|&l| l >= self.max - 1e-4)
+    }
+
+    fn update(&mut self, k: Key, delta: f32) {
+        let v = self.cells.entry(k).or_insert(0.0);
+        *v = (*v + delta).clamp(self.min, self.max);
+    }
+
+    /// Integrates one scan: `endpoints` are marked occupied; with `free_rays`, the voxels the
+    /// rays from `origin` cross before their endpoint are marked free.
+    pub fn insert_scan(
+        &mut self,
+        origin: &Point3<f64>,
+        endpoints: &[Point3<f64>],
+        free_rays: bool,
+    ) {
+        let occupied: HashSet<Key, Build> = endpoints.iter().map(|p| self.key(p)).collect();
+        if free_rays {
+            let mut free: HashSet<Key, Build> = HashSet::default();
+            for p in endpoints {
+                self.cast(origin, p, &mut |k| {
+                    if !occupied.contains(&k) {
+                        free.insert(k);
+                    }
+                });
+            }
+            for k in free {
+                self.update(k, self.miss);
+            }
+        }
+        for k in occupied {
+            self.update(k, self.hit);
+        }
+    }
+
+    /// Integrates one scan with separate ray ends: `occupied` endpoints are hits; every voxel the
+    /// rays from `origin` to `rays` cross, and the end voxels of `rays`, are misses unless they
+    /// hold an occupied endpoint. (The background map: rays to every point, hits only for
+    /// background points.)
+    /// With `band`, only the last `band` metres of each ray are cast (free space near surfaces,
+    /// where the object grids query it).
+    pub fn insert_rays(
+        &mut self,
+        origin: &Point3<f64>,
+        occupied: &[Point3<f64>],
+        rays: &[Point3<f64>],
+        band: Option<f64>,
+    ) {
+        let hits: HashSet<Key, Build> = occupied.iter().map(|p| self.key(p)).collect();
+        let mut free: HashSet<Key, Build> = HashSet::default();
+        for p in rays {
+            let d = p - origin;
+            let len = d.norm();
+            let start = match band {
+                Some(b) if len > b => p - d * (b / len),
+                _ => *origin,
+            };
+            self.cast(&start, p, &mut |k| {
+                if !hits.contains(&k) {
+                    free.insert(k);
+                }
+            });
+            let k = self.key(p);
+            if !hits.contains(&k) {
+                free.insert(k);
+            }
+        }
+        for k in free {
+            self.update(k, self.miss);
+        }
+        for k in hits {
+            self.update(k, self.hit);
+        }
+    }
+
+    /// Marks `points` free (one update per voxel), without rays.
+    pub fn insert_free(&mut self, points: &[Point3<f64>]) {
+        let keys: HashSet<Key, Build> = points.iter().map(|p| self.key(p)).collect();
+        for k in keys {
+            self.update(k, self.miss);
+        }
+    }
+
+    /// Visits the voxels from `a` to `b`, excluding `b`'s (Amanatides & Woo 3D DDA).
+    pub fn cast(&self, a: &Point3<f64>, b: &Point3<f64>, f: &mut impl FnMut(Key)) {
+        let r = self.resolution;
+        let mut k = self.key(a);
+        let end = self.key(b);
+        let d = b - a;
+        let mut step = [0i32; 3];
+        let mut t_max = [f64::INFINITY; 3];
+        let mut t_delta = [f64::INFINITY; 3];
+        for i in 0..3 {
+            if d[i] > 0.0 {
+                step[i] = 1;
+                t_max[i] = ((k[i] as f64 + 1.0) * r - a[i]) / d[i];
+                t_delta[i] = r / d[i];
+            } else if d[i] < 0.0 {
+                step[i] = -1;
+                t_max[i] = (k[i] as f64 * r - a[i]) / d[i];
+                t_delta[i] = -r / d[i];
+            }
+        }
+        // At most as many steps as voxels along the ray (guards against rounding loops).
+        let limit = (0..3).map(|i| (end[i] - k[i]).unsigned_abs()).sum::<u32>() + 3;
+        for _ in 0..limit {
+            if k == end {
+                return;
+            }
+            f(k);
+            let i = if t_max[0] < t_max[1] {
+                if t_max[0] < t_max[2] { 0 } else { 2 }
+            } else if t_max[1] < t_max[2] {
+                1
+            } else {
+                2
+            };
+            if t_max[i] > 1.0 {
+                return;
+            }
+            k[i] += step[i];
+            t_max[i] += t_delta[i];
+        }
+    }
+
+    /// Centres of the voxels at or above `threshold` probability.
+    pub fn occupied_centres(&self, threshold: f64) -> Vec<Point3<f64>> {
+        let l = logit(threshold);
+        self.cells
+            .iter()
+            .filter(|(_, v)| **v >= l)
+            .map(|(k, _)| self.centre(k))
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hits_free_and_clamping_follow_the_sensor_model() {
+        let mut m = OccupancyMap::new(0.01);
+        let origin = Point3::origin();
+        let end = Point3::new(0.0, 0.0, 0.5);
+        m.insert_scan(&origin, &[end], true);
+        assert!((m.probability(&end).unwrap() - 0.7).abs() < 1e-6);
+        let mid = Point3::new(0.0, 0.0, 0.25);
+        assert!((m.probability(&mid).unwrap() - 0.4).abs() < 1e-6);
+        assert!(
+            m.probability(&Point3::new(0.0, 0.0, 0.6)).is_none(),
+            "behind is unknown"
+        );
+        assert!(m.probability(&Point3::new(0.05, 0.0, 0.25)).is_none());
+        // The ray crosses every voxel from the origin to the endpoint: 50 of them, endpoint excluded.
+        assert_eq!(m.len(), 51);
+        for _ in 0..10 {
+            m.insert_scan(&origin, &[end], true);
+        }
+        assert!((m.probability(&end).unwrap() - CLAMP_MAX).abs() < 1e-4);
+        assert!(m.is_certain(&end));
+        assert!((m.probability(&mid).unwrap() - CLAMP_MIN).abs() < 1e-4);
+    }
+
+    #[test]
+    fn dda_visits_a_connected_chain_to_the_endpoint() {
+        let m = OccupancyMap::new(0.02);
+        let (a, b) = (
+            Point3::new(0.013, -0.031, 0.004),
+            Point3::new(0.31, 0.22, 0.47),
+        );
+        let mut keys = Vec::new();
+        m.cast(&a, &b, &mut |k| keys.push(k));
+        assert_eq!(keys[0], m.key(&a));
+        let last = *keys.last().unwrap();
+        let end = m.key(&b);
+        // Face neighbours all along, ending next to the endpoint's voxel.
+        for w in keys.windows(2) {
+            let d: i32 = (0..3).map(|i| (w[1][i] - w[0][i]).abs()).sum();
+            assert_eq!(d, 1);
+        }
+        assert_eq!((0..3).map(|i| (end[i] - last[i]).abs()).sum::<i32>(), 1);
+        assert!(!keys.contains(&end));
+    }
+}

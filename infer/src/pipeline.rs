@@ -1,0 +1,329 @@
+//! The multi-view system of paper Figure 2, frame by frame: associate the detections with the
+//! map's instances, integrate the frame into the map, estimate each tracked object's pose with
+//! occupancy grids from the map, refine all of them jointly (ICC, ICP), and spawn CAD models
+//! once hypotheses agree (CAD alignment). Spawned objects are then fixed and count as occupied
+//! space for the others.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use burn::tensor::Device;
+use morefusion_data::frame::Frame;
+use morefusion_data::geometry::Pose;
+use morefusion_data::grids::{GridFrame, ObservedGrids};
+use morefusion_data::models::{GRID_DIM, ModelSet};
+use morefusion_train::predict::Predictor;
+use nalgebra::{Point3, Translation3, Unit, UnitQuaternion, Vector3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::association::{Detection, associate, detections_from_labels};
+use crate::cad_alignment::Hypotheses;
+use crate::fusion::MultiInstanceMap;
+use crate::refine::{Hypothesis, IccModels, Method, RefineConfig, refine_frame_with};
+
+/// Where per-frame pose hypotheses come from.
+pub enum PoseSource<'a> {
+    /// The single-view network, with occupancy grids from the map.
+    Network(&'a Predictor),
+    /// The true poses disturbed by uniform noise of up to `translation` metres per axis and
+    /// a rotation of `rotation_deg` about a random axis, fresh every frame: a stand-in
+    /// estimator for testing the fusion, refinement and alignment stages.
+    PerturbedTruth {
+        translation: f64,
+        rotation_deg: f64,
+        seed: u64,
+    },
+}
+
+/// Settings of a run.
+#[derive(Debug, Clone)]
+pub struct PipelineConfig {
+    pub refine: Method,
+    pub refine_cfg: RefineConfig,
+    /// Instances with fewer valid points in the frame get no hypothesis (the authors: 50).
+    pub min_points: usize,
+}
+
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        Self {
+            refine: Method::IccIcp,
+            refine_cfg: RefineConfig {
+                icp_after_icc_iterations: Some(30),
+                ..RefineConfig::default()
+            },
+            min_points: 50,
+        }
+    }
+}
+
+/// One object of a frame's output.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ObjectState {
+    pub map_id: u32,
+    pub class_id: u32,
+    /// The dataset label it was detected as in this frame (0 if not seen).
+    pub label: u16,
+    #[serde(rename = "T_cad2world", with = "morefusion_data::format::pose_rows")]
+    pub world_pose: Pose,
+    pub spawned: bool,
+    /// Whether this frame produced a new hypothesis for it.
+    pub updated: bool,
+}
+
+/// What one frame did.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct FrameReport {
+    pub frame: String,
+    pub objects: Vec<ObjectState>,
+    pub created: Vec<u32>,
+    pub spawned_now: Vec<u32>,
+    pub warnings: Vec<String>,
+    /// Seconds per stage: associate, integrate, estimate, refine, align.
+    pub seconds: [f64; 5],
+}
+
+pub const STAGES: [&str; 5] = ["associate", "integrate", "estimate", "refine", "align"];
+
+/// The state of a run over a sequence.
+pub struct Pipeline<'a> {
+    pub map: MultiInstanceMap,
+    models: &'a ModelSet,
+    source: PoseSource<'a>,
+    cfg: PipelineConfig,
+    hypotheses: HashMap<u32, Hypotheses>,
+    /// Latest world pose per instance (spawned or hypothesised).
+    latest: HashMap<u32, Pose>,
+    /// The dataset label each instance was last matched to.
+    pub last_label: HashMap<u32, u16>,
+    icc_models: IccModels,
+    device: Device,
+    rng: ChaCha8Rng,
+}
+
+impl<'a> Pipeline<'a> {
+    pub fn new(models: &'a ModelSet, source: PoseSource<'a>, cfg: PipelineConfig) -> Self {
+        let seed = match &source {
+            PoseSource::PerturbedTruth { seed, .. } => *seed,
+            PoseSource::Network(_) => 0,
+        };
+        Self {
+            map: MultiInstanceMap::new(),
+            models,
+            source,
+            cfg,
+            hypotheses: HashMap::new(),
+            latest: HashMap::new(),
+            last_label: HashMap::new(),
+            icc_models: IccModels::default(),
+            device: Device::flex().autodiff(),
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        }
+    }
+
+    /// Whether world point `p` lies inside a spawned object other than `id`.
+    fn inside_spawned(&self, id: u32, p: &Point3<f64>) -> bool {
+        self.map.instances.iter().any(|inst| {
+            inst.id != id
+                && inst.spawned.is_some_and(|pose| {
+                    self.models
+                        .get(inst.class_id)
+                        .is_some_and(|m| m.solid_occupancy().contains(&(pose.inverse() * p)))
+                })
+        })
+    }
+
+    /// The map grids of instance `id` in the camera of `cam_to_world`, in grid frame `gf`.
+    fn map_grids(&self, id: u32, gf: &GridFrame, cam_to_world: &Pose) -> ObservedGrids {
+        self.map
+            .grids(id, gf, cam_to_world, &|i, p| self.inside_spawned(i, p))
+    }
+
+    fn perturbed(&mut self, truth: &Pose, translation: f64, rotation_deg: f64) -> Pose {
+        let d = translation;
+        let axis = Unit::new_normalize(Vector3::new(
+            self.rng.random_range(-1.0..1.0),
+            self.rng.random_range(-1.0..1.0),
+            self.rng.random_range(-1.0..1.0f64),
+        ));
+        let t = Vector3::new(
+            self.rng.random_range(-d..=d),
+            self.rng.random_range(-d..=d),
+            self.rng.random_range(-d..=d),
+        );
+        Pose::from_parts(
+            Translation3::from(truth.translation.vector + t),
+            UnitQuaternion::from_axis_angle(&axis, rotation_deg.to_radians()) * truth.rotation,
+        )
+    }
+
+    /// Processes one frame with its camera pose.
+    pub fn process(&mut self, frame: &Frame, cam_to_world: &Pose) -> FrameReport {
+        let mut seconds = [0.0; 5];
+        let mut warnings = Vec::new();
+        let cloud = frame.cloud();
+        // 1. Association.
+        let t = Instant::now();
+        let dets: Vec<(u16, Detection)> = detections_from_labels(&frame.label, |l| {
+            frame
+                .instances
+                .iter()
+                .find(|i| i.id == l)
+                .map(|i| i.class_id)
+                .filter(|&c| c > 0)
+        });
+        let detections: Vec<Detection> = dets.iter().map(|(_, d)| d.clone()).collect();
+        let models = self.models;
+        let assoc = associate(
+            &mut self.map,
+            &detections,
+            &cloud,
+            &frame.intrinsics,
+            cam_to_world,
+            |c| models.get(c).map(|m| m.pitch()),
+        );
+        // Pixels of label values that are not objects (the bin) stay background.
+        seconds[0] = t.elapsed().as_secs_f64();
+        // 2. Integration.
+        let t = Instant::now();
+        self.map.integrate(&cloud, &assoc.labels, cam_to_world);
+        seconds[1] = t.elapsed().as_secs_f64();
+        let created: Vec<u32> = assoc
+            .ids
+            .iter()
+            .zip(&assoc.created)
+            .filter_map(|(id, &c)| id.filter(|_| c))
+            .collect();
+        // 3. Single-view estimates of tracked, unspawned instances.
+        let t = Instant::now();
+        let mut hyps: Vec<(u32, Hypothesis)> = Vec::new();
+        for ((label, det), id) in dets.iter().zip(&assoc.ids) {
+            let Some(id) = *id else { continue };
+            self.last_label.insert(id, *label);
+            if self.map.get(id).is_some_and(|i| i.spawned.is_some()) {
+                continue;
+            }
+            let valid = det
+                .pixels
+                .iter()
+                .filter(|&&i| cloud.get(i % frame.width(), i / frame.width()).is_some())
+                .count();
+            if valid < self.cfg.min_points {
+                continue;
+            }
+            let Some(k) = frame.instances.iter().position(|i| i.id == *label) else {
+                continue;
+            };
+            let pose = match &self.source {
+                PoseSource::Network(p) => {
+                    let this = &*self;
+                    let grids = |gf: &GridFrame| this.map_grids(id, gf, cam_to_world);
+                    match p.predict_with_grids(frame, &cloud, k, &grids) {
+                        Ok((pose, _)) => pose,
+                        Err(e) => {
+                            warnings.push(format!("instance {id}: no estimate ({e})"));
+                            continue;
+                        }
+                    }
+                }
+                PoseSource::PerturbedTruth {
+                    translation,
+                    rotation_deg,
+                    ..
+                } => {
+                    let (tr, rd) = (*translation, *rotation_deg);
+                    let truth = frame.instances[k].cad_to_cam;
+                    self.perturbed(&truth, tr, rd)
+                }
+            };
+            hyps.push((
+                id,
+                Hypothesis {
+                    instance_id: *label,
+                    class_id: det.class_id,
+                    pose,
+                },
+            ));
+        }
+        seconds[2] = t.elapsed().as_secs_f64();
+        // 4. Joint refinement with the map's grids.
+        let t = Instant::now();
+        let plain: Vec<Hypothesis> = hyps.iter().map(|(_, h)| *h).collect();
+        let ids: HashMap<u16, u32> = hyps.iter().map(|(id, h)| (h.instance_id, *id)).collect();
+        let mut icc_models = std::mem::take(&mut self.icc_models);
+        let (poses, w) = {
+            let this = &*self;
+            let grids = |h: &Hypothesis| {
+                let id = *ids.get(&h.instance_id)?;
+                let gf = this.map.grid_frame(id, cam_to_world, GRID_DIM)?;
+                Some((gf, this.map_grids(id, &gf, cam_to_world)))
+            };
+            refine_frame_with(
+                frame,
+                &plain,
+                this.models,
+                &mut icc_models,
+                this.cfg.refine,
+                &this.cfg.refine_cfg,
+                &this.device,
+                Some(&grids),
+            )
+        };
+        self.icc_models = icc_models;
+        warnings.extend(w);
+        seconds[3] = t.elapsed().as_secs_f64();
+        // 5. CAD alignment in the world frame.
+        let t = Instant::now();
+        let mut spawned_now = Vec::new();
+        let mut updated = Vec::new();
+        for ((id, h), pose) in hyps.iter().zip(poses) {
+            let world = cam_to_world * pose;
+            self.latest.insert(*id, world);
+            updated.push(*id);
+            let Some(m) = self.models.get(h.class_id) else {
+                continue;
+            };
+            let spawn =
+                self.hypotheses
+                    .entry(*id)
+                    .or_default()
+                    .add(world, &m.points, m.class.symmetric);
+            if let Some(p) = spawn
+                && let Some(inst) = self.map.get_mut(*id)
+            {
+                inst.spawned = Some(p);
+                self.latest.insert(*id, p);
+                spawned_now.push(*id);
+            }
+        }
+        seconds[4] = t.elapsed().as_secs_f64();
+        let objects = self
+            .map
+            .instances
+            .iter()
+            .filter_map(|inst| {
+                let pose = inst
+                    .spawned
+                    .or_else(|| self.latest.get(&inst.id).copied())?;
+                Some(ObjectState {
+                    map_id: inst.id,
+                    class_id: inst.class_id,
+                    label: *self.last_label.get(&inst.id).unwrap_or(&0),
+                    world_pose: pose,
+                    spawned: inst.spawned.is_some(),
+                    updated: updated.contains(&inst.id),
+                })
+            })
+            .collect();
+        FrameReport {
+            frame: frame.id.clone(),
+            objects,
+            created,
+            spawned_now,
+            warnings,
+            seconds,
+        }
+    }
+}

@@ -1,0 +1,341 @@
+//! `morefusion run`: the multi-view system over a sequence (a generated scene folder): fused
+//! map, per-frame poses, spawned CAD models, a reconstruction PLY, overlays and timings.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{Context, anyhow};
+use burn::tensor::Device;
+use indicatif::{ProgressBar, ProgressStyle};
+use morefusion_data::frame::ClutteredYcb;
+use morefusion_data::geometry::{Pose, pose_to_rows};
+use morefusion_data::grids::OccupancyCase;
+use morefusion_data::metrics::{AUC_MAX_THRESHOLD, PoseErrors, vocap_auc};
+use morefusion_data::models::ModelSet;
+use morefusion_data::visualize::{label_color, pose_overlay};
+use morefusion_infer::pipeline::{Pipeline, PipelineConfig, PoseSource, STAGES};
+use morefusion_infer::refine::Method;
+use morefusion_train::checkpoint::{NetworkFile, write_atomic};
+use morefusion_train::predict::Predictor;
+use serde_json::json;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// A scene folder of a generated dataset (`<dataset>/<scene>`, frames with camera poses).
+    #[arg(long)]
+    sequence: PathBuf,
+    /// Exported model (or checkpoint) for the single-view estimates ...
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// ... or, without --model, true poses perturbed by this much (metres per axis), a stand-in
+    /// estimator that exercises fusion, refinement and CAD alignment alone.
+    #[arg(long, default_value_t = 0.01)]
+    simulate_translation: f64,
+    /// Rotation of the stand-in estimator's perturbation, degrees.
+    #[arg(long, default_value_t = 10.0)]
+    simulate_rotation: f64,
+    /// none, icp, icc or icc+icp.
+    #[arg(long, default_value = "icc+icp")]
+    refine: String,
+    /// Models folder ("procedural"; default: the model's, else the dataset's, else procedural).
+    #[arg(long)]
+    models: Option<PathBuf>,
+    #[arg(long, default_value = "run-out")]
+    out: PathBuf,
+    #[arg(long)]
+    max_frames: Option<usize>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+fn write_ply(
+    path: &Path,
+    models: &ModelSet,
+    spawned: &[(u32, Pose)],
+    background: &[nalgebra::Point3<f64>],
+) -> anyhow::Result<()> {
+    let mut verts: Vec<([f32; 3], [u8; 3])> = Vec::new();
+    let mut faces: Vec<[usize; 3]> = Vec::new();
+    for (k, (class_id, pose)) in spawned.iter().enumerate() {
+        let Some(m) = models.get(*class_id) else {
+            continue;
+        };
+        let base = verts.len();
+        let c = label_color(k as u16 + 1);
+        for p in &m.mesh.positions {
+            let q = pose * p.cast::<f64>();
+            verts.push(([q.x as f32, q.y as f32, q.z as f32], c));
+        }
+        for t in &m.mesh.triangles {
+            faces.push([
+                base + t[0] as usize,
+                base + t[1] as usize,
+                base + t[2] as usize,
+            ]);
+        }
+    }
+    for p in background {
+        verts.push(([p.x as f32, p.y as f32, p.z as f32], [160, 160, 160]));
+    }
+    let mut s = String::new();
+    s.push_str(&format!(
+        "ply\nformat ascii 1.0\ncomment morefusion-rs: spawned CAD models and background occupied voxels (world frame, metres)\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        verts.len(),
+        faces.len()
+    ));
+    for (p, c) in &verts {
+        s.push_str(&format!(
+            "{:.5} {:.5} {:.5} {} {} {}\n",
+            p[0], p[1], p[2], c[0], c[1], c[2]
+        ));
+    }
+    for f in &faces {
+        s.push_str(&format!("3 {} {} {}\n", f[0], f[1], f[2]));
+    }
+    write_atomic(path, s.as_bytes()).map_err(|e| anyhow!(e))
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let method: Method = a
+        .refine
+        .parse()
+        .map_err(|e: String| anyhow!("--refine: {e}"))?;
+    let seq = a
+        .sequence
+        .canonicalize()
+        .with_context(|| a.sequence.display().to_string())?;
+    let root = seq
+        .parent()
+        .ok_or_else(|| anyhow!("{}: not a scene folder", seq.display()))?;
+    let scene: u32 = seq
+        .file_name()
+        .and_then(|s| s.to_str())
+        .and_then(|s| s.parse().ok())
+        .ok_or_else(|| {
+            anyhow!(
+                "{}: expected a scene folder named by its number (e.g. 000005)",
+                seq.display()
+            )
+        })?;
+    let ds = ClutteredYcb::open(root).map_err(|e| anyhow!(e))?;
+    let file = a
+        .model
+        .as_ref()
+        .map(|m| NetworkFile::read(m).map_err(|e| anyhow!(e)))
+        .transpose()?;
+    let models = Arc::new(match (&file, &a.models) {
+        (Some(f), m) => f.models(m.as_deref()).map_err(|e| anyhow!(e))?,
+        (None, Some(m)) if m.as_os_str() != "procedural" => ModelSet::load_folder(m)?,
+        (None, Some(_)) => ModelSet::procedural(),
+        (None, None) => match &ds.info.models {
+            morefusion_data::models::ModelSource::Folder { path } => ModelSet::load_folder(path)?,
+            morefusion_data::models::ModelSource::Procedural => ModelSet::procedural(),
+        },
+    });
+    let predictor = match &file {
+        Some(f) => {
+            let device = Device::flex();
+            let net = f.network(&device).map_err(|e| anyhow!(e))?;
+            Some(Predictor::new(
+                &net,
+                device,
+                f.sample_config(),
+                OccupancyCase::EmptyNontarget,
+                models.clone(),
+            ))
+        }
+        None => None,
+    };
+    let source = match &predictor {
+        Some(p) => PoseSource::Network(p),
+        None => PoseSource::PerturbedTruth {
+            translation: a.simulate_translation,
+            rotation_deg: a.simulate_rotation,
+            seed: a.seed,
+        },
+    };
+    let cfg = PipelineConfig {
+        refine: method,
+        ..PipelineConfig::default()
+    };
+    let mut pipe = Pipeline::new(&models, source, cfg);
+    std::fs::create_dir_all(a.out.join("overlays")).with_context(|| a.out.display().to_string())?;
+    let poses_path = a.out.join("poses.jsonl");
+    let mut poses_file =
+        std::fs::File::create(&poses_path).with_context(|| poses_path.display().to_string())?;
+    let frames = ds.info.frames_per_scene as usize;
+    let n = a.max_frames.unwrap_or(frames).min(frames);
+    let bar = ProgressBar::new(n as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} frames  {msg}",
+        )
+        .expect("template"),
+    );
+    let mut totals = [0.0; 5];
+    let mut done = 0usize;
+    let mut single_view: Vec<(u32, f64)> = Vec::new(); // (class, ADD(-S)) of every hypothesis
+    let mut last_truth: std::collections::HashMap<u16, (u32, Pose, f64)> = Default::default();
+    let t0 = std::time::Instant::now();
+    for f in 0..n {
+        let frame = match ds.read_frame(scene, f as u32) {
+            Ok(fr) => fr,
+            Err(e) => {
+                bar.println(format!("frame {f}: skipped ({e})"));
+                bar.inc(1);
+                continue;
+            }
+        };
+        let Some(cam_to_world) = frame.cam_to_world else {
+            bar.println(format!(
+                "frame {f}: skipped (no camera pose; odometry is not built yet)"
+            ));
+            bar.inc(1);
+            continue;
+        };
+        let report = pipe.process(&frame, &cam_to_world);
+        for w in &report.warnings {
+            bar.println(format!("frame {f}: {w}"));
+        }
+        for (i, s) in report.seconds.iter().enumerate() {
+            totals[i] += s;
+        }
+        // Ground truth in the world frame, for the evaluation at the end.
+        for inst in &frame.instances {
+            if inst.class_id > 0 {
+                last_truth.insert(
+                    inst.id,
+                    (
+                        inst.class_id,
+                        cam_to_world * inst.cad_to_cam,
+                        inst.visibility.unwrap_or(1.0),
+                    ),
+                );
+            }
+        }
+        for o in report.objects.iter().filter(|o| o.updated) {
+            if let (Some(inst), Some(m)) = (
+                frame.instances.iter().find(|i| i.id == o.label),
+                models.get(o.class_id),
+            ) {
+                let e = PoseErrors::compute(
+                    &m.points,
+                    &(cam_to_world * inst.cad_to_cam),
+                    &o.world_pose,
+                    m.class.symmetric,
+                );
+                single_view.push((o.class_id, e.add_or_add_s));
+            }
+        }
+        let line = serde_json::to_string(&json!({
+            "frame": f,
+            "T_cam2world": pose_to_rows(&cam_to_world),
+            "objects": report.objects,
+            "created": report.created,
+            "spawned_now": report.spawned_now,
+            "seconds": report.seconds,
+        }))?;
+        writeln!(poses_file, "{line}")?;
+        poses_file.flush()?;
+        // Overlay: spawned models solid, hypotheses too, each in its instance colour.
+        let world_to_cam = cam_to_world.inverse();
+        let drawn: Vec<(&morefusion_data::mesh::Mesh, Pose)> = report
+            .objects
+            .iter()
+            .filter_map(|o| {
+                models
+                    .get(o.class_id)
+                    .map(|m| (&m.mesh, world_to_cam * o.world_pose))
+            })
+            .collect();
+        let colors: Vec<[u8; 3]> = report
+            .objects
+            .iter()
+            .map(|o| label_color(o.map_id as u16))
+            .collect();
+        pose_overlay(&frame.intrinsics, &frame.rgb, &drawn, &colors)
+            .save_png(&a.out.join("overlays").join(format!("{f:06}.png")))
+            .map_err(|e| anyhow!(e))?;
+        let spawned: Vec<serde_json::Value> = report
+            .objects
+            .iter()
+            .filter(|o| o.spawned)
+            .map(|o| json!({"map_id": o.map_id, "class_id": o.class_id, "T_cad2world": pose_to_rows(&o.world_pose)}))
+            .collect();
+        write_atomic(
+            &a.out.join("spawned.json"),
+            serde_json::to_string_pretty(&spawned)?.as_bytes(),
+        )
+        .map_err(|e| anyhow!(e))?;
+        done += 1;
+        bar.inc(1);
+        bar.set_message(format!(
+            "{} instances, {} spawned",
+            pipe.map.instances.len(),
+            spawned.len()
+        ));
+    }
+    bar.finish_and_clear();
+    let secs = t0.elapsed().as_secs_f64();
+    let spawned: Vec<(u32, u32, Pose)> = pipe
+        .map
+        .instances
+        .iter()
+        .filter_map(|i| i.spawned.map(|p| (i.id, i.class_id, p)))
+        .collect();
+    let background = pipe.map.background.occupied_centres(0.5);
+    write_ply(
+        &a.out.join("reconstruction.ply"),
+        &models,
+        &spawned.iter().map(|(_, c, p)| (*c, *p)).collect::<Vec<_>>(),
+        &background,
+    )?;
+    // Evaluation: final spawned poses against the truth, and every single-view hypothesis.
+    let mut multi = Vec::new();
+    let mut rows = Vec::new();
+    for (id, class_id, pose) in &spawned {
+        let label = pipe.last_label.get(id).copied().unwrap_or(0);
+        if let (Some((_, truth, vis)), Some(m)) = (last_truth.get(&label), models.get(*class_id)) {
+            let e = PoseErrors::compute(&m.points, truth, pose, m.class.symmetric);
+            multi.push(e.add_or_add_s);
+            rows.push(format!(
+                "| {id} | {:02} {} | {vis:.2} | {:.1} |",
+                class_id,
+                m.class.name,
+                e.add_or_add_s * 1000.0
+            ));
+        }
+    }
+    let objects = last_truth.values().filter(|(_, _, v)| *v > 0.0).count();
+    let sv: Vec<f64> = single_view.iter().map(|(_, e)| *e).collect();
+    println!("\n| map id | class | visibility (last frame) | ADD(-S) mm |\n|---:|---|---:|---:|");
+    for r in &rows {
+        println!("{r}");
+    }
+    println!(
+        "\n{done} frames in {secs:.1} s ({:.2} frames/s); {} instances, {} spawned of {objects} objects in view",
+        done as f64 / secs,
+        pipe.map.instances.len(),
+        spawned.len()
+    );
+    println!(
+        "ADD(-S) AUC: spawned (multi-view) {:.1} over {} objects; single-view hypotheses {:.1} over {}",
+        100.0 * vocap_auc(&multi, AUC_MAX_THRESHOLD),
+        multi.len(),
+        100.0 * vocap_auc(&sv, AUC_MAX_THRESHOLD),
+        sv.len()
+    );
+    print!("seconds per frame:");
+    for (i, s) in STAGES.iter().enumerate() {
+        print!(" {s} {:.3};", totals[i] / done.max(1) as f64);
+    }
+    println!(
+        "\nwrote {} (per frame), {}, {}, {}/overlays/",
+        poses_path.display(),
+        a.out.join("spawned.json").display(),
+        a.out.join("reconstruction.ply").display(),
+        a.out.display()
+    );
+    Ok(())
+}
