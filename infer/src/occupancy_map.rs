@@ -40,6 +40,9 @@ impl Hasher for KeyHasher {
 }
 
 type Build = BuildHasherDefault<KeyHasher>;
+
+/// Largest bounding box of one scan's rays deduplicated with a dense bitmap (64 M voxels).
+const MAX_DENSE_CELLS: usize = 1 << 26;
 /// Integer voxel coordinates.
 pub type Key = [i32; 3];
 
@@ -151,24 +154,60 @@ impl OccupancyMap {
         band: Option<f64>,
     ) {
         let hits: HashSet<Key, Build> = occupied.iter().map(|p| self.key(p)).collect();
-        let mut free: HashSet<Key, Build> = HashSet::default();
-        for p in rays {
-            let d = p - origin;
-            let len = d.norm();
-            let start = match band {
-                Some(b) if len > b => p - d * (b / len),
-                _ => *origin,
-            };
-            self.cast(&start, p, &mut |k| {
-                if !hits.contains(&k) {
-                    free.insert(k);
+        let segments: Vec<(Point3<f64>, Point3<f64>)> = rays
+            .iter()
+            .map(|p| {
+                let d = p - origin;
+                let len = d.norm();
+                let start = match band {
+                    Some(b) if len > b => p - d * (b / len),
+                    _ => *origin,
+                };
+                (start, *p)
+            })
+            .collect();
+        // The voxels the segments cross, deduplicated in a dense bitmap over their bounding box
+        // (a hash set costs several times more per visit).
+        let (mut lo, mut hi) = ([i32::MAX; 3], [i32::MIN; 3]);
+        for (a, b) in &segments {
+            for k in [self.key(a), self.key(b)] {
+                for i in 0..3 {
+                    lo[i] = lo[i].min(k[i] - 1);
+                    hi[i] = hi[i].max(k[i] + 1);
                 }
-            });
-            let k = self.key(p);
-            if !hits.contains(&k) {
-                free.insert(k);
             }
         }
+        let mut free: Vec<Key> = Vec::new();
+        let dims = [0, 1, 2].map(|i| (hi[i] - lo[i] + 1).max(0) as usize);
+        let cells = dims[0].saturating_mul(dims[1]).saturating_mul(dims[2]);
+        let mut mark = |k: Key, seen: &mut dyn FnMut(Key) -> bool| {
+            if seen(k) && !hits.contains(&k) {
+                free.push(k);
+            }
+        };
+        if !segments.is_empty() && cells <= MAX_DENSE_CELLS {
+            let mut bitmap = vec![false; cells];
+            let index = |k: Key| {
+                ((k[0] - lo[0]) as usize * dims[1] + (k[1] - lo[1]) as usize) * dims[2]
+                    + (k[2] - lo[2]) as usize
+            };
+            let mut seen = |k: Key| {
+                let i = index(k);
+                !std::mem::replace(&mut bitmap[i], true)
+            };
+            for (a, b) in &segments {
+                self.cast(a, b, &mut |k| mark(k, &mut seen));
+                mark(self.key(b), &mut seen);
+            }
+        } else {
+            let mut set: HashSet<Key, Build> = HashSet::default();
+            let mut seen = |k: Key| set.insert(k);
+            for (a, b) in &segments {
+                self.cast(a, b, &mut |k| mark(k, &mut seen));
+                mark(self.key(b), &mut seen);
+            }
+        }
+        self.cells.reserve(free.len() + hits.len());
         for k in free {
             self.update(k, self.miss);
         }
