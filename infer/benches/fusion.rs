@@ -48,10 +48,7 @@ fn bench(c: &mut Criterion) {
         );
     }
     // Map ids are label - 1 (label 1 is the bin, background).
-    let labels: Vec<u32> = labels
-        .iter()
-        .map(|&l| if l <= 1 { 0 } else { l - 1 })
-        .collect();
+    let labels: Vec<u32> = labels.iter().map(|&l| l.saturating_sub(1)).collect();
     let objects = template.instances.len();
     eprintln!("{objects} object instances");
     let mut g = c.benchmark_group("fusion");

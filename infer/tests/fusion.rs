@@ -85,7 +85,11 @@ fn a_box_view_marks_its_surface_occupied_and_the_space_in_front_free() {
     let cloud = frame.cloud();
     let w = frame.width();
     let surface: Vec<Point3<f64>> = (0..frame.label.len())
-        .filter(|&i| frame.label[i] == 1 && (i as u32 % w) % 2 == 0 && (i as u32 / w) % 2 == 0)
+        .filter(|&i| {
+            frame.label[i] == 1
+                && (i as u32 % w).is_multiple_of(2)
+                && (i as u32 / w).is_multiple_of(2)
+        })
         .filter_map(|i| cloud.get(i as u32 % w, i as u32 / w))
         .map(|p| cam_to_world * p.cast::<f64>())
         .collect();

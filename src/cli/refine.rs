@@ -18,6 +18,7 @@ use morefusion_train::checkpoint::{NetworkFile, write_atomic};
 use morefusion_train::config::DatasetFormat;
 use morefusion_train::predict::{Outcome, Predictor};
 use morefusion_train::source::open_split;
+use morefusion_train::trainer::println_above;
 use nalgebra::{Translation3, Unit, UnitQuaternion, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -140,7 +141,7 @@ pub fn run_refine(a: RefineArgs) -> anyhow::Result<()> {
         let (poses, warnings) =
             refine_frame(&frame, &h, &models, &mut icc_models, method, &cfg, &device);
         for w in warnings {
-            bar.println(format!("scene {scene} image {image}: {w}"));
+            println_above(&bar, format!("scene {scene} image {image}: {w}"));
         }
         for ((row, hyp), pose) in hyps.iter().zip(poses) {
             let mut v = rows[*row].clone();

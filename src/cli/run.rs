@@ -18,6 +18,7 @@ use morefusion_infer::pipeline::{Pipeline, PipelineConfig, PoseSource, STAGES};
 use morefusion_infer::refine::Method;
 use morefusion_train::checkpoint::{NetworkFile, write_atomic};
 use morefusion_train::predict::Predictor;
+use morefusion_train::trainer::println_above;
 use serde_json::json;
 
 #[derive(Debug, clap::Args)]
@@ -182,21 +183,22 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         let frame = match ds.read_frame(scene, f as u32) {
             Ok(fr) => fr,
             Err(e) => {
-                bar.println(format!("frame {f}: skipped ({e})"));
+                println_above(&bar, format!("frame {f}: skipped ({e})"));
                 bar.inc(1);
                 continue;
             }
         };
         let Some(cam_to_world) = frame.cam_to_world else {
-            bar.println(format!(
-                "frame {f}: skipped (no camera pose; odometry is not built yet)"
-            ));
+            println_above(
+                &bar,
+                format!("frame {f}: skipped (no camera pose; odometry is not built yet)"),
+            );
             bar.inc(1);
             continue;
         };
         let report = pipe.process(&frame, &cam_to_world);
         for w in &report.warnings {
-            bar.println(format!("frame {f}: {w}"));
+            println_above(&bar, format!("frame {f}: {w}"));
         }
         for (i, s) in report.seconds.iter().enumerate() {
             totals[i] += s;

@@ -529,13 +529,16 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
                 instances: v.instances,
                 missed: v.missed,
             });
-            bar.println(format!(
-                "iteration {it}: validation ADD(-S) AUC {:.2}, ADD-S AUC {:.2} ({} instances, {} missed)",
-                v.auc * 100.0,
-                v.auc_add_s * 100.0,
-                v.instances,
-                v.missed
-            ));
+            println_above(
+                &bar,
+                format!(
+                    "iteration {it}: validation ADD(-S) AUC {:.2}, ADD-S AUC {:.2} ({} instances, {} missed)",
+                    v.auc * 100.0,
+                    v.auc_add_s * 100.0,
+                    v.instances,
+                    v.missed
+                ),
+            );
             if best.is_none_or(|(b, _)| v.auc > b) {
                 best = Some((v.auc, it));
                 NetworkFile::pack(header(it, best), &net, None)?.write(&opts.out.join(BEST))?;
@@ -561,4 +564,10 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
         samples_per_s: samples as f64 / seconds.max(1e-9),
         seconds,
     })
+}
+
+/// Prints a line above the progress bar (on stderr, also when the bar is hidden because the
+/// output is not a terminal).
+pub fn println_above(bar: &indicatif::ProgressBar, line: String) {
+    bar.suspend(|| eprintln!("{line}"));
 }

@@ -1,0 +1,131 @@
+//! `morefusion run` on a generated sequence: outputs, bad frames skipped, and a killed run
+//! leaves valid output for the frames it finished.
+
+mod common;
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use common::{morefusion, stderr};
+
+fn lines(path: &std::path::Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("every line is complete JSON"))
+        .collect()
+}
+
+#[test]
+fn run_skips_bad_frames_and_writes_its_outputs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
+    let o = morefusion(&[
+        "generate",
+        "--out",
+        &p("cy"),
+        "--scenes",
+        "1",
+        "--frames",
+        "6",
+        "--seed",
+        "4",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let scene = tmp.path().join("cy/000000");
+    // Frame 2 misses its colour image, frame 3 has a camera pose that is not rigid, frame 4 a
+    // label image of the wrong size.
+    std::fs::remove_file(scene.join("000002-color.png")).unwrap();
+    let meta = scene.join("000003-meta.json");
+    let mut m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&meta).unwrap()).unwrap();
+    m["T_cam2world"][0][0] = serde_json::json!(2.0);
+    std::fs::write(&meta, serde_json::to_string(&m).unwrap()).unwrap();
+    image::GrayImage::new(10, 10)
+        .save(scene.join("000004-label.png"))
+        .unwrap();
+
+    let o = morefusion(&["run", "--sequence", &p("cy/000000"), "--out", &p("out")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    let err = stderr(&o);
+    for f in ["frame 2: skipped", "frame 3: skipped", "frame 4: skipped"] {
+        assert!(err.contains(f) || out.contains(f), "{f}: {err}");
+    }
+    assert!(err.contains("000002-color.png"), "{err}");
+    assert!(err.contains("rigid") || err.contains("rotation"), "{err}");
+    assert!(err.contains("10x10"), "{err}");
+    let rows = lines(&tmp.path().join("out/poses.jsonl"));
+    assert_eq!(
+        rows.iter()
+            .map(|r| r["frame"].as_u64().unwrap())
+            .collect::<Vec<_>>(),
+        vec![0, 1, 5]
+    );
+    assert!(!rows[0]["objects"].as_array().unwrap().is_empty());
+    let spawned: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(tmp.path().join("out/spawned.json")).unwrap(),
+    )
+    .unwrap();
+    assert!(spawned.is_array());
+    let ply = std::fs::read_to_string(tmp.path().join("out/reconstruction.ply")).unwrap();
+    assert!(ply.starts_with("ply\nformat ascii 1.0\n"));
+    assert_eq!(
+        std::fs::read_dir(tmp.path().join("out/overlays"))
+            .unwrap()
+            .count(),
+        3
+    );
+    assert!(out.contains("frames/s"), "{out}");
+}
+
+#[test]
+fn a_killed_run_leaves_valid_output_for_the_frames_done() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
+    let o = morefusion(&[
+        "generate",
+        "--out",
+        &p("cy"),
+        "--scenes",
+        "1",
+        "--frames",
+        "15",
+        "--seed",
+        "4",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_morefusion"))
+        .args(["run", "--sequence", &p("cy/000000"), "--out", &p("out")])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let path = tmp.path().join("out/poses.jsonl");
+    let start = Instant::now();
+    while std::fs::read_to_string(&path)
+        .map(|s| s.lines().count())
+        .unwrap_or(0)
+        < 2
+    {
+        assert!(start.elapsed() < Duration::from_secs(120), "no progress");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let rows = lines(&path);
+    assert!(rows.len() >= 2);
+    // Per-frame outputs written so far are whole files.
+    let spawned = std::fs::read_to_string(tmp.path().join("out/spawned.json")).unwrap();
+    assert!(
+        serde_json::from_str::<serde_json::Value>(&spawned)
+            .unwrap()
+            .is_array()
+    );
+    for e in std::fs::read_dir(tmp.path().join("out/overlays")).unwrap() {
+        let e = e.unwrap().path();
+        if e.extension().is_some_and(|x| x == "png") {
+            image::open(&e).expect("complete PNG");
+        }
+    }
+}
