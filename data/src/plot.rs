@@ -22,6 +22,8 @@ pub struct LinePlot {
     /// Fixed axis ranges; `None` fits the data.
     pub x_range: Option<(f64, f64)>,
     pub y_range: Option<(f64, f64)>,
+    /// Legend in the lower right corner instead of the upper right.
+    pub legend_at_bottom: bool,
 }
 
 /// Distinct line colours.
@@ -165,7 +167,11 @@ impl LinePlot {
             scale,
         );
         draw_text(&mut c, 4, 24, &self.y_label, black, scale);
-        let mut ly = top as i64 + 8;
+        let mut ly = if self.legend_at_bottom {
+            (top + ph) as i64 - 8 - 16 * self.series.len() as i64
+        } else {
+            top as i64 + 8
+        };
         let lx = (left + pw) as i64
             - self
                 .series

@@ -18,6 +18,9 @@ pub struct Args {
     /// A network TOML (as in `configs/network-*.toml`) instead of a preset.
     #[arg(long)]
     network: Option<std::path::PathBuf>,
+    /// An experiment config (configs/cpu_small.toml ...): its network, crop, points and batch.
+    #[arg(long)]
+    config: Option<std::path::PathBuf>,
     #[arg(long, default_value_t = 16)]
     batch: usize,
     /// Crop side (default: 256 for paper presets, 128 otherwise).
@@ -50,8 +53,20 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-pub fn run(a: Args) -> anyhow::Result<()> {
-    let cfg = if let Some(path) = &a.network {
+pub fn run(mut a: Args) -> anyhow::Result<()> {
+    let experiment = a
+        .config
+        .as_ref()
+        .map(|p| morefusion_train::config::TrainConfig::read(p).map_err(anyhow::Error::msg))
+        .transpose()?;
+    if let Some(e) = &experiment {
+        a.crop = Some(e.data.crop);
+        a.points = Some(e.data.points);
+        a.batch = e.train.batch;
+    }
+    let cfg = if let Some(e) = experiment {
+        e.network
+    } else if let Some(path) = &a.network {
         let text = std::fs::read_to_string(path)
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         NetworkConfig::from_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?

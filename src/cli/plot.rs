@@ -100,6 +100,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             series,
             x_range: None,
             y_range,
+            legend_at_bottom: false,
         };
         let path = out.join(file);
         plot.render(800, 480)

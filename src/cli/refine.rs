@@ -387,6 +387,7 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
         series,
         x_range: Some((0.0, 1.0)),
         y_range: Some((0.0, 100.0)),
+        legend_at_bottom: true,
     }
     .render(720, 480)
     .save_png(&a.out.join("refine.png"))

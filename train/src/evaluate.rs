@@ -300,6 +300,7 @@ pub fn curves_plot(title: &str, groups: &[(&str, Vec<f64>)]) -> LinePlot {
             .collect(),
         x_range: Some((0.0, AUC_MAX_THRESHOLD)),
         y_range: Some((0.0, 1.0)),
+        legend_at_bottom: false,
     }
 }
 
