@@ -44,6 +44,9 @@ pub struct PipelineConfig {
     pub refine_cfg: RefineConfig,
     /// Instances with fewer valid points in the frame get no hypothesis (the authors: 50).
     pub min_points: usize,
+    /// Classes to estimate (the network's training classes; empty = all). Other objects are
+    /// still tracked and mapped.
+    pub classes: Vec<u32>,
 }
 
 impl Default for PipelineConfig {
@@ -55,6 +58,7 @@ impl Default for PipelineConfig {
                 ..RefineConfig::default()
             },
             min_points: 50,
+            classes: Vec::new(),
         }
     }
 }
@@ -202,7 +206,9 @@ impl<'a> Pipeline<'a> {
         for ((label, det), id) in dets.iter().zip(&assoc.ids) {
             let Some(id) = *id else { continue };
             self.last_label.insert(id, *label);
-            if self.map.get(id).is_some_and(|i| i.spawned.is_some()) {
+            if self.map.get(id).is_some_and(|i| i.spawned.is_some())
+                || !(self.cfg.classes.is_empty() || self.cfg.classes.contains(&det.class_id))
+            {
                 continue;
             }
             let valid = det

@@ -158,6 +158,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     };
     let cfg = PipelineConfig {
         refine: method,
+        classes: file
+            .as_ref()
+            .map(|f| f.trained_classes())
+            .unwrap_or_default(),
         ..PipelineConfig::default()
     };
     let mut pipe = Pipeline::new(&models, source, cfg);
