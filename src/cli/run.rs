@@ -332,6 +332,21 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         100.0 * vocap_auc(&sv, AUC_MAX_THRESHOLD),
         sv.len()
     );
+    let summary = json!({
+        "frames": done,
+        "seconds": secs,
+        "instances": pipe.map.instances.len(),
+        "objects_in_view": objects,
+        "spawned_add_or_add_s": multi,
+        "single_view_add_or_add_s": sv,
+        "stage_seconds_per_frame": STAGES
+            .iter()
+            .zip(totals)
+            .map(|(s, t)| (s.to_string(), json!(t / done.max(1) as f64)))
+            .collect::<serde_json::Map<String, serde_json::Value>>(),
+    });
+    write_atomic(&a.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())
+        .map_err(|e| anyhow!(e))?;
     print!("seconds per frame:");
     for (i, s) in STAGES.iter().enumerate() {
         print!(" {s} {:.3};", totals[i] / done.max(1) as f64);
