@@ -18,7 +18,7 @@ use morefusion_data::geometry::Pose;
 use morefusion_data::grids::GridFrame;
 use morefusion_data::models::ObjectModel;
 use morefusion_model::occupancy_voxelize::{
-    DEFAULT_THRESHOLD_VOXELS, NO_POINT, occupancy_voxelize_nearest,
+    DEFAULT_THRESHOLD_VOXELS, NO_POINT, occupancy_voxelize, occupancy_voxelize_nearest,
 };
 use morefusion_model::quaternion::quaternion_to_matrix;
 use nalgebra::{Point3, Quaternion, Translation3, UnitQuaternion};
@@ -40,6 +40,12 @@ pub struct IccConfig {
     pub sdf_weighting: bool,
     /// Added to the signed distances before weighting, metres (ROS: 0, example script: 0.02).
     pub sdf_offset: f64,
+    /// Reward with the occupancy of the model's surface points instead of the surface-weighted
+    /// occupancy of its solid points. The solid voxel centres lie up to a voxel inside the
+    /// surface, which moves the authors' optimum about a voxel towards the camera (measured on
+    /// a rendered box: loss minimum 6-8 mm off with solid points, at the true pose with surface
+    /// points).
+    pub surface_points: bool,
     /// Early stop: over the last `window` iterations the loss changed by less than `tolerance`
     /// each, `passes` times in a row. The authors use a tolerance of 0.009; measured here it
     /// stops two interpenetrating boxes after 18 iterations with 4 of 14.5 mm of penetration
@@ -58,6 +64,7 @@ impl Default for IccConfig {
             threshold_voxels: DEFAULT_THRESHOLD_VOXELS,
             sdf_weighting: true,
             sdf_offset: 0.0,
+            surface_points: true,
             early_stop_window: 10,
             early_stop_tolerance: 0.001,
             early_stop_passes: 3,
@@ -71,13 +78,25 @@ impl Default for IccConfig {
 pub struct IccModel {
     pub points: Vec<Point3<f32>>,
     pub sdf: Vec<f32>,
+    /// Points on the surface (the evaluation points thinned to half a voxel), for the reward
+    /// when [`IccConfig::surface_points`] is set.
+    pub surface: Vec<Point3<f32>>,
 }
 
 impl IccModel {
     pub fn from_object(model: &ObjectModel) -> Self {
         let points = model.solid_grid_points();
         let sdf = points.iter().map(|p| model.signed_distance(p)).collect();
-        Self { points, sdf }
+        let on_surface: Vec<Point3<f64>> = model.points.iter().map(|p| p.cast()).collect();
+        let surface = crate::icp::voxel_downsample(&on_surface, model.pitch() / 2.0)
+            .iter()
+            .map(|p| p.cast())
+            .collect();
+        Self {
+            points,
+            sdf,
+            surface,
+        }
     }
 }
 
@@ -167,6 +186,9 @@ struct Problem {
     points: Vec<f32>,
     /// Signed distance per (object, point), padding copies.
     sdf: Vec<f32>,
+    /// Surface points `[n, ps, 3]` (padding repeats the first), `ps` per object.
+    surface: Vec<f32>,
+    ps: usize,
     origins: Vec<[f64; 3]>,
     pitches: Vec<f64>,
     /// `[n, dim^3]` as f32 0/1.
@@ -236,8 +258,9 @@ impl Problem {
         let inv_pitch: Vec<f32> = self.pitches.iter().map(|&v| 1.0 / v as f32).collect();
         let inv_pitch = Tensor::<1>::from_data(TensorData::new(inv_pitch, [n]), device);
         // Own grids: object i's points in grid i.
-        let own = (world.clone() - origins.clone().reshape([n, 1, 3]))
-            * inv_pitch.clone().reshape([n, 1, 1]);
+        let origins_own = origins.clone().reshape([n, 1, 3]);
+        let inv_pitch_own = inv_pitch.clone().reshape([n, 1, 1]);
+        let own = (world.clone() - origins_own.clone()) * inv_pitch_own.clone();
         let (occ, nearest) = occupancy_voxelize_nearest(own, dim, cfg.threshold_voxels);
         let occ = occ.reshape([n, cells]);
         // Every object's points in every grid, the own block masked out (NaN is skipped).
@@ -269,6 +292,18 @@ impl Problem {
             )
         } else {
             (occ.clone(), occ, occ_o)
+        };
+        let surface = if cfg.surface_points && self.ps > 0 {
+            let sp = Tensor::<3>::from_data(
+                TensorData::new(self.surface.clone(), [n, self.ps, 3]),
+                device,
+            );
+            let rot = quaternion_to_matrix(q.clone());
+            let sw = sp.matmul(rot.swap_dims(1, 2)) + t.clone().reshape([n, 1, 3]);
+            let sv = (sw - origins_own.clone()) * inv_pitch_own.clone();
+            occupancy_voxelize(sv, dim, cfg.threshold_voxels).reshape([n, cells])
+        } else {
+            surface
         };
         let noentry = constant(self.noentry.clone());
         let target = constant(self.target.clone());
@@ -359,6 +394,12 @@ pub fn icc(objects: &[IccObject], cfg: &IccConfig, device: &Device) -> Result<Ic
     let cells = dim * dim * dim;
     let mut points = Vec::with_capacity(n * p * 3);
     let mut sdf = Vec::with_capacity(n * p);
+    let ps = active
+        .iter()
+        .map(|&k| objects[k].model.surface.len())
+        .max()
+        .unwrap_or(0);
+    let mut surface = Vec::with_capacity(n * ps * 3);
     let (mut target, mut noentry) = (Vec::with_capacity(n * cells), Vec::with_capacity(n * cells));
     for &k in &active {
         let o = &objects[k];
@@ -367,6 +408,17 @@ pub fn icc(objects: &[IccObject], cfg: &IccConfig, device: &Device) -> Result<Ic
             let q = o.model.points[i];
             points.extend_from_slice(&[q.x, q.y, q.z]);
             sdf.push(o.model.sdf.get(i).copied().unwrap_or(0.0));
+        }
+        for j in 0..ps {
+            let q = o
+                .model
+                .surface
+                .get(j)
+                .or(o.model.surface.first())
+                .or(o.model.points.first())
+                .copied()
+                .unwrap_or_else(Point3::origin);
+            surface.extend_from_slice(&[q.x, q.y, q.z]);
         }
         target.extend(o.target.iter().map(|&b| b as u8 as f32));
         noentry.extend(o.noentry.iter().map(|&b| b as u8 as f32));
@@ -377,6 +429,8 @@ pub fn icc(objects: &[IccObject], cfg: &IccConfig, device: &Device) -> Result<Ic
         dim,
         points,
         sdf,
+        surface,
+        ps,
         origins: active.iter().map(|&k| objects[k].grid.origin).collect(),
         pitches: active.iter().map(|&k| objects[k].grid.pitch).collect(),
         target_total: target.iter().map(|&v| v as f64).sum(),

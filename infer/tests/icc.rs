@@ -167,19 +167,9 @@ fn interpenetrating_boxes_are_separated_onto_their_observed_surfaces() {
         r.losses[0],
         r.losses.last().unwrap()
     );
-    for (p, t) in r.poses.iter().zip([ta, tb]) {
-        eprintln!(
-            "  translation error {:.1} mm {:?}, rotation error {:.2} deg",
-            (p.translation.vector - t.translation.vector).norm() * 1e3,
-            (cam_to_world.rotation * (p.translation.vector - t.translation.vector) * 1e3)
-                .map(|v| (v * 10.0).round() / 10.0),
-            p.rotation.angle_to(&t.rotation).to_degrees()
-        );
-    }
     assert!(after <= 0.1 * before, "penetration {before} -> {after}");
-    // ICC alone leaves both boxes about 6 mm towards the camera (the observed surface voxels
-    // are matched at voxel resolution, 6.3 mm here); ICP on the observed points then lands them.
-    assert!(ea < 0.012 && eb < 0.012, "ICC ADD {ea} / {eb}");
+    assert!(ea < 0.005 && eb < 0.005, "ICC ADD {ea} / {eb}");
+    // ICP on the observed points after ICC keeps them there.
     let cloud = frame.cloud();
     for (k, (pose, truth)) in r.poses.iter().zip([ta, tb]).enumerate() {
         let observed: Vec<Point3<f64>> = (0..frame.label.len())
@@ -246,6 +236,7 @@ fn bad_input_leaves_objects_unrefined_and_never_yields_nan() {
     let empty_model = IccModel {
         points: vec![],
         sdf: vec![],
+        surface: vec![],
     };
     let frame = view(&[(m, Pose::identity())]);
     let truth = frame.instances[0].cad_to_cam;

@@ -87,7 +87,7 @@ fn refinement_lowers_the_error_of_perturbed_poses() {
         "mean ADD (mm) none {:.1}, icp {:.1}, icc {:.1}, icc+icp {:.1}",
         mean[0], mean[1], mean[2], mean[3]
     );
-    assert!(mean[2] < mean[0], "ICC did not help: {mean:?}");
+    assert!(mean[2] < 0.6 * mean[0], "ICC did not help: {mean:?}");
     assert!(mean[1] < 0.6 * mean[0], "ICP did not help: {mean:?}");
     assert!(mean[3] < 0.6 * mean[0], "ICC+ICP did not help: {mean:?}");
     assert!("icc+icp".parse::<Method>().is_ok());

@@ -345,8 +345,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .map(|(s, t)| (s.to_string(), json!(t / done.max(1) as f64)))
             .collect::<serde_json::Map<String, serde_json::Value>>(),
     });
-    write_atomic(&a.out.join("summary.json"), serde_json::to_string_pretty(&summary)?.as_bytes())
-        .map_err(|e| anyhow!(e))?;
+    write_atomic(
+        &a.out.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )
+    .map_err(|e| anyhow!(e))?;
     print!("seconds per frame:");
     for (i, s) in STAGES.iter().enumerate() {
         print!(" {s} {:.3};", totals[i] / done.max(1) as f64);
