@@ -13,7 +13,7 @@
 //! Parameters per object: an unnormalised quaternion (w, x, y, z) and a translation, camera
 //! frame, updated by Adam (0.01 and 0.001) on gradients from Burn autodiff.
 
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Device, Int, Tensor, TensorData};
 use morefusion_data::geometry::Pose;
 use morefusion_data::grids::GridFrame;
 use morefusion_data::models::ObjectModel;
@@ -186,6 +186,8 @@ struct Problem {
     points: Vec<f32>,
     /// Signed distance per (object, point), padding copies.
     sdf: Vec<f32>,
+    /// Largest distance of an object's points from its CAD origin, metres.
+    radius: Vec<f64>,
     /// Surface points `[n, ps, 3]` (padding repeats the first), `ps` per object.
     surface: Vec<f32>,
     ps: usize,
@@ -263,18 +265,50 @@ impl Problem {
         let own = (world.clone() - origins_own.clone()) * inv_pitch_own.clone();
         let (occ, nearest) = occupancy_voxelize_nearest(own, dim, cfg.threshold_voxels);
         let occ = occ.reshape([n, cells]);
-        // Every object's points in every grid, the own block masked out (NaN is skipped).
-        let all = world.reshape([1, n * p, 3]).expand([n, n * p, 3]);
-        let mut mask = vec![0f32; n * n * p * 3];
-        for i in 0..n {
-            for k in 0..p * 3 {
-                mask[(i * n * p + i * p) * 3 + k] = f32::NAN;
-            }
-        }
-        let mask = Tensor::<3>::from_data(TensorData::new(mask, [n, n * p, 3]), device);
-        let others = (all - origins.reshape([n, 1, 3])) * inv_pitch.reshape([n, 1, 1]) + mask;
-        let (occ_o, nearest_o) = occupancy_voxelize_nearest(others, dim, cfg.threshold_voxels);
-        let occ_o = occ_o.reshape([n, cells]);
+        // The other objects' points in each grid: only objects whose bounding sphere reaches
+        // the grid (plus the truncation) take part, gathered per grid and padded with a NaN
+        // row (skipped by the voxelisation).
+        let lists: Vec<Vec<usize>> = (0..n)
+            .map(|i| {
+                let margin = (0.5 + cfg.threshold_voxels) * self.pitches[i];
+                let lo = self.origins[i].map(|o| o - margin);
+                let hi = self.origins[i].map(|o| o + (dim as f64 - 1.0) * self.pitches[i] + margin);
+                (0..n)
+                    .filter(|&j| {
+                        let c = &params[j * 7 + 4..j * 7 + 7];
+                        let d2: f64 = (0..3)
+                            .map(|a| {
+                                let v = c[a].clamp(lo[a], hi[a]) - c[a];
+                                v * v
+                            })
+                            .sum();
+                        j != i && d2 <= self.radius[j] * self.radius[j]
+                    })
+                    .flat_map(|j| (j * p..(j + 1) * p).collect::<Vec<_>>())
+                    .collect()
+            })
+            .collect();
+        let m = lists.iter().map(Vec::len).max().unwrap_or(0);
+        let (occ_o, nearest_o) = if m == 0 {
+            (
+                Tensor::<2>::zeros([n, cells], device),
+                vec![NO_POINT; n * cells],
+            )
+        } else {
+            let pad = n * p; // index of the NaN row
+            let idx: Vec<i64> = lists
+                .iter()
+                .flat_map(|l| (0..m).map(move |k| l.get(k).copied().unwrap_or(pad) as i64))
+                .collect();
+            let nan = Tensor::<2>::from_data(TensorData::new(vec![f32::NAN; 3], [1, 3]), device);
+            let ext = Tensor::cat(vec![world.reshape([n * p, 3]), nan], 0);
+            let gathered = ext
+                .select(0, Tensor::<1, Int>::from_data(TensorData::new(idx, [n * m]), device))
+                .reshape([n, m, 3]);
+            let others = (gathered - origins.reshape([n, 1, 3])) * inv_pitch.reshape([n, 1, 1]);
+            let (o, near) = occupancy_voxelize_nearest(others, dim, cfg.threshold_voxels);
+            (o.reshape([n, cells]), near)
+        };
 
         let constant = |v: Vec<f32>| Tensor::<2>::from_data(TensorData::new(v, [n, cells]), device);
         let (interior, surface, other_interior) = if cfg.sdf_weighting {
@@ -284,7 +318,8 @@ impl Problem {
                 sdf_offset: 0.0,
                 ..cfg.clone()
             };
-            let (w_in_o, _) = self.weights(&nearest_o, n, &no_offset, |_, k| self.sdf[k]);
+            let (w_in_o, _) =
+                self.weights(&nearest_o, n, &no_offset, |g, k| self.sdf[lists[g][k]]);
             (
                 occ.clone() * constant(w_in),
                 occ * constant(w_surf),
@@ -431,6 +466,17 @@ pub fn icc(objects: &[IccObject], cfg: &IccConfig, device: &Device) -> Result<Ic
         sdf,
         surface,
         ps,
+        radius: active
+            .iter()
+            .map(|&k| {
+                objects[k]
+                    .model
+                    .points
+                    .iter()
+                    .map(|q| q.coords.norm() as f64)
+                    .fold(0.0, f64::max)
+            })
+            .collect(),
         origins: active.iter().map(|&k| objects[k].grid.origin).collect(),
         pitches: active.iter().map(|&k| objects[k].grid.pitch).collect(),
         target_total: target.iter().map(|&v| v as f64).sum(),
