@@ -20,8 +20,9 @@ pub const PIXEL_STRIDE: u32 = 2;
 /// under the 1 cm background voxel, so every voxel near a surface is still crossed.
 pub const FREE_RAY_STRIDE: u32 = 4;
 /// Length of the free-space rays before their endpoint, metres: more than half the largest
-/// object grid (32 x 1 cm). OctoMap casts whole rays; the grids never look further.
-pub const FREE_BAND: f64 = 0.3;
+/// object grid (16 x 1 cm from its centre). OctoMap casts whole rays; the grids never look
+/// further from a surface.
+pub const FREE_BAND: f64 = 0.2;
 
 /// One object instance of the map.
 #[derive(Debug, Clone)]

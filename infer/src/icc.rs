@@ -303,7 +303,10 @@ impl Problem {
             let nan = Tensor::<2>::from_data(TensorData::new(vec![f32::NAN; 3], [1, 3]), device);
             let ext = Tensor::cat(vec![world.reshape([n * p, 3]), nan], 0);
             let gathered = ext
-                .select(0, Tensor::<1, Int>::from_data(TensorData::new(idx, [n * m]), device))
+                .select(
+                    0,
+                    Tensor::<1, Int>::from_data(TensorData::new(idx, [n * m]), device),
+                )
                 .reshape([n, m, 3]);
             let others = (gathered - origins.reshape([n, 1, 3])) * inv_pitch.reshape([n, 1, 1]);
             let (o, near) = occupancy_voxelize_nearest(others, dim, cfg.threshold_voxels);
@@ -318,8 +321,7 @@ impl Problem {
                 sdf_offset: 0.0,
                 ..cfg.clone()
             };
-            let (w_in_o, _) =
-                self.weights(&nearest_o, n, &no_offset, |g, k| self.sdf[lists[g][k]]);
+            let (w_in_o, _) = self.weights(&nearest_o, n, &no_offset, |g, k| self.sdf[lists[g][k]]);
             (
                 occ.clone() * constant(w_in),
                 occ * constant(w_surf),

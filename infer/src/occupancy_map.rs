@@ -46,11 +46,27 @@ const MAX_DENSE_CELLS: usize = 1 << 26;
 /// Integer voxel coordinates.
 pub type Key = [i32; 3];
 
-/// One occupancy map of a fixed resolution (world frame, metres).
+/// Side of a voxel block, voxels: the map hashes 8^3 blocks and indexes voxels inside them.
+const BLOCK: i32 = 8;
+const BLOCK_CELLS: usize = (BLOCK * BLOCK * BLOCK) as usize;
+/// Log-odds of a voxel never updated.
+const UNKNOWN: f32 = f32::NAN;
+
+fn split(k: Key) -> (Key, usize) {
+    let b = k.map(|v| v.div_euclid(BLOCK));
+    let l = k.map(|v| v.rem_euclid(BLOCK) as usize);
+    (b, (l[0] * BLOCK as usize + l[1]) * BLOCK as usize + l[2])
+}
+
+/// One occupancy map of a fixed resolution (world frame, metres): log-odds in hashed blocks
+/// of 8^3 voxels (NaN = unknown).
 #[derive(Debug, Clone)]
 pub struct OccupancyMap {
     pub resolution: f64,
-    cells: HashMap<Key, f32, Build>,
+    index: HashMap<Key, usize, Build>,
+    blocks: Vec<[f32; BLOCK_CELLS]>,
+    /// The block of the last update, a cache for spatially coherent updates.
+    last: Option<(Key, usize)>,
     hit: f32,
     miss: f32,
     min: f32,
@@ -61,7 +77,9 @@ impl OccupancyMap {
     pub fn new(resolution: f64) -> Self {
         Self {
             resolution,
-            cells: HashMap::default(),
+            index: HashMap::default(),
+            blocks: Vec::new(),
+            last: None,
             hit: logit(PROB_HIT),
             miss: logit(PROB_MISS),
             min: logit(CLAMP_MIN),
@@ -87,30 +105,51 @@ impl OccupancyMap {
 
     /// Number of known voxels.
     pub fn len(&self) -> usize {
-        self.cells.len()
+        self.blocks
+            .iter()
+            .map(|b| b.iter().filter(|v| !v.is_nan()).count())
+            .sum()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.cells.is_empty()
+        self.len() == 0
+    }
+
+    fn log_odds(&self, k: Key) -> Option<f32> {
+        let (b, i) = split(k);
+        let v = self.blocks[*self.index.get(&b)?][i];
+        (!v.is_nan()).then_some(v)
     }
 
     /// Occupancy probability of the voxel holding `p`, `None` when unknown.
     pub fn probability(&self, p: &Point3<f64>) -> Option<f64> {
-        self.cells
-            .get(&self.key(p))
-            .map(|&l| 1.0 - 1.0 / (1.0 + (l as f64).exp()))
+        self.log_odds(self.key(p))
+            .map(|l| 1.0 - 1.0 / (1.0 + (l as f64).exp()))
     }
 
     /// Whether the clamped maximum is reached (at least five net hits with the defaults).
     pub fn is_certain(&self, p: &Point3<f64>) -> bool {
-        self.cells
-            .get(&self.key(p))
-            .is_some_and(|&l| l >= self.max - 1e-4)
+        self.log_odds(self.key(p))
+            .is_some_and(|l| l >= self.max - 1e-4)
     }
 
     fn update(&mut self, k: Key, delta: f32) {
-        let v = self.cells.entry(k).or_insert(0.0);
-        *v = (*v + delta).clamp(self.min, self.max);
+        let (b, i) = split(k);
+        let slot = match self.last {
+            Some((lb, s)) if lb == b => s,
+            _ => {
+                let next = self.blocks.len();
+                let s = *self.index.entry(b).or_insert(next);
+                if s == next {
+                    self.blocks.push([UNKNOWN; BLOCK_CELLS]);
+                }
+                self.last = Some((b, s));
+                s
+            }
+        };
+        let v = &mut self.blocks[slot][i];
+        let old = if v.is_nan() { 0.0 } else { *v };
+        *v = (old + delta).clamp(self.min, self.max);
     }
 
     /// Integrates one scan: `endpoints` are marked occupied; with `free_rays`, the voxels the
@@ -207,7 +246,6 @@ impl OccupancyMap {
                 mark(self.key(b), &mut seen);
             }
         }
-        self.cells.reserve(free.len() + hits.len());
         for k in free {
             self.update(k, self.miss);
         }
@@ -269,11 +307,21 @@ impl OccupancyMap {
     /// Centres of the voxels at or above `threshold` probability.
     pub fn occupied_centres(&self, threshold: f64) -> Vec<Point3<f64>> {
         let l = logit(threshold);
-        self.cells
-            .iter()
-            .filter(|(_, v)| **v >= l)
-            .map(|(k, _)| self.centre(k))
-            .collect()
+        let mut out = Vec::new();
+        for (b, &slot) in &self.index {
+            for (i, &v) in self.blocks[slot].iter().enumerate() {
+                if v >= l {
+                    let n = BLOCK as usize;
+                    let k = [
+                        b[0] * BLOCK + (i / (n * n)) as i32,
+                        b[1] * BLOCK + ((i / n) % n) as i32,
+                        b[2] * BLOCK + (i % n) as i32,
+                    ];
+                    out.push(self.centre(&k));
+                }
+            }
+        }
+        out
     }
 }
 
