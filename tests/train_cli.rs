@@ -127,16 +127,7 @@ fn train_eval_export_predict_round_trip() {
         Arc::new(ModelSet::procedural()),
     );
     let meta = FrameMeta::read(std::path::Path::new(&file("meta.json"))).unwrap();
-    let instances = meta
-        .instances
-        .iter()
-        .map(|i| Instance {
-            id: i.instance_id,
-            class_id: i.class_id,
-            cad_to_cam: i.cad_to_cam,
-            visibility: Some(i.visibility),
-        })
-        .collect();
+    let instances = meta.instances.iter().map(Instance::from_meta).collect();
     let frame = read_loose_frame(
         file("color.png").as_ref(),
         file("depth.png").as_ref(),

@@ -25,6 +25,18 @@ pub struct Instance {
     pub visibility: Option<f64>,
 }
 
+impl Instance {
+    /// The instance of a generated frame's `meta.json` entry.
+    pub fn from_meta(m: &crate::format::InstanceMeta) -> Self {
+        Self {
+            id: m.instance_id,
+            class_id: m.class_id,
+            cad_to_cam: m.cad_to_cam,
+            visibility: Some(m.visibility),
+        }
+    }
+}
+
 /// An RGB-D frame with labels, camera and ground truth.
 #[derive(Debug, Clone)]
 pub struct Frame {
@@ -177,16 +189,7 @@ impl ClutteredYcb {
                 .collect(),
             label: label.data,
             cam_to_world: Some(meta.cam_to_world),
-            instances: meta
-                .instances
-                .iter()
-                .map(|i| Instance {
-                    id: i.instance_id,
-                    class_id: i.class_id,
-                    cad_to_cam: i.cad_to_cam,
-                    visibility: Some(i.visibility),
-                })
-                .collect(),
+            instances: meta.instances.iter().map(Instance::from_meta).collect(),
             layout: Some(layout),
         };
         f.validate(&meta_path)?;

@@ -13,8 +13,8 @@ use morefusion_data::geometry::Pose;
 use morefusion_data::grids::{GridFrame, ObservedGrids};
 use morefusion_data::models::{GRID_DIM, ModelSet};
 use morefusion_train::predict::Predictor;
-use nalgebra::{Point3, Translation3, Unit, UnitQuaternion, Vector3};
-use rand::{RngExt, SeedableRng};
+use nalgebra::Point3;
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -145,24 +145,6 @@ impl<'a> Pipeline<'a> {
             .grids(id, gf, cam_to_world, &|i, p| self.inside_spawned(i, p))
     }
 
-    fn perturbed(&mut self, truth: &Pose, translation: f64, rotation_deg: f64) -> Pose {
-        let d = translation;
-        let axis = Unit::new_normalize(Vector3::new(
-            self.rng.random_range(-1.0..1.0),
-            self.rng.random_range(-1.0..1.0),
-            self.rng.random_range(-1.0..1.0f64),
-        ));
-        let t = Vector3::new(
-            self.rng.random_range(-d..=d),
-            self.rng.random_range(-d..=d),
-            self.rng.random_range(-d..=d),
-        );
-        Pose::from_parts(
-            Translation3::from(truth.translation.vector + t),
-            UnitQuaternion::from_axis_angle(&axis, rotation_deg.to_radians()) * truth.rotation,
-        )
-    }
-
     /// Processes one frame with its camera pose.
     pub fn process(&mut self, frame: &Frame, cam_to_world: &Pose) -> FrameReport {
         let mut seconds = [0.0; 5];
@@ -241,7 +223,7 @@ impl<'a> Pipeline<'a> {
                 } => {
                     let (tr, rd) = (*translation, *rotation_deg);
                     let truth = frame.instances[k].cad_to_cam;
-                    self.perturbed(&truth, tr, rd)
+                    crate::refine::perturb(&truth, tr, rd, &mut self.rng)
                 }
             };
             hyps.push((

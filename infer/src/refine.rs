@@ -52,6 +52,28 @@ impl FromStr for Method {
     }
 }
 
+/// `pose` disturbed as a network might err: each translation axis by up to `translation`
+/// metres (uniform), then a rotation of `rotation_deg` about a uniformly drawn axis (camera
+/// frame).
+pub fn perturb(pose: &Pose, translation: f64, rotation_deg: f64, rng: &mut impl rand::Rng) -> Pose {
+    use rand::RngExt;
+    let d = translation;
+    let axis = nalgebra::Unit::new_normalize(nalgebra::Vector3::new(
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0f64),
+    ));
+    let t = nalgebra::Vector3::new(
+        rng.random_range(-d..=d),
+        rng.random_range(-d..=d),
+        rng.random_range(-d..=d),
+    );
+    Pose::from_parts(
+        nalgebra::Translation3::from(pose.translation.vector + t),
+        nalgebra::UnitQuaternion::from_axis_angle(&axis, rotation_deg.to_radians()) * pose.rotation,
+    )
+}
+
 /// One pose hypothesis of a frame's instance.
 #[derive(Debug, Clone, Copy)]
 pub struct Hypothesis {

@@ -5,7 +5,6 @@ use std::time::Instant;
 
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
-use morefusion_model::device::DeviceChoice;
 use morefusion_model::input::synthetic_batch;
 use morefusion_model::loss::{CONFIDENCE_LAMBDA, pose_loss};
 use morefusion_model::network::NetworkConfig;
@@ -85,12 +84,7 @@ pub fn run(mut a: Args) -> anyhow::Result<()> {
     let paper = a.preset.starts_with("paper");
     let crop = a.crop.unwrap_or(if paper { 256 } else { 128 });
     let points = a.points.unwrap_or(if paper { 1000 } else { 500 });
-    let device = a
-        .device
-        .parse::<DeviceChoice>()
-        .map_err(anyhow::Error::msg)?
-        .device()
-        .map_err(anyhow::Error::msg)?;
+    let device = super::device(&a.device)?;
     let iters = a.iters.max(1);
     let net = cfg.init(&device);
     println!(

@@ -5,7 +5,6 @@ use std::sync::Arc;
 
 use anyhow::anyhow;
 use morefusion_data::grids::OccupancyCase;
-use morefusion_model::device::DeviceChoice;
 use morefusion_train::checkpoint::NetworkFile;
 use morefusion_train::config::DatasetFormat;
 use morefusion_train::evaluate::{OCCLUDED_VISIBILITY, evaluate, table, write_outputs};
@@ -48,12 +47,7 @@ pub struct Args {
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let file = NetworkFile::read(&a.checkpoint).map_err(|e| anyhow!(e))?;
-    let device = a
-        .device
-        .parse::<DeviceChoice>()
-        .map_err(anyhow::Error::msg)?
-        .device()
-        .map_err(anyhow::Error::msg)?;
+    let device = super::device(&a.device)?;
     let net = file
         .network(&device)
         .map_err(|e| anyhow!("{}: {e}", a.checkpoint.display()))?;

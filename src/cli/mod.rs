@@ -56,6 +56,14 @@ pub enum Command {
     Models(models::Args),
 }
 
+/// The Burn device of a `--device cpu|wgpu` option.
+fn device(name: &str) -> anyhow::Result<burn::tensor::Device> {
+    name.parse::<morefusion_model::device::DeviceChoice>()
+        .map_err(anyhow::Error::msg)?
+        .device()
+        .map_err(anyhow::Error::msg)
+}
+
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Demo(a) => demo::run(a),

@@ -10,7 +10,6 @@ use morefusion_data::frame::{Instance, read_loose_frame};
 use morefusion_data::geometry::{Intrinsics, pose_to_rows, quat_to_wxyz};
 use morefusion_data::grids::OccupancyCase;
 use morefusion_data::visualize::{label_color, pose_overlay};
-use morefusion_model::device::DeviceChoice;
 use morefusion_train::checkpoint::NetworkFile;
 use morefusion_train::predict::{Outcome, Predictor};
 use serde_json::json;
@@ -58,16 +57,7 @@ fn camera(
     if spec.ends_with(".json") || p.is_file() {
         let meta = FrameMeta::read(p).map_err(|e| anyhow!(e))?;
         let intr = meta.intrinsics().map_err(|e| anyhow!("{spec}: {e}"))?;
-        let instances = meta
-            .instances
-            .iter()
-            .map(|i| Instance {
-                id: i.instance_id,
-                class_id: i.class_id,
-                cad_to_cam: i.cad_to_cam,
-                visibility: Some(i.visibility),
-            })
-            .collect();
+        let instances = meta.instances.iter().map(Instance::from_meta).collect();
         return Ok((intr, meta.depth_scale, Some(instances)));
     }
     let v: Vec<f64> = spec
@@ -95,12 +85,7 @@ fn camera(
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let file = NetworkFile::read(&a.model).map_err(|e| anyhow!(e))?;
-    let device = a
-        .device
-        .parse::<DeviceChoice>()
-        .map_err(anyhow::Error::msg)?
-        .device()
-        .map_err(anyhow::Error::msg)?;
+    let device = super::device(&a.device)?;
     let net = file
         .network(&device)
         .map_err(|e| anyhow!("{}: {e}", a.model.display()))?;

@@ -8,19 +8,20 @@ use std::sync::Arc;
 use anyhow::{Context, anyhow};
 use burn::tensor::Device;
 use indicatif::{ProgressBar, ProgressStyle};
-use morefusion_data::geometry::{Pose, pose_from_rows, pose_to_rows};
+use morefusion_data::geometry::{pose_from_rows, pose_to_rows};
 use morefusion_data::grids::OccupancyCase;
 use morefusion_data::metrics::{AUC_MAX_THRESHOLD, PoseErrors, vocap_auc};
 use morefusion_data::models::ModelSet;
 use morefusion_data::plot::{LinePlot, PALETTE, Series};
-use morefusion_infer::refine::{Hypothesis, IccModels, Method, RefineConfig, refine_frame};
+use morefusion_infer::refine::{
+    Hypothesis, IccModels, Method, RefineConfig, perturb, refine_frame,
+};
 use morefusion_train::checkpoint::{NetworkFile, write_atomic};
 use morefusion_train::config::DatasetFormat;
-use morefusion_train::predict::{Outcome, Predictor};
+use morefusion_train::predict::Outcome;
 use morefusion_train::source::open_split;
 use morefusion_train::trainer::println_above;
-use nalgebra::{Translation3, Unit, UnitQuaternion, Vector3};
-use rand::{RngExt, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 
@@ -186,20 +187,11 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
     });
     let list =
         open_split(DatasetFormat::ClutteredYcb, &a.dataset, &a.split).map_err(|e| anyhow!(e))?;
-    let predictor = match &network {
-        Some(f) => {
-            let device = Device::flex();
-            let net = f.network(&device).map_err(|e| anyhow!(e))?;
-            Some(Predictor::new(
-                &net,
-                device,
-                f.sample_config(),
-                OccupancyCase::EmptyNontarget,
-                models.clone(),
-            ))
-        }
-        None => None,
-    };
+    let predictor = network
+        .as_ref()
+        .map(|f| f.cpu_predictor(models.clone(), OccupancyCase::EmptyNontarget))
+        .transpose()
+        .map_err(|e| anyhow!(e))?;
     let classes = network
         .as_ref()
         .map(|f| f.trained_classes())
@@ -250,31 +242,15 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
                 .collect(),
             None => targets
                 .iter()
-                .map(|t| {
-                    let d = a.perturb_translation;
-                    let axis = Unit::new_normalize(Vector3::new(
-                        rng.random_range(-1.0..1.0),
-                        rng.random_range(-1.0..1.0),
-                        rng.random_range(-1.0..1.0f64),
-                    ));
-                    let delta = Pose::from_parts(
-                        Translation3::new(
-                            rng.random_range(-d..=d),
-                            rng.random_range(-d..=d),
-                            rng.random_range(-d..=d),
-                        ),
-                        UnitQuaternion::from_axis_angle(&axis, a.perturb_rotation.to_radians()),
-                    );
-                    Hypothesis {
-                        instance_id: t.id,
-                        class_id: t.class_id,
-                        pose: Pose::from_parts(
-                            Translation3::from(
-                                t.cad_to_cam.translation.vector + delta.translation.vector,
-                            ),
-                            delta.rotation * t.cad_to_cam.rotation,
-                        ),
-                    }
+                .map(|t| Hypothesis {
+                    instance_id: t.id,
+                    class_id: t.class_id,
+                    pose: perturb(
+                        &t.cad_to_cam,
+                        a.perturb_translation,
+                        a.perturb_rotation,
+                        &mut rng,
+                    ),
                 })
                 .collect(),
         };

@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{Context, anyhow};
-use burn::tensor::Device;
 use indicatif::{ProgressBar, ProgressStyle};
 use morefusion_data::frame::ClutteredYcb;
 use morefusion_data::geometry::{Pose, pose_to_rows};
@@ -17,7 +16,6 @@ use morefusion_data::visualize::{label_color, pose_overlay};
 use morefusion_infer::pipeline::{Pipeline, PipelineConfig, PoseSource, STAGES};
 use morefusion_infer::refine::Method;
 use morefusion_train::checkpoint::{NetworkFile, write_atomic};
-use morefusion_train::predict::Predictor;
 use morefusion_train::trainer::println_above;
 use serde_json::json;
 
@@ -134,20 +132,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             morefusion_data::models::ModelSource::Procedural => ModelSet::procedural(),
         },
     });
-    let predictor = match &file {
-        Some(f) => {
-            let device = Device::flex();
-            let net = f.network(&device).map_err(|e| anyhow!(e))?;
-            Some(Predictor::new(
-                &net,
-                device,
-                f.sample_config(),
-                OccupancyCase::EmptyNontarget,
-                models.clone(),
-            ))
-        }
-        None => None,
-    };
+    let predictor = file
+        .as_ref()
+        .map(|f| f.cpu_predictor(models.clone(), OccupancyCase::EmptyNontarget))
+        .transpose()
+        .map_err(|e| anyhow!(e))?;
     let source = match &predictor {
         Some(p) => PoseSource::Network(p),
         None => PoseSource::PerturbedTruth {

@@ -3,7 +3,6 @@
 use std::path::PathBuf;
 
 use anyhow::anyhow;
-use morefusion_model::device::DeviceChoice;
 use morefusion_train::config::TrainConfig;
 use morefusion_train::trainer::{TrainOptions, train};
 
@@ -60,12 +59,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 .unwrap_or_else(|| "run".into()),
         )
     });
-    let device = a
-        .device
-        .parse::<DeviceChoice>()
-        .map_err(anyhow::Error::msg)?
-        .device()
-        .map_err(anyhow::Error::msg)?;
+    let device = super::device(&a.device)?;
     let kind = match cfg.network {
         morefusion_model::network::NetworkConfig::MoreFusion(_) => "MoreFusion",
         morefusion_model::network::NetworkConfig::DenseFusion(_) => "DenseFusion*",
