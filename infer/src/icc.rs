@@ -254,7 +254,8 @@ impl Problem {
         let rot = quaternion_to_matrix(q.clone()); // [n, 3, 3]
         let pts = Tensor::<3>::from_data(TensorData::new(self.points.clone(), [n, p, 3]), device);
         // Camera-frame points of every object: x R^T + t, [n, p, 3].
-        let world = pts.matmul(rot.swap_dims(1, 2)) + t.clone().reshape([n, 1, 3]);
+        let rot_t = rot.swap_dims(1, 2);
+        let world = pts.matmul(rot_t.clone()) + t.clone().reshape([n, 1, 3]);
         let origins: Vec<f32> = self.origins.iter().flatten().map(|&v| v as f32).collect();
         let origins = Tensor::<2>::from_data(TensorData::new(origins, [n, 3]), device);
         let inv_pitch: Vec<f32> = self.pitches.iter().map(|&v| 1.0 / v as f32).collect();
@@ -335,8 +336,7 @@ impl Problem {
                 TensorData::new(self.surface.clone(), [n, self.ps, 3]),
                 device,
             );
-            let rot = quaternion_to_matrix(q.clone());
-            let sw = sp.matmul(rot.swap_dims(1, 2)) + t.clone().reshape([n, 1, 3]);
+            let sw = sp.matmul(rot_t) + t.clone().reshape([n, 1, 3]);
             let sv = (sw - origins_own.clone()) * inv_pitch_own.clone();
             occupancy_voxelize(sv, dim, cfg.threshold_voxels).reshape([n, cells])
         } else {

@@ -128,21 +128,26 @@ impl<'a> Pipeline<'a> {
     }
 
     /// Whether world point `p` lies inside a spawned object other than `id`.
-    fn inside_spawned(&self, id: u32, p: &Point3<f64>) -> bool {
-        self.map.instances.iter().any(|inst| {
-            inst.id != id
-                && inst.spawned.is_some_and(|pose| {
-                    self.models
-                        .get(inst.class_id)
-                        .is_some_and(|m| m.solid_occupancy().contains(&(pose.inverse() * p)))
-                })
-        })
-    }
-
-    /// The map grids of instance `id` in the camera of `cam_to_world`, in grid frame `gf`.
+    /// The map grids of instance `id` in the camera of `cam_to_world`, in grid frame `gf`;
+    /// voxels inside spawned objects other than `id` count as other objects' space.
     fn map_grids(&self, id: u32, gf: &GridFrame, cam_to_world: &Pose) -> ObservedGrids {
-        self.map
-            .grids(id, gf, cam_to_world, &|i, p| self.inside_spawned(i, p))
+        // World -> CAD of every spawned object, once per query rather than once per voxel.
+        let spawned: Vec<(u32, &morefusion_data::grids::SolidGrid, Pose)> = self
+            .map
+            .instances
+            .iter()
+            .filter_map(|inst| {
+                let pose = inst.spawned?;
+                let m = self.models.get(inst.class_id)?;
+                Some((inst.id, m.solid_occupancy(), pose.inverse()))
+            })
+            .collect();
+        let inside = |i: u32, p: &Point3<f64>| {
+            spawned
+                .iter()
+                .any(|(sid, solid, to_cad)| *sid != i && solid.contains(&(to_cad * p)))
+        };
+        self.map.grids(id, gf, cam_to_world, &inside)
     }
 
     /// Processes one frame with its camera pose.
