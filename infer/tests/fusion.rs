@@ -1,51 +1,18 @@
 //! Object-level fusion, association and the multi-view pipeline on rendered and generated views.
 
-use morefusion_data::frame::{ClutteredYcb, Frame, Instance};
+mod common;
+
+use morefusion_data::frame::{ClutteredYcb, Frame};
 use morefusion_data::generate::{GenerateOptions, GeneratorConfig, generate};
-use morefusion_data::geometry::{Intrinsics, Pose, look_at};
+use morefusion_data::geometry::Pose;
 use morefusion_data::metrics::PoseErrors;
-use morefusion_data::models::{GRID_DIM, ModelSet, ObjectModel};
-use morefusion_data::render::{Light, RenderObject, render};
+use morefusion_data::models::{GRID_DIM, ModelSet};
 use morefusion_infer::association::{associate, detections_from_labels};
 use morefusion_infer::fusion::MultiInstanceMap;
 use morefusion_infer::pipeline::{Pipeline, PipelineConfig, PoseSource};
-use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Point3, Translation3, UnitQuaternion};
 
-fn view(objects: &[(&ObjectModel, Pose)], eye: Point3<f64>) -> (Frame, Pose) {
-    let intr = Intrinsics::default();
-    let cam_to_world = look_at(&eye, &Point3::origin(), &Vector3::z()).unwrap();
-    let world_to_cam = cam_to_world.inverse();
-    let ro: Vec<RenderObject> = objects
-        .iter()
-        .enumerate()
-        .map(|(i, (m, p))| RenderObject {
-            mesh: &m.mesh,
-            pose: world_to_cam * p,
-            instance_id: i as u16 + 1,
-        })
-        .collect();
-    let out = render(&intr, &ro, None, &Light::default());
-    let frame = Frame {
-        id: "view".into(),
-        intrinsics: intr,
-        rgb: out.rgb,
-        depth: out.depth,
-        label: out.label,
-        cam_to_world: Some(cam_to_world),
-        instances: objects
-            .iter()
-            .enumerate()
-            .map(|(i, (m, p))| Instance {
-                id: i as u16 + 1,
-                class_id: m.class.id,
-                cad_to_cam: world_to_cam * p,
-                visibility: None,
-            })
-            .collect(),
-        layout: None,
-    };
-    (frame, cam_to_world)
-}
+use common::view_from as view;
 
 fn step(
     map: &mut MultiInstanceMap,

@@ -1,12 +1,13 @@
 //! ICC on rendered views of procedural objects: interpenetrating boxes are separated back onto
 //! their observed surfaces, an object in observed free space is pushed out, bad input is safe.
 
+mod common;
+
 use burn::tensor::Device;
-use morefusion_data::frame::{Frame, Instance};
-use morefusion_data::geometry::{Intrinsics, Pose, look_at};
+use morefusion_data::frame::Frame;
+use morefusion_data::geometry::{Intrinsics, Pose};
 use morefusion_data::grids::{GridFrame, observed_grids};
 use morefusion_data::models::{GRID_DIM, ModelSet, ObjectModel};
-use morefusion_data::render::{Light, RenderObject, render};
 use morefusion_infer::icc::{IccConfig, IccModel, IccObject, icc};
 use morefusion_infer::icp::{IcpConfig, icp};
 use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
@@ -14,51 +15,16 @@ use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
 /// The sugar box: a plain cuboid 9 x 17.5 x 4.5 cm.
 const BOX_CLASS: u32 = 3;
 
+/// World = camera-looking-down frame; objects near the world origin, camera 0.6 m away.
+const EYE: [f64; 3] = [0.0, -0.35, 0.5];
+
 fn camera() -> (Intrinsics, Pose) {
-    let intr = Intrinsics::default();
-    // World = camera-looking-down frame; objects near the world origin, camera 0.6 m away.
-    let cam_to_world = look_at(
-        &Point3::new(0.0, -0.35, 0.5),
-        &Point3::origin(),
-        &Vector3::z(),
-    )
-    .unwrap();
-    (intr, cam_to_world)
+    common::camera_at(Point3::from(EYE))
 }
 
 /// Renders `objects` (model, cad-to-world) and returns the frame (camera frame poses).
 fn view(objects: &[(&ObjectModel, Pose)]) -> Frame {
-    let (intr, cam_to_world) = camera();
-    let world_to_cam = cam_to_world.inverse();
-    let render_objects: Vec<RenderObject> = objects
-        .iter()
-        .enumerate()
-        .map(|(i, (m, pose))| RenderObject {
-            mesh: &m.mesh,
-            pose: world_to_cam * pose,
-            instance_id: i as u16 + 1,
-        })
-        .collect();
-    let out = render(&intr, &render_objects, None, &Light::default());
-    Frame {
-        id: "test".into(),
-        intrinsics: intr,
-        rgb: out.rgb,
-        depth: out.depth,
-        label: out.label,
-        cam_to_world: Some(cam_to_world),
-        instances: objects
-            .iter()
-            .enumerate()
-            .map(|(i, (m, pose))| Instance {
-                id: i as u16 + 1,
-                class_id: m.class.id,
-                cad_to_cam: world_to_cam * pose,
-                visibility: None,
-            })
-            .collect(),
-        layout: None,
-    }
+    common::view_from(objects, Point3::from(EYE)).0
 }
 
 /// The ICC input of instance `k` of `frame` with hypothesis `pose`: grid centred at the true
