@@ -44,6 +44,32 @@ pub mod pose_rows {
     }
 }
 
+/// [`pose_rows`] for an optional pose (absent = `None`).
+pub mod optional_pose_rows {
+    use super::*;
+
+    pub fn serialize<S: serde::Serializer>(
+        pose: &Option<Pose>,
+        s: S,
+    ) -> std::result::Result<S::Ok, S::Error> {
+        match pose {
+            Some(p) => pose_rows::serialize(p, s),
+            None => s.serialize_none(),
+        }
+    }
+
+    pub fn deserialize<'de, D: serde::Deserializer<'de>>(
+        d: D,
+    ) -> std::result::Result<Option<Pose>, D::Error> {
+        match Option::<[[f64; 4]; 4]>::deserialize(d)? {
+            Some(rows) => crate::geometry::pose_from_rows(&rows)
+                .map(Some)
+                .map_err(serde::de::Error::custom),
+            None => Ok(None),
+        }
+    }
+}
+
 /// Train / val scene ids.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Split {
@@ -115,8 +141,15 @@ pub struct FrameMeta {
     pub width: u32,
     pub height: u32,
     pub depth_scale: f64,
-    #[serde(rename = "T_cam2world", with = "pose_rows")]
-    pub cam_to_world: Pose,
+    /// `None` for a sequence recorded without camera poses (`morefusion run` then tracks the
+    /// camera with its RGB-D odometry).
+    #[serde(
+        rename = "T_cam2world",
+        default,
+        skip_serializing_if = "Option::is_none",
+        with = "optional_pose_rows"
+    )]
+    pub cam_to_world: Option<Pose>,
     pub instances: Vec<InstanceMeta>,
 }
 

@@ -188,7 +188,7 @@ impl ClutteredYcb {
                 .map(|&d| (d as f64 / scale) as f32)
                 .collect(),
             label: label.data,
-            cam_to_world: Some(meta.cam_to_world),
+            cam_to_world: meta.cam_to_world,
             instances: meta.instances.iter().map(Instance::from_meta).collect(),
             layout: Some(layout),
         };

@@ -172,7 +172,7 @@ pub fn make_scene(
                 width: cfg.camera.width,
                 height: cfg.camera.height,
                 depth_scale: DEPTH_SCALE,
-                cam_to_world: *cam_to_world,
+                cam_to_world: Some(*cam_to_world),
                 instances,
             };
             Ok(Frame {

@@ -21,7 +21,7 @@ fn bench(c: &mut Criterion) {
             (f.meta.instances.iter().filter(|i| i.class_id > 0).count() >= 10).then_some(f)
         })
         .map(|f| {
-            let cam = f.meta.cam_to_world;
+            let cam = f.meta.cam_to_world.expect("generated frames have poses");
             (f, cam)
         })
         .expect("a scene with 10 objects");

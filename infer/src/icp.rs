@@ -75,20 +75,43 @@ fn pca_normals(
         .collect()
 }
 
-/// The small rigid motion minimising sum ((R a_i + t - b_i) . n_i)^2, linearised in the rotation;
-/// `None` for degenerate geometry (e.g. a single plane).
-fn point_to_plane_step(a: &[Point3<f64>], b: &[Point3<f64>], n: &[Vector3<f64>]) -> Option<Pose> {
-    let mut ata = nalgebra::Matrix6::<f64>::zeros();
-    let mut atb = nalgebra::Vector6::<f64>::zeros();
-    for ((p, q), nv) in a.iter().zip(b).zip(n) {
-        let c = p.coords.cross(nv);
-        let row = nalgebra::Vector6::new(c.x, c.y, c.z, nv.x, nv.y, nv.z);
-        ata += row * row.transpose();
-        atb += row * (q - p).dot(nv);
+/// Normal equations of the point-to-plane step: sum w ((R a + t - b) . n)^2, linearised in the
+/// rotation (R a ~ a + w x a), in x = (rotation vector, translation).
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct PlaneSystem {
+    ata: nalgebra::Matrix6<f64>,
+    atb: nalgebra::Vector6<f64>,
+}
+
+impl PlaneSystem {
+    pub(crate) fn add(&mut self, a: &Point3<f64>, b: &Point3<f64>, n: &Vector3<f64>, w: f64) {
+        let c = a.coords.cross(n);
+        let row = nalgebra::Vector6::new(c.x, c.y, c.z, n.x, n.y, n.z);
+        self.ata += w * row * row.transpose();
+        self.atb += w * row * (b - a).dot(n);
     }
-    let x = ata.cholesky()?.solve(&atb);
-    let rot = UnitQuaternion::from_scaled_axis(Vector3::new(x[0], x[1], x[2]));
-    Some(Pose::from_parts(Translation3::new(x[3], x[4], x[5]), rot))
+
+    pub(crate) fn merge(mut self, other: Self) -> Self {
+        self.ata += other.ata;
+        self.atb += other.atb;
+        self
+    }
+
+    /// The small rigid motion; `None` for degenerate geometry (e.g. a single plane).
+    pub(crate) fn solve(&self) -> Option<Pose> {
+        let x = self.ata.cholesky()?.solve(&self.atb);
+        let rot = UnitQuaternion::from_scaled_axis(Vector3::new(x[0], x[1], x[2]));
+        Some(Pose::from_parts(Translation3::new(x[3], x[4], x[5]), rot))
+    }
+}
+
+/// The small rigid motion minimising sum ((R a_i + t - b_i) . n_i)^2 (see [`PlaneSystem`]).
+fn point_to_plane_step(a: &[Point3<f64>], b: &[Point3<f64>], n: &[Vector3<f64>]) -> Option<Pose> {
+    let mut sys = PlaneSystem::default();
+    for ((p, q), nv) in a.iter().zip(b).zip(n) {
+        sys.add(p, q, nv, 1.0);
+    }
+    sys.solve()
 }
 
 /// Why ICP could not refine a pose.

@@ -1,7 +1,13 @@
-//! `morefusion-infer`: pose refinement and (planned) the multi-view system.
+//! `morefusion-infer`: pose refinement and the multi-view system.
 //!
 //! - [`icc`]: Iterative Collision Check, joint refinement of all objects' poses on Burn autodiff.
 //! - [`icp`]: point-to-point and point-to-plane ICP against the observed depth points.
+//! - [`refine`]: none / ICP / ICC / ICC+ICP over the objects of one frame.
+//! - [`occupancy_map`], [`fusion`]: OctoMap-style log-odds maps, background + one per instance.
+//! - [`association`]: detections to map instances by IoU and coverage of the rendered map.
+//! - [`cad_alignment`]: spawning CAD models once recent hypotheses agree.
+//! - [`odometry`]: frame-to-model RGB-D odometry for sequences without camera poses.
+//! - [`pipeline`]: the per-frame loop of the multi-view system.
 
 pub mod association;
 pub mod cad_alignment;
@@ -9,5 +15,6 @@ pub mod fusion;
 pub mod icc;
 pub mod icp;
 pub mod occupancy_map;
+pub mod odometry;
 pub mod pipeline;
 pub mod refine;

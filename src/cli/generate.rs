@@ -16,9 +16,9 @@ pub struct Args {
     /// Number of scenes (the paper: 1200).
     #[arg(long)]
     scenes: u32,
-    /// Camera frames per scene.
-    #[arg(long, default_value_t = 15)]
-    frames: u32,
+    /// Camera frames per scene (default: the config's, else 15).
+    #[arg(long)]
+    frames: Option<u32>,
     /// YCB-Video style models folder; without it the built-in procedural objects are used.
     #[arg(long)]
     models: Option<PathBuf>,
@@ -43,7 +43,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
         None => GeneratorConfig::default(),
     };
-    cfg.frames = a.frames;
+    if let Some(frames) = a.frames {
+        cfg.frames = frames;
+    }
     let models = ModelSet::from_option(a.models.as_deref())?;
     let opts = GenerateOptions {
         out: a.out.clone(),

@@ -13,6 +13,7 @@ use morefusion_data::grids::OccupancyCase;
 use morefusion_data::metrics::{AUC_MAX_THRESHOLD, PoseErrors, vocap_auc};
 use morefusion_data::models::ModelSet;
 use morefusion_data::visualize::{label_color, pose_overlay};
+use morefusion_infer::odometry::{Odometry, OdometryConfig, TrajectoryErrors, tum_trajectory};
 use morefusion_infer::pipeline::{Pipeline, PipelineConfig, PoseSource, STAGES};
 use morefusion_infer::refine::Method;
 use morefusion_train::checkpoint::{NetworkFile, write_atomic};
@@ -44,6 +45,11 @@ pub struct Args {
     out: PathBuf,
     #[arg(long)]
     max_frames: Option<usize>,
+    /// Camera poses: "dataset" (the frames' T_cam2world, the robot-arm case), "odometry"
+    /// (RGB-D odometry from the depth; the dataset's poses, when present, only anchor the first
+    /// frame and measure the drift), or "auto" (the dataset's when the first frame has one).
+    #[arg(long, default_value = "auto")]
+    poses: String,
     #[arg(long, default_value_t = 0)]
     seed: u64,
 }
@@ -95,7 +101,30 @@ fn write_ply(
     write_atomic(path, s.as_bytes()).map_err(|e| anyhow!(e))
 }
 
+/// Where the camera poses come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum PoseMode {
+    Dataset,
+    Odometry,
+    Auto,
+}
+
+impl std::str::FromStr for PoseMode {
+    type Err = anyhow::Error;
+    fn from_str(s: &str) -> anyhow::Result<Self> {
+        match s {
+            "dataset" => Ok(Self::Dataset),
+            "odometry" => Ok(Self::Odometry),
+            "auto" => Ok(Self::Auto),
+            _ => Err(anyhow!(
+                "--poses {s:?}: expected dataset, odometry or auto"
+            )),
+        }
+    }
+}
+
 pub fn run(a: Args) -> anyhow::Result<()> {
+    let mut pose_mode: PoseMode = a.poses.parse()?;
     let method: Method = a
         .refine
         .parse()
@@ -168,6 +197,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .expect("template"),
     );
     let mut totals = [0.0; 5];
+    let mut odometry = Odometry::new(OdometryConfig::default()).map_err(|e| anyhow!(e))?;
+    let (mut odometry_seconds, mut odometry_lost) = (0.0, 0usize);
+    // (frame, estimated T_cam2world, the dataset's when it has one).
+    let mut trajectory: Vec<(usize, Pose, Option<Pose>)> = Vec::new();
     let mut done = 0usize;
     let mut single_view: Vec<(u32, f64)> = Vec::new(); // (class, ADD(-S)) of every hypothesis
     let mut last_truth: std::collections::HashMap<u16, (u32, Pose, f64)> = Default::default();
@@ -181,14 +214,48 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 continue;
             }
         };
-        let Some(cam_to_world) = frame.cam_to_world else {
-            println_above(
-                &bar,
-                format!("frame {f}: skipped (no camera pose; odometry is not built yet)"),
-            );
-            bar.inc(1);
-            continue;
+        if pose_mode == PoseMode::Auto {
+            pose_mode = if frame.cam_to_world.is_some() {
+                PoseMode::Dataset
+            } else {
+                println_above(
+                    &bar,
+                    format!("frame {f} has no camera pose: tracking the camera by RGB-D odometry"),
+                );
+                PoseMode::Odometry
+            };
+        }
+        let cam_to_world = match pose_mode {
+            PoseMode::Odometry => {
+                let t = std::time::Instant::now();
+                let tracked = odometry.track(&frame.cloud(), frame.cam_to_world);
+                odometry_seconds += t.elapsed().as_secs_f64();
+                match tracked {
+                    Ok(tr) => tr.cam_to_world,
+                    Err(e) => {
+                        odometry_lost += 1;
+                        println_above(&bar, format!("frame {f}: skipped ({e})"));
+                        bar.inc(1);
+                        continue;
+                    }
+                }
+            }
+            _ => match frame.cam_to_world {
+                Some(p) => p,
+                None => {
+                    println_above(
+                        &bar,
+                        format!("frame {f}: skipped (no camera pose; use --poses odometry)"),
+                    );
+                    bar.inc(1);
+                    continue;
+                }
+            },
         };
+        trajectory.push((f, cam_to_world, frame.cam_to_world));
+        // The truth in the world frame: the dataset's camera pose where known (so odometry drift
+        // counts against the estimates), else the estimated one.
+        let truth_cam_to_world = frame.cam_to_world.unwrap_or(cam_to_world);
         let report = pipe.process(&frame, &cam_to_world);
         for w in &report.warnings {
             println_above(&bar, format!("frame {f}: {w}"));
@@ -203,7 +270,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                     inst.id,
                     (
                         inst.class_id,
-                        cam_to_world * inst.cad_to_cam,
+                        truth_cam_to_world * inst.cad_to_cam,
                         inst.visibility.unwrap_or(1.0),
                     ),
                 );
@@ -216,7 +283,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             ) {
                 let e = PoseErrors::compute(
                     &m.points,
-                    &(cam_to_world * inst.cad_to_cam),
+                    &(truth_cam_to_world * inst.cad_to_cam),
                     &o.world_pose,
                     m.class.symmetric,
                 );
@@ -273,6 +340,26 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
+    write_atomic(
+        &a.out.join("trajectory.txt"),
+        tum_trajectory(
+            &trajectory
+                .iter()
+                .map(|(f, p, _)| (*f, *p))
+                .collect::<Vec<_>>(),
+        )
+        .as_bytes(),
+    )
+    .map_err(|e| anyhow!(e))?;
+    let drift = if pose_mode == PoseMode::Odometry {
+        let pairs: Vec<(Pose, Pose)> = trajectory
+            .iter()
+            .filter_map(|(_, e, t)| t.map(|t| (*e, t)))
+            .collect();
+        TrajectoryErrors::compute(&pairs)
+    } else {
+        None
+    };
     let spawned: Vec<(u32, u32, Pose)> = pipe
         .map
         .instances
@@ -321,7 +408,31 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         100.0 * vocap_auc(&sv, AUC_MAX_THRESHOLD),
         sv.len()
     );
+    if pose_mode == PoseMode::Odometry {
+        println!(
+            "odometry: {} frames tracked, {odometry_lost} lost, {:.3} s per frame",
+            trajectory.len(),
+            odometry_seconds / (trajectory.len() + odometry_lost).max(1) as f64
+        );
+        if let Some(d) = &drift {
+            println!(
+                "odometry drift against the dataset's poses over a {:.2} m path: ATE {:.1} mm, final {:.1} mm / {:.2} deg, per frame {:.2} mm / {:.3} deg",
+                d.path_length,
+                d.ate_rmse * 1e3,
+                d.final_translation * 1e3,
+                d.final_rotation_deg,
+                d.rpe_translation * 1e3,
+                d.rpe_rotation_deg
+            );
+        }
+    }
     let summary = json!({
+        "camera_poses": if pose_mode == PoseMode::Odometry { "odometry" } else { "dataset" },
+        "odometry": (pose_mode == PoseMode::Odometry).then(|| json!({
+            "lost_frames": odometry_lost,
+            "seconds_per_frame": odometry_seconds / (trajectory.len() + odometry_lost).max(1) as f64,
+            "drift": drift,
+        })),
         "frames": done,
         "seconds": secs,
         "instances": pipe.map.instances.len(),
@@ -344,8 +455,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         print!(" {s} {:.3};", totals[i] / done.max(1) as f64);
     }
     println!(
-        "\nwrote {} (per frame), {}, {}, {}/overlays/",
+        "\nwrote {} (per frame), {}, {}, {}, {}/overlays/",
         poses_path.display(),
+        a.out.join("trajectory.txt").display(),
         a.out.join("spawned.json").display(),
         a.out.join("reconstruction.ply").display(),
         a.out.display()
