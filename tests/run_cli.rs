@@ -129,3 +129,68 @@ fn a_killed_run_leaves_valid_output_for_the_frames_done() {
         }
     }
 }
+
+#[test]
+fn run_tracks_a_sequence_without_camera_poses_by_odometry() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
+    let o = morefusion(&[
+        "generate",
+        "--out",
+        &p("cy"),
+        "--scenes",
+        "1",
+        "--frames",
+        "8",
+        "--seed",
+        "5",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let scene = tmp.path().join("cy/000000");
+    // A sensor recording: no camera poses at all.
+    for f in 0..8 {
+        let meta = scene.join(format!("{f:06}-meta.json"));
+        let mut m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&meta).unwrap()).unwrap();
+        m.as_object_mut().unwrap().remove("T_cam2world");
+        std::fs::write(&meta, serde_json::to_string(&m).unwrap()).unwrap();
+    }
+    let o = morefusion(&["run", "--sequence", &p("cy/000000"), "--out", &p("out")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (out, err) = (String::from_utf8_lossy(&o.stdout), stderr(&o));
+    assert!(err.contains("RGB-D odometry"), "{err}");
+    assert!(out.contains("odometry: 8 frames tracked, 0 lost"), "{out}");
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(tmp.path().join("out/summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(summary["camera_poses"], "odometry");
+    assert!(
+        summary["odometry"]["drift"].is_null(),
+        "no truth to measure drift against"
+    );
+    // The trajectory in TUM format starts at the identity (the first camera is the world).
+    let traj = std::fs::read_to_string(tmp.path().join("out/trajectory.txt")).unwrap();
+    let rows: Vec<&str> = traj.lines().filter(|l| !l.starts_with('#')).collect();
+    assert_eq!(rows.len(), 8);
+    assert_eq!(
+        rows[0],
+        "0 0.000000 0.000000 0.000000 0.0000000 0.0000000 0.0000000 1.0000000"
+    );
+    // Objects are still found and spawned in the first camera's frame.
+    assert!(out.contains("spawned"), "{out}");
+    let o = morefusion(&[
+        "run",
+        "--sequence",
+        &p("cy/000000"),
+        "--out",
+        &p("out2"),
+        "--poses",
+        "dataset",
+    ]);
+    assert!(o.status.success());
+    assert!(stderr(&o).contains("no camera pose; use --poses odometry"));
+    let o = morefusion(&["run", "--sequence", &p("cy/000000"), "--poses", "gps"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("expected dataset, odometry or auto"));
+}

@@ -386,7 +386,8 @@ impl Odometry {
         // straight down can spin about its axis between frames, beyond any single start's
         // basin of convergence; a near-symmetric bin then fits turned by 90 degrees.)
         let first = &self.cfg.levels[0];
-        let coarse_weights = normal_space_weights(&coarse.iter().map(|(_, n)| *n).collect::<Vec<_>>());
+        let coarse_weights =
+            normal_space_weights(&coarse.iter().map(|(_, n)| *n).collect::<Vec<_>>());
         let mut iterations = 0;
         let mut best: Option<(f64, Pose)> = None;
         for k in 0..ROLL_HYPOTHESES {
@@ -396,8 +397,13 @@ impl Odometry {
             );
             let start = last * Pose::from_parts(Translation3::identity(), roll);
             // A start far off may match too little to solve for; it just loses.
-            let Ok(r) = reg.run(&coarse, &coarse_weights, start, first.max_distance, first.iterations)
-            else {
+            let Ok(r) = reg.run(
+                &coarse,
+                &coarse_weights,
+                start,
+                first.max_distance,
+                first.iterations,
+            ) else {
                 continue;
             };
             iterations += r.iterations;
@@ -606,7 +612,6 @@ pub fn tum_trajectory(poses: &[(usize, Pose)]) -> String {
 mod tests {
     use super::*;
 
-
     #[test]
     fn trajectory_errors_of_hand_made_paths() {
         let at = |x: f64| Pose::translation(x, 0.0, 0.0);
@@ -634,7 +639,10 @@ mod tests {
         let s = tum_trajectory(&[(0, Pose::identity()), (3, Pose::translation(1.0, 2.0, 3.0))]);
         let lines: Vec<&str> = s.lines().skip(1).collect();
         assert_eq!(lines.len(), 2);
-        assert_eq!(lines[1], "3 1.000000 2.000000 3.000000 0.0000000 0.0000000 0.0000000 1.0000000");
+        assert_eq!(
+            lines[1],
+            "3 1.000000 2.000000 3.000000 0.0000000 0.0000000 0.0000000 1.0000000"
+        );
     }
 
     #[test]
@@ -654,6 +662,10 @@ mod tests {
             levels: vec![],
             ..OdometryConfig::default()
         };
-        assert!(Odometry::new(cfg).unwrap_err().contains("at least one level"));
+        assert!(
+            Odometry::new(cfg)
+                .unwrap_err()
+                .contains("at least one level")
+        );
     }
 }

@@ -116,9 +116,7 @@ impl std::str::FromStr for PoseMode {
             "dataset" => Ok(Self::Dataset),
             "odometry" => Ok(Self::Odometry),
             "auto" => Ok(Self::Auto),
-            _ => Err(anyhow!(
-                "--poses {s:?}: expected dataset, odometry or auto"
-            )),
+            _ => Err(anyhow!("--poses {s:?}: expected dataset, odometry or auto")),
         }
     }
 }
