@@ -145,6 +145,9 @@ pub struct Tracked {
     pub iterations: usize,
 }
 
+/// A point with its unit normal.
+type Oriented = (Point3<f64>, Vector3<f64>);
+
 /// Camera-frame points with unit normals (facing the camera) at every `stride`-th pixel.
 /// Normals from the neighbours `2` pixels away; pixels at depth discontinuities are dropped.
 pub fn points_with_normals(
@@ -316,8 +319,8 @@ impl Odometry {
         self.last
     }
 
-    fn fuse(&mut self, cloud: &OrganizedCloud, cam_to_world: &Pose) {
-        let pts = points_with_normals(cloud, self.cfg.model_stride, self.cfg.max_depth);
+    /// Adds a registered frame's camera-frame points (at the model stride) to the model.
+    fn fuse(&mut self, pts: Vec<Oriented>, cam_to_world: &Pose) {
         self.model.integrate(
             pts.into_iter()
                 .map(|(p, n)| (cam_to_world * p, cam_to_world * n)),
@@ -333,12 +336,13 @@ impl Odometry {
         first_pose: Option<Pose>,
     ) -> Result<Tracked, OdometryError> {
         let Some(last) = self.pose() else {
-            let n = points_with_normals(cloud, self.cfg.model_stride, self.cfg.max_depth).len();
+            let pts = points_with_normals(cloud, self.cfg.model_stride, self.cfg.max_depth);
+            let n = pts.len();
             if n < 100 {
                 return Err(OdometryError::TooFewPoints(n));
             }
             let pose = first_pose.unwrap_or_else(Pose::identity);
-            self.fuse(cloud, &pose);
+            self.fuse(pts, &pose);
             return Ok(Tracked {
                 cam_to_world: pose,
                 matches: n,
@@ -416,20 +420,24 @@ impl Odometry {
         }
         let mut pose = best.ok_or(OdometryError::Degenerate)?.1;
         let (mut matches, mut residual, mut points) = (0, f64::INFINITY, 0);
+        // Source points and weights per stride, computed once (consecutive levels may share one).
+        let mut sources: Vec<(u32, Vec<Oriented>, Vec<f64>)> = Vec::new();
         for level in &self.cfg.levels {
-            let src = points_with_normals(cloud, level.stride, self.cfg.max_depth);
+            if !sources.iter().any(|(s, _, _)| *s == level.stride) {
+                let src = points_with_normals(cloud, level.stride, self.cfg.max_depth);
+                let normals: Vec<Vector3<f64>> = src.iter().map(|(_, n)| *n).collect();
+                let weights = normal_space_weights(&normals);
+                sources.push((level.stride, src, weights));
+            }
+            let (_, src, weights) = sources
+                .iter()
+                .find(|(s, _, _)| *s == level.stride)
+                .expect("just computed");
             points = src.len();
             if points < 100 {
                 return Err(OdometryError::TooFewPoints(points));
             }
-            let normals: Vec<Vector3<f64>> = src.iter().map(|(_, n)| *n).collect();
-            let r = reg.run(
-                &src,
-                &normal_space_weights(&normals),
-                pose,
-                level.max_distance,
-                level.iterations,
-            )?;
+            let r = reg.run(src, weights, pose, level.max_distance, level.iterations)?;
             iterations += r.iterations;
             pose = r.pose;
             matches = r.matches;
@@ -453,7 +461,8 @@ impl Odometry {
                 limit_mm: self.cfg.max_residual * 1e3,
             });
         }
-        self.fuse(cloud, &pose);
+        let pts = points_with_normals(cloud, self.cfg.model_stride, self.cfg.max_depth);
+        self.fuse(pts, &pose);
         Ok(Tracked {
             cam_to_world: pose,
             matches,

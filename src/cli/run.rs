@@ -406,11 +406,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         100.0 * vocap_auc(&sv, AUC_MAX_THRESHOLD),
         sv.len()
     );
+    let odometry_per_frame = odometry_seconds / (trajectory.len() + odometry_lost).max(1) as f64;
     if pose_mode == PoseMode::Odometry {
         println!(
-            "odometry: {} frames tracked, {odometry_lost} lost, {:.3} s per frame",
+            "odometry: {} frames tracked, {odometry_lost} lost, {odometry_per_frame:.3} s per frame",
             trajectory.len(),
-            odometry_seconds / (trajectory.len() + odometry_lost).max(1) as f64
         );
         if let Some(d) = &drift {
             println!(
@@ -428,7 +428,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "camera_poses": if pose_mode == PoseMode::Odometry { "odometry" } else { "dataset" },
         "odometry": (pose_mode == PoseMode::Odometry).then(|| json!({
             "lost_frames": odometry_lost,
-            "seconds_per_frame": odometry_seconds / (trajectory.len() + odometry_lost).max(1) as f64,
+            "seconds_per_frame": odometry_per_frame,
             "drift": drift,
         })),
         "frames": done,
