@@ -3,6 +3,7 @@
 //! with the encoded occupancy of its surroundings, a 3D CNN (32 -> 16 -> 8) sampled back at the
 //! points trilinearly, and per-point pose heads.
 
+use crate::conv::forward3d;
 use burn::config::Config;
 use burn::module::Module;
 use burn::nn::PaddingConfig3d;
@@ -18,7 +19,6 @@ use crate::resnet::lecun;
 use crate::sparse_conv::{average_voxelize_sparse, sparse_conv3d};
 use crate::trilinear::trilinear_sample;
 use crate::voxelize::average_voxelize;
-use burn::tensor::module::conv3d;
 use burn::tensor::ops::ConvOptions;
 
 /// What the network sees of the target's surroundings.
@@ -164,7 +164,7 @@ impl MoreFusion {
                     .clamp_max(1.0),
                     _ => batch.occupancy.clone(),
                 };
-                Some(relu(o2.forward(relu(o1.forward(occ)))))
+                Some(relu(forward3d(o2, relu(forward3d(o1, occ)))))
             }
             _ => None,
         };
@@ -176,7 +176,7 @@ impl MoreFusion {
             let mut h = sparse_conv3d(&sparse, w.clone().narrow(1, 0, cv), 2, 1);
             if let Some(occ) = occ {
                 let [_, c_all, _, _, _] = w.dims();
-                h = h + conv3d(
+                h = h + crate::conv::conv3d(
                     occ,
                     w.narrow(1, cv, c_all - cv),
                     None,
@@ -193,10 +193,10 @@ impl MoreFusion {
             if let Some(occ) = occ {
                 grid = Tensor::cat(vec![grid, occ], 1);
             }
-            relu(self.conv3.forward(grid))
+            relu(forward3d(&self.conv3, grid))
         };
         let feat3 = trilinear_sample(h3.clone(), vox.clone().div_scalar(2.0));
-        let h4 = relu(self.conv4.forward(h3));
+        let h4 = relu(forward3d(&self.conv4, h3));
         let feat4 = trilinear_sample(h4, vox.div_scalar(4.0));
         let feat = Tensor::cat(vec![feat1, feat2, feat3, feat4], 2);
         let (quaternion, offset, confidence) = self.heads.forward(feat, &batch.class_ids);

@@ -3,6 +3,7 @@
 //! x2 bilinear upsampling stages with PReLU, to per-pixel log-probabilities over 32 channels.
 //! Pooling is adaptive (any crop size); the authors' fixed kernels drop two border rows at 32.
 
+use crate::conv::forward2d;
 use burn::config::Config;
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
@@ -96,22 +97,22 @@ impl Psp {
         let mut parts = vec![x.clone()];
         for (conv, &bins) in self.levels.iter().zip(&self.bins) {
             parts.push(bilinear(
-                conv.forward(adaptive_avg_pool2d(x.clone(), [bins, bins])),
+                forward2d(conv, adaptive_avg_pool2d(x.clone(), [bins, bins])),
                 [h, w],
             ));
         }
         let mut y = self
             .drop
-            .forward(relu(self.bottleneck.forward(Tensor::cat(parts, 1))));
+            .forward(relu(forward2d(&self.bottleneck, Tensor::cat(parts, 1))));
         let n = self.up_convs.len();
         for (i, (conv, act)) in self.up_convs.iter().zip(&self.up_acts).enumerate() {
             let [_, _, hh, ww] = y.dims();
-            y = act.forward(conv.forward(bilinear(y, [2 * hh, 2 * ww])));
+            y = act.forward(forward2d(conv, bilinear(y, [2 * hh, 2 * ww])));
             if i + 1 < n {
                 y = self.up_drop.forward(y);
             }
         }
-        log_softmax(self.last.forward(y), 1)
+        log_softmax(forward2d(&self.last, y), 1)
     }
 
     /// Downsampling factor of the output relative to the crop (8 / 2^stages).

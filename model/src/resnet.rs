@@ -3,6 +3,7 @@
 //! block of each uses dilation 2 and 4 (notes §1.2). Layout follows torchvision's resnet18, so
 //! its ImageNet weights load by name.
 
+use crate::conv::forward2d;
 use burn::config::Config;
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
@@ -68,11 +69,11 @@ impl BasicBlock {
     /// `[b, cin, h, w]` -> `[b, cout, h / stride, w / stride]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let identity = match &self.downsample {
-            Some((c, bn)) => bn.forward(c.forward(x.clone())),
+            Some((c, bn)) => bn.forward(forward2d(c, x.clone())),
             None => x.clone(),
         };
-        let y = relu(self.bn1.forward(self.conv1.forward(x)));
-        relu(self.bn2.forward(self.conv2.forward(y)) + identity)
+        let y = relu(self.bn1.forward(forward2d(&self.conv1, x)));
+        relu(self.bn2.forward(forward2d(&self.conv2, y)) + identity)
     }
 }
 
@@ -250,7 +251,7 @@ impl ResNet {
     pub fn forward(&self, x: Tensor<4>, freeze_stem: bool) -> Tensor<4> {
         let mut x = self
             .maxpool
-            .forward(relu(self.bn1.forward(self.conv1.forward(x))));
+            .forward(relu(self.bn1.forward(forward2d(&self.conv1, x))));
         for b in &self.layer1 {
             x = b.forward(x);
         }
