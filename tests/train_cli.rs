@@ -210,6 +210,20 @@ fn train_eval_export_predict_round_trip() {
     ]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("nowhere"), "{}", stderr(&o));
+    // Several devices need GPUs: on the CPU the option is refused with the reason.
+    let o = morefusion(&[
+        "train",
+        "--config",
+        config,
+        "--dataset",
+        &p("cy"),
+        "--out",
+        &p("r4"),
+        "--devices",
+        "2",
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--device wgpu"), "{}", stderr(&o));
     let o = morefusion(&[
         "predict",
         "--model",

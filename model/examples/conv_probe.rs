@@ -14,8 +14,12 @@ fn main() {
         (16, 2560, 1024, 32, 1, 1, 1),
     ];
     for (b, ci, co, hw, k, d, s) in cases {
-        for (name, f) in [("burn", burn::tensor::module::conv2d as F), ("gemm", morefusion_model::conv::conv2d as F)] {
-            let x = Tensor::<4>::random([b, ci, hw, hw], Distribution::Default, &dev).require_grad();
+        for (name, f) in [
+            ("burn", burn::tensor::module::conv2d as F),
+            ("gemm", morefusion_model::conv::conv2d as F),
+        ] {
+            let x =
+                Tensor::<4>::random([b, ci, hw, hw], Distribution::Default, &dev).require_grad();
             let w = Tensor::<4>::random([co, ci, k, k], Distribution::Default, &dev).require_grad();
             let p = d * (k - 1) / 2;
             let opts = ConvOptions::new([s, s], [p, p], [d, d], 1);
@@ -25,7 +29,8 @@ fn main() {
             let fw = t.elapsed().as_secs_f64();
             let t = Instant::now();
             let g = y.sum().backward();
-            let _: f32 = x.grad(&g).unwrap().sum().into_scalar::<f32>() + w.grad(&g).unwrap().sum().into_scalar::<f32>();
+            let _: f32 = x.grad(&g).unwrap().sum().into_scalar::<f32>()
+                + w.grad(&g).unwrap().sum().into_scalar::<f32>();
             let bw = t.elapsed().as_secs_f64();
             println!("{name} b{b} ci{ci} co{co} hw{hw} k{k} d{d} s{s}: fwd {fw:.2}s bwd {bw:.2}s");
         }

@@ -348,7 +348,12 @@ pub fn forward2d(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
         PaddingConfig2d::Same => return conv.forward(x),
     };
     let options = ConvOptions::new_with_padding(conv.stride, pads, conv.dilation, conv.groups);
-    conv2d(x, conv.weight.val(), conv.bias.as_ref().map(|b| b.val()), options)
+    conv2d(
+        x,
+        conv.weight.val(),
+        conv.bias.as_ref().map(|b| b.val()),
+        options,
+    )
 }
 
 /// [`Conv3d::forward`] through [`conv3d`]: `[batch, c_in, d, h, w]` -> `[batch, c_out, ...]`.
@@ -360,7 +365,12 @@ pub fn forward3d(conv: &Conv3d, x: Tensor<5>) -> Tensor<5> {
         PaddingConfig3d::Same => return conv.forward(x),
     };
     let options = ConvOptions::new(conv.stride, pads, conv.dilation, conv.groups);
-    conv3d(x, conv.weight.val(), conv.bias.as_ref().map(|b| b.val()), options)
+    conv3d(
+        x,
+        conv.weight.val(),
+        conv.bias.as_ref().map(|b| b.val()),
+        options,
+    )
 }
 
 #[cfg(test)]
@@ -415,12 +425,8 @@ mod tests {
                 &device,
             );
             let b = Tensor::<1>::random([co], Distribution::Normal(0., 1.), &device);
-            let options = ConvOptions::new_with_padding(
-                [stride, stride],
-                [pad, pad],
-                [dil, dil],
-                groups,
-            );
+            let options =
+                ConvOptions::new_with_padding([stride, stride], [pad, pad], [dil, dil], groups);
             let y = burn::tensor::module::conv2d(x.clone(), w.clone(), None, options.clone());
             let r = Tensor::<4>::random(y.dims(), Distribution::Normal(0., 1.), &device);
             let ours = grads2d(conv2d, &x, &w, &b, &r, options.clone());
@@ -434,29 +440,34 @@ mod tests {
     #[test]
     fn conv3d_gradients_match_burns() {
         let device = Device::flex().autodiff();
-        for (ci, co, s, k, stride, pad) in [(8, 4, 8, 3, 2, 1), (9, 3, 6, 3, 1, 1), (8, 2, 5, 1, 1, 0), (2, 3, 6, 3, 1, 1)]
-        {
+        for (ci, co, s, k, stride, pad) in [
+            (8, 4, 8, 3, 2, 1),
+            (9, 3, 6, 3, 1, 1),
+            (8, 2, 5, 1, 1, 0),
+            (2, 3, 6, 3, 1, 1),
+        ] {
             let x = Tensor::<5>::random([2, ci, s, s, s], Distribution::Normal(0., 1.), &device);
             let w = Tensor::<5>::random([co, ci, k, k, k], Distribution::Normal(0., 1.), &device);
             let b = Tensor::<1>::random([co], Distribution::Normal(0., 1.), &device);
             let options = ConvOptions::new([stride; 3], [pad; 3], [1; 3], 1);
             let y = burn::tensor::module::conv3d(x.clone(), w.clone(), None, options.clone());
             let r = Tensor::<5>::random(y.dims(), Distribution::Normal(0., 1.), &device);
-            let run = |f: fn(Tensor<5>, Tensor<5>, Option<Tensor<1>>, ConvOptions<3>) -> Tensor<5>| {
-                let (x, w, b) = (
-                    x.clone().require_grad(),
-                    w.clone().require_grad(),
-                    b.clone().require_grad(),
-                );
-                let y = f(x.clone(), w.clone(), Some(b.clone()), options.clone());
-                let g = (y.clone() * r.clone()).sum().backward();
-                [
-                    y.into_data(),
-                    x.grad(&g).unwrap().into_data(),
-                    w.grad(&g).unwrap().into_data(),
-                    b.grad(&g).unwrap().into_data(),
-                ]
-            };
+            let run =
+                |f: fn(Tensor<5>, Tensor<5>, Option<Tensor<1>>, ConvOptions<3>) -> Tensor<5>| {
+                    let (x, w, b) = (
+                        x.clone().require_grad(),
+                        w.clone().require_grad(),
+                        b.clone().require_grad(),
+                    );
+                    let y = f(x.clone(), w.clone(), Some(b.clone()), options.clone());
+                    let g = (y.clone() * r.clone()).sum().backward();
+                    [
+                        y.into_data(),
+                        x.grad(&g).unwrap().into_data(),
+                        w.grad(&g).unwrap().into_data(),
+                        b.grad(&g).unwrap().into_data(),
+                    ]
+                };
             let ours = run(conv3d);
             let burns = run(burn::tensor::module::conv3d);
             for (a, e) in ours.iter().zip(&burns) {
@@ -472,7 +483,9 @@ mod tests {
         let w = Tensor::<4>::random([3, 8, 3, 3], Distribution::Normal(0., 1.), &device);
         let options = ConvOptions::new([1, 1], [1, 1], [1, 1], 1);
         let wt = w.clone().require_grad();
-        let g = conv2d(x.clone(), wt.clone(), None, options.clone()).sum().backward();
+        let g = conv2d(x.clone(), wt.clone(), None, options.clone())
+            .sum()
+            .backward();
         let expected = {
             let wt = w.clone().require_grad();
             let g = burn::tensor::module::conv2d(x.clone(), wt.clone(), None, options.clone())

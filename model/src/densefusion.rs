@@ -65,11 +65,6 @@ impl DenseFusionConfig {
 }
 
 impl DenseFusion {
-    /// See [`crate::resnet::ResNet::sync_running_stats`].
-    pub fn sync_running_stats(&self) {
-        self.pixel.sync_running_stats();
-    }
-
     pub fn map_pixel(
         self,
         f: impl FnOnce(PixelFeatures) -> Result<PixelFeatures, String>,

@@ -36,4 +36,27 @@ impl DeviceChoice {
             ),
         }
     }
+
+    /// `count` devices for data-parallel training: GPUs 0..count (wgpu's discrete adapters), or
+    /// the CPU once (burn-flex already runs every core on one device).
+    pub fn devices(self, count: usize) -> Result<Vec<Device>, String> {
+        if count == 0 {
+            return Err("--devices 0: at least one device is needed".to_string());
+        }
+        if count == 1 {
+            return Ok(vec![self.device()?]);
+        }
+        match self {
+            Self::Cpu => Err(format!(
+                "--devices {count} with --device cpu: burn-flex is one device that already \
+                 uses every core; several devices need --device wgpu (one per GPU)"
+            )),
+            #[cfg(feature = "wgpu")]
+            Self::Wgpu => Ok((0..count)
+                .map(|i| Device::wgpu(burn::tensor::DeviceKind::DiscreteGpu(i)))
+                .collect()),
+            #[cfg(not(feature = "wgpu"))]
+            Self::Wgpu => self.device().map(|d| vec![d]),
+        }
+    }
 }

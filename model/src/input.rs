@@ -224,10 +224,23 @@ pub fn synthetic_batch(
     seed: u64,
     device: &Device,
 ) -> PoseBatch {
+    let items = synthetic_samples(batch, crop, points, grid, model_points, seed);
+    PoseBatch::stack(&items, crop, grid, device).expect("consistent synthetic shapes")
+}
+
+/// The samples of [`synthetic_batch`].
+pub fn synthetic_samples(
+    batch: usize,
+    crop: usize,
+    points: usize,
+    grid: usize,
+    model_points: usize,
+    seed: u64,
+) -> Vec<FlatSample> {
     use rand::{RngExt, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let pitch = 0.006f32;
-    let items: Vec<FlatSample> = (0..batch)
+    (0..batch)
         .map(|b| {
             let centre = [
                 rng.random_range(-0.1..0.1f32),
@@ -277,6 +290,5 @@ pub fn synthetic_batch(
                 symmetric: (b % 2) as f32,
             }
         })
-        .collect();
-    PoseBatch::stack(&items, crop, grid, device).expect("consistent synthetic shapes")
+        .collect()
 }

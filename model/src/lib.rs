@@ -1,6 +1,7 @@
 //! `morefusion-model`: the MoreFusion network, the DenseFusion* baseline and the pose losses,
 //! in Burn 0.22 (backend chosen at run time by the `Device`: flex on CPU, wgpu on GPU).
 
+pub mod allocator;
 pub mod conv;
 pub mod densefusion;
 pub mod device;

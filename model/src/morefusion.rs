@@ -128,11 +128,6 @@ impl MoreFusion {
         self
     }
 
-    /// See [`crate::resnet::ResNet::sync_running_stats`].
-    pub fn sync_running_stats(&self) {
-        self.pixel.sync_running_stats();
-    }
-
     pub fn map_pixel(
         self,
         f: impl FnOnce(PixelFeatures) -> Result<PixelFeatures, String>,

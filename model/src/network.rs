@@ -111,13 +111,13 @@ impl PoseNet {
         }
     }
 
-    /// Folds the latest training updates into the batch-norm running statistics; call on the
-    /// training thread before saving, exporting or validating.
+    /// Folds the latest training updates into the batch-norm running statistics (from every
+    /// thread that ran a forward pass: with several devices, the average of their updates);
+    /// call before saving, exporting or validating.
     pub fn sync_running_stats(&self) {
-        match self {
-            Self::MoreFusion(m) => m.sync_running_stats(),
-            Self::DenseFusion(m) => m.sync_running_stats(),
-        }
+        // `valid()` folds each `RunningState`'s per-thread updates into its shared value, the
+        // one the training module holds too.
+        let _ = self.valid();
     }
 
     fn map_pixel(
@@ -136,6 +136,12 @@ impl PoseNet {
     /// supplies; nothing is downloaded) into the 2D branch.
     pub fn load_imagenet(self, path: &Path) -> Result<Self, String> {
         self.map_pixel(|p| p.load_imagenet(path))
+    }
+
+    /// The same network with the PSP decoder's dropout off (deterministic training steps).
+    pub fn without_dropout(self) -> Self {
+        self.map_pixel(|p| Ok(p.without_dropout()))
+            .expect("turning dropout off cannot fail")
     }
 
     /// Freezes the stem and stage 1 and / or every batch norm of the 2D branch, as the authors.

@@ -36,13 +36,6 @@ pub struct PixelFeatures {
     freeze_stem: bool,
 }
 
-impl PixelFeatures {
-    /// See [`ResNet::sync_running_stats`].
-    pub fn sync_running_stats(&self) {
-        self.resnet.sync_running_stats();
-    }
-}
-
 impl PixelFeaturesConfig {
     pub fn init(&self, device: &Device) -> PixelFeatures {
         let psp = PspConfig::new(self.resnet.widths[3])
@@ -82,6 +75,14 @@ impl PixelFeatures {
             resnet,
             freeze_stem: self.freeze_stem || stem,
             psp: self.psp,
+        }
+    }
+
+    /// The same features with the PSP decoder's dropout off.
+    pub fn without_dropout(self) -> Self {
+        Self {
+            psp: self.psp.without_dropout(),
+            ..self
         }
     }
 

@@ -83,6 +83,15 @@ impl PspConfig {
 }
 
 impl Psp {
+    /// The same decoder with both dropout layers at probability 0.
+    pub fn without_dropout(self) -> Self {
+        Self {
+            drop: DropoutConfig::new(0.0).init(),
+            up_drop: DropoutConfig::new(0.0).init(),
+            ..self
+        }
+    }
+
     /// `[b, in, h, w]` -> `[b, out, h * 2^stages, w * 2^stages]` (log-probabilities over channels).
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let [_, _, h, w] = x.dims();

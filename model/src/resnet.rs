@@ -84,24 +84,6 @@ pub struct ResNetConfig {
     pub widths: [usize; 4],
 }
 
-/// Makes a batch norm's running statistics current. Burn's `RunningState` keeps the latest
-/// training update per thread and folds it in on the next update, so without this a checkpoint
-/// would hold statistics one iteration old.
-fn sync_bn(bn: &BatchNorm) {
-    let _ = bn.running_mean.value_sync();
-    let _ = bn.running_var.value_sync();
-}
-
-impl BasicBlock {
-    fn sync_running_stats(&self) {
-        sync_bn(&self.bn1);
-        sync_bn(&self.bn2);
-        if let Some((_, bn)) = &self.downsample {
-            sync_bn(bn);
-        }
-    }
-}
-
 /// The dilated ResNet-18 trunk.
 #[derive(Module, Debug)]
 pub struct ResNet {
@@ -112,23 +94,6 @@ pub struct ResNet {
     layer2: Vec<BasicBlock>,
     layer3: Vec<BasicBlock>,
     layer4: Vec<BasicBlock>,
-}
-
-impl ResNet {
-    /// Folds the latest training updates into the batch-norm running statistics (call on the
-    /// training thread before saving or evaluating).
-    pub fn sync_running_stats(&self) {
-        sync_bn(&self.bn1);
-        for b in self
-            .layer1
-            .iter()
-            .chain(&self.layer2)
-            .chain(&self.layer3)
-            .chain(&self.layer4)
-        {
-            b.sync_running_stats();
-        }
-    }
 }
 
 impl ResNetConfig {

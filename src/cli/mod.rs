@@ -64,6 +64,14 @@ fn device(name: &str) -> anyhow::Result<burn::tensor::Device> {
         .map_err(anyhow::Error::msg)
 }
 
+/// The Burn devices of `--device cpu|wgpu --devices N`.
+fn devices(name: &str, count: usize) -> anyhow::Result<Vec<burn::tensor::Device>> {
+    name.parse::<morefusion_model::device::DeviceChoice>()
+        .map_err(anyhow::Error::msg)?
+        .devices(count)
+        .map_err(anyhow::Error::msg)
+}
+
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Demo(a) => demo::run(a),

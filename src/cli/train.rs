@@ -29,7 +29,8 @@ pub struct Args {
     /// Override the number of iterations.
     #[arg(long)]
     iterations: Option<usize>,
-    /// Devices for data-parallel training. Only 1 is supported by this build (see README).
+    /// Devices for data-parallel training (with --device wgpu: GPUs 0..N); the config's batch is
+    /// split over them.
     #[arg(long, default_value_t = 1)]
     devices: usize,
 }
@@ -45,12 +46,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if let Some(n) = a.iterations {
         cfg.train.iterations = Some(n);
     }
-    if a.devices != 1 {
-        anyhow::bail!(
-            "--devices {}: this build trains on one device; multi-device training is not wired up yet",
-            a.devices
-        );
-    }
     let out = a.out.unwrap_or_else(|| {
         PathBuf::from("runs").join(
             a.config
@@ -59,17 +54,22 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 .unwrap_or_else(|| "run".into()),
         )
     });
-    let device = super::device(&a.device)?;
+    let devices = super::devices(&a.device, a.devices)?;
     let kind = match cfg.network {
         morefusion_model::network::NetworkConfig::MoreFusion(_) => "MoreFusion",
         morefusion_model::network::NetworkConfig::DenseFusion(_) => "DenseFusion*",
     };
     println!(
-        "training {kind} on {} ({} / {}), batch {}, lr {}, into {}",
+        "training {kind} on {} ({} / {}), batch {}{}, lr {}, into {}",
         cfg.data.dataset.display(),
         cfg.data.train_split,
         cfg.data.val_split,
         cfg.train.batch,
+        if a.devices > 1 {
+            format!(" over {} devices", a.devices)
+        } else {
+            String::new()
+        },
         cfg.train.lr,
         out.display()
     );
@@ -78,7 +78,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         &TrainOptions {
             out: out.clone(),
             resume: a.resume,
-            device,
+            devices,
             progress: true,
             stop_after: None,
         },

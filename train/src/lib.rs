@@ -3,6 +3,7 @@
 //! - [`config`]: the experiment TOML (strict parsing).
 //! - [`data`]: Burn datasets of pose samples and their batcher.
 //! - [`source`]: opening a dataset split.
+//! - [`data_parallel`]: one step's gradients with the batch split over several devices.
 //! - [`trainer`]: the training loop, validation and resumable checkpoints.
 //! - [`checkpoint`]: checkpoint / exported-model files.
 //! - [`predict`]: single-view inference over a frame.
@@ -10,6 +11,7 @@
 pub mod checkpoint;
 pub mod config;
 pub mod data;
+pub mod data_parallel;
 pub mod evaluate;
 pub mod predict;
 pub mod source;

@@ -13,14 +13,14 @@ use std::sync::mpsc::sync_channel;
 use std::time::Instant;
 
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::tensor::Device;
 use indicatif::{ProgressBar, ProgressStyle};
 use morefusion_data::grids::OccupancyCase;
 use morefusion_data::metrics::{AUC_MAX_THRESHOLD, PoseErrors, vocap_auc};
 use morefusion_data::models::ModelSet;
 use morefusion_model::input::{FlatSample, PoseBatch};
-use morefusion_model::loss::{CONFIDENCE_LAMBDA, Warmup, pose_loss};
+use morefusion_model::loss::Warmup;
 use morefusion_model::network::PoseNet;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -31,6 +31,7 @@ use serde::{Deserialize, Serialize};
 use crate::checkpoint::{Header, NetworkFile};
 use crate::config::TrainConfig;
 use crate::data::{DatasetConfig, DrawMode, SampleDataset};
+use crate::data_parallel::{ShardRun, step_gradients};
 use crate::predict::{best_poses, pose_from_wxyz};
 use crate::source::open_split;
 use burn::data::dataset::Dataset;
@@ -49,8 +50,10 @@ const DROPOUT_STREAM: u64 = 0xD50F_0A7E_11C3_5EED;
 pub struct TrainOptions {
     pub out: PathBuf,
     pub resume: bool,
-    /// Base (non-autodiff) device; training runs on its autodiff wrapper.
-    pub device: Device,
+    /// Base (non-autodiff) devices; training runs on their autodiff wrappers, the batch split
+    /// over them (see [`crate::data_parallel`]). The first also validates and holds the weights
+    /// and the optimiser.
+    pub devices: Vec<Device>,
     pub progress: bool,
     /// Stop after this many iterations of this invocation (tests; a stand-in for a kill).
     pub stop_after: Option<usize>,
@@ -228,7 +231,7 @@ pub fn validate(
 }
 
 /// Mean ADD(-S) of the most confident points of a training batch (host side, no gradient).
-fn batch_add(out: &morefusion_model::heads::PoseOutput, items: &[FlatSample]) -> f64 {
+pub(crate) fn batch_add(out: &morefusion_model::heads::PoseOutput, items: &[FlatSample]) -> f64 {
     let (q, t, _) = out.best();
     let host =
         |x: burn::tensor::TensorData| x.convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
@@ -372,8 +375,20 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
             opts.out.display()
         ));
     }
-    let device = opts.device.clone();
+    let device = opts
+        .devices
+        .first()
+        .cloned()
+        .ok_or_else(|| "no training device given".to_string())?;
+    if opts.devices.len() > cfg.train.batch {
+        return Err(format!(
+            "{} devices for batch {}: every device needs at least one sample of the batch",
+            opts.devices.len(),
+            cfg.train.batch
+        ));
+    }
     let ad = device.clone().autodiff();
+    let train_devices: Vec<Device> = opts.devices.iter().map(|d| d.clone().autodiff()).collect();
     let fresh = || -> Result<PoseNet, String> {
         // Seeded initialisation: the same config gives the same initial weights.
         ad.seed(cfg.train.seed);
@@ -471,26 +486,32 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
         debug_assert_eq!(k, it);
         let items = items?;
         let ts = Instant::now();
-        let batch = PoseBatch::stack(&items, cfg.data.crop, sample.grid_dim, &ad)?;
         let symmetric = warmup.symmetric_active(it);
         // The dropout masks of the PSP decoder come from the backend's generator: seeding it per
-        // iteration makes a resumed run draw the masks an uninterrupted one would.
-        ad.seed(morefusion_data::generate::scene_seed(
-            cfg.train.seed ^ DROPOUT_STREAM,
-            it as u32,
-        ));
-        let out = net.forward(&batch);
-        let loss = pose_loss(&out, &batch, symmetric, CONFIDENCE_LAMBDA);
-        let loss_value: f32 = loss.clone().into_scalar();
-        let loss_value = f64::from(loss_value);
+        // iteration (and device) makes a resumed run draw the masks an uninterrupted one would.
+        let dropout_seed =
+            morefusion_data::generate::scene_seed(cfg.train.seed ^ DROPOUT_STREAM, it as u32);
+        let step = step_gradients(
+            &net,
+            &items,
+            cfg.data.crop,
+            sample.grid_dim,
+            symmetric,
+            &train_devices,
+            dropout_seed,
+            if train_devices.len() == 1 {
+                ShardRun::Sequential
+            } else {
+                ShardRun::Parallel
+            },
+        )?;
+        let (loss_value, add) = (step.loss, step.add);
         if !loss_value.is_finite() {
             return Err(format!(
                 "iteration {it}: the loss is {loss_value}; stopping (the last checkpoint is intact)"
             ));
         }
-        let add = batch_add(&out, &items);
-        let grads = GradientsParams::from_grads(loss.backward(), &net);
-        net = optim.step(lr, net, grads);
+        net = optim.step(lr, net, step.grads);
         net.sync_running_stats();
         it += 1;
         samples += items.len();

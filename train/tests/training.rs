@@ -52,7 +52,7 @@ fn opts(out: &Path, resume: bool, stop_after: Option<usize>) -> TrainOptions {
     TrainOptions {
         out: out.into(),
         resume,
-        device: Device::flex(),
+        devices: vec![Device::flex()],
         progress: false,
         stop_after,
     }
@@ -208,6 +208,31 @@ fn tiny_training_lowers_the_loss_and_resume_continues_exactly() {
         t.rows.iter().all(|r| r.auc_add_s >= r.auc_add - 1e-9),
         "ADD-S <= ADD per instance, so its AUC is at least ADD's"
     );
+
+    // Data-parallel over two devices (both flex here; CI has no GPU): the batch of 4 is split
+    // 2 + 2 over two threads, checkpoints and the log are written as for one device. (The
+    // gradients equal those of the same shards accumulated on one device: unit test in
+    // `data_parallel`.)
+    let cfg = config(&data, 3, 1e-3);
+    let two = tmp.path().join("two");
+    let mut o = opts(&two, false, None);
+    o.devices = vec![Device::flex(), Device::flex()];
+    let s = train(&cfg, &o).unwrap();
+    assert_eq!(s.end_iteration, 3);
+    let l2 = losses(&two);
+    assert_eq!(l2.len(), 3);
+    assert!(l2.iter().all(|l| l.is_finite()), "{l2:?}");
+    assert_eq!(
+        NetworkFile::read(&two.join(LATEST))
+            .unwrap()
+            .header
+            .iteration,
+        3
+    );
+    let mut o = opts(&tmp.path().join("five"), false, None);
+    o.devices = vec![Device::flex(); 5];
+    let e = train(&cfg, &o).unwrap_err();
+    assert!(e.contains("5 devices for batch 4"), "{e}");
 }
 
 #[test]

@@ -1,0 +1,306 @@
+//! One training step's loss and gradients with the batch split over several devices.
+//!
+//! The configured batch is the global batch: it is cut into one contiguous shard per device
+//! (sizes differing by at most one), each device runs a copy of the network forked onto it on its
+//! shard in its own thread, and the shard's loss is scaled by `shard / batch` before backward,
+//! so that the gradients, moved to the first device and summed with Burn's
+//! [`GradientsAccumulator`], are the gradient of the full batch's mean loss. This is what
+//! `burn::train`'s multi-device strategy does with the optimiser on the main device
+//! (`MultiDeviceOptim::OptimMainDevice`: fork per device, `GradientsParams::to_device`,
+//! accumulate, one optimiser step), with the difference that burn-train gives every device a
+//! batch of its own and sums unscaled gradients, where this keeps the config's batch and
+//! learning rate meaning the same for any number of devices.
+//!
+//! Batch norm normalises each shard by its own statistics (as DDP without synchronised batch
+//! norm); the running statistics are the average of the devices' updates (Burn's
+//! `RunningState` folds per-thread updates by averaging, see
+//! [`PoseNet::sync_running_stats`]).
+
+use burn::module::Module;
+use burn::optim::{GradientsAccumulator, GradientsParams};
+use burn::tensor::Device;
+use morefusion_model::input::{FlatSample, PoseBatch};
+use morefusion_model::loss::{CONFIDENCE_LAMBDA, pose_loss};
+use morefusion_model::network::PoseNet;
+
+use crate::trainer::batch_add;
+
+/// Loss and gradients of one training step.
+pub struct StepGradients {
+    /// Mean loss over the batch.
+    pub loss: f64,
+    /// Mean ADD(-S) of the most confident point over the batch, metres.
+    pub add: f64,
+    /// Gradients of the batch's mean loss, on the first device.
+    pub grads: GradientsParams,
+}
+
+/// How the shards of a batch are run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ShardRun {
+    /// One thread per shard, concurrently (data-parallel training).
+    Parallel,
+    /// One after another on the calling thread (gradient accumulation; the reference the
+    /// parallel run is tested against).
+    Sequential,
+}
+
+/// Contiguous shard ranges of `batch` items over `parts` devices, sizes differing by at most one.
+pub fn shard_ranges(batch: usize, parts: usize) -> Vec<std::ops::Range<usize>> {
+    let (base, extra) = (batch / parts, batch % parts);
+    let mut start = 0;
+    (0..parts)
+        .map(|k| {
+            let len = base + usize::from(k < extra);
+            let r = start..start + len;
+            start += len;
+            r
+        })
+        .collect()
+}
+
+/// The loss and gradients of `net` (on `devices[0]`, an autodiff device) over `items`, one shard
+/// per autodiff device in `devices`. `dropout_seed` seeds each device's generator (shard `k`
+/// with `dropout_seed + k`) before its forward pass.
+#[allow(clippy::too_many_arguments)]
+pub fn step_gradients(
+    net: &PoseNet,
+    items: &[FlatSample],
+    crop: usize,
+    grid: usize,
+    symmetric: bool,
+    devices: &[Device],
+    dropout_seed: u64,
+    run: ShardRun,
+) -> Result<StepGradients, String> {
+    let main = devices
+        .first()
+        .ok_or_else(|| "no training device".to_string())?;
+    if items.len() < devices.len() {
+        return Err(format!(
+            "batch {} is smaller than the {} devices; every device needs at least one sample",
+            items.len(),
+            devices.len()
+        ));
+    }
+    let total = items.len() as f64;
+    let shard = |k: usize, range: std::ops::Range<usize>| -> Result<ShardResult, String> {
+        let device = &devices[k];
+        let local = if k == 0 {
+            net.clone()
+        } else {
+            net.clone().fork(device)
+        };
+        device.seed(dropout_seed.wrapping_add(k as u64));
+        let part = &items[range];
+        let batch = PoseBatch::stack(part, crop, grid, device)?;
+        let out = local.forward(&batch);
+        let loss = pose_loss(&out, &batch, symmetric, CONFIDENCE_LAMBDA);
+        let value: f32 = loss.clone().into_scalar();
+        let weight = part.len() as f64 / total;
+        let grads = GradientsParams::from_grads(loss.mul_scalar(weight).backward(), &local);
+        let grads = if k == 0 {
+            grads
+        } else {
+            grads.to_device(main, &local)
+        };
+        Ok(ShardResult {
+            loss: f64::from(value) * weight,
+            add: batch_add(&out, part) * weight,
+            grads,
+        })
+    };
+    let ranges = shard_ranges(items.len(), devices.len());
+    let results: Vec<Result<ShardResult, String>> = match run {
+        ShardRun::Sequential => ranges
+            .into_iter()
+            .enumerate()
+            .map(|(k, r)| shard(k, r))
+            .collect(),
+        ShardRun::Parallel => std::thread::scope(|scope| {
+            let handles: Vec<_> = ranges
+                .into_iter()
+                .enumerate()
+                .map(|(k, r)| {
+                    let shard = &shard;
+                    scope.spawn(move || shard(k, r))
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| {
+                    h.join()
+                        .unwrap_or_else(|_| Err("a device's training thread panicked".into()))
+                })
+                .collect()
+        }),
+    };
+    let mut accumulator = GradientsAccumulator::new();
+    let (mut loss, mut add) = (0.0, 0.0);
+    for r in results {
+        let r = r?;
+        loss += r.loss;
+        add += r.add;
+        accumulator.accumulate(net, r.grads);
+    }
+    Ok(StepGradients {
+        loss,
+        add,
+        grads: accumulator.grads(),
+    })
+}
+
+/// One shard's share of the step: loss and ADD weighted by its share of the batch.
+struct ShardResult {
+    loss: f64,
+    add: f64,
+    grads: GradientsParams,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::module::{ModuleVisitor, Param};
+    use morefusion_model::input::synthetic_samples;
+    use morefusion_model::network::NetworkConfig;
+
+    #[test]
+    fn shards_cover_the_batch_evenly() {
+        assert_eq!(shard_ranges(5, 2), vec![0..3, 3..5]);
+        assert_eq!(shard_ranges(16, 4), vec![0..4, 4..8, 8..12, 12..16]);
+        assert_eq!(shard_ranges(3, 3), vec![0..1, 1..2, 2..3]);
+    }
+
+    /// Every gradient of a step, by parameter path.
+    fn gradient_values(net: &PoseNet, grads: &GradientsParams) -> Vec<(String, Vec<f32>)> {
+        struct V<'a>(&'a GradientsParams, Vec<String>, Vec<(String, Vec<f32>)>);
+        impl ModuleVisitor for V<'_> {
+            fn enter_module(&mut self, n: &str, _: &str) {
+                self.1.push(n.into());
+            }
+            fn exit_module(&mut self, _: &str, _: &str) {
+                self.1.pop();
+            }
+            fn visit_float<const D: usize>(&mut self, p: &Param<burn::tensor::Tensor<D>>) {
+                if let Some(g) = self.0.get::<D>(p.id) {
+                    let v = g
+                        .into_data()
+                        .convert::<f32>()
+                        .try_into_vec::<f32>()
+                        .unwrap();
+                    self.2.push((self.1.join("."), v));
+                }
+            }
+        }
+        let mut v = V(grads, Vec::new(), Vec::new());
+        net.visit(&mut v);
+        v.2
+    }
+
+    #[test]
+    fn parallel_shards_give_the_sequential_accumulation() {
+        // Two "devices" (both flex: CI has no GPU) run their shards in two threads; the result
+        // must be the gradient accumulated over the same shards one after the other. The PSP
+        // dropout draws from the device's generator, which the two threads share here, so the
+        // network is used without dropout (each shard seeded alike in both runs otherwise).
+        let device = Device::flex().autodiff();
+        let cfg = NetworkConfig::tiny();
+        device.seed(3);
+        let net = cfg.init(&device).without_dropout();
+        let items = synthetic_samples(5, 64, 40, 32, 30, 11);
+        let devices = [device.clone(), device.clone()];
+        let run = |r| step_gradients(&net, &items, 64, 32, false, &devices, 9, r).unwrap();
+        let seq = run(ShardRun::Sequential);
+        let par = run(ShardRun::Parallel);
+        assert!((seq.loss - par.loss).abs() < 1e-6 * seq.loss.abs().max(1.0));
+        assert!((seq.add - par.add).abs() < 1e-9);
+        let (a, b) = (
+            gradient_values(&net, &seq.grads),
+            gradient_values(&net, &par.grads),
+        );
+        assert_eq!(a.len(), b.len());
+        assert!(a.len() > 10, "gradients for {} tensors", a.len());
+        for ((name, x), (_, y)) in a.iter().zip(&b) {
+            let scale = x.iter().fold(1e-6f32, |m, v| m.max(v.abs()));
+            for (u, v) in x.iter().zip(y) {
+                assert!((u - v).abs() <= 1e-4 * scale, "{name}: {u} vs {v}");
+            }
+        }
+    }
+
+    #[test]
+    fn running_statistics_of_the_device_threads_are_folded() {
+        // The batch-norm updates happen on the devices' threads; `sync_running_stats` must fold
+        // them into the statistics a saved checkpoint holds (no optimiser step here, so only
+        // the statistics can change what the saved network computes).
+        let device = Device::flex().autodiff();
+        device.seed(5);
+        let net = NetworkConfig::tiny().init(&device).without_dropout();
+        let items = synthetic_samples(4, 64, 40, 32, 30, 13);
+        let dir = tempfile::tempdir().unwrap();
+        let saved_eval = |net: &PoseNet, name: &str| {
+            let path = dir.path().join(name);
+            net.save(&path).unwrap();
+            let loaded = NetworkConfig::tiny()
+                .init(&Device::flex())
+                .load(&path)
+                .unwrap();
+            let batch = PoseBatch::stack(&items, 64, 32, &Device::flex()).unwrap();
+            let out = loaded.forward(&batch).confidence;
+            out.into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .unwrap()
+        };
+        let before = saved_eval(&net, "before.bpk");
+        let devices = [device.clone(), device];
+        step_gradients(&net, &items, 64, 32, false, &devices, 1, ShardRun::Parallel).unwrap();
+        net.sync_running_stats();
+        let after = saved_eval(&net, "after.bpk");
+        let change = before
+            .iter()
+            .zip(&after)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0f32, f32::max);
+        assert!(
+            change > 1e-4,
+            "saved network unchanged ({change}): statistics not folded"
+        );
+    }
+
+    #[test]
+    fn one_device_is_the_whole_batch() {
+        // With one device the step is the plain full-batch loss and gradient.
+        let device = Device::flex().autodiff();
+        device.seed(4);
+        let net = NetworkConfig::tiny().init(&device).without_dropout();
+        let items = synthetic_samples(3, 64, 40, 32, 30, 12);
+        let step = step_gradients(
+            &net,
+            &items,
+            64,
+            32,
+            true,
+            std::slice::from_ref(&device),
+            0,
+            ShardRun::Parallel,
+        )
+        .unwrap();
+        let batch = PoseBatch::stack(&items, 64, 32, &device).unwrap();
+        let out = net.forward(&batch);
+        let loss: f32 = pose_loss(&out, &batch, true, CONFIDENCE_LAMBDA).into_scalar();
+        assert!((step.loss - f64::from(loss)).abs() < 1e-5 * f64::from(loss).abs().max(1.0));
+    }
+
+    #[test]
+    fn a_batch_smaller_than_the_devices_is_refused() {
+        let device = Device::flex().autodiff();
+        let net = NetworkConfig::tiny().init(&device);
+        let items = synthetic_samples(1, 64, 40, 32, 30, 1);
+        let devices = [device.clone(), device];
+        let err = step_gradients(&net, &items, 64, 32, false, &devices, 0, ShardRun::Parallel)
+            .err()
+            .unwrap();
+        assert!(err.contains("smaller than the 2 devices"), "{err}");
+    }
+}
