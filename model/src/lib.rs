@@ -15,6 +15,7 @@ pub mod occupancy_voxelize;
 pub mod pixel_features;
 pub mod psp;
 pub mod quaternion;
+pub mod resize;
 pub mod resnet;
 pub mod sparse_conv;
 pub mod trilinear;

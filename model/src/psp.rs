@@ -4,13 +4,13 @@
 //! Pooling is adaptive (any crop size); the authors' fixed kernels drop two border rows at 32.
 
 use crate::conv::forward2d;
+use crate::resize::resize_bilinear;
 use burn::config::Config;
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{Dropout, DropoutConfig, PRelu, PReluConfig, PaddingConfig2d};
 use burn::tensor::activation::{log_softmax, relu};
-use burn::tensor::module::{adaptive_avg_pool2d, interpolate};
-use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
+use burn::tensor::module::adaptive_avg_pool2d;
 use burn::tensor::{Device, Tensor};
 
 use crate::resnet::lecun;
@@ -95,17 +95,9 @@ impl Psp {
     /// `[b, in, h, w]` -> `[b, out, h * 2^stages, w * 2^stages]` (log-probabilities over channels).
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let [_, _, h, w] = x.dims();
-        let bilinear = |t: Tensor<4>, size: [usize; 2]| {
-            interpolate(
-                t,
-                InterpolateOptions::new(InterpolateMode::Bilinear)
-                    .with_align_corners(true)
-                    .with_output_size(size),
-            )
-        };
         let mut parts = vec![x.clone()];
         for (conv, &bins) in self.levels.iter().zip(&self.bins) {
-            parts.push(bilinear(
+            parts.push(resize_bilinear(
                 forward2d(conv, adaptive_avg_pool2d(x.clone(), [bins, bins])),
                 [h, w],
             ));
@@ -116,7 +108,7 @@ impl Psp {
         let n = self.up_convs.len();
         for (i, (conv, act)) in self.up_convs.iter().zip(&self.up_acts).enumerate() {
             let [_, _, hh, ww] = y.dims();
-            y = act.forward(forward2d(conv, bilinear(y, [2 * hh, 2 * ww])));
+            y = act.forward(forward2d(conv, resize_bilinear(y, [2 * hh, 2 * ww])));
             if i + 1 < n {
                 y = self.up_drop.forward(y);
             }
