@@ -89,7 +89,11 @@ mod tests {
             ([7, 9], [3, 4]),
         ] {
             let x = Tensor::<4>::random([2, 3, h, w], Distribution::Normal(0., 1.), &device);
-            let r = Tensor::<4>::random([2, 3, size[0], size[1]], Distribution::Normal(0., 1.), &device);
+            let r = Tensor::<4>::random(
+                [2, 3, size[0], size[1]],
+                Distribution::Normal(0., 1.),
+                &device,
+            );
             let run = |f: fn(Tensor<4>, [usize; 2]) -> Tensor<4>| {
                 let xt = x.clone().require_grad();
                 let y = f(xt.clone(), size);
