@@ -91,9 +91,12 @@ impl PixelFeatures {
     /// - `rgb`: `[b, 3, s, s]`; `pixels`: `[b, p]` indices `y * s + x` into the crop
     /// - returns `[b, p, channels]`
     pub fn forward(&self, rgb: Tensor<4>, pixels: Tensor<2, Int>) -> Tensor<3> {
-        let [b, _, s, _] = rgb.dims();
-        let f = self.psp.forward(self.resnet.forward(rgb, self.freeze_stem)); // [b, c, s/r, s/r]
-        let [_, c, h, w] = f.dims();
+        let [_, _, s, _] = rgb.dims();
+        let x = self.resnet.forward(rgb, self.freeze_stem); // [b, c, s/8, s/8]
+        let [_, _, h8, w8] = x.dims();
+        // The decoder's output grid: s/r (r = 8 / 2^stages)
+        let up = 8 / self.psp.output_stride();
+        let (h, w) = (h8 * up, w8 * up);
         let r = (s / h.max(1)) as i64;
         let idx = if r == 1 {
             pixels
@@ -102,8 +105,11 @@ impl PixelFeatures {
             let x = pixels.remainder_scalar(s as i64).div_scalar(r);
             y.mul_scalar(w as i64) + x
         };
-        let [_, p] = idx.dims();
-        let f = f.reshape([b, c, h * w]).swap_dims(1, 2); // [b, hw, c]
-        f.gather(1, idx.reshape([b, p, 1]).expand([b, p, c]))
+        let idx: Vec<i64> = idx
+            .into_data()
+            .convert::<i64>()
+            .try_into_vec::<i64>()
+            .expect("pixel indices are integers");
+        self.psp.forward_at(x, &idx) // [b, p, c]
     }
 }
