@@ -16,6 +16,8 @@ PRESETS = {
     "small": ([32, 64, 128, 256], 256, [64, 32, 32], 32, 2, [64, 128], [8, 16], [8, 16], [64, 128], [256, 128, 64], 128, 500),
 }
 
+AT_POINTS = False
+
 class Block(nn.Module):
     def __init__(s, cin, cout, stride, dil):
         super().__init__()
@@ -45,12 +47,27 @@ class Pixel(nn.Module):
         parts = [x] + [F.interpolate(l(F.adaptive_avg_pool2d(x, n)), (h, w), mode="bilinear", align_corners=True) for l, n in zip(s.levels, [1, 2, 3, 6])]
         y = s.drop(F.relu(s.bott(torch.cat(parts, 1))))
         for i, u in enumerate(s.ups):
+            if AT_POINTS and i + 1 == len(s.ups):
+                return s.last_stage_at_points(u, y, pixels, size)
             y = u(F.interpolate(y, scale_factor=2, mode="bilinear", align_corners=True))
             if i + 1 < len(s.ups): y = F.dropout(y, 0.15, s.training)
         f = F.log_softmax(s.last(y), 1)
         c, hh, ww = f.shape[1:]; r = size // hh
         idx = (pixels // size // r) * ww + (pixels % size) // r
         return f.reshape(b, c, hh * ww).gather(2, idx[:, None, :].expand(b, c, idx.shape[1])).transpose(1, 2)
+
+    def last_stage_at_points(s, u, y, pixels, size):
+        # --at-points: the last stage's 3x3 conv, PReLU, 1x1 conv and log-softmax only at the
+        # sampled pixels (as morefusion-rs's Psp::forward_at); the upsampling itself stays full.
+        U = F.interpolate(y, scale_factor=2, mode="bilinear", align_corners=True)
+        b, c, H, W = U.shape; r = size // H
+        py, px = pixels // size // r, (pixels % size) // r
+        Up = F.pad(U, (1, 1, 1, 1)).reshape(b, c, (H + 2) * (W + 2))
+        taps = torch.stack([(py + dy + 1) * (W + 2) + px + dx + 1 for dy in (-1, 0, 1) for dx in (-1, 0, 1)], 2)
+        g = Up.gather(2, taps.reshape(b, 1, -1).expand(b, c, -1)).reshape(b, c, -1, 9)
+        conv, act = u[0], u[1]
+        z = act(torch.einsum("bcpk,ock->bpo", g, conv.weight.reshape(conv.out_channels, c, 9)) + conv.bias)
+        return F.log_softmax(z @ s.last.weight.reshape(s.last.out_channels, -1).t() + s.last.bias, -1)
 
 def mlp(ws, relu_last=True):
     layers = []
@@ -106,7 +123,10 @@ def loss_fn(q, t, q_true, t_true, pts):
 
 def main():
     ap = argparse.ArgumentParser(); ap.add_argument("--preset", default="small"); ap.add_argument("--batch", type=int, default=16)
-    ap.add_argument("--iters", type=int, default=2); a = ap.parse_args()
+    ap.add_argument("--iters", type=int, default=2)
+    ap.add_argument("--at-points", action="store_true", help="last PSP stage only at the sampled pixels")
+    global AT_POINTS
+    a = ap.parse_args(); AT_POINTS = a.at_points
     torch.set_num_threads(2); p = PRESETS[a.preset]; crop, pts = p[10], p[11]; b = a.batch
     net = MoreFusion(p)
     rgb = torch.randn(b, 3, crop, crop); pixels = torch.randint(0, crop * crop, (b, pts))

@@ -14,7 +14,10 @@ fn time(name: &str, dims: [usize; 4], f: &dyn Fn(Tensor<4>) -> Tensor<4>) {
     let t = Instant::now();
     let g = y.sum().backward();
     let _: f32 = x.grad(&g).unwrap().sum().into_scalar();
-    println!("{name} {dims:?}: fwd {fw:.3}s bwd {:.3}s", t.elapsed().as_secs_f64());
+    println!(
+        "{name} {dims:?}: fwd {fw:.3}s bwd {:.3}s",
+        t.elapsed().as_secs_f64()
+    );
 }
 
 fn main() {

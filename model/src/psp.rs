@@ -50,7 +50,12 @@ struct TapInterpolation {
 
 /// The align-corners bilinear sources of the 3x3 neighbourhood of each point `idx[b, p]`
 /// (`y * ow + x` in the `[oh, ow]` output grid) in the `[hh, ww]` input grid.
-fn tap_interpolation(idx: &[i64], b: usize, input: [usize; 2], output: [usize; 2]) -> TapInterpolation {
+fn tap_interpolation(
+    idx: &[i64],
+    b: usize,
+    input: [usize; 2],
+    output: [usize; 2],
+) -> TapInterpolation {
     let [hh, ww] = input;
     let [oh, ow] = output;
     let source = |o: i64, n_in: usize, n_out: usize| -> (usize, usize, f32) {
@@ -196,7 +201,11 @@ impl Psp {
         let conv = self.up_convs.last().expect("at least one stage");
         let act = self.up_acts.last().expect("at least one stage");
         let [cout, _, _, _] = conv.weight.dims();
-        let w = conv.weight.val().permute([2, 3, 1, 0]).reshape([9 * cin, cout]);
+        let w = conv
+            .weight
+            .val()
+            .permute([2, 3, 1, 0])
+            .reshape([9 * cin, cout]);
         let mut z = patches.matmul(w);
         if let Some(bias) = &conv.bias {
             z = z + bias.val().unsqueeze::<2>();
@@ -273,7 +282,8 @@ mod tests {
                     psp.forward_at(xt.clone(), &idx)
                 } else {
                     let map = psp.forward(xt.clone()).reshape([b, 4, n]).swap_dims(1, 2);
-                    let i = Tensor::<2, Int>::from_data(TensorData::new(idx.clone(), [b, p]), &device);
+                    let i =
+                        Tensor::<2, Int>::from_data(TensorData::new(idx.clone(), [b, p]), &device);
                     map.gather(1, i.reshape([b, p, 1]).expand([b, p, 4]))
                 };
                 let g = (y.clone() * r.clone()).sum().backward();
