@@ -12,8 +12,8 @@
 //!
 //! `dW[o, i, k] = sum_{b, p} dY[b, o, p] * X_pad[b, i, p * stride + k * dilation]`
 //!
-//! one `[c_out, batch * pixels] x [batch * pixels, c_in]` matrix product per kernel tap `k`,
-//! on the strided slice of the padded input. The input gradient keeps Burn's transposed
+//! one batched `[c_out, pixels] x [pixels, c_in]` matrix product per kernel tap `k` (summed
+//! over the batch), on the strided slice of the padded input. The input gradient keeps Burn's transposed
 //! convolution (already near forward speed on flex), the forward is Burn's own kernel.
 //!
 //! The custom backward is registered through Burn's backend extension (`#[backend_extension]`)
@@ -62,7 +62,7 @@ impl GemmGradConv for Flex {
         weight: FloatTensor<Self>,
         options: ConvOptions<2>,
     ) -> FloatTensor<Self> {
-        <Flex as burn::backend::ops::ModuleOps<Flex>>::conv2d(x, weight, None, options)
+        Rank::forward::<Flex>(x, weight, options)
     }
 
     fn conv3d_gemm_grad(
@@ -70,59 +70,116 @@ impl GemmGradConv for Flex {
         weight: FloatTensor<Self>,
         options: ConvOptions<3>,
     ) -> FloatTensor<Self> {
-        <Flex as burn::backend::ops::ModuleOps<Flex>>::conv3d(x, weight, None, options)
+        Rank::forward::<Flex>(x, weight, options)
     }
 }
 
-/// Backward of the 2D convolution: Burn's input gradient, [`weight_grad_gemm`] for the weight.
-#[derive(Debug)]
-struct Conv2dGemmBackward;
+/// The Burn convolution ops of one spatial rank `N` (2 or 3).
+struct Rank;
 
-/// Backward of the 3D convolution: Burn's input gradient, [`weight_grad_gemm`] for the weight.
-#[derive(Debug)]
-struct Conv3dGemmBackward;
+trait ConvOps<const N: usize> {
+    /// Burn's convolution without bias.
+    fn forward<B: Backend>(
+        x: FloatTensor<B>,
+        weight: FloatTensor<B>,
+        options: ConvOptions<N>,
+    ) -> FloatTensor<B>;
+    /// Burn's input gradient (a transposed convolution).
+    fn x_backward<B: Backend>(
+        x: FloatTensor<B>,
+        weight: FloatTensor<B>,
+        grad: FloatTensor<B>,
+        options: ConvOptions<N>,
+    ) -> FloatTensor<B>;
+}
 
-impl<B: Backend> Backward<B, 2> for Conv2dGemmBackward {
-    type State = (FloatTensor<B>, FloatTensor<B>, ConvOptions<2>);
+impl ConvOps<2> for Rank {
+    fn forward<B: Backend>(
+        x: FloatTensor<B>,
+        weight: FloatTensor<B>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<B> {
+        B::conv2d(x, weight, None, options)
+    }
+    fn x_backward<B: Backend>(
+        x: FloatTensor<B>,
+        weight: FloatTensor<B>,
+        grad: FloatTensor<B>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<B> {
+        B::conv2d_x_backward(x, weight, grad, options)
+    }
+}
+
+impl ConvOps<3> for Rank {
+    fn forward<B: Backend>(
+        x: FloatTensor<B>,
+        weight: FloatTensor<B>,
+        options: ConvOptions<3>,
+    ) -> FloatTensor<B> {
+        B::conv3d(x, weight, None, options)
+    }
+    fn x_backward<B: Backend>(
+        x: FloatTensor<B>,
+        weight: FloatTensor<B>,
+        grad: FloatTensor<B>,
+        options: ConvOptions<3>,
+    ) -> FloatTensor<B> {
+        B::conv3d_x_backward(x, weight, grad, options)
+    }
+}
+
+/// Backward of the `N`-d convolution: Burn's input gradient, [`weight_grad_gemm`] for the
+/// weight.
+#[derive(Debug)]
+struct ConvGemmBackward<const N: usize>;
+
+impl<B: Backend, const N: usize> Backward<B, 2> for ConvGemmBackward<N>
+where
+    Rank: ConvOps<N>,
+{
+    type State = (FloatTensor<B>, FloatTensor<B>, ConvOptions<N>);
 
     fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _: &mut Checkpointer) {
         let [node_x, node_w] = ops.parents;
         let grad = grads.consume::<B>(&ops.node);
         let (x, weight, options) = ops.state;
         if let Some(node) = node_x {
-            let gx = B::conv2d_x_backward(x.clone(), weight.clone(), grad.clone(), options.clone());
+            let gx =
+                Rank::x_backward::<B>(x.clone(), weight.clone(), grad.clone(), options.clone());
             grads.register::<B>(node.id, gx);
         }
         if let Some(node) = node_w {
-            let gw = if options.groups == 1 && x.shape()[1] >= GEMM_MIN_C_IN {
-                weight_grad_gemm::<B, 2>(x, grad, weight.shape(), &options)
-            } else {
-                B::conv2d_weight_backward(x, weight, grad, options)
-            };
+            let gw = weight_grad_gemm::<B, N>(x, grad, weight.shape(), &options);
             grads.register::<B>(node.id, gw);
         }
     }
 }
 
-impl<B: Backend> Backward<B, 2> for Conv3dGemmBackward {
-    type State = (FloatTensor<B>, FloatTensor<B>, ConvOptions<3>);
-
-    fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _: &mut Checkpointer) {
-        let [node_x, node_w] = ops.parents;
-        let grad = grads.consume::<B>(&ops.node);
-        let (x, weight, options) = ops.state;
-        if let Some(node) = node_x {
-            let gx = B::conv3d_x_backward(x.clone(), weight.clone(), grad.clone(), options.clone());
-            grads.register::<B>(node.id, gx);
+/// The convolution on autodiff with [`ConvGemmBackward`] registered.
+fn autodiff_conv<B: Backend, C: CheckpointStrategy, const N: usize>(
+    x: FloatTensor<Autodiff<B, C>>,
+    weight: FloatTensor<Autodiff<B, C>>,
+    options: ConvOptions<N>,
+) -> FloatTensor<Autodiff<B, C>>
+where
+    Rank: ConvOps<N>,
+{
+    match ConvGemmBackward::<N>
+        .prepare::<C>([x.node(), weight.node()])
+        .compute_bound()
+        .stateful()
+    {
+        OpsKind::Tracked(prep) => {
+            let (x, w) = (x.into_primitive(), weight.into_primitive());
+            let y = Rank::forward::<B>(x.clone(), w.clone(), options.clone());
+            prep.finish((x, w, options), y)
         }
-        if let Some(node) = node_w {
-            let gw = if options.groups == 1 && x.shape()[1] >= GEMM_MIN_C_IN {
-                weight_grad_gemm::<B, 3>(x, grad, weight.shape(), &options)
-            } else {
-                B::conv3d_weight_backward(x, weight, grad, options)
-            };
-            grads.register::<B>(node.id, gw);
-        }
+        OpsKind::UnTracked(prep) => prep.finish(Rank::forward::<B>(
+            x.into_primitive(),
+            weight.into_primitive(),
+            options,
+        )),
     }
 }
 
@@ -132,23 +189,7 @@ impl<B: Backend, C: CheckpointStrategy> GemmGradConv for Autodiff<B, C> {
         weight: FloatTensor<Self>,
         options: ConvOptions<2>,
     ) -> FloatTensor<Self> {
-        match Conv2dGemmBackward
-            .prepare::<C>([x.node(), weight.node()])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(prep) => {
-                let (x, w) = (x.into_primitive(), weight.into_primitive());
-                let y = B::conv2d(x.clone(), w.clone(), None, options.clone());
-                prep.finish((x, w, options), y)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(B::conv2d(
-                x.into_primitive(),
-                weight.into_primitive(),
-                None,
-                options,
-            )),
-        }
+        autodiff_conv::<B, C, 2>(x, weight, options)
     }
 
     fn conv3d_gemm_grad(
@@ -156,23 +197,7 @@ impl<B: Backend, C: CheckpointStrategy> GemmGradConv for Autodiff<B, C> {
         weight: FloatTensor<Self>,
         options: ConvOptions<3>,
     ) -> FloatTensor<Self> {
-        match Conv3dGemmBackward
-            .prepare::<C>([x.node(), weight.node()])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(prep) => {
-                let (x, w) = (x.into_primitive(), weight.into_primitive());
-                let y = B::conv3d(x.clone(), w.clone(), None, options.clone());
-                prep.finish((x, w, options), y)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(B::conv3d(
-                x.into_primitive(),
-                weight.into_primitive(),
-                None,
-                options,
-            )),
-        }
+        autodiff_conv::<B, C, 3>(x, weight, options)
     }
 }
 
@@ -288,9 +313,13 @@ fn tap_product<B: Backend>(
     B::float_reshape(B::float_sum_dim(per_item, 0), Shape::new([c_out, c_in, 1]))
 }
 
-/// Whether `device` takes the GEMM weight gradient: flex under autodiff.
-fn uses_gemm_grad(device: &Device) -> bool {
-    device.is_autodiff() && device.clone().inner() == Device::flex()
+/// Whether a convolution takes the GEMM weight gradient: flex under autodiff, groups 1 and at
+/// least [`GEMM_MIN_C_IN`] input channels; otherwise Burn's convolution runs unchanged.
+fn uses_gemm_grad(device: &Device, c_in: usize, groups: usize) -> bool {
+    groups == 1
+        && c_in >= GEMM_MIN_C_IN
+        && device.is_autodiff()
+        && device.clone().inner() == Device::flex()
 }
 
 /// `conv2d` as Burn's, with the GEMM weight gradient on flex under autodiff.
@@ -302,7 +331,7 @@ pub fn conv2d(
     bias: Option<Tensor<1>>,
     options: ConvOptions<2>,
 ) -> Tensor<4> {
-    if !uses_gemm_grad(&x.device()) || options.groups != 1 {
+    if !uses_gemm_grad(&x.device(), x.dims()[1], options.groups) {
         return burn::tensor::module::conv2d(x, weight, bias, options);
     }
     let y = Tensor::<4>::from_dispatch(<Dispatch as GemmGradConv>::conv2d_gemm_grad(
@@ -325,7 +354,7 @@ pub fn conv3d(
     bias: Option<Tensor<1>>,
     options: ConvOptions<3>,
 ) -> Tensor<5> {
-    if !uses_gemm_grad(&x.device()) || options.groups != 1 {
+    if !uses_gemm_grad(&x.device(), x.dims()[1], options.groups) {
         return burn::tensor::module::conv3d(x, weight, bias, options);
     }
     let y = Tensor::<5>::from_dispatch(<Dispatch as GemmGradConv>::conv3d_gemm_grad(

@@ -97,19 +97,17 @@ impl PixelFeatures {
         // The decoder's output grid: s/r (r = 8 / 2^stages)
         let up = 8 / self.psp.output_stride();
         let (h, w) = (h8 * up, w8 * up);
-        let r = (s / h.max(1)) as i64;
-        let idx = if r == 1 {
-            pixels
-        } else {
-            let y = pixels.clone().div_scalar(s as i64).div_scalar(r);
-            let x = pixels.remainder_scalar(s as i64).div_scalar(r);
-            y.mul_scalar(w as i64) + x
-        };
-        let idx: Vec<i64> = idx
+        let (r, s, w) = ((s / h.max(1)) as i64, s as i64, w as i64);
+        let pixels: Vec<i64> = pixels
             .into_data()
             .convert::<i64>()
             .try_into_vec::<i64>()
             .expect("pixel indices are integers");
+        // Each crop pixel's cell of the decoder's output grid (itself at r = 1).
+        let idx: Vec<i64> = pixels
+            .iter()
+            .map(|&q| (q / s / r) * w + (q % s) / r)
+            .collect();
         self.psp.forward_at(x, &idx) // [b, p, c]
     }
 }

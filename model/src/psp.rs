@@ -4,7 +4,7 @@
 //! Pooling is adaptive (any crop size); the authors' fixed kernels drop two border rows at 32.
 
 use crate::conv::forward2d;
-use crate::resize::resize_bilinear;
+use crate::resize::{align_corners_source, resize_bilinear};
 use burn::config::Config;
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
@@ -58,16 +58,6 @@ fn tap_interpolation(
 ) -> TapInterpolation {
     let [hh, ww] = input;
     let [oh, ow] = output;
-    let source = |o: i64, n_in: usize, n_out: usize| -> (usize, usize, f32) {
-        let scale = if n_out > 1 {
-            (n_in as f64 - 1.0) / (n_out as f64 - 1.0)
-        } else {
-            0.0
-        };
-        let src = o as f64 * scale;
-        let i0 = (src.floor() as usize).min(n_in - 1);
-        (i0, (i0 + 1).min(n_in - 1), (src - i0 as f64) as f32)
-    };
     let p = idx.len() / b.max(1);
     let n = idx.len() * 9 * CORNERS;
     let (mut rows, mut weights) = (Vec::with_capacity(n), Vec::with_capacity(n));
@@ -82,8 +72,8 @@ fn tap_interpolation(
                     weights.extend([0.0; CORNERS]);
                     continue;
                 }
-                let (y0, y1, wy) = source(y, hh, oh);
-                let (x0, x1, wx) = source(x, ww, ow);
+                let (y0, y1, wy) = align_corners_source(y as usize, hh, oh);
+                let (x0, x1, wx) = align_corners_source(x as usize, ww, ow);
                 for (r, c, w) in [
                     (y0, x0, (1.0 - wy) * (1.0 - wx)),
                     (y0, x1, (1.0 - wy) * wx),

@@ -14,19 +14,24 @@ use burn::tensor::{Device, Tensor, TensorData};
 /// cost more than Burn's per-element interpolation.
 const MAX_MATRIX_AXIS: usize = 256;
 
-/// The `[out, in]` align-corners linear interpolation matrix of one axis.
-fn axis_matrix(input: usize, output: usize) -> Vec<f32> {
-    let mut a = vec![0f32; output * input];
+/// Align-corners linear interpolation along one axis of `input` samples resized to `output`:
+/// the two source samples of output sample `o` and the weight of the second.
+pub(crate) fn align_corners_source(o: usize, input: usize, output: usize) -> (usize, usize, f32) {
     let scale = if output > 1 {
         (input as f64 - 1.0) / (output as f64 - 1.0)
     } else {
         0.0
     };
+    let src = o as f64 * scale;
+    let i0 = (src.floor() as usize).min(input - 1);
+    (i0, (i0 + 1).min(input - 1), (src - i0 as f64) as f32)
+}
+
+/// The `[out, in]` align-corners linear interpolation matrix of one axis.
+fn axis_matrix(input: usize, output: usize) -> Vec<f32> {
+    let mut a = vec![0f32; output * input];
     for i in 0..output {
-        let src = i as f64 * scale;
-        let i0 = (src.floor() as usize).min(input - 1);
-        let i1 = (i0 + 1).min(input - 1);
-        let w1 = (src - i0 as f64) as f32;
+        let (i0, i1, w1) = align_corners_source(i, input, output);
         a[i * input + i0] += 1.0 - w1;
         a[i * input + i1] += w1;
     }

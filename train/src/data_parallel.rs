@@ -84,7 +84,8 @@ pub fn step_gradients(
         ));
     }
     let total = items.len() as f64;
-    let shard = |k: usize, range: std::ops::Range<usize>| -> Result<ShardResult, String> {
+    // Each shard's loss, ADD and gradients weighted by its share of the batch.
+    let shard = |k: usize, range: std::ops::Range<usize>| -> Result<StepGradients, String> {
         let device = &devices[k];
         let local = if k == 0 {
             net.clone()
@@ -104,14 +105,14 @@ pub fn step_gradients(
         } else {
             grads.to_device(main, &local)
         };
-        Ok(ShardResult {
+        Ok(StepGradients {
             loss: f64::from(value) * weight,
             add: batch_add(&out, part) * weight,
             grads,
         })
     };
     let ranges = shard_ranges(items.len(), devices.len());
-    let results: Vec<Result<ShardResult, String>> = match run {
+    let results: Vec<Result<StepGradients, String>> = match run {
         ShardRun::Sequential => ranges
             .into_iter()
             .enumerate()
@@ -148,13 +149,6 @@ pub fn step_gradients(
         add,
         grads: accumulator.grads(),
     })
-}
-
-/// One shard's share of the step: loss and ADD weighted by its share of the batch.
-struct ShardResult {
-    loss: f64,
-    add: f64,
-    grads: GradientsParams,
 }
 
 #[cfg(test)]
