@@ -19,6 +19,33 @@ pub struct PoseErrors {
     pub add_s: f64,
     /// ADD-S for symmetric classes, ADD otherwise.
     pub add_or_add_s: f64,
+    /// Geodesic angle between the two rotations, degrees, in [0, 180] (NaN in files written
+    /// before it was recorded).
+    #[serde(default = "unknown")]
+    pub rotation_deg: f64,
+    /// Distance between the two translations (the CAD origins), metres.
+    #[serde(default = "unknown")]
+    pub translation: f64,
+}
+
+fn unknown() -> f64 {
+    f64::NAN
+}
+
+/// Rotation error above which a pose counts as a near-symmetry flip when its ADD-S is small.
+pub const FLIP_ROTATION_DEG: f64 = 90.0;
+/// ADD-S below which a large rotation error counts as a near-symmetry flip, metres.
+pub const FLIP_ADD_S: f64 = 0.01;
+
+/// Geodesic rotation error between two poses, degrees: the angle of `R_truth^T R_pred`,
+/// `acos((trace - 1) / 2)`, in [0, 180].
+pub fn rotation_error_deg(truth: &Pose, pred: &Pose) -> f64 {
+    truth.rotation.angle_to(&pred.rotation).to_degrees()
+}
+
+/// Translation error between two poses: `|t_truth - t_pred|`, metres.
+pub fn translation_error(truth: &Pose, pred: &Pose) -> f64 {
+    (truth.translation.vector - pred.translation.vector).norm()
 }
 
 impl PoseErrors {
@@ -27,6 +54,8 @@ impl PoseErrors {
         add: f64::INFINITY,
         add_s: f64::INFINITY,
         add_or_add_s: f64::INFINITY,
+        rotation_deg: f64::INFINITY,
+        translation: f64::INFINITY,
     };
 
     /// ADD, ADD-S and ADD(-S) of `pred` against `truth` on the model `points` (CAD frame).
@@ -37,7 +66,15 @@ impl PoseErrors {
             add,
             add_s,
             add_or_add_s: if symmetric { add_s } else { add },
+            rotation_deg: rotation_error_deg(truth, pred),
+            translation: translation_error(truth, pred),
         }
+    }
+
+    /// A large rotation error with a small ADD-S: the pose is a near-symmetry of the truth
+    /// (rotation error above [`FLIP_ROTATION_DEG`], ADD-S under [`FLIP_ADD_S`]).
+    pub fn is_near_symmetry_flip(&self) -> bool {
+        self.rotation_deg > FLIP_ROTATION_DEG && self.add_s < FLIP_ADD_S
     }
 }
 
@@ -230,5 +267,40 @@ mod tests {
             let p = truth * Pose::rotation(Vector3::new(0.3, 0.5, 0.8).normalize() * angle);
             assert!(add_s(&pts, &truth, &p) <= add(&pts, &truth, &p) + 1e-12);
         }
+    }
+
+    #[test]
+    fn rotation_and_translation_errors_of_hand_computed_poses() {
+        let truth = Pose::from_parts(
+            Translation3::new(0.1, -0.05, 0.7),
+            UnitQuaternion::from_euler_angles(0.3, -0.2, 1.0),
+        );
+        assert!(rotation_error_deg(&truth, &truth).abs() < 1e-6);
+        assert!(translation_error(&truth, &truth).abs() < 1e-12);
+        // A 30-degree turn about x in the object frame, and 3-4-0 cm off: 30 deg, 5 cm.
+        let pred = Pose::from_parts(
+            Translation3::new(0.13, -0.01, 0.7),
+            truth.rotation
+                * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 30f64.to_radians()),
+        );
+        assert!((rotation_error_deg(&truth, &pred) - 30.0).abs() < 1e-9);
+        assert!((translation_error(&truth, &pred) - 0.05).abs() < 1e-12);
+        // Applied in the camera frame instead, the angle is the same (geodesic distance).
+        let pred = Pose::from_parts(
+            truth.translation,
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 135f64.to_radians())
+                * truth.rotation,
+        );
+        assert!((rotation_error_deg(&truth, &pred) - 135.0).abs() < 1e-9);
+        // A half turn is 180 degrees, never 0 (q and -q are the same rotation).
+        let half = truth * Pose::rotation(Vector3::z() * std::f64::consts::PI);
+        assert!((rotation_error_deg(&truth, &half) - 180.0).abs() < 1e-6);
+        let e = PoseErrors::compute(&box_points(), &truth, &half, true);
+        assert!((e.rotation_deg - 180.0).abs() < 1e-6 && e.translation < 1e-12);
+        // The box's half turn about z is a symmetry: a near-symmetry flip; 30 degrees is not.
+        assert!(e.is_near_symmetry_flip());
+        let tilted = truth * Pose::rotation(Vector3::x() * 30f64.to_radians());
+        assert!(!PoseErrors::compute(&box_points(), &truth, &tilted, true).is_near_symmetry_flip());
+        assert!(!PoseErrors::MISSED.is_near_symmetry_flip());
     }
 }

@@ -11,6 +11,7 @@ use crate::heads::{PoseHeads, PoseOutput};
 use crate::input::PoseBatch;
 use crate::mlp::Mlp;
 use crate::pixel_features::{PixelFeatures, PixelFeaturesConfig};
+use crate::quaternion::RotationRepr;
 
 #[derive(Config, Debug)]
 pub struct DenseFusionConfig {
@@ -28,6 +29,11 @@ pub struct DenseFusionConfig {
     pub classes: usize,
     #[config(default = 32)]
     pub grid: usize,
+    /// Rotation output of the heads: the paper's quaternion (absent / `None`) or the 6D
+    /// representation (`"SixD"`). An `Option` so that configs and checkpoints written before
+    /// the key existed still parse.
+    #[config(default = "None")]
+    pub rotation: Option<RotationRepr>,
 }
 
 #[derive(Module, Debug)]
@@ -57,6 +63,7 @@ impl DenseFusionConfig {
                     self.heads[2],
                 ],
                 self.classes,
+                self.rotation.unwrap_or(RotationRepr::Quaternion),
                 device,
             ),
             grid: self.grid,
@@ -94,11 +101,11 @@ impl DenseFusion {
         let [_, _, gc] = g.dims();
         let feat3 = g.expand([b, p, gc]);
         let feat = Tensor::cat(vec![feat1, feat2, feat3], 2);
-        let (quaternion, offset, confidence) = self.heads.forward(feat, &batch.class_ids);
+        let (rotation, offset, confidence) = self.heads.forward(feat, &batch.class_ids);
         // Offsets in metres (no pitch scaling) from the uncentred point.
         let translation = batch.points.clone() + offset;
         PoseOutput {
-            quaternion,
+            rotation,
             translation,
             confidence,
         }

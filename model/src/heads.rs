@@ -6,12 +6,14 @@ use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Int, Tensor};
 
 use crate::mlp::Mlp;
+use crate::quaternion::RotationRepr;
 
 /// Per-point predictions of a batch.
 #[derive(Debug, Clone)]
 pub struct PoseOutput {
-    /// Unit quaternions (w, x, y, z): `[batch, points, 4]`.
-    pub quaternion: Tensor<3>,
+    /// Rotation matrices (CAD to camera), from the heads' quaternions or 6D vectors:
+    /// `[batch, points, 3, 3]`.
+    pub rotation: Tensor<4>,
     /// Translations, camera frame, metres: `[batch, points, 3]`.
     pub translation: Tensor<3>,
     /// Confidences in (0, 1): `[batch, points]`.
@@ -19,16 +21,17 @@ pub struct PoseOutput {
 }
 
 impl PoseOutput {
-    /// The pose of the most confident point of each sample: quaternions `[batch, 4]`,
+    /// The pose of the most confident point of each sample: rotation matrices `[batch, 3, 3]`,
     /// translations `[batch, 3]`, confidences `[batch]`.
-    pub fn best(&self) -> (Tensor<2>, Tensor<2>, Tensor<1>) {
-        let [b, _, _] = self.quaternion.dims();
+    pub fn best(&self) -> (Tensor<3>, Tensor<2>, Tensor<1>) {
+        let [b, p, _, _] = self.rotation.dims();
         let idx = self.confidence.clone().argmax(1); // [b, 1]
         let q = self
-            .quaternion
+            .rotation
             .clone()
-            .gather(1, idx.clone().reshape([b, 1, 1]).repeat_dim(2, 4))
-            .reshape([b, 4]);
+            .reshape([b, p, 9])
+            .gather(1, idx.clone().reshape([b, 1, 1]).repeat_dim(2, 9))
+            .reshape([b, 3, 3]);
         let t = self
             .translation
             .clone()
@@ -45,6 +48,8 @@ pub struct PoseHeads {
     trans: Mlp,
     conf: Mlp,
     classes: usize,
+    /// Rotation outputs per class: 4 (quaternion) or 6 (6D), see [`RotationRepr::dims`].
+    rotation_dims: usize,
 }
 
 /// Picks block `class - 1` of `k` channels from `[b, p, classes * k]`.
@@ -63,30 +68,48 @@ fn select_class(x: Tensor<3>, class_ids: &Tensor<1, Int>, classes: usize, k: usi
 
 impl PoseHeads {
     /// `widths`: input then hidden widths, e.g. `[984, 640, 256, 128]`.
-    pub fn new(widths: &[usize], classes: usize, device: &Device) -> Self {
+    pub fn new(widths: &[usize], classes: usize, rotation: RotationRepr, device: &Device) -> Self {
         let with = |out: usize| {
             let mut w = widths.to_vec();
             w.push(out * classes);
             Mlp::new(&w, false, device)
         };
         Self {
-            rot: with(4),
+            rot: with(rotation.dims()),
             trans: with(3),
             conf: with(1),
             classes,
+            rotation_dims: rotation.dims(),
         }
     }
 
-    /// Per-point features `[b, p, c]` -> (normalised quaternion, offset, confidence) of the
-    /// sample's class: `[b, p, 4]`, `[b, p, 3]`, `[b, p]`.
+    /// Per-point features `[b, p, c]` -> (rotation matrix, offset, confidence) of the sample's
+    /// class: `[b, p, 3, 3]`, `[b, p, 3]`, `[b, p]`.
     pub fn forward(
         &self,
         feat: Tensor<3>,
         class_ids: &Tensor<1, Int>,
-    ) -> (Tensor<3>, Tensor<3>, Tensor<2>) {
-        let q = select_class(self.rot.forward(feat.clone()), class_ids, self.classes, 4);
-        let norm = q.clone().powi_scalar(2).sum_dim(2).sqrt().add_scalar(1e-5);
-        let q = q / norm;
+    ) -> (Tensor<4>, Tensor<3>, Tensor<2>) {
+        let k = self.rotation_dims;
+        let raw = select_class(self.rot.forward(feat.clone()), class_ids, self.classes, k);
+        let [b, p, _] = raw.dims();
+        let repr = RotationRepr::from_dims(k).expect("4 or 6 rotation outputs");
+        let raw = if repr == RotationRepr::Quaternion {
+            // The paper's normalised quaternion (the matrix ignores the scale; kept for the
+            // gradients to match the reference).
+            let norm = raw
+                .clone()
+                .powi_scalar(2)
+                .sum_dim(2)
+                .sqrt()
+                .add_scalar(1e-5);
+            raw / norm
+        } else {
+            raw
+        };
+        let q = repr
+            .to_matrix(raw.reshape([b * p, k]))
+            .reshape([b, p, 3, 3]);
         let t = select_class(self.trans.forward(feat.clone()), class_ids, self.classes, 3);
         let c = sigmoid(select_class(
             self.conf.forward(feat),
@@ -94,7 +117,6 @@ impl PoseHeads {
             self.classes,
             1,
         ));
-        let [b, p, _] = c.dims();
         (q, t, c.reshape([b, p]))
     }
 }

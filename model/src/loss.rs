@@ -40,20 +40,19 @@ pub fn transform_points(points: Tensor<3>, rot: Tensor<4>, trans: Tensor<3>) -> 
 /// ADD-S (each predicted point to its nearest ground-truth point, the index found without
 /// gradient by a k-d tree) for rows with `symmetric = 1`.
 ///
-/// - `q`: predicted quaternions `[b, p, 4]`, `t`: translations `[b, p, 3]`
+/// - `rot`: predicted rotation matrices `[b, p, 3, 3]`, `t`: translations `[b, p, 3]`
 /// - `q_true` `[b, 4]`, `t_true` `[b, 3]`, `model_points` `[b, m, 3]`, `symmetric` per row.
 pub fn pose_distance(
-    q: Tensor<3>,
+    rot: Tensor<4>,
     t: Tensor<3>,
     q_true: Tensor<2>,
     t_true: Tensor<2>,
     model_points: Tensor<3>,
     symmetric: &[bool],
 ) -> Tensor<2> {
-    let [b, p, _] = q.dims();
+    let [b, p, _, _] = rot.dims();
     let [_, m, _] = model_points.dims();
-    let device = q.device();
-    let rot = quaternion_to_matrix(q.reshape([b * p, 4])).reshape([b, p, 3, 3]);
+    let device = rot.device();
     let pred = transform_points(model_points.clone(), rot, t); // [b, p, m, 3]
     let rot_true = quaternion_to_matrix(q_true).reshape([b, 1, 3, 3]);
     let gt = transform_points(model_points, rot_true, t_true.reshape([b, 1, 3])).reshape([b, m, 3]); // [b, m, 3]
@@ -144,7 +143,7 @@ pub fn pose_loss(
         vec![false; batch.symmetric.dims()[0]]
     };
     let d = pose_distance(
-        out.quaternion.clone(),
+        out.rotation.clone(),
         out.translation.clone(),
         batch.quaternion.clone(),
         batch.translation.clone(),
@@ -185,13 +184,26 @@ mod tests {
         (q, t, pts)
     }
 
+    /// Quaternions `[b, p, 4]` to the matrices `[b, p, 3, 3]` the heads output.
+    fn to_rot(q: Tensor<3>) -> Tensor<4> {
+        let [b, p, _] = q.dims();
+        quaternion_to_matrix(q.reshape([b * p, 4])).reshape([b, p, 3, 3])
+    }
+
     #[test]
     fn zero_at_the_true_pose_and_add_s_not_above_add() {
         let device = Device::flex();
         let (q, t, pts) = setup(&device);
         let qp = q.clone().reshape([2, 1, 4]).repeat_dim(1, 3);
         let tp = t.clone().reshape([2, 1, 3]).repeat_dim(1, 3);
-        let d = pose_distance(qp, tp, q.clone(), t.clone(), pts.clone(), &[false, true]);
+        let d = pose_distance(
+            to_rot(qp),
+            tp,
+            q.clone(),
+            t.clone(),
+            pts.clone(),
+            &[false, true],
+        );
         assert!(
             d.into_data()
                 .try_to_vec::<f32>()
@@ -216,7 +228,7 @@ mod tests {
             .repeat_dim(1, 3)
             .add_scalar(0.01);
         let add = pose_distance(
-            qp.clone(),
+            to_rot(qp.clone()),
             tp.clone(),
             q.clone(),
             t.clone(),
@@ -226,7 +238,7 @@ mod tests {
         .into_data()
         .try_to_vec::<f32>()
         .unwrap();
-        let adds = pose_distance(qp, tp, q, t, pts, &[true, true])
+        let adds = pose_distance(to_rot(qp), tp, q, t, pts, &[true, true])
             .into_data()
             .try_to_vec::<f32>()
             .unwrap();

@@ -15,6 +15,7 @@ use crate::heads::{PoseHeads, PoseOutput};
 use crate::input::PoseBatch;
 use crate::mlp::Mlp;
 use crate::pixel_features::{PixelFeatures, PixelFeaturesConfig};
+use crate::quaternion::RotationRepr;
 use crate::resnet::lecun;
 use crate::sparse_conv::{average_voxelize_sparse, sparse_conv3d};
 use crate::trilinear::trilinear_sample;
@@ -57,6 +58,11 @@ pub struct MoreFusionConfig {
     pub classes: usize,
     #[config(default = 32)]
     pub grid: usize,
+    /// Rotation output of the heads: the paper's quaternion (absent / `None`) or the 6D
+    /// representation (`"SixD"`). An `Option` so that configs and checkpoints written before
+    /// the key existed still parse.
+    #[config(default = "None")]
+    pub rotation: Option<RotationRepr>,
     /// Convolve the voxelised point features only where points are (same weights and result
     /// as the dense layer, far fewer operations; see `sparse_conv`).
     #[config(default = true)]
@@ -111,6 +117,7 @@ impl MoreFusionConfig {
             heads: PoseHeads::new(
                 &[feat, self.heads[0], self.heads[1], self.heads[2]],
                 self.classes,
+                self.rotation.unwrap_or(RotationRepr::Quaternion),
                 device,
             ),
             grid: self.grid,
@@ -194,11 +201,11 @@ impl MoreFusion {
         let h4 = relu(forward3d(&self.conv4, h3));
         let feat4 = trilinear_sample(h4, vox.div_scalar(4.0));
         let feat = Tensor::cat(vec![feat1, feat2, feat3, feat4], 2);
-        let (quaternion, offset, confidence) = self.heads.forward(feat, &batch.class_ids);
+        let (rotation, offset, confidence) = self.heads.forward(feat, &batch.class_ids);
         // Translation = point + pitch * offset (notes §1.11).
         let translation = batch.points.clone() + offset * batch.pitch.clone().reshape([b, 1, 1]);
         PoseOutput {
-            quaternion,
+            rotation,
             translation,
             confidence,
         }

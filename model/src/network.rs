@@ -81,6 +81,14 @@ impl NetworkConfig {
         )
     }
 
+    /// The same network with the heads' rotation output `repr` (quaternion or 6D).
+    pub fn with_rotation(self, repr: crate::quaternion::RotationRepr) -> Self {
+        match self {
+            Self::MoreFusion(c) => Self::MoreFusion(c.with_rotation(Some(repr))),
+            Self::DenseFusion(c) => Self::DenseFusion(c.with_rotation(Some(repr))),
+        }
+    }
+
     pub fn init(&self, device: &Device) -> PoseNet {
         match self {
             Self::MoreFusion(c) => PoseNet::MoreFusion(c.init(device)),

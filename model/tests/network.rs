@@ -7,25 +7,32 @@ use burn::tensor::Device;
 use morefusion_model::input::{FlatSample, PoseBatch, synthetic_batch};
 use morefusion_model::loss::{CONFIDENCE_LAMBDA, pose_loss};
 use morefusion_model::network::NetworkConfig;
+use morefusion_model::quaternion::RotationRepr;
 
 fn check_output(cfg: NetworkConfig, b: usize, crop: usize, points: usize) {
     let device = Device::flex();
     let net = cfg.init(&device);
     let batch = synthetic_batch(b, crop, points, 32, 100, 1, &device);
     let out = net.forward(&batch);
-    assert_eq!(out.quaternion.dims(), [b, points, 4]);
+    assert_eq!(out.rotation.dims(), [b, points, 3, 3]);
     assert_eq!(out.translation.dims(), [b, points, 3]);
     assert_eq!(out.confidence.dims(), [b, points]);
-    let norms = out
-        .quaternion
+    // Every point's rotation is orthonormal: R^T R = I.
+    let rtr = out
+        .rotation
         .clone()
-        .powi_scalar(2)
-        .sum_dim(2)
-        .sqrt()
+        .swap_dims(2, 3)
+        .matmul(out.rotation.clone())
         .into_data()
         .try_to_vec::<f32>()
         .unwrap();
-    assert!(norms.iter().all(|n| (n - 1.0).abs() < 1e-3));
+    for (k, v) in rtr.iter().enumerate() {
+        let (i, j) = ((k / 3) % 3, k % 3);
+        assert!(
+            (v - if i == j { 1.0 } else { 0.0 }).abs() < 1e-3,
+            "R^T R entry {k}: {v}"
+        );
+    }
     let c = out
         .confidence
         .clone()
@@ -34,7 +41,7 @@ fn check_output(cfg: NetworkConfig, b: usize, crop: usize, points: usize) {
         .unwrap();
     assert!(c.iter().all(|&v| v > 0.0 && v < 1.0));
     let (q, t, conf) = out.best();
-    assert_eq!((q.dims(), t.dims(), conf.dims()), ([b, 4], [b, 3], [b]));
+    assert_eq!((q.dims(), t.dims(), conf.dims()), ([b, 3, 3], [b, 3], [b]));
 }
 
 #[test]
@@ -42,12 +49,33 @@ fn paper_configs_give_per_point_poses() {
     check_output(NetworkConfig::paper(), 1, 256, 1000);
     check_output(NetworkConfig::paper_densefusion(), 1, 256, 1000);
     check_output(NetworkConfig::small(), 2, 128, 500);
+    check_output(
+        NetworkConfig::tiny().with_rotation(RotationRepr::SixD),
+        2,
+        32,
+        64,
+    );
+    check_output(
+        NetworkConfig::small_densefusion().with_rotation(RotationRepr::SixD),
+        2,
+        64,
+        100,
+    );
+}
+
+#[test]
+fn tiny_model_with_six_d_rotations_overfits_one_batch() {
+    overfit(NetworkConfig::tiny().with_rotation(RotationRepr::SixD));
 }
 
 #[test]
 fn tiny_model_overfits_one_batch() {
+    overfit(NetworkConfig::tiny());
+}
+
+fn overfit(cfg: NetworkConfig) {
     let device = Device::flex().autodiff();
-    let mut net = NetworkConfig::tiny().init(&device);
+    let mut net = cfg.init(&device);
     let batch = synthetic_batch(2, 32, 64, 32, 50, 3, &device);
     let mut optim = AdamConfig::new().init();
     let mut first = None;

@@ -34,7 +34,11 @@ pub struct Args {
     /// Classes to evaluate, comma separated (default: those trained on).
     #[arg(long, value_delimiter = ',')]
     classes: Vec<u32>,
-    /// Evaluate only the first N frames.
+    /// Evaluate every K-th frame of the split only (an evenly spread subset, e.g. of
+    /// `--split train` to compare with val: under- or over-fitting).
+    #[arg(long, default_value_t = 1)]
+    every: usize,
+    /// Evaluate only the first N frames (after `--every`).
     #[arg(long)]
     max_frames: Option<usize>,
     /// Output folder (default: <checkpoint folder>/eval-<split>-<occupancy>).
@@ -66,7 +70,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     };
     let case =
         OccupancyCase::from_eval_name(&a.occupancy).map_err(|e| anyhow!("--occupancy: {e}"))?;
-    let list = open_split(format, &dataset, &a.split).map_err(|e| anyhow!(e))?;
+    if a.every == 0 {
+        anyhow::bail!("--every 0: expected a frame stride of 1 or more");
+    }
+    let list = open_split(format, &dataset, &a.split)
+        .map_err(|e| anyhow!(e))?
+        .every(a.every);
     let classes = if a.classes.is_empty() {
         file.trained_classes()
     } else {
@@ -118,10 +127,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 a.occupancy.replace('+', "_")
             ))
     });
-    write_outputs(&out, &results, &all, &occluded).map_err(|e| anyhow!(e))?;
+    write_outputs(&out, &results, &models, &all, &occluded).map_err(|e| anyhow!(e))?;
     println!(
         "{} instances in {frames} frames, {secs:.1} s ({:.1} frames/s, {:.1} instances/s); \
-         outputs in {} (table.md, table.csv, occluded.csv, summary.json, results.json, bop.csv, auc.png)",
+         outputs in {} (table.md, table.csv, occluded.csv, summary.json, results.json, bop.csv, auc.png, rotation_error.png)",
         results.len(),
         frames as f64 / secs,
         results.len() as f64 / secs,

@@ -1,6 +1,7 @@
 //! Subcommands, one file each.
 
 mod bench;
+mod bench_learning;
 mod demo;
 mod eval;
 mod export;
@@ -36,6 +37,8 @@ pub enum Command {
     InspectSample(inspect_sample::Args),
     /// Time the pose network (forward, forward + backward) on a synthetic batch.
     BenchNetwork(bench::Args),
+    /// Learning-speed regression check: validation AUC after N iterations of a config.
+    BenchLearning(bench_learning::Args),
     /// Train MoreFusion or DenseFusion* (resumable; checkpoints, metrics log, validation AUC).
     Train(train::Args),
     /// Evaluate a checkpoint: ADD / ADD-S / ADD(-S) AUC per class, BOP results, curves.
@@ -79,6 +82,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Inspect(a) => inspect::run(a),
         Command::Models(a) => models::run(a),
         Command::BenchNetwork(a) => bench::run(a),
+        Command::BenchLearning(a) => bench_learning::run(a),
         Command::InspectSample(a) => inspect_sample::run(a),
         Command::Train(a) => train::run(a),
         Command::Eval(a) => eval::run(a),

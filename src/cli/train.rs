@@ -26,6 +26,10 @@ pub struct Args {
     /// Override the config's models folder ("procedural" for the embedded objects).
     #[arg(long)]
     models: Option<PathBuf>,
+    /// torchvision ResNet-18 ImageNet weights (`.pth` / `.safetensors`) for the 2D branch
+    /// (overrides train.imagenet; nothing is downloaded).
+    #[arg(long)]
+    imagenet: Option<PathBuf>,
     /// Override the number of iterations.
     #[arg(long)]
     iterations: Option<usize>,
@@ -36,7 +40,15 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let mut cfg = TrainConfig::read(&a.config).map_err(|e| anyhow!(e))?;
+    let text =
+        std::fs::read_to_string(&a.config).map_err(|e| anyhow!("{}: {e}", a.config.display()))?;
+    let origin = a.config.display().to_string();
+    // --imagenet goes in before validation: it is what makes a freezing config valid.
+    let mut cfg = match &a.imagenet {
+        None => TrainConfig::from_toml(&text, &origin),
+        Some(w) => TrainConfig::from_toml_with_imagenet(&text, &origin, w),
+    }
+    .map_err(|e| anyhow!(e))?;
     if let Some(d) = a.dataset {
         cfg.data.dataset = d;
     }

@@ -8,6 +8,8 @@ use morefusion_data::sample::SampleConfig;
 use morefusion_model::network::NetworkConfig;
 use serde::{Deserialize, Serialize};
 
+use crate::lr_schedule::{LrDecay, LrSchedule};
+
 /// Where training and validation data come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -42,6 +44,10 @@ pub struct DataConfig {
     /// Points sampled per instance (paper 1000).
     #[serde(default = "default_points")]
     pub points: usize,
+    /// Training skips instances with fewer valid points than this. 50 is the authors' filter for
+    /// YCB-Video; for Cluttered YCB they keep every instance with at least one (`1`).
+    #[serde(default = "default_min_points")]
+    pub min_points: usize,
     /// Model points per sample in the loss (notes §2.4: 500).
     #[serde(default = "default_model_points")]
     pub model_points: usize,
@@ -56,9 +62,24 @@ pub struct ScheduleConfig {
     /// Global batch size (paper 16).
     #[serde(default = "default_batch")]
     pub batch: usize,
-    /// Adam learning rate, constant (paper 1e-4).
+    /// Adam learning rate (paper 1e-4, constant); the peak when a warm-up or decay is set.
     #[serde(default = "default_lr")]
     pub lr: f64,
+    /// Iterations of linear learning-rate warm-up to `lr` (0: none, the paper).
+    #[serde(default)]
+    pub lr_warmup_iterations: usize,
+    /// After the warm-up: constant (the paper), cosine or step.
+    #[serde(default)]
+    pub lr_decay: LrDecay,
+    /// Cosine: the last iteration's rate as a fraction of `lr`.
+    #[serde(default = "default_lr_final_fraction")]
+    pub lr_final_fraction: f64,
+    /// Step: fractions of training at which the rate is multiplied by `lr_gamma`.
+    #[serde(default = "default_lr_milestones")]
+    pub lr_milestones: Vec<f64>,
+    /// Step: the factor at each milestone.
+    #[serde(default = "default_lr_gamma")]
+    pub lr_gamma: f64,
     /// Length of training in epochs over the training instances (paper 30) ...
     #[serde(default = "default_epochs")]
     pub epochs: f64,
@@ -124,6 +145,9 @@ fn default_crop() -> usize {
 fn default_points() -> usize {
     1000
 }
+fn default_min_points() -> usize {
+    50
+}
 fn default_model_points() -> usize {
     500
 }
@@ -135,6 +159,15 @@ fn default_batch() -> usize {
 }
 fn default_lr() -> f64 {
     1e-4
+}
+fn default_lr_final_fraction() -> f64 {
+    0.01
+}
+fn default_lr_milestones() -> Vec<f64> {
+    vec![0.6, 0.85]
+}
+fn default_lr_gamma() -> f64 {
+    0.1
 }
 fn default_epochs() -> f64 {
     30.0
@@ -243,6 +276,26 @@ impl TrainConfig {
         Ok(cfg)
     }
 
+    /// As [`Self::from_toml`] with `train.imagenet` set to `weights` (the `--imagenet` flag).
+    pub fn from_toml_with_imagenet(
+        text: &str,
+        origin: &str,
+        weights: &Path,
+    ) -> Result<Self, String> {
+        let mut table: toml::Table = text.parse().map_err(|e| format!("{origin}: {e}"))?;
+        let train = table
+            .entry("train")
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        let toml::Value::Table(train) = train else {
+            return Err(format!("{origin}: [train] must be a table"));
+        };
+        train.insert(
+            "imagenet".into(),
+            toml::Value::String(weights.to_string_lossy().into_owned()),
+        );
+        Self::from_toml(&toml::to_string(&table).map_err(|e| e.to_string())?, origin)
+    }
+
     /// Reads and parses a config file; relative dataset / models / weights paths are resolved
     /// against the working directory.
     pub fn read(path: &Path) -> Result<Self, String> {
@@ -278,6 +331,24 @@ impl TrainConfig {
         if t.warmup_epochs < 0.0 || t.val_every_epochs <= 0.0 {
             return Err("[train] warmup_epochs must be >= 0 and val_every_epochs > 0".into());
         }
+        LrSchedule::validate(t.lr_final_fraction, &t.lr_milestones, t.lr_gamma)?;
+        if (t.freeze_stem || t.freeze_batch_norm) && t.imagenet.is_none() {
+            let keys: Vec<&str> = [
+                (t.freeze_stem, "train.freeze_stem"),
+                (t.freeze_batch_norm, "train.freeze_batch_norm"),
+            ]
+            .iter()
+            .filter(|(on, _)| *on)
+            .map(|(_, k)| *k)
+            .collect();
+            return Err(format!(
+                "{} = true without train.imagenet: frozen layers would keep their random (or \
+                 identity) initial values; give ImageNet weights (train.imagenet or --imagenet \
+                 PATH) or set {} = false to train from scratch",
+                keys.join(" and "),
+                keys.join(" and ")
+            ));
+        }
         if t.checkpoint_every == 0 {
             return Err("[train] checkpoint_every must be positive".into());
         }
@@ -286,11 +357,26 @@ impl TrainConfig {
         Ok(())
     }
 
+    /// The learning-rate schedule over a run of `total` iterations.
+    pub fn lr_schedule(&self, total: usize) -> LrSchedule {
+        let t = &self.train;
+        LrSchedule {
+            peak: t.lr,
+            warmup: t.lr_warmup_iterations,
+            decay: t.lr_decay,
+            final_fraction: t.lr_final_fraction,
+            milestones: t.lr_milestones.clone(),
+            gamma: t.lr_gamma,
+            total,
+        }
+    }
+
     /// Sample extraction settings of this experiment.
     pub fn sample_config(&self) -> SampleConfig {
         SampleConfig {
             crop: self.data.crop,
             points: self.data.points,
+            min_points: self.data.min_points.max(1),
             ..SampleConfig::default()
         }
     }
@@ -368,5 +454,51 @@ iterations = 3
         assert!(e.contains("network.gird"), "{e}");
         let e = TrainConfig::from_toml(&BASE.replace("batch = 2", "batch = 0"), "x").unwrap_err();
         assert!(e.contains("batch"), "{e}");
+        let e = TrainConfig::from_toml(
+            &BASE.replace("batch = 2", "batch = 2\nlr_decay = \"cos\""),
+            "x",
+        )
+        .unwrap_err();
+        assert!(e.contains("lr_decay"), "{e}");
+    }
+
+    #[test]
+    fn freezing_without_imagenet_weights_is_refused_naming_the_keys() {
+        let frozen = BASE.replace(
+            "batch = 2",
+            "batch = 2\nfreeze_stem = true\nfreeze_batch_norm = true",
+        );
+        let e = TrainConfig::from_toml(&frozen, "x").unwrap_err();
+        assert!(
+            e.contains("train.freeze_stem and train.freeze_batch_norm"),
+            "{e}"
+        );
+        assert!(e.contains("train.imagenet"), "{e}");
+        let e = TrainConfig::from_toml(
+            &BASE.replace("batch = 2", "batch = 2\nfreeze_batch_norm = true"),
+            "x",
+        )
+        .unwrap_err();
+        assert!(
+            e.contains("train.freeze_batch_norm") && !e.contains("freeze_stem"),
+            "{e}"
+        );
+        // With weights named, freezing is the authors' setting and is accepted.
+        let with = frozen.replace("batch = 2", "batch = 2\nimagenet = \"resnet18.pth\"");
+        let cfg = TrainConfig::from_toml(&with, "x").unwrap();
+        assert!(cfg.train.freeze_stem && cfg.train.freeze_batch_norm);
+    }
+
+    #[test]
+    fn every_shipped_config_parses() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        for name in [
+            "cluttered_ycb.toml",
+            "cpu_small.toml",
+            "cpu_small_densefusion.toml",
+            "test_tiny.toml",
+        ] {
+            TrainConfig::read(&dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        }
     }
 }

@@ -149,6 +149,46 @@ pub struct ClassRow {
     pub auc_add: f64,
     /// Percentage of ADD(-S) below 2 cm.
     pub below_2cm: f64,
+    /// Median geodesic rotation error of the predictions made, degrees (NaN when none).
+    #[serde(default = "nan")]
+    pub rotation_deg_median: f64,
+    /// Percentage of predictions with rotation error below 15 degrees.
+    #[serde(default = "nan")]
+    pub rotation_below_15deg: f64,
+    /// Median translation error of the predictions made, millimetres.
+    #[serde(default = "nan")]
+    pub translation_mm_median: f64,
+    /// Percentage of predictions that are near-symmetry flips (rotation error above 90 degrees
+    /// with ADD-S under 1 cm, [`PoseErrors::is_near_symmetry_flip`]).
+    #[serde(default = "nan")]
+    pub flips: f64,
+}
+
+fn nan() -> f64 {
+    f64::NAN
+}
+
+/// Median of the finite values (NaN when there are none).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.retain(|x| x.is_finite());
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Mean of the finite values (NaN when there are none).
+fn finite_mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = v
+        .filter(|x| x.is_finite())
+        .fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 { f64::NAN } else { s / n as f64 }
 }
 
 /// Per-class rows and their mean.
@@ -177,6 +217,18 @@ pub fn table(
             let get =
                 |f: fn(&PoseErrors) -> f64| rs.iter().map(|r| f(&r.errors)).collect::<Vec<f64>>();
             let a = get(|e| e.add_or_add_s);
+            let made: Vec<&PoseErrors> = rs
+                .iter()
+                .filter(|r| r.prediction.is_some())
+                .map(|r| &r.errors)
+                .collect();
+            let share = |f: &dyn Fn(&PoseErrors) -> bool| {
+                if made.is_empty() {
+                    f64::NAN
+                } else {
+                    100.0 * made.iter().filter(|e| f(e)).count() as f64 / made.len() as f64
+                }
+            };
             ClassRow {
                 class_id: c,
                 name: models
@@ -189,6 +241,12 @@ pub fn table(
                 auc_add_s: 100.0 * vocap_auc(&get(|e| e.add_s), AUC_MAX_THRESHOLD),
                 auc_add: 100.0 * vocap_auc(&get(|e| e.add), AUC_MAX_THRESHOLD),
                 below_2cm: 100.0 * success_rate(&a, SUCCESS_THRESHOLD),
+                rotation_deg_median: median(made.iter().map(|e| e.rotation_deg).collect()),
+                rotation_below_15deg: share(&|e| e.rotation_deg < 15.0),
+                translation_mm_median: median(
+                    made.iter().map(|e| 1000.0 * e.translation).collect(),
+                ),
+                flips: share(&|e| e.is_near_symmetry_flip()),
             }
         })
         .collect();
@@ -202,6 +260,10 @@ pub fn table(
         auc_add_s: rows.iter().map(|r| r.auc_add_s).sum::<f64>() / k,
         auc_add: rows.iter().map(|r| r.auc_add).sum::<f64>() / k,
         below_2cm: rows.iter().map(|r| r.below_2cm).sum::<f64>() / k,
+        rotation_deg_median: finite_mean(rows.iter().map(|r| r.rotation_deg_median)),
+        rotation_below_15deg: finite_mean(rows.iter().map(|r| r.rotation_below_15deg)),
+        translation_mm_median: finite_mean(rows.iter().map(|r| r.translation_mm_median)),
+        flips: finite_mean(rows.iter().map(|r| r.flips)),
     };
     Table {
         title: title.into(),
@@ -214,7 +276,7 @@ impl Table {
     /// A markdown table (also readable as plain text).
     pub fn markdown(&self) -> String {
         let mut s = format!(
-            "{}\n\n| class | instances | missed | ADD(-S) AUC | ADD-S AUC | ADD AUC | ADD(-S) < 2 cm |\n|---|---:|---:|---:|---:|---:|---:|\n",
+            "{}\n\n| class | instances | missed | ADD(-S) AUC | ADD-S AUC | ADD AUC | ADD(-S) < 2 cm | rot. err. median (deg) | rot. err. < 15 deg (%) | trans. err. median (mm) | symmetry flips (%) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
             self.title
         );
         for r in self.rows.iter().chain(std::iter::once(&self.mean)) {
@@ -224,8 +286,17 @@ impl Table {
                 format!("{:02} {}", r.class_id, r.name)
             };
             s.push_str(&format!(
-                "| {name} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} |\n",
-                r.instances, r.missed, r.auc_add_or_add_s, r.auc_add_s, r.auc_add, r.below_2cm
+                "| {name} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |\n",
+                r.instances,
+                r.missed,
+                r.auc_add_or_add_s,
+                r.auc_add_s,
+                r.auc_add,
+                r.below_2cm,
+                r.rotation_deg_median,
+                r.rotation_below_15deg,
+                r.translation_mm_median,
+                r.flips
             ));
         }
         s
@@ -233,11 +304,12 @@ impl Table {
 
     pub fn csv(&self) -> String {
         let mut s = String::from(
-            "class_id,name,instances,missed,auc_add_or_add_s,auc_add_s,auc_add,below_2cm\n",
+            "class_id,name,instances,missed,auc_add_or_add_s,auc_add_s,auc_add,below_2cm,\
+             rotation_deg_median,rotation_below_15deg,translation_mm_median,flips\n",
         );
         for r in self.rows.iter().chain(std::iter::once(&self.mean)) {
             s.push_str(&format!(
-                "{},{},{},{},{:.4},{:.4},{:.4},{:.4}\n",
+                "{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}\n",
                 r.class_id,
                 r.name,
                 r.instances,
@@ -245,10 +317,68 @@ impl Table {
                 r.auc_add_or_add_s,
                 r.auc_add_s,
                 r.auc_add,
-                r.below_2cm
+                r.below_2cm,
+                r.rotation_deg_median,
+                r.rotation_below_15deg,
+                r.translation_mm_median,
+                r.flips
             ));
         }
         s
+    }
+}
+
+/// Width of one bin of the rotation-error histogram, degrees.
+pub const ROTATION_BIN_DEG: f64 = 10.0;
+
+/// Rotation-error histograms per class (the predictions made), as a chart: one line per class,
+/// the share of its predictions in each [`ROTATION_BIN_DEG`] bin from 0 to 180 degrees.
+pub fn rotation_histogram_plot(results: &[InstanceResult], models: &ModelSet) -> LinePlot {
+    let mut by_class: BTreeMap<u32, Vec<f64>> = BTreeMap::new();
+    for r in results.iter().filter(|r| r.prediction.is_some()) {
+        if r.errors.rotation_deg.is_finite() {
+            by_class
+                .entry(r.class_id)
+                .or_default()
+                .push(r.errors.rotation_deg);
+        }
+    }
+    let bins = (180.0 / ROTATION_BIN_DEG).round() as usize;
+    LinePlot {
+        title: "rotation error per class (share of predictions per 10-degree bin)".into(),
+        x_label: "rotation error (deg)".into(),
+        y_label: "share".into(),
+        series: by_class
+            .iter()
+            .enumerate()
+            .map(|(i, (&c, errs))| {
+                let mut counts = vec![0usize; bins];
+                for &e in errs {
+                    counts[((e / ROTATION_BIN_DEG) as usize).min(bins - 1)] += 1;
+                }
+                let name = models
+                    .get(c)
+                    .map(|m| m.class.name.clone())
+                    .unwrap_or_else(|| format!("class {c}"));
+                Series {
+                    name: format!("{c:02} {name} (median {:.0})", median(errs.clone())),
+                    color: PALETTE[i % PALETTE.len()],
+                    points: counts
+                        .iter()
+                        .enumerate()
+                        .map(|(k, &n)| {
+                            (
+                                (k as f64 + 0.5) * ROTATION_BIN_DEG,
+                                n as f64 / errs.len() as f64,
+                            )
+                        })
+                        .collect(),
+                }
+            })
+            .collect(),
+        x_range: Some((0.0, 180.0)),
+        y_range: None,
+        legend_at_bottom: true,
     }
 }
 
@@ -305,10 +435,11 @@ pub fn curves_plot(title: &str, groups: &[(&str, Vec<f64>)]) -> LinePlot {
 }
 
 /// Writes the evaluation outputs into `dir`: `results.json` (per instance), `table.md`,
-/// `table.csv`, `occluded.csv`, `summary.json`, `bop.csv`, `auc.png`.
+/// `table.csv`, `occluded.csv`, `summary.json`, `bop.csv`, `auc.png`, `rotation_error.png`.
 pub fn write_outputs(
     dir: &Path,
     results: &[InstanceResult],
+    models: &ModelSet,
     all: &Table,
     occluded: &Table,
 ) -> Result<(), String> {
@@ -338,6 +469,10 @@ pub fn write_outputs(
     );
     plot.render(720, 480)
         .save_png(&dir.join("auc.png"))
+        .map_err(|e| e.to_string())?;
+    rotation_histogram_plot(results, models)
+        .render(720, 520)
+        .save_png(&dir.join("rotation_error.png"))
         .map_err(|e| e.to_string())
 }
 

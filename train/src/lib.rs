@@ -4,6 +4,7 @@
 //! - [`data`]: Burn datasets of pose samples and their batcher.
 //! - [`source`]: opening a dataset split.
 //! - [`data_parallel`]: one step's gradients with the batch split over several devices.
+//! - [`lr_schedule`]: learning-rate warm-up and decay.
 //! - [`trainer`]: the training loop, validation and resumable checkpoints.
 //! - [`checkpoint`]: checkpoint / exported-model files.
 //! - [`predict`]: single-view inference over a frame.
@@ -13,6 +14,7 @@ pub mod config;
 pub mod data;
 pub mod data_parallel;
 pub mod evaluate;
+pub mod lr_schedule;
 pub mod predict;
 pub mod source;
 pub mod trainer;

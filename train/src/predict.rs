@@ -203,6 +203,17 @@ pub fn pose_from_wxyz(q: [f64; 4], t: [f64; 3]) -> Pose {
     Pose::from_parts(Translation3::new(t[0], t[1], t[2]), q)
 }
 
+/// A pose from a row-major 3x3 rotation matrix (the heads' output; re-orthonormalised in
+/// f64 against float round-off) and a translation.
+pub fn pose_from_matrix(m: &[f32], t: [f64; 3]) -> Pose {
+    let m = nalgebra::Matrix3::from_row_slice(&m.iter().map(|&v| f64::from(v)).collect::<Vec<_>>());
+    let r = nalgebra::Rotation3::from_matrix_eps(&m, 1e-12, 100, nalgebra::Rotation3::identity());
+    Pose::from_parts(
+        Translation3::new(t[0], t[1], t[2]),
+        UnitQuaternion::from_rotation_matrix(&r),
+    )
+}
+
 /// The most confident point's pose of every sample of `batch`.
 pub fn best_poses(net: &PoseNet, batch: &PoseBatch) -> Vec<(Pose, f32)> {
     let out = net.forward(batch);
@@ -215,9 +226,8 @@ pub fn best_poses(net: &PoseNet, batch: &PoseBatch) -> Vec<(Pose, f32)> {
     );
     (0..c.len())
         .map(|i| {
-            let wxyz = [q[4 * i], q[4 * i + 1], q[4 * i + 2], q[4 * i + 3]].map(f64::from);
             let tr = [t[3 * i], t[3 * i + 1], t[3 * i + 2]].map(f64::from);
-            (pose_from_wxyz(wxyz, tr), c[i])
+            (pose_from_matrix(&q[9 * i..9 * i + 9], tr), c[i])
         })
         .collect()
 }

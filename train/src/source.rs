@@ -77,6 +77,29 @@ impl FrameList {
         self.ids.is_empty()
     }
 
+    /// Keeps every `k`-th frame (the first, then `k` further on ...): an evenly spread subset,
+    /// e.g. of the training split to tell under-fitting from over-fitting. `k` = 0 is 1.
+    pub fn every(mut self, k: usize) -> Self {
+        let k = k.max(1);
+        let keep = |i: usize| i % k == 0;
+        self.ids = self
+            .ids
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| keep(*i))
+            .map(|(_, x)| *x)
+            .collect();
+        if let FrameSource::YcbVideo(_, frames) = &mut self.source {
+            *frames = std::mem::take(frames)
+                .into_iter()
+                .enumerate()
+                .filter(|(i, _)| keep(*i))
+                .map(|(_, x)| x)
+                .collect();
+        }
+        self
+    }
+
     /// Reads frame `i` of the list.
     pub fn read(&self, i: usize, models: &ModelSet) -> Result<Frame, String> {
         match &self.source {

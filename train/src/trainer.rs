@@ -1,4 +1,5 @@
-//! The training loop of `morefusion train`: Adam at a constant learning rate on the
+//! The training loop of `morefusion train`: Adam (constant rate as the paper, or with the
+//! warm-up and decay of [`crate::lr_schedule`]) on the
 //! confidence-weighted pose loss (paper eq. 3) with the ADD -> ADD-S warm-up, validation on a
 //! fixed subset by class-mean ADD(-S) AUC, and resumable checkpoints (`latest.mfpose`,
 //! `best.mfpose`) holding the weights and the Adam state.
@@ -32,7 +33,7 @@ use crate::checkpoint::{Header, NetworkFile};
 use crate::config::TrainConfig;
 use crate::data::{DatasetConfig, DrawMode, SampleDataset};
 use crate::data_parallel::{ShardRun, step_gradients};
-use crate::predict::{best_poses, pose_from_wxyz};
+use crate::predict::{best_poses, pose_from_matrix, pose_from_wxyz};
 use crate::source::open_split;
 use burn::data::dataset::Dataset;
 
@@ -71,6 +72,9 @@ pub enum LogRow {
         add_or_add_s: f64,
         samples_per_s: f64,
         symmetric_loss: bool,
+        /// The learning rate of this step (absent in logs written before it was recorded).
+        #[serde(default)]
+        lr: f64,
     },
     Val {
         iteration: usize,
@@ -238,11 +242,11 @@ pub(crate) fn batch_add(out: &morefusion_model::heads::PoseOutput, items: &[Flat
     let (q, t) = (host(q.detach().into_data()), host(t.detach().into_data()));
     let mut sum = 0.0;
     for (i, s) in items.iter().enumerate() {
-        if q.len() < 4 * (i + 1) {
+        if q.len() < 9 * (i + 1) {
             break;
         }
-        let pred = pose_from_wxyz(
-            [q[4 * i], q[4 * i + 1], q[4 * i + 2], q[4 * i + 3]].map(f64::from),
+        let pred = pose_from_matrix(
+            &q[9 * i..9 * i + 9],
             [t[3 * i], t[3 * i + 1], t[3 * i + 2]].map(f64::from),
         );
         let truth = pose_from_wxyz(s.quaternion.map(f64::from), s.translation.map(f64::from));
@@ -478,7 +482,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
     let (mut first_loss, mut last_loss) = (None, None);
     let mut samples = 0usize;
     let mut it = start;
-    let lr = cfg.train.lr;
+    let lr_schedule = cfg.lr_schedule(sched.total);
     let save_latest = |net: &PoseNet, optim: &ModuleOptimizer, it: usize, best| {
         NetworkFile::pack(header(it, best), net, Some(optim.to_record()))?.write(&latest)
     };
@@ -511,6 +515,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
                 "iteration {it}: the loss is {loss_value}; stopping (the last checkpoint is intact)"
             ));
         }
+        let lr = lr_schedule.lr(it);
         net = optim.step(lr, net, step.grads);
         net.sync_running_stats();
         it += 1;
@@ -525,6 +530,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
             add_or_add_s: add,
             samples_per_s: rate,
             symmetric_loss: symmetric,
+            lr,
         }];
         bar.set_position(it as u64);
         bar.set_message(format!(
