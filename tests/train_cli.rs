@@ -64,9 +64,63 @@ fn train_eval_export_predict_round_trip() {
         "results.json",
         "bop.csv",
         "auc.png",
+        "rotation_error.png",
     ] {
         assert!(tmp.path().join("eval").join(f).exists(), "{f}");
     }
+    // The diagnosis columns, and per-instance rotation / translation errors that agree with
+    // the poses written beside them.
+    let table = std::fs::read_to_string(tmp.path().join("eval/table.md")).unwrap();
+    assert!(
+        table.contains("rot. err. median (deg)") && table.contains("symmetry flips (%)"),
+        "{table}"
+    );
+    let results: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tmp.path().join("eval/results.json")).unwrap())
+            .unwrap();
+    let pose = |v: &serde_json::Value| {
+        let rows: [[f64; 4]; 4] = serde_json::from_value(v.clone()).unwrap();
+        morefusion_data::geometry::pose_from_rows(&rows).unwrap()
+    };
+    let mut checked = 0;
+    for r in results.as_array().unwrap() {
+        if r["prediction"].is_null() {
+            continue;
+        }
+        let (truth, pred) = (pose(&r["truth"]), pose(&r["prediction"]));
+        let angle = truth.rotation.angle_to(&pred.rotation).to_degrees();
+        let dist = (truth.translation.vector - pred.translation.vector).norm();
+        let e = &r["errors"];
+        assert!(
+            (e["rotation_deg"].as_f64().unwrap() - angle).abs() < 1e-6,
+            "{r}"
+        );
+        assert!(
+            (e["translation"].as_f64().unwrap() - dist).abs() < 1e-9,
+            "{r}"
+        );
+        assert!((0.0..=180.0).contains(&angle));
+        checked += 1;
+    }
+    assert!(checked > 0);
+    // A spread subset of the training split.
+    let o = morefusion(&[
+        "eval",
+        "--checkpoint",
+        &p("run/best.mfpose"),
+        "--dataset",
+        &p("cy"),
+        "--split",
+        "train",
+        "--every",
+        "3",
+        "--out",
+        &p("eval-train"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    // 5 training scenes x 2 frames: every third frame is 4 frames.
+    assert!(stdout.contains("train, 4 frames"), "{stdout}");
     let bop = std::fs::read_to_string(tmp.path().join("eval/bop.csv")).unwrap();
     assert!(bop.starts_with("scene_id,im_id,obj_id,score,R,t,time\n"));
     assert!(bop.lines().count() > 1);
@@ -239,4 +293,62 @@ fn train_eval_export_predict_round_trip() {
     ]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("fx,fy,cx,cy"), "{}", stderr(&o));
+}
+
+#[test]
+fn bench_learning_reports_the_validation_auc_after_n_iterations() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
+    let o = morefusion(&[
+        "generate",
+        "--out",
+        &p("cy"),
+        "--scenes",
+        "6",
+        "--frames",
+        "2",
+        "--seed",
+        "5",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/test_tiny.toml");
+    let o = morefusion(&[
+        "bench-learning",
+        "--config",
+        config,
+        "--dataset",
+        &p("cy"),
+        "--iterations",
+        "2",
+        "--val-every",
+        "1",
+        "--json",
+        &p("learning.json"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("| 1 |") && stdout.contains("| 2 |"),
+        "{stdout}"
+    );
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tmp.path().join("learning.json")).unwrap()).unwrap();
+    let vals = j["validation"].as_array().unwrap();
+    assert_eq!(vals.len(), 2);
+    assert!(
+        vals.iter()
+            .all(|v| (0.0..=100.0).contains(&v["auc_add_or_add_s"].as_f64().unwrap()))
+    );
+    // Zero iterations is refused, not run.
+    let o = morefusion(&[
+        "bench-learning",
+        "--config",
+        config,
+        "--dataset",
+        &p("cy"),
+        "--iterations",
+        "0",
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--iterations 0"), "{}", stderr(&o));
 }

@@ -42,7 +42,92 @@ pub fn transform_points(points: Tensor<3>, rot: Tensor<4>, trans: Tensor<3>) -> 
 ///
 /// - `rot`: predicted rotation matrices `[b, p, 3, 3]`, `t`: translations `[b, p, 3]`
 /// - `q_true` `[b, 4]`, `t_true` `[b, 3]`, `model_points` `[b, m, 3]`, `symmetric` per row.
+///
+/// ADD rows go through [`add_distance`] (one matrix product per sample, nothing gathered);
+/// only the symmetric rows take the nearest-neighbour path.
 pub fn pose_distance(
+    rot: Tensor<4>,
+    t: Tensor<3>,
+    q_true: Tensor<2>,
+    t_true: Tensor<2>,
+    model_points: Tensor<3>,
+    symmetric: &[bool],
+) -> Tensor<2> {
+    let [b, _, _, _] = rot.dims();
+    if !symmetric.iter().any(|&s| s) {
+        return add_distance(rot, t, q_true, t_true, model_points);
+    }
+    if symmetric.iter().all(|&s| s) {
+        return pose_distance_gathered(rot, t, q_true, t_true, model_points, symmetric);
+    }
+    let add = add_distance(
+        rot.clone(),
+        t.clone(),
+        q_true.clone(),
+        t_true.clone(),
+        model_points.clone(),
+    );
+    let sym_rows: Vec<i64> = (0..b as i64).filter(|&i| symmetric[i as usize]).collect();
+    let idx = Tensor::<1, Int>::from_data(
+        TensorData::new(sym_rows.clone(), [sym_rows.len()]),
+        &rot.device(),
+    );
+    let add_s = pose_distance_gathered(
+        rot.select(0, idx.clone()),
+        t.select(0, idx.clone()),
+        q_true.select(0, idx.clone()),
+        t_true.select(0, idx.clone()),
+        model_points.select(0, idx),
+        &vec![true; sym_rows.len()],
+    );
+    // Rows back in batch order: ADD rows from `add`, symmetric rows from `add_s`.
+    let mut k = 0;
+    let rows: Vec<Tensor<2>> = (0..b)
+        .map(|i| {
+            if symmetric[i] {
+                k += 1;
+                add_s.clone().narrow(0, k - 1, 1)
+            } else {
+                add.clone().narrow(0, i, 1)
+            }
+        })
+        .collect();
+    Tensor::cat(rows, 0)
+}
+
+/// ADD per point `[b, p]` without materialising the transformed point sets: with
+/// `A_p = R_p - R*` and `d_p = t_p - t*`, the error of model point `x` is `A_p x + d_p`, so all
+/// errors are one product `[b, 3p, 4] x [b, 4, m]` of the stacked `[A_p | d_p]` with the
+/// homogeneous model points. Equal to the gathered form (tested, with gradients).
+pub fn add_distance(
+    rot: Tensor<4>,
+    t: Tensor<3>,
+    q_true: Tensor<2>,
+    t_true: Tensor<2>,
+    model_points: Tensor<3>,
+) -> Tensor<2> {
+    let [b, p, _, _] = rot.dims();
+    let [_, m, _] = model_points.dims();
+    let device = rot.device();
+    let rot_true = quaternion_to_matrix(q_true).reshape([b, 1, 3, 3]);
+    let a = rot - rot_true; // [b, p, 3, 3]
+    let d = (t - t_true.reshape([b, 1, 3])).reshape([b, p, 3, 1]);
+    let ad = Tensor::cat(vec![a, d], 3).reshape([b, p * 3, 4]);
+    let x =
+        Tensor::cat(vec![model_points, Tensor::<3>::ones([b, m, 1], &device)], 2).swap_dims(1, 2); // [b, 4, m]
+    let e = ad.matmul(x).reshape([b, p, 3, m]);
+    e.powi_scalar(2)
+        .sum_dim(2)
+        .add_scalar(1e-12)
+        .sqrt() // [b, p, 1, m]
+        .mean_dim(3)
+        .reshape([b, p])
+}
+
+/// The gathered form of [`pose_distance`]: both point sets transformed (`[b, p, m, 3]`), the
+/// correspondence of every predicted point gathered (itself for ADD rows, its nearest
+/// ground-truth point for ADD-S rows).
+fn pose_distance_gathered(
     rot: Tensor<4>,
     t: Tensor<3>,
     q_true: Tensor<2>,
@@ -247,6 +332,80 @@ mod tests {
         }
         let w = Warmup { iterations: 10 };
         assert!(!w.symmetric_active(9) && w.symmetric_active(10));
+    }
+
+    #[test]
+    fn the_matrix_product_add_equals_the_gathered_form_with_gradients() {
+        let device = Device::flex().autodiff();
+        let (q, t, pts) = setup(&device);
+        let noise = |k: usize, n: usize, scale: f32| -> Vec<f32> {
+            (0..n)
+                .map(|i| (((i * 7 + k * 13) % 11) as f32 - 5.0) * scale)
+                .collect()
+        };
+        let qp = q.clone().reshape([2, 1, 4]).repeat_dim(1, 3)
+            + Tensor::<3>::from_data(TensorData::new(noise(1, 24, 0.04), [2, 3, 4]), &device);
+        let tp = t.clone().reshape([2, 1, 3]).repeat_dim(1, 3)
+            + Tensor::<3>::from_data(TensorData::new(noise(2, 18, 0.003), [2, 3, 3]), &device);
+        let host = |x: Tensor<2>| {
+            x.into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .unwrap()
+        };
+        for symmetric in [[false, false], [false, true], [true, false], [true, true]] {
+            let grads_of = |fast: bool| {
+                let r = to_rot(qp.clone()).require_grad();
+                let tt = tp.clone().require_grad();
+                let d = if fast {
+                    pose_distance(
+                        r.clone(),
+                        tt.clone(),
+                        q.clone(),
+                        t.clone(),
+                        pts.clone(),
+                        &symmetric,
+                    )
+                } else {
+                    pose_distance_gathered(
+                        r.clone(),
+                        tt.clone(),
+                        q.clone(),
+                        t.clone(),
+                        pts.clone(),
+                        &symmetric,
+                    )
+                };
+                let w = Tensor::<2>::from_data(
+                    TensorData::new(vec![0.3f32, 1.0, -0.7, 0.2, 0.9, 1.4], [2, 3]),
+                    &device,
+                );
+                let grads = (d.clone() * w).sum().backward();
+                let gr = r
+                    .grad(&grads)
+                    .unwrap()
+                    .into_data()
+                    .convert::<f32>()
+                    .try_into_vec::<f32>()
+                    .unwrap();
+                let gt = tt
+                    .grad(&grads)
+                    .unwrap()
+                    .into_data()
+                    .convert::<f32>()
+                    .try_into_vec::<f32>()
+                    .unwrap();
+                (host(d), gr, gt)
+            };
+            let (d1, gr1, gt1) = grads_of(true);
+            let (d0, gr0, gt0) = grads_of(false);
+            for (a, b) in d1.iter().zip(&d0) {
+                assert!((a - b).abs() < 1e-6, "{symmetric:?}: distance {a} vs {b}");
+            }
+            for (a, b) in gr1.iter().zip(&gr0).chain(gt1.iter().zip(&gt0)) {
+                assert!((a - b).abs() < 1e-4, "{symmetric:?}: gradient {a} vs {b}");
+            }
+        }
     }
 
     #[test]

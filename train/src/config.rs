@@ -487,6 +487,9 @@ iterations = 3
         let with = frozen.replace("batch = 2", "batch = 2\nimagenet = \"resnet18.pth\"");
         let cfg = TrainConfig::from_toml(&with, "x").unwrap();
         assert!(cfg.train.freeze_stem && cfg.train.freeze_batch_norm);
+        // ... and so is the same config with the weights given as `--imagenet`.
+        let cfg = TrainConfig::from_toml_with_imagenet(&frozen, "x", Path::new("w.pth")).unwrap();
+        assert_eq!(cfg.train.imagenet.as_deref(), Some(Path::new("w.pth")));
     }
 
     #[test]
