@@ -81,7 +81,7 @@ impl FrameList {
     /// e.g. of the training split to tell under-fitting from over-fitting. `k` = 0 is 1.
     pub fn every(mut self, k: usize) -> Self {
         let k = k.max(1);
-        let keep = |i: usize| i % k == 0;
+        let keep = |i: usize| i.is_multiple_of(k);
         self.ids = self
             .ids
             .iter()
