@@ -14,6 +14,8 @@ PRESETS = {
     #        resnet widths,        psp bottleneck, up, channels, stages, rgb enc, pcd enc, occ enc, conv3d, heads
     "paper": ([64, 128, 256, 512], 1024, [256, 64, 64], 32, 3, [64, 128], [8, 16], [8, 16], [256, 512], [640, 256, 128], 256, 1000),
     "small": ([32, 64, 128, 256], 256, [64, 32, 32], 32, 2, [64, 128], [8, 16], [8, 16], [64, 128], [256, 128, 64], 128, 500),
+    # configs/cpu_small.toml (`morefusion bench-network --config configs/cpu_small.toml`)
+    "cpu_small": ([16, 32, 64, 128], 128, [32, 32, 32], 32, 2, [32, 64], [8, 16], [8, 16], [32, 64], [128, 64, 32], 128, 500),
 }
 
 AT_POINTS = False
