@@ -84,6 +84,15 @@ pub fn run(mut a: Args) -> anyhow::Result<()> {
     let paper = a.preset.starts_with("paper");
     let crop = a.crop.unwrap_or(if paper { 256 } else { 128 });
     let points = a.points.unwrap_or(if paper { 1000 } else { 500 });
+    if a.batch == 0 {
+        anyhow::bail!("--batch 0: expected a batch of 1 or more");
+    }
+    if !(16..=1024).contains(&crop) {
+        anyhow::bail!("--crop {crop}: expected 16..=1024 pixels");
+    }
+    if points == 0 {
+        anyhow::bail!("--points 0: expected 1 or more points");
+    }
     let device = super::device(&a.device)?;
     let iters = a.iters.max(1);
     let net = cfg.init(&device);

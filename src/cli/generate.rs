@@ -51,7 +51,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         out: a.out.clone(),
         scenes: a.scenes,
         seed: a.seed,
-        jobs: a.jobs,
+        jobs: super::worker_threads(a.jobs),
     };
     eprintln!(
         "generating {} scenes x {} frames into {} ({} classes from {})",

@@ -59,6 +59,27 @@ pub enum Command {
     Models(models::Args),
 }
 
+/// Checks that a command-line amount is a finite number >= 0; the error names the flag.
+fn non_negative(flag: &str, value: f64) -> anyhow::Result<f64> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(value)
+    } else {
+        anyhow::bail!("{flag} {value}: expected a finite number >= 0")
+    }
+}
+
+/// The worker threads of a `--jobs` option: 0 is every core; more than the cores is capped at
+/// them (threads beyond the cores only add contention), with a note.
+fn worker_threads(jobs: usize) -> usize {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if jobs > cores {
+        eprintln!("--jobs {jobs}: capped at the {cores} cores of this machine");
+        cores
+    } else {
+        jobs
+    }
+}
+
 /// The Burn device of a `--device cpu|wgpu` option.
 fn device(name: &str) -> anyhow::Result<burn::tensor::Device> {
     name.parse::<morefusion_model::device::DeviceChoice>()
@@ -92,5 +113,28 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Run(a) => run::run(a),
         Command::Refine(a) => refine::run_refine(a),
         Command::RefineEval(a) => refine::run_refine_eval(a),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn amounts_must_be_finite_and_non_negative() {
+        assert_eq!(non_negative("--x", 0.0).unwrap(), 0.0);
+        assert_eq!(non_negative("--x", 0.015).unwrap(), 0.015);
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            let e = non_negative("--perturb-translation", bad)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("--perturb-translation") && e.contains(">= 0"),
+                "{e}"
+            );
+        }
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        assert_eq!(worker_threads(0), 0);
+        assert_eq!(worker_threads(100_000), cores);
     }
 }

@@ -176,6 +176,8 @@ pub fn run_refine(a: RefineArgs) -> anyhow::Result<()> {
 const BINS: usize = 5;
 
 pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
+    super::non_negative("--perturb-translation", a.perturb_translation)?;
+    super::non_negative("--perturb-rotation", a.perturb_rotation)?;
     let network = a
         .checkpoint
         .as_ref()

@@ -122,6 +122,8 @@ impl std::str::FromStr for PoseMode {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
+    super::non_negative("--simulate-translation", a.simulate_translation)?;
+    super::non_negative("--simulate-rotation", a.simulate_rotation)?;
     let mut pose_mode: PoseMode = a.poses.parse()?;
     let method: Method = a
         .refine
