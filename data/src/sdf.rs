@@ -2,7 +2,7 @@
 //! nearest triangle, and ray crossing counts (winding numbers along three axes) for the sign.
 //!
 //! Sign convention: **positive inside**, as trimesh and the authors' ICC weighting use
-//! (`../shared/docs/reference-implementation-notes.md` §3.2).
+//! (the reference-implementation notes, §3.2).
 
 use nalgebra::{Point3, Vector3};
 use rand::{Rng, RngExt};

@@ -168,6 +168,22 @@ fn nan() -> f64 {
     f64::NAN
 }
 
+impl ClassRow {
+    /// The metric columns of the tables, in their order (`table.md`, `table.csv`).
+    fn metrics(&self) -> [f64; 8] {
+        [
+            self.auc_add_or_add_s,
+            self.auc_add_s,
+            self.auc_add,
+            self.below_2cm,
+            self.rotation_deg_median,
+            self.rotation_below_15deg,
+            self.translation_mm_median,
+            self.flips,
+        ]
+    }
+}
+
 /// Median of the finite values (NaN when there are none).
 fn median(mut v: Vec<f64>) -> f64 {
     v.retain(|x| x.is_finite());
@@ -285,19 +301,11 @@ impl Table {
             } else {
                 format!("{:02} {}", r.class_id, r.name)
             };
-            s.push_str(&format!(
-                "| {name} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |\n",
-                r.instances,
-                r.missed,
-                r.auc_add_or_add_s,
-                r.auc_add_s,
-                r.auc_add,
-                r.below_2cm,
-                r.rotation_deg_median,
-                r.rotation_below_15deg,
-                r.translation_mm_median,
-                r.flips
-            ));
+            s.push_str(&format!("| {name} | {} | {} |", r.instances, r.missed));
+            for v in r.metrics() {
+                s.push_str(&format!(" {v:.1} |"));
+            }
+            s.push('\n');
         }
         s
     }
@@ -309,20 +317,13 @@ impl Table {
         );
         for r in self.rows.iter().chain(std::iter::once(&self.mean)) {
             s.push_str(&format!(
-                "{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}\n",
-                r.class_id,
-                r.name,
-                r.instances,
-                r.missed,
-                r.auc_add_or_add_s,
-                r.auc_add_s,
-                r.auc_add,
-                r.below_2cm,
-                r.rotation_deg_median,
-                r.rotation_below_15deg,
-                r.translation_mm_median,
-                r.flips
+                "{},{},{},{}",
+                r.class_id, r.name, r.instances, r.missed
             ));
+            for v in r.metrics() {
+                s.push_str(&format!(",{v:.4}"));
+            }
+            s.push('\n');
         }
         s
     }
