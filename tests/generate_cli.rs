@@ -42,8 +42,8 @@ fn same_seed_same_bytes_whatever_the_jobs_and_resume_skips_complete_scenes() {
     let fa = files(&a);
     assert_eq!(
         fa.len(),
-        2 + 2 * (1 + 2 * 4),
-        "dataset.json, the preview sheet, per scene scene.json and 4 files a frame"
+        2 + 2 * (2 + 2 * 4),
+        "dataset.json, the preview sheet, per scene scene.json, files.json and 4 files a frame"
     );
     assert!(
         fa == files(&b),
@@ -58,8 +58,53 @@ fn same_seed_same_bytes_whatever_the_jobs_and_resume_skips_complete_scenes() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("1 scenes written, 1 skipped"), "{out}");
+    assert!(
+        out.contains("1 scenes written (0 of them repaired), 1 skipped"),
+        "{out}"
+    );
     assert!(files(&a) == files(&b), "resumed dataset differs");
+    // Finished-looking scenes with a truncated PNG, a deleted depth file or a changed meta are
+    // found by their files.json, reported and written again.
+    let png = a.join("000000/000001-color.png");
+    let bytes = std::fs::read(&png).unwrap();
+    std::fs::write(&png, &bytes[..bytes.len() / 2]).unwrap();
+    std::fs::remove_file(a.join("000001/000000-depth.png")).unwrap();
+    let o = morefusion(&[
+        "generate", "--out", a_s, "--scenes", "2", "--frames", "2", "--seed", "5",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("2 scenes written (2 of them repaired), 0 skipped"),
+        "{out}"
+    );
+    assert!(
+        stderr(&o).contains("000001-color.png has"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(
+        stderr(&o).contains("000000-depth.png is missing"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(files(&a) == files(&b), "repaired dataset differs");
+    let meta = a.join("000001/000001-meta.json");
+    let text = std::fs::read_to_string(&meta).unwrap();
+    std::fs::write(
+        &meta,
+        text.replacen("\"visibility\": ", "\"visibility\": 0", 1),
+    )
+    .unwrap();
+    let o = morefusion(&[
+        "generate", "--out", a_s, "--scenes", "2", "--frames", "2", "--seed", "5",
+    ]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("1 scenes written (1 of them repaired), 1 skipped"),
+        "{out}"
+    );
+    assert!(files(&a) == files(&b), "repaired dataset differs");
     // A different seed in the same folder is refused.
     let o = morefusion(&[
         "generate", "--out", a_s, "--scenes", "2", "--frames", "2", "--seed", "6",

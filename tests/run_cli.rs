@@ -108,13 +108,23 @@ fn a_killed_run_leaves_valid_output_for_the_frames_done() {
         .unwrap_or(0)
         < 2
     {
-        assert!(start.elapsed() < Duration::from_secs(120), "no progress");
+        // Not a speed requirement: a guard so that a hung run fails instead of blocking.
+        assert!(
+            start.elapsed() < Duration::from_secs(600),
+            "no progress in 10 minutes"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     child.kill().unwrap();
-    child.wait().unwrap();
+    let status = child.wait().unwrap();
+    // It was cut short: killed by the signal (no exit code), fewer than the 15 frames done.
+    assert_eq!(
+        status.code(),
+        None,
+        "the run finished before the kill: {status}"
+    );
     let rows = lines(&path);
-    assert!(rows.len() >= 2);
+    assert!(rows.len() >= 2 && rows.len() < 15, "{} frames", rows.len());
     // Per-frame outputs written so far are whole files.
     let spawned = std::fs::read_to_string(tmp.path().join("out/spawned.json")).unwrap();
     assert!(

@@ -99,9 +99,9 @@ fn generated_frames_give_consistent_samples_and_grids() {
     let tmp = tempfile::tempdir().unwrap();
     let ds = small_dataset(tmp.path());
     let models = ModelSet::procedural();
-    let frames = ds.frames(SplitName::All);
+    let frames = ds.frames(SplitName::All).unwrap();
     assert_eq!(frames.len(), 2);
-    assert!(ds.frames(SplitName::Val).is_empty());
+    assert!(ds.frames(SplitName::Val).unwrap().is_empty());
     let frame = ds.read_frame(0, 0).unwrap();
     let cloud = frame.cloud();
     let cfg = SampleConfig::default();
@@ -171,6 +171,31 @@ fn generated_frames_give_consistent_samples_and_grids() {
         }
     }
     assert!(n >= 3, "only {n} training samples");
+
+    // Evaluation draws depend on the frame's content, not its name or path: the same frame
+    // under another id samples the same points; another instance draws other points.
+    let mut renamed = frame.clone();
+    renamed.id = "/some/other/path/000000".into();
+    let eval = |f: &morefusion_data::frame::Frame, k: usize| match extract_sample(
+        f,
+        &cloud,
+        k,
+        &models,
+        &cfg,
+        Mode::Eval,
+    )
+    .unwrap()
+    {
+        Extracted::Sample(s) => Some(s.pixels),
+        Extracted::Skipped(_) => None,
+    };
+    let drawn: Vec<_> = (0..frame.instances.len())
+        .filter_map(|k| eval(&frame, k).map(|p| (k, p)))
+        .collect();
+    assert!(drawn.len() >= 2);
+    for (k, pixels) in &drawn {
+        assert_eq!(eval(&renamed, *k).as_ref(), Some(pixels), "instance {k}");
+    }
 }
 
 #[test]

@@ -134,6 +134,71 @@ fn train_eval_export_predict_round_trip() {
         &p("model.mfpose"),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+
+    // Exporting onto the checkpoint itself (by another spelling of its path) is refused and
+    // leaves it as it was, optimiser state included.
+    let latest = std::fs::read(tmp.path().join("run/latest.mfpose")).unwrap();
+    let o = morefusion(&[
+        "export",
+        "--checkpoint",
+        &p("run/latest.mfpose"),
+        "--out",
+        &p("run/../run/latest.mfpose"),
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("--out is the checkpoint itself"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(
+        std::fs::read(tmp.path().join("run/latest.mfpose")).unwrap(),
+        latest
+    );
+
+    // --resume with other settings is refused naming the key; the run is left as it was.
+    let o = morefusion(&[
+        "train",
+        "--config",
+        config,
+        "--dataset",
+        &p("cy"),
+        "--out",
+        &p("run"),
+        "--iterations",
+        "6",
+        "--resume",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("train.iterations (4 -> 6)"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(
+        std::fs::read(tmp.path().join("run/latest.mfpose")).unwrap(),
+        latest
+    );
+
+    // An --out that is a file fails before the evaluation, naming the flag.
+    std::fs::write(tmp.path().join("a-file"), b"x").unwrap();
+    let o = morefusion(&[
+        "eval",
+        "--checkpoint",
+        &p("run/best.mfpose"),
+        "--dataset",
+        &p("cy"),
+        "--out",
+        &p("a-file"),
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("--out") && stderr(&o).contains("is a file"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!String::from_utf8_lossy(&o.stdout).contains("| **mean**"));
+
     let o = morefusion(&["plot", &p("run")]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(tmp.path().join("run/loss.png").exists());
@@ -212,6 +277,35 @@ fn train_eval_export_predict_round_trip() {
         assert!(
             (t.x - jt[0]).abs() < 1e-9 && (t.y - jt[1]).abs() < 1e-9 && (t.z - jt[2]).abs() < 1e-9
         );
+        // The rotation too: the quaternion and the matrix of the JSON give the same rotation.
+        let q: Vec<f64> = j["quaternion_wxyz"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let jq = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            q[0], q[1], q[2], q[3],
+        ));
+        assert!(m.pose.rotation.angle_to(&jq) < 1e-6, "{q:?}");
+        let rows: Vec<Vec<f64>> = j["T_cad2cam"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| {
+                r.as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.as_f64().unwrap())
+                    .collect()
+            })
+            .collect();
+        let r = m.pose.rotation.to_rotation_matrix();
+        for (a, row) in rows.iter().take(3).enumerate() {
+            for (b, v) in row.iter().take(3).enumerate() {
+                assert!((r[(a, b)] - v).abs() < 1e-9, "T_cad2cam[{a}][{b}]");
+            }
+        }
     }
 
     // Bad input: missing and truncated model files, an unknown config key, a wrong camera.
@@ -351,4 +445,91 @@ fn bench_learning_reports_the_validation_auc_after_n_iterations() {
     ]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("--iterations 0"), "{}", stderr(&o));
+}
+
+/// SIGTERM (as Ctrl-C's SIGINT) during training: the current iteration finishes, latest.mfpose
+/// is written at it, the exit status is non-zero, and `--resume` continues from there.
+#[test]
+fn a_terminated_training_run_checkpoints_and_resumes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
+    let o = morefusion(&[
+        "generate",
+        "--out",
+        &p("cy"),
+        "--scenes",
+        "6",
+        "--frames",
+        "2",
+        "--seed",
+        "4",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/test_tiny.toml");
+    let args = [
+        "train",
+        "--config",
+        config,
+        "--dataset",
+        &p("cy"),
+        "--out",
+        &p("run"),
+        "--iterations",
+        "100000",
+    ];
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_morefusion"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let log = tmp.path().join("run/metrics.jsonl");
+    let rows = || {
+        std::fs::read_to_string(&log)
+            .map(|t| {
+                t.lines()
+                    .filter(|l| l.contains(r#""kind":"train""#))
+                    .count()
+            })
+            .unwrap_or(0)
+    };
+    let t0 = std::time::Instant::now();
+    while rows() < 2 {
+        assert!(
+            t0.elapsed().as_secs() < 600,
+            "no training rows after 10 minutes"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let kill = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("interrupted after iteration"), "{err}");
+    let ckpt = NetworkFile::read(&tmp.path().join("run/latest.mfpose")).unwrap();
+    let done = ckpt.header.iteration;
+    assert!(done >= 2 && done < 100000, "stopped at {done}");
+    assert!(!ckpt.optimizer.is_empty());
+    // The log's training rows end at the checkpointed iteration; a resume carries on from it.
+    assert_eq!(rows(), done);
+    let mut resume: Vec<&str> = args.to_vec();
+    let target = (done + 2).to_string();
+    resume[8] = &target;
+    resume.extend(["--resume", "--allow-changed-settings"]);
+    let o = morefusion(&resume);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("train.iterations (100000 -> "),
+        "{}",
+        stderr(&o)
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains(&format!("iterations {done}..{target}")),
+        "{stdout}"
+    );
 }

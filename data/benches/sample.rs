@@ -36,6 +36,7 @@ fn bench(c: &mut Criterion) {
     let ds = ClutteredYcb::open(tmp.path()).unwrap();
     let frames: Vec<_> = ds
         .frames(morefusion_data::frame::SplitName::All)
+        .unwrap()
         .iter()
         .map(|&(s, f)| ds.read_frame(s, f).unwrap())
         .collect();
@@ -75,7 +76,7 @@ fn bench(c: &mut Criterion) {
         b.iter(|| run(1))
     });
     // As the data loader does it: every item reads and decodes its frame's PNGs first.
-    let keys: Vec<(u32, u32)> = ds.frames(morefusion_data::frame::SplitName::All);
+    let keys: Vec<(u32, u32)> = ds.frames(morefusion_data::frame::SplitName::All).unwrap();
     let from_disk = |seed: u64| -> usize {
         jobs.par_iter()
             .map(|&(i, k)| {

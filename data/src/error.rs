@@ -6,11 +6,12 @@ use std::path::{Path, PathBuf};
 /// Errors from reading, validating and writing data.
 #[derive(Debug, thiserror::Error)]
 pub enum DataError {
-    /// An I/O failure on a named path.
-    #[error("{path}: {source}")]
+    /// An I/O failure on a named path. The I/O error is part of the message, not a `source`:
+    /// a chain printer (`{:#}`) would otherwise repeat it.
+    #[error("{path}: {error}")]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// A file whose content is not what was expected.
     #[error("{path}: {message}")]
@@ -24,7 +25,7 @@ impl DataError {
     pub fn io(path: impl AsRef<Path>, source: std::io::Error) -> Self {
         Self::Io {
             path: path.as_ref().to_path_buf(),
-            source,
+            error: source,
         }
     }
 
@@ -41,3 +42,19 @@ impl DataError {
 }
 
 pub type Result<T> = std::result::Result<T, DataError>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn io_errors_print_the_os_error_once_in_a_chain() {
+        let e = DataError::io(
+            "/no/such/file.png",
+            std::io::Error::from(std::io::ErrorKind::NotFound),
+        );
+        let chain = format!("{:#}", anyhow::Error::new(e));
+        assert!(chain.starts_with("/no/such/file.png: "), "{chain}");
+        assert_eq!(chain.matches("not found").count(), 1, "{chain}");
+    }
+}

@@ -116,8 +116,68 @@ impl DatasetInfo {
                 ),
             ));
         }
+        info.validate().map_err(|e| DataError::format(path, e))?;
         Ok(info)
     }
+
+    /// Checks what the type cannot: a positive depth scale, a valid camera, at least one scene
+    /// and frame, unique class ids, and splits of existing scenes that do not overlap.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        check_depth_scale(self.depth_scale)?;
+        self.camera.validate().map_err(|e| format!("camera: {e}"))?;
+        if self.scenes == 0 || self.frames_per_scene == 0 {
+            return Err(format!(
+                "scenes = {}, frames_per_scene = {}: expected at least one of each",
+                self.scenes, self.frames_per_scene
+            ));
+        }
+        let mut ids = std::collections::HashSet::new();
+        for c in &self.classes {
+            if c.id == 0 || !ids.insert(c.id) {
+                return Err(format!(
+                    "classes: id {} is 0 (the bin) or appears twice",
+                    c.id
+                ));
+            }
+        }
+        let mut in_train = std::collections::HashSet::new();
+        for &s in &self.split.train {
+            if s >= self.scenes || !in_train.insert(s) {
+                return Err(format!(
+                    "split.train: scene {s} is listed twice or not below scenes = {}",
+                    self.scenes
+                ));
+            }
+        }
+        let mut in_val = std::collections::HashSet::new();
+        for &s in &self.split.val {
+            if s >= self.scenes || !in_val.insert(s) {
+                return Err(format!(
+                    "split.val: scene {s} is listed twice or not below scenes = {}",
+                    self.scenes
+                ));
+            }
+            if in_train.contains(&s) {
+                return Err(format!(
+                    "split: scene {s} is in both train and val (validation would measure \
+                     training frames)"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Largest translation accepted in a meta file, metres: anything beyond is a damaged value.
+pub const MAX_TRANSLATION_M: f64 = 100.0;
+
+fn check_depth_scale(scale: f64) -> std::result::Result<(), String> {
+    if !(scale > 0.0 && scale.is_finite()) {
+        return Err(format!(
+            "depth_scale = {scale}: expected a positive number (depth units per metre)"
+        ));
+    }
+    Ok(())
 }
 
 /// One instance in a frame's `meta.json`.
@@ -160,8 +220,39 @@ impl FrameMeta {
 
     pub fn read(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
-        serde_json::from_str(&text)
-            .map_err(|e| DataError::format(path, format!("not a valid frame meta.json: {e}")))
+        let meta: Self = serde_json::from_str(&text)
+            .map_err(|e| DataError::format(path, format!("not a valid frame meta.json: {e}")))?;
+        meta.validate().map_err(|e| DataError::format(path, e))?;
+        Ok(meta)
+    }
+
+    /// Checks what the type cannot: a positive depth scale, unique non-zero instance ids,
+    /// visibilities in [0, 1], translations within [`MAX_TRANSLATION_M`].
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        check_depth_scale(self.depth_scale)?;
+        let mut ids = std::collections::HashSet::new();
+        for inst in &self.instances {
+            if inst.instance_id == 0 || !ids.insert(inst.instance_id) {
+                return Err(format!(
+                    "instance_id {} is 0 (the background) or appears twice",
+                    inst.instance_id
+                ));
+            }
+            let t = inst.cad_to_cam.translation.vector;
+            if !(t.norm() <= MAX_TRANSLATION_M) {
+                return Err(format!(
+                    "instance {}: translation ({}, {}, {}) m is not finite or beyond {} m",
+                    inst.instance_id, t.x, t.y, t.z, MAX_TRANSLATION_M
+                ));
+            }
+            if !(0.0..=1.0).contains(&inst.visibility) {
+                return Err(format!(
+                    "instance {}: visibility {} (expected 0 to 1)",
+                    inst.instance_id, inst.visibility
+                ));
+            }
+        }
+        Ok(())
     }
 }
 

@@ -90,14 +90,34 @@ impl Frame {
     }
 }
 
-fn same_size<T>(path: &Path, img: &Image<T>, w: u32, h: u32) -> Result<()> {
+/// The image at `path` has the size `w` x `h` that `source` (a meta file or the colour image)
+/// gives.
+fn same_size<T>(path: &Path, img: &Image<T>, w: u32, h: u32, source: &Path) -> Result<()> {
     if img.width != w || img.height != h {
         return Err(DataError::format(
             path,
             format!(
-                "image is {}x{}, expected {w}x{h} like the colour image",
-                img.width, img.height
+                "image is {}x{}, expected {w}x{h} (the size given by {})",
+                img.width,
+                img.height,
+                source.display()
             ),
+        ));
+    }
+    Ok(())
+}
+
+/// Every non-zero value of the label image is an instance id of the meta.
+fn check_labels(path: &Path, label: &[u16], meta: &FrameMeta) -> Result<()> {
+    let mut known = vec![false; 1 << 16];
+    known[0] = true;
+    for inst in &meta.instances {
+        known[inst.instance_id as usize] = true;
+    }
+    if let Some(v) = label.iter().find(|&&v| !known[v as usize]) {
+        return Err(DataError::format(
+            path,
+            format!("label value {v} is not an instance id of the frame's meta.json"),
         ));
     }
     Ok(())
@@ -141,18 +161,59 @@ impl ClutteredYcb {
         })
     }
 
-    /// The `(scene, frame)` pairs of a split whose scene folder is complete.
-    pub fn frames(&self, split: SplitName) -> Vec<(u32, u32)> {
+    /// The `(scene, frame)` pairs of a split. A scene of the split without its finished
+    /// `scene.json` (generation stopped, or a folder deleted) is an error naming the scenes.
+    pub fn frames(&self, split: SplitName) -> Result<Vec<(u32, u32)>> {
         let scenes: Vec<u32> = match split {
             SplitName::Train => self.info.split.train.clone(),
             SplitName::Val => self.info.split.val.clone(),
             SplitName::All => (0..self.info.scenes).collect(),
         };
-        scenes
+        let missing: Vec<String> = scenes
+            .iter()
+            .filter(|&&s| !format::scene_dir(&self.root, s).join("scene.json").exists())
+            .map(|s| format!("{s:06}"))
+            .collect();
+        if !missing.is_empty() {
+            let shown: Vec<&str> = missing.iter().take(8).map(String::as_str).collect();
+            return Err(DataError::format(
+                &self.root,
+                format!(
+                    "{} of the {} scenes of this split are missing or unfinished (no scene.json): \
+                     {}{}; finish them with `morefusion generate` on this folder (it resumes)",
+                    missing.len(),
+                    scenes.len(),
+                    shown.join(", "),
+                    if missing.len() > shown.len() {
+                        ", ..."
+                    } else {
+                        ""
+                    }
+                ),
+            ));
+        }
+        Ok(scenes
             .into_iter()
-            .filter(|&s| format::scene_dir(&self.root, s).join("scene.json").exists())
             .flat_map(|s| (0..self.info.frames_per_scene).map(move |f| (s, f)))
-            .collect()
+            .collect())
+    }
+
+    /// Checks a frame's meta against the dataset: its classes are the bin (0) or among
+    /// `dataset.json`'s classes.
+    pub fn check_meta(&self, meta: &FrameMeta, path: &Path) -> Result<()> {
+        for inst in &meta.instances {
+            if inst.class_id != 0 && !self.info.classes.iter().any(|c| c.id == inst.class_id) {
+                return Err(DataError::format(
+                    path,
+                    format!(
+                        "instance {} has class {}, which is not among the classes of \
+                         dataset.json",
+                        inst.instance_id, inst.class_id
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// Reads one frame.
@@ -160,18 +221,20 @@ impl ClutteredYcb {
         let dir = format::scene_dir(&self.root, scene);
         let meta_path = format::frame_file(&dir, frame, "meta.json");
         let meta = FrameMeta::read(&meta_path)?;
+        self.check_meta(&meta, &meta_path)?;
         let intr = meta
             .intrinsics()
             .map_err(|e| DataError::format(&meta_path, e.to_string()))?;
         let color_path = format::frame_file(&dir, frame, "color.png");
         let color = imageio::read_rgb(&color_path)?;
-        same_size(&color_path, &color, intr.width, intr.height)?;
+        same_size(&color_path, &color, intr.width, intr.height, &meta_path)?;
         let depth_path = format::frame_file(&dir, frame, "depth.png");
         let depth = imageio::read_u16(&depth_path)?;
-        same_size(&depth_path, &depth, intr.width, intr.height)?;
+        same_size(&depth_path, &depth, intr.width, intr.height, &meta_path)?;
         let label_path = format::frame_file(&dir, frame, "label.png");
         let label = imageio::read_label(&label_path)?;
-        same_size(&label_path, &label, intr.width, intr.height)?;
+        same_size(&label_path, &label, intr.width, intr.height, &meta_path)?;
+        check_labels(&label_path, &label.data, &meta)?;
         let scene_path = dir.join("scene.json");
         let layout: SceneLayout = serde_json::from_slice(
             &std::fs::read(&scene_path).map_err(|e| DataError::io(&scene_path, e))?,
@@ -250,10 +313,10 @@ pub fn read_ycb_video_frame(prefix: &Path, models: Option<&ModelSet>) -> Result<
     let color = imageio::read_rgb(&color_path)?;
     let depth_path = file("depth.png");
     let depth = imageio::read_u16(&depth_path)?;
-    same_size(&depth_path, &depth, color.width, color.height)?;
+    same_size(&depth_path, &depth, color.width, color.height, &color_path)?;
     let label_path = file("label.png");
     let label = imageio::read_label(&label_path)?;
-    same_size(&label_path, &label, color.width, color.height)?;
+    same_size(&label_path, &label, color.width, color.height, &color_path)?;
     let meta_path = file("meta.mat");
     let meta = YcbVideoMeta::read(&meta_path)?;
     let intr = meta
@@ -343,9 +406,9 @@ pub fn read_loose_frame(
         ));
     }
     let d = imageio::read_u16(depth)?;
-    same_size(depth, &d, w, h)?;
+    same_size(depth, &d, w, h, color)?;
     let l = imageio::read_label(label)?;
-    same_size(label, &l, w, h)?;
+    same_size(label, &l, w, h, color)?;
     let instances = match instances {
         Some(v) => v,
         None => {

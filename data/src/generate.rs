@@ -204,35 +204,121 @@ pub fn write_scene(root: &Path, scene: u32, layout: &SceneLayout, frames: &[Fram
         std::fs::remove_dir_all(&tmp).map_err(|e| DataError::io(&tmp, e))?;
     }
     std::fs::create_dir_all(&tmp).map_err(|e| DataError::io(&tmp, e))?;
-    let write = |path: PathBuf, bytes: Vec<u8>| {
-        std::fs::write(&path, bytes).map_err(|e| DataError::io(&path, e))
+    // Each file written, with its size and checksum for `files.json`.
+    let write = |path: PathBuf, bytes: Vec<u8>| -> Result<(String, FileEntry)> {
+        let entry = FileEntry::of(&bytes);
+        std::fs::write(&path, bytes).map_err(|e| DataError::io(&path, e))?;
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        Ok((name, entry))
     };
-    frames
+    let per_frame: Vec<Vec<(String, FileEntry)>> = frames
         .par_iter()
         .enumerate()
-        .try_for_each(|(f, frame)| -> Result<()> {
+        .map(|(f, frame)| -> Result<Vec<(String, FileEntry)>> {
             let (w, h) = (frame.meta.width, frame.meta.height);
             let f = f as u32;
-            write(
-                format::frame_file(&tmp, f, "color.png"),
-                imageio::encode_rgb(w, h, &frame.rgb)?,
-            )?;
-            write(
-                format::frame_file(&tmp, f, "depth.png"),
-                imageio::encode_u16(w, h, &frame.depth)?,
-            )?;
-            write(
-                format::frame_file(&tmp, f, "label.png"),
-                imageio::encode_u16(w, h, &frame.label)?,
-            )?;
             let meta = serde_json::to_vec_pretty(&frame.meta)
                 .map_err(|e| DataError::invalid(e.to_string()))?;
-            write(format::frame_file(&tmp, f, "meta.json"), meta)
-        })?;
+            Ok(vec![
+                write(
+                    format::frame_file(&tmp, f, "color.png"),
+                    imageio::encode_rgb(w, h, &frame.rgb)?,
+                )?,
+                write(
+                    format::frame_file(&tmp, f, "depth.png"),
+                    imageio::encode_u16(w, h, &frame.depth)?,
+                )?,
+                write(
+                    format::frame_file(&tmp, f, "label.png"),
+                    imageio::encode_u16(w, h, &frame.label)?,
+                )?,
+                write(format::frame_file(&tmp, f, "meta.json"), meta)?,
+            ])
+        })
+        .collect::<Result<_>>()?;
+    let files: std::collections::BTreeMap<String, FileEntry> =
+        per_frame.into_iter().flatten().collect();
+    let manifest =
+        serde_json::to_vec_pretty(&files).map_err(|e| DataError::invalid(e.to_string()))?;
+    write(tmp.join(SCENE_FILES), manifest)?;
+    // scene.json last: its presence marks a finished scene.
     let scene_json =
         serde_json::to_vec_pretty(layout).map_err(|e| DataError::invalid(e.to_string()))?;
     write(tmp.join("scene.json"), scene_json)?;
     std::fs::rename(&tmp, &final_dir).map_err(|e| DataError::io(&final_dir, e))
+}
+
+/// The list of a scene's frame files with their sizes and checksums, beside `scene.json`.
+pub const SCENE_FILES: &str = "files.json";
+
+/// Size and XXH3-64 checksum of a written file.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, serde::Deserialize)]
+pub struct FileEntry {
+    pub bytes: u64,
+    pub xxh3: String,
+}
+
+impl FileEntry {
+    fn of(bytes: &[u8]) -> Self {
+        Self {
+            bytes: bytes.len() as u64,
+            xxh3: format!("{:016x}", xxhash_rust::xxh3::xxh3_64(bytes)),
+        }
+    }
+}
+
+/// Why a finished-looking scene folder is not whole, or `None` when every file of its
+/// `files.json` is there with its size and checksum. A scene written before `files.json`
+/// existed is checked for the presence of its frame files only.
+pub fn scene_damage(dir: &Path, frames_per_scene: u32) -> Option<String> {
+    let manifest = dir.join(SCENE_FILES);
+    if !manifest.exists() {
+        for f in 0..frames_per_scene {
+            for kind in ["color.png", "depth.png", "label.png", "meta.json"] {
+                let p = format::frame_file(dir, f, kind);
+                if !p.exists() {
+                    return Some(format!("{} is missing", p.display()));
+                }
+            }
+        }
+        return None;
+    }
+    let files: std::collections::BTreeMap<String, FileEntry> = match std::fs::read(&manifest)
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok())
+    {
+        Some(f) => f,
+        None => return Some(format!("{} is unreadable", manifest.display())),
+    };
+    if files.len() != 4 * frames_per_scene as usize {
+        return Some(format!(
+            "{} lists {} files, expected {}",
+            manifest.display(),
+            files.len(),
+            4 * frames_per_scene
+        ));
+    }
+    for (name, want) in &files {
+        let p = dir.join(name);
+        let Ok(bytes) = std::fs::read(&p) else {
+            return Some(format!("{} is missing or unreadable", p.display()));
+        };
+        let got = FileEntry::of(&bytes);
+        if got != *want {
+            return Some(format!(
+                "{} has {} bytes / checksum {}, expected {} bytes / {}",
+                p.display(),
+                got.bytes,
+                got.xxh3,
+                want.bytes,
+                want.xxh3
+            ));
+        }
+    }
+    None
 }
 
 /// What a generation run did.
@@ -240,6 +326,8 @@ pub fn write_scene(root: &Path, scene: u32, layout: &SceneLayout, frames: &[Fram
 pub struct Summary {
     pub scenes_written: u32,
     pub scenes_skipped: u32,
+    /// Finished-looking scenes that were damaged and written again: what was wrong with each.
+    pub scenes_repaired: Vec<String>,
     pub frames_written: u64,
     pub objects_placed: u64,
     pub seconds: f64,
@@ -334,30 +422,44 @@ pub fn generate(
         .map_err(|e| {
             DataError::invalid(format!("cannot start {} worker threads: {e}", opts.jobs))
         })?;
-    let results: Vec<Result<(bool, u32, usize)>> = pool.install(|| {
+    type SceneOutcome = (bool, Option<String>, u32, usize);
+    let results: Vec<Result<SceneOutcome>> = pool.install(|| {
         (0..opts.scenes)
             .into_par_iter()
             .map(|s| {
-                if format::scene_dir(&opts.out, s).join("scene.json").exists() {
-                    progress(s, 0, true);
-                    return Ok((true, 0, 0));
+                let dir = format::scene_dir(&opts.out, s);
+                let mut repaired = None;
+                if dir.join("scene.json").exists() {
+                    match scene_damage(&dir, cfg.frames) {
+                        None => {
+                            progress(s, 0, true);
+                            return Ok((true, None, 0, 0));
+                        }
+                        Some(why) => {
+                            std::fs::remove_dir_all(&dir).map_err(|e| DataError::io(&dir, e))?;
+                            repaired = Some(why);
+                        }
+                    }
                 }
                 let (layout, frames) = make_scene(models, cfg, opts.seed, s)?;
                 write_scene(&opts.out, s, &layout, &frames)?;
                 progress(s, frames.len() as u32, false);
-                Ok((false, frames.len() as u32, layout.objects.len()))
+                Ok((false, repaired, frames.len() as u32, layout.objects.len()))
             })
             .collect()
     });
     let mut summary = Summary::default();
     for r in results {
-        let (skipped, frames, objects) = r?;
+        let (skipped, repaired, frames, objects) = r?;
         if skipped {
             summary.scenes_skipped += 1;
         } else {
             summary.scenes_written += 1;
             summary.frames_written += frames as u64;
             summary.objects_placed += objects as u64;
+        }
+        if let Some(why) = repaired {
+            summary.scenes_repaired.push(why);
         }
     }
     summary.seconds = start.elapsed().as_secs_f64();

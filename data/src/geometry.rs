@@ -60,7 +60,9 @@ impl Intrinsics {
             Ok(())
         } else {
             Err(DataError::invalid(format!(
-                "camera intrinsics {self:?}: expected positive finite fx, fy and a non-empty image"
+                "camera intrinsics fx = {}, fy = {}, cx = {}, cy = {}, {}x{} px: expected \
+                 positive finite fx, fy, finite cx, cy and a non-empty image",
+                self.fx, self.fy, self.cx, self.cy, self.width, self.height
             )))
         }
     }
@@ -223,8 +225,11 @@ pub fn pose_from_matrix(m: &Matrix4<f64>) -> Result<Pose, DataError> {
             Ok(p)
         } else {
             Err(DataError::invalid(format!(
-                "pose matrix last row {:?}: expected 0 0 0 1",
-                m.row(3)
+                "pose matrix last row {} {} {} {}: expected 0 0 0 1",
+                m[(3, 0)],
+                m[(3, 1)],
+                m[(3, 2)],
+                m[(3, 3)]
             )))
         }
     })
@@ -281,6 +286,17 @@ pub fn look_at(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_bad_bottom_row_is_printed_as_numbers() {
+        let mut rows = [[0.0; 4]; 4];
+        for (k, row) in rows.iter_mut().enumerate() {
+            row[k] = 1.0;
+        }
+        rows[3][2] = 0.5;
+        let e = pose_from_rows(&rows).unwrap_err().to_string();
+        assert!(e.contains("last row 0 0 0.5 1: expected 0 0 0 1"), "{e}");
+    }
 
     #[test]
     fn project_backproject_roundtrip() {

@@ -243,10 +243,18 @@ pub enum Extracted {
     Skipped(String),
 }
 
-fn eval_seed(frame_id: &str, instance: u16) -> u64 {
-    // FNV-1a of the id, then the instance.
+/// The seed of an evaluation sample's point draw: FNV-1a of the instance id and of the bits of
+/// its valid crop points, so that it depends on the frame's content only (the same bytes at two
+/// paths give the same poses), not on the frame's name or path.
+fn eval_seed(instance: u16, valid: &[[f32; 3]]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in frame_id.bytes().chain(instance.to_le_bytes()) {
+    let bytes = instance.to_le_bytes().into_iter().chain(
+        valid
+            .iter()
+            .flatten()
+            .flat_map(|v| v.to_bits().to_le_bytes()),
+    );
+    for b in bytes {
         h ^= b as u64;
         h = h.wrapping_mul(0x0100_0000_01b3);
     }
@@ -302,7 +310,10 @@ pub fn extract_sample(
     }
     let centre = median(&valid).expect("non-empty");
     let grid = GridFrame::centred(&centre, model.pitch(), cfg.grid_dim);
-    let mut eval_rng = ChaCha8Rng::seed_from_u64(eval_seed(&frame.id, inst.id));
+    let mut eval_rng = ChaCha8Rng::seed_from_u64(match mode {
+        Mode::Train { .. } => 0,
+        Mode::Eval => eval_seed(inst.id, &valid),
+    });
     let (crop, rng): (Crop, &mut ChaCha8Rng) = match mode {
         Mode::Train { rng, augmentation } => (augment_crop(crop, augmentation, rng), rng),
         Mode::Eval => (crop, &mut eval_rng),

@@ -378,6 +378,87 @@ impl Problem {
     }
 }
 
+impl Problem {
+    /// The problem of the objects `active` (indices into `objects`), their point sets padded to
+    /// the largest.
+    fn new(objects: &[IccObject], active: &[usize]) -> Self {
+        let n = active.len();
+        let p = active
+            .iter()
+            .map(|&k| objects[k].model.points.len())
+            .max()
+            .unwrap_or(1);
+        let dim = objects[active[0]].grid.dim;
+        let cells = dim * dim * dim;
+        let mut points = Vec::with_capacity(n * p * 3);
+        let mut sdf = Vec::with_capacity(n * p);
+        let ps = active
+            .iter()
+            .map(|&k| objects[k].model.surface.len())
+            .max()
+            .unwrap_or(0);
+        let mut surface = Vec::with_capacity(n * ps * 3);
+        let (mut target, mut noentry) =
+            (Vec::with_capacity(n * cells), Vec::with_capacity(n * cells));
+        for &k in active {
+            let o = &objects[k];
+            for j in 0..p {
+                let i = if j < o.model.points.len() { j } else { 0 };
+                let q = o.model.points[i];
+                points.extend_from_slice(&[q.x, q.y, q.z]);
+                sdf.push(o.model.sdf.get(i).copied().unwrap_or(0.0));
+            }
+            for j in 0..ps {
+                let q = o
+                    .model
+                    .surface
+                    .get(j)
+                    .or(o.model.surface.first())
+                    .or(o.model.points.first())
+                    .copied()
+                    .unwrap_or_else(Point3::origin);
+                surface.extend_from_slice(&[q.x, q.y, q.z]);
+            }
+            target.extend(o.target.iter().map(|&b| b as u8 as f32));
+            noentry.extend(o.noentry.iter().map(|&b| b as u8 as f32));
+        }
+        Problem {
+            n,
+            p,
+            dim,
+            points,
+            sdf,
+            surface,
+            ps,
+            radius: active
+                .iter()
+                .map(|&k| {
+                    objects[k]
+                        .model
+                        .points
+                        .iter()
+                        .map(|q| q.coords.norm() as f64)
+                        .fold(0.0, f64::max)
+                })
+                .collect(),
+            origins: active.iter().map(|&k| objects[k].grid.origin).collect(),
+            pitches: active.iter().map(|&k| objects[k].grid.pitch).collect(),
+            target_total: target.iter().map(|&v| v as f64).sum(),
+            target,
+            noentry,
+        }
+    }
+}
+
+/// The ICC loss (eqs. 4-9) of `objects` at their current poses and its gradient, per object
+/// `[w, x, y, z, tx, ty, tz]` (the parameters [`icc`] optimises), from Burn's autodiff on
+/// `device` (an autodiff device). Every object takes part. For inspection and gradient checks.
+pub fn icc_objective(objects: &[IccObject], cfg: &IccConfig, device: &Device) -> (f64, Vec<f64>) {
+    let active: Vec<usize> = (0..objects.len()).collect();
+    let params: Vec<f64> = objects.iter().flat_map(|o| pose_params(&o.pose)).collect();
+    Problem::new(objects, &active).evaluate(&params, cfg, device)
+}
+
 /// Refines all objects jointly. `device` must be an autodiff device (e.g.
 /// `Device::flex().autodiff()`). Objects with a non-finite pose or no model points are left as
 /// they are, with a warning; grids of the wrong size are an error.
@@ -422,69 +503,7 @@ pub fn icc(objects: &[IccObject], cfg: &IccConfig, device: &Device) -> Result<Ic
         });
     }
     let n = active.len();
-    let p = active
-        .iter()
-        .map(|&k| objects[k].model.points.len())
-        .max()
-        .unwrap_or(1);
-    let dim = objects[active[0]].grid.dim;
-    let cells = dim * dim * dim;
-    let mut points = Vec::with_capacity(n * p * 3);
-    let mut sdf = Vec::with_capacity(n * p);
-    let ps = active
-        .iter()
-        .map(|&k| objects[k].model.surface.len())
-        .max()
-        .unwrap_or(0);
-    let mut surface = Vec::with_capacity(n * ps * 3);
-    let (mut target, mut noentry) = (Vec::with_capacity(n * cells), Vec::with_capacity(n * cells));
-    for &k in &active {
-        let o = &objects[k];
-        for j in 0..p {
-            let i = if j < o.model.points.len() { j } else { 0 };
-            let q = o.model.points[i];
-            points.extend_from_slice(&[q.x, q.y, q.z]);
-            sdf.push(o.model.sdf.get(i).copied().unwrap_or(0.0));
-        }
-        for j in 0..ps {
-            let q = o
-                .model
-                .surface
-                .get(j)
-                .or(o.model.surface.first())
-                .or(o.model.points.first())
-                .copied()
-                .unwrap_or_else(Point3::origin);
-            surface.extend_from_slice(&[q.x, q.y, q.z]);
-        }
-        target.extend(o.target.iter().map(|&b| b as u8 as f32));
-        noentry.extend(o.noentry.iter().map(|&b| b as u8 as f32));
-    }
-    let problem = Problem {
-        n,
-        p,
-        dim,
-        points,
-        sdf,
-        surface,
-        ps,
-        radius: active
-            .iter()
-            .map(|&k| {
-                objects[k]
-                    .model
-                    .points
-                    .iter()
-                    .map(|q| q.coords.norm() as f64)
-                    .fold(0.0, f64::max)
-            })
-            .collect(),
-        origins: active.iter().map(|&k| objects[k].grid.origin).collect(),
-        pitches: active.iter().map(|&k| objects[k].grid.pitch).collect(),
-        target_total: target.iter().map(|&v| v as f64).sum(),
-        target,
-        noentry,
-    };
+    let problem = Problem::new(objects, &active);
     let mut params: Vec<f64> = active
         .iter()
         .flat_map(|&k| pose_params(&objects[k].pose))

@@ -233,3 +233,85 @@ fn bad_input_leaves_objects_unrefined_and_never_yields_nan() {
     wrong.target.pop();
     assert!(icc(&[wrong], &IccConfig::default(), &device).is_err());
 }
+
+/// The gradient of the ICC objective in q and t, from autodiff, against central finite
+/// differences on the interpenetrating-boxes set-up (rotated as well as shifted, so that the
+/// quaternion components matter). A detached graph would give zeros; a wrong chain rule through
+/// the quaternion, the wrong sign or scale.
+#[test]
+fn the_icc_gradient_matches_finite_differences_in_q_and_t() {
+    let models = ModelSet::procedural();
+    let m = models.require(BOX_CLASS).unwrap();
+    let icc_model = IccModel::from_object(m);
+    let width = m.aabb().max.x - m.aabb().min.x;
+    let world_a = Pose::from_parts(
+        Translation3::new(-(width + 0.005) / 2.0, 0.0, 0.0),
+        UnitQuaternion::identity(),
+    );
+    let world_b = Pose::from_parts(
+        Translation3::new((width + 0.005) / 2.0, 0.0, 0.0),
+        UnitQuaternion::identity(),
+    );
+    let frame = view(&[(m, world_a), (m, world_b)]);
+    let (ta, tb) = (frame.instances[0].cad_to_cam, frame.instances[1].cad_to_cam);
+    let (_, cam_to_world) = camera();
+    let shift = cam_to_world.inverse().rotation * Vector3::new(0.012, 0.0, 0.0);
+    let turn = UnitQuaternion::from_euler_angles(0.05, -0.08, 0.1);
+    let ha = Pose::from_parts(
+        Translation3::from(ta.translation.vector + shift),
+        turn * ta.rotation,
+    );
+    let hb = Pose::from_parts(
+        Translation3::from(tb.translation.vector - shift),
+        tb.rotation,
+    );
+    let objects = vec![
+        object(&frame, 0, m, &icc_model, ha),
+        object(&frame, 1, m, &icc_model, hb),
+    ];
+    let device = Device::flex().autodiff();
+    let cfg = IccConfig::default();
+    let (loss, grad) = morefusion_infer::icc::icc_objective(&objects, &cfg, &device);
+    assert!(loss.is_finite());
+    // Central differences of object 0's parameters (w, x, y, z, tx, ty, tz). The quaternion is
+    // perturbed without renormalising: the objective normalises it, as the optimiser sees it.
+    let q = ha.rotation.quaternion();
+    let t = ha.translation.vector;
+    let base = [q.w, q.i, q.j, q.k, t.x, t.y, t.z];
+    let at = |v: &[f64; 7]| {
+        let mut o = objects.clone();
+        o[0].pose = Pose::from_parts(
+            Translation3::new(v[4], v[5], v[6]),
+            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(v[0], v[1], v[2], v[3])),
+        );
+        morefusion_infer::icc::icc_objective(&o, &cfg, &device).0
+    };
+    let mut checked = 0;
+    for i in 0..7 {
+        // Steps of about a tenth of a voxel (pitch ~6 mm) in t, and ~0.01 rad in q.
+        let h = if i < 4 { 5e-3 } else { 5e-4 };
+        let (mut plus, mut minus) = (base, base);
+        plus[i] += h;
+        minus[i] -= h;
+        let fd = (at(&plus) - at(&minus)) / (2.0 * h);
+        let g = grad[i];
+        eprintln!("param {i}: autodiff {g:+.4}, finite difference {fd:+.4}");
+        if fd.abs() > 0.05 {
+            assert!(
+                g * fd > 0.0 && (g - fd).abs() <= 0.35 * fd.abs(),
+                "param {i}: autodiff {g} vs finite difference {fd}"
+            );
+            checked += 1;
+        }
+    }
+    assert!(
+        checked >= 3,
+        "only {checked} parameters had a measurable slope"
+    );
+    let norm_t = grad[4..7].iter().map(|g| g * g).sum::<f64>().sqrt();
+    let norm_q = grad[0..4].iter().map(|g| g * g).sum::<f64>().sqrt();
+    assert!(
+        norm_t > 0.0 && norm_q > 0.0,
+        "a zero gradient: q {norm_q}, t {norm_t}"
+    );
+}

@@ -335,6 +335,45 @@ mod tests {
     }
 
     #[test]
+    fn a_half_turn_of_a_symmetric_object_costs_add_but_not_add_s() {
+        let device = Device::flex();
+        // Points on a ring of radius 3 cm: a half turn about z maps the set onto itself.
+        let pts: Vec<f32> = (0..2)
+            .flat_map(|_| {
+                (0..40).flat_map(|i| {
+                    let a = i as f32 * std::f32::consts::TAU / 40.0;
+                    [0.03 * a.cos(), 0.03 * a.sin(), 0.0]
+                })
+            })
+            .collect();
+        let pts = Tensor::<3>::from_data(TensorData::new(pts, [2, 40, 3]), &device);
+        let q_true = Tensor::<2>::from_data(
+            TensorData::new(vec![1.0f32, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], [2, 4]),
+            &device,
+        );
+        let t_true = Tensor::<2>::zeros([2, 3], &device);
+        // Predicted: the half turn about z (w, x, y, z) = (0, 0, 0, 1), at the true position.
+        let q_half = Tensor::<3>::from_data(
+            TensorData::new(vec![0.0f32, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0], [2, 1, 4]),
+            &device,
+        );
+        let d = pose_distance(
+            to_rot(q_half),
+            Tensor::<3>::zeros([2, 1, 3], &device),
+            q_true,
+            t_true,
+            pts,
+            &[false, true],
+        )
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+        // ADD: every point moves to its antipode, 2 x 3 cm; ADD-S: each lands on a point.
+        assert!((d[0] - 0.06).abs() < 1e-5, "ADD {}", d[0]);
+        assert!(d[1] < 1e-5, "ADD-S {}", d[1]);
+    }
+
+    #[test]
     fn the_matrix_product_add_equals_the_gathered_form_with_gradients() {
         let device = Device::flex().autodiff();
         let (q, t, pts) = setup(&device);

@@ -74,6 +74,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             devices: super::devices(&a.device, 1)?,
             progress: true,
             stop_after: None,
+            allow_changed_settings: false,
+            stop: None,
         },
     )
     .map_err(|e| anyhow!(e))?;

@@ -50,6 +50,16 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
+    let out = a.out.clone().unwrap_or_else(|| {
+        a.checkpoint
+            .parent()
+            .unwrap_or(std::path::Path::new("."))
+            .join(format!(
+                "eval-{}-{}",
+                a.split,
+                a.occupancy.replace('+', "_")
+            ))
+    });
     let file = NetworkFile::read(&a.checkpoint).map_err(|e| anyhow!(e))?;
     let device = super::device(&a.device)?;
     let net = file
@@ -76,6 +86,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let list = open_split(format, &dataset, &a.split)
         .map_err(|e| anyhow!(e))?
         .every(a.every);
+    super::writable_dir("--out", &out)?;
     let classes = if a.classes.is_empty() {
         file.trained_classes()
     } else {
@@ -117,16 +128,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     );
     println!("{}", all.markdown());
     println!("{}", occluded.markdown());
-    let out = a.out.unwrap_or_else(|| {
-        a.checkpoint
-            .parent()
-            .unwrap_or(std::path::Path::new("."))
-            .join(format!(
-                "eval-{}-{}",
-                a.split,
-                a.occupancy.replace('+', "_")
-            ))
-    });
     write_outputs(&out, &results, &models, &all, &occluded).map_err(|e| anyhow!(e))?;
     println!(
         "{} instances in {frames} frames, {secs:.1} s ({:.1} frames/s, {:.1} instances/s); \

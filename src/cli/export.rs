@@ -1,26 +1,36 @@
-//! `morefusion export`: a training checkpoint to a self-contained inference model file.
+//! `morefusion export`: a training checkpoint to a self-contained inference model file. Also
+//! converts files of the older format 1 (no checksum) to the current one.
 
 use std::path::PathBuf;
 
-use anyhow::anyhow;
-use morefusion_train::checkpoint::NetworkFile;
+use anyhow::{anyhow, bail};
+use morefusion_train::checkpoint::{KIND_MODEL, NetworkFile};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// A checkpoint written by `morefusion train`.
+    /// A checkpoint written by `morefusion train` (or an exported model to convert).
     #[arg(long)]
     checkpoint: PathBuf,
-    /// The model file to write (weights, network config, class table, grid settings).
+    /// The model file to write (weights, network config, class table, grid settings); must not
+    /// be the checkpoint itself, whose optimiser state a later `--resume` needs.
     #[arg(long)]
     out: PathBuf,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let mut file = NetworkFile::read(&a.checkpoint).map_err(|e| anyhow!(e))?;
-    // Prove the weights load into their network before writing anything.
+    if a.out.exists() && same_file::is_same_file(&a.out, &a.checkpoint).unwrap_or(false) {
+        bail!(
+            "{}: --out is the checkpoint itself; exporting onto it would drop its optimiser state \
+             (a later `train --resume` needs it). Choose another --out",
+            a.out.display()
+        );
+    }
+    let mut file = NetworkFile::read_legacy(&a.checkpoint).map_err(|e| anyhow!(e))?;
+    // Prove the weights load into their network (and are finite) before writing anything.
     file.network(&burn::tensor::Device::flex())
         .map_err(|e| anyhow!("{}: {e}", a.checkpoint.display()))?;
-    file.header.kind = "model".into();
+    file.header.kind = KIND_MODEL.into();
+    file.header.param_ids.clear();
     file.optimizer.clear();
     file.write(&a.out).map_err(|e| anyhow!(e))?;
     println!(

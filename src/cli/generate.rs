@@ -85,13 +85,17 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     });
     bar.finish_and_clear();
     let summary = summary?;
+    for why in &summary.scenes_repaired {
+        eprintln!("repaired a damaged scene (written again): {why}");
+    }
     // A contact sheet of the first scene, to look at what was made.
     let preview = a.out.join("inspect-000000.png");
     let info = morefusion_data::format::DatasetInfo::read(&a.out.join("dataset.json"))?;
     super::inspect::write_contact_sheet(&a.out, &info, 0, &[], Some(&models), &preview)?;
     println!(
-        "done: {} scenes written, {} skipped (already complete), {} frames, {} objects, {:.1} s, {:.2} frames/s",
+        "done: {} scenes written ({} of them repaired), {} skipped (already complete, files verified), {} frames, {} objects, {:.1} s, {:.2} frames/s",
         summary.scenes_written,
+        summary.scenes_repaired.len(),
         summary.scenes_skipped,
         summary.frames_written,
         summary.objects_placed,

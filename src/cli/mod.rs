@@ -80,6 +80,36 @@ fn worker_threads(jobs: usize) -> usize {
     }
 }
 
+/// Makes sure `dir` is (or can become) a folder this process can write into, before any work:
+/// a later failure would throw the work away. The error names the flag and the folder.
+fn writable_dir(flag: &str, dir: &std::path::Path) -> anyhow::Result<()> {
+    if dir.exists() && !dir.is_dir() {
+        anyhow::bail!("{flag} {}: is a file, expected a folder", dir.display());
+    }
+    std::fs::create_dir_all(dir)
+        .map_err(|e| anyhow::anyhow!("{flag} {}: cannot create the folder: {e}", dir.display()))?;
+    tempfile::Builder::new()
+        .prefix(".write-check")
+        .tempfile_in(dir)
+        .map(drop)
+        .map_err(|e| anyhow::anyhow!("{flag} {}: cannot write there: {e}", dir.display()))
+}
+
+/// As [`writable_dir`] for an output file: not a folder, and its folder writable.
+fn writable_file(flag: &str, path: &std::path::Path) -> anyhow::Result<()> {
+    if path.is_dir() {
+        anyhow::bail!(
+            "{flag} {}: is a folder, expected a file path",
+            path.display()
+        );
+    }
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
+    writable_dir(flag, dir)
+}
+
 /// The Burn device of a `--device cpu|wgpu` option.
 fn device(name: &str) -> anyhow::Result<burn::tensor::Device> {
     name.parse::<morefusion_model::device::DeviceChoice>()
@@ -136,5 +166,29 @@ mod tests {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         assert_eq!(worker_threads(0), 0);
         assert_eq!(worker_threads(100_000), cores);
+    }
+
+    #[test]
+    fn output_locations_are_checked_up_front() {
+        let tmp = tempfile::tempdir().unwrap();
+        let file = tmp.path().join("a-file");
+        std::fs::write(&file, b"x").unwrap();
+        let e = writable_dir("--out", &file).unwrap_err().to_string();
+        assert!(e.contains("--out") && e.contains("is a file"), "{e}");
+        let e = writable_dir("--out", &file.join("below"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("cannot create"), "{e}");
+        let e = writable_file("--out", tmp.path()).unwrap_err().to_string();
+        assert!(e.contains("is a folder"), "{e}");
+        let new = tmp.path().join("new/deeper");
+        writable_dir("--out", &new).unwrap();
+        assert!(new.is_dir());
+        assert_eq!(
+            std::fs::read_dir(&new).unwrap().count(),
+            0,
+            "the probe is removed"
+        );
+        writable_file("--out", &tmp.path().join("x.json")).unwrap();
     }
 }

@@ -90,6 +90,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .network(&device)
         .map_err(|e| anyhow!("{}: {e}", a.model.display()))?;
     let models = Arc::new(file.models(a.models.as_deref()).map_err(|e| anyhow!(e))?);
+    super::writable_dir("--out", &a.out)?;
     let case =
         OccupancyCase::from_eval_name(&a.occupancy).map_err(|e| anyhow!("--occupancy: {e}"))?;
     if case.needs_full() {

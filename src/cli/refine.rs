@@ -88,6 +88,7 @@ pub fn run_refine(a: RefineArgs) -> anyhow::Result<()> {
     let models = models_from(a.models.as_deref())?;
     let list =
         open_split(DatasetFormat::ClutteredYcb, &a.dataset, "all").map_err(|e| anyhow!(e))?;
+    super::writable_file("--out", &a.out)?;
     let text = std::fs::read_to_string(&a.poses).with_context(|| a.poses.display().to_string())?;
     let rows: Vec<serde_json::Value> = serde_json::from_str(&text)
         .map_err(|e| anyhow!("{}: expected a JSON list of poses: {e}", a.poses.display()))?;
@@ -189,6 +190,7 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
     });
     let list =
         open_split(DatasetFormat::ClutteredYcb, &a.dataset, &a.split).map_err(|e| anyhow!(e))?;
+    super::writable_dir("--out", &a.out)?;
     let predictor = network
         .as_ref()
         .map(|f| f.cpu_predictor(models.clone(), OccupancyCase::EmptyNontarget))

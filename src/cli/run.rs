@@ -147,6 +147,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             )
         })?;
     let ds = ClutteredYcb::open(root).map_err(|e| anyhow!(e))?;
+    super::writable_dir("--out", &a.out)?;
     let file = a
         .model
         .as_ref()

@@ -1,6 +1,8 @@
 //! `morefusion train`: trains MoreFusion or DenseFusion* as an experiment config says.
 
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::anyhow;
 use morefusion_train::config::TrainConfig;
@@ -14,9 +16,13 @@ pub struct Args {
     /// Run folder (checkpoints, metrics.jsonl, config.toml); default runs/<config name>.
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Continue the run in --out from its latest checkpoint.
+    /// Continue the run in --out from its latest checkpoint (refused when the settings differ
+    /// from the run's; see --allow-changed-settings).
     #[arg(long)]
     resume: bool,
+    /// With --resume: accept settings that differ from the run's (they are listed).
+    #[arg(long, requires = "resume")]
+    allow_changed_settings: bool,
     /// cpu (burn-flex) or wgpu.
     #[arg(long, default_value = "cpu")]
     device: String,
@@ -57,6 +63,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     if let Some(n) = a.iterations {
         cfg.train.iterations = Some(n);
+        cfg.validate()
+            .map_err(|e| anyhow!("--iterations {n}: {e}"))?;
     }
     let out = a.out.unwrap_or_else(|| {
         PathBuf::from("runs").join(
@@ -85,6 +93,19 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         cfg.train.lr,
         out.display()
     );
+    // Ctrl-C / SIGTERM: finish the current iteration, write latest.mfpose, exit non-zero.
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        ctrlc::set_handler(move || {
+            if stop.swap(true, Ordering::SeqCst) {
+                // A second signal: leave at once (the last checkpoint on disk is whole).
+                std::process::exit(130);
+            }
+            eprintln!("\nstopping after this iteration (a second Ctrl-C quits at once)");
+        })
+        .map_err(|e| anyhow!("cannot install the Ctrl-C handler: {e}"))?;
+    }
     let s = train(
         &cfg,
         &TrainOptions {
@@ -93,6 +114,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             devices,
             progress: true,
             stop_after: None,
+            allow_changed_settings: a.allow_changed_settings,
+            stop: Some(stop),
         },
     )
     .map_err(|e| anyhow!(e))?;

@@ -2,9 +2,15 @@
 //! classes, which sample settings, where training stood) and the `burn::store` burnpack bytes of
 //! the weights and, for training checkpoints, of the Adam state.
 //!
-//! Layout: `MFPOSE01`, then three sections, each a little-endian `u64` length and its bytes:
-//! header JSON, model burnpack, optimiser burnpack (empty in an exported model). Files are
-//! written to a temporary name and renamed, so a killed process never leaves half a file.
+//! Layout (format 2): `MFPOSE02`, then three sections, each a little-endian `u64` length and its
+//! bytes: header JSON, model burnpack, optimiser burnpack (empty in an exported model); then the
+//! XXH3-64 checksum of everything before it (little-endian `u64`). Files are written to a
+//! temporary name, synced and renamed, so a killed process never leaves half a file.
+//!
+//! On load, in this order: magic and format version (format 1 files, which had no checksum, are
+//! refused with the command that converts them), section lengths, no trailing bytes, the
+//! checksum, the header's values (kind, classes, sizes), and, once loaded into the network,
+//! that every weight is finite.
 
 use std::io::Write;
 use std::path::Path;
@@ -19,7 +25,14 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::TrainConfig;
 
-const MAGIC: &[u8; 8] = b"MFPOSE01";
+/// Magic bytes of the current format (2: with a checksum).
+const MAGIC: &[u8; 8] = b"MFPOSE02";
+/// Magic bytes of format 1 (no checksum), readable only by [`NetworkFile::read_legacy`].
+const MAGIC_V1: &[u8; 8] = b"MFPOSE01";
+/// Header `kind` of a resumable training checkpoint.
+pub const KIND_CHECKPOINT: &str = "checkpoint";
+/// Header `kind` of an exported inference model.
+pub const KIND_MODEL: &str = "model";
 
 /// Per class what inference needs without the model folder.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -106,7 +119,78 @@ pub fn param_ids(net: &PoseNet) -> Vec<(String, u64)> {
     v.ids
 }
 
+/// Finds the first float parameter (by module path) with a NaN or infinite value.
+#[derive(Default)]
+struct FiniteCheck {
+    path: Vec<String>,
+    first_bad: Option<String>,
+}
+
+impl burn::module::ModuleVisitor for FiniteCheck {
+    fn enter_module(&mut self, name: &str, _: &str) {
+        self.path.push(name.to_string());
+    }
+    fn exit_module(&mut self, _: &str, _: &str) {
+        self.path.pop();
+    }
+    fn visit_float<const D: usize>(&mut self, p: &burn::module::Param<burn::tensor::Tensor<D>>) {
+        if self.first_bad.is_some() {
+            return;
+        }
+        let all_finite = p
+            .val()
+            .is_finite()
+            .all()
+            .into_data()
+            .iter::<bool>()
+            .next()
+            .unwrap_or(false);
+        if !all_finite {
+            self.first_bad = Some(self.path.join("."));
+        }
+    }
+}
+
 impl Header {
+    /// Checks the values a loader relies on: a known kind, a non-empty class table with unique
+    /// ids and positive finite pitches, positive sizes.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.kind != KIND_CHECKPOINT && self.kind != KIND_MODEL {
+            return Err(format!(
+                "header: unknown kind {:?} (expected \"{KIND_CHECKPOINT}\" or \"{KIND_MODEL}\")",
+                self.kind
+            ));
+        }
+        if self.classes.is_empty() {
+            return Err("header: the class table is empty".into());
+        }
+        let mut seen = std::collections::HashSet::new();
+        for c in &self.classes {
+            if !seen.insert(c.id) {
+                return Err(format!("header: class {} appears twice", c.id));
+            }
+            if !(c.pitch.is_finite() && c.pitch > 0.0) {
+                return Err(format!(
+                    "header: class {} ({}) has grid pitch {} (expected a positive length in metres)",
+                    c.id, c.name, c.pitch
+                ));
+            }
+        }
+        for (name, v) in [
+            ("crop", self.crop),
+            ("points", self.points),
+            ("grid", self.grid),
+        ] {
+            if v == 0 {
+                return Err(format!("header: {name} is 0 (expected a positive size)"));
+            }
+        }
+        if self.kind == KIND_CHECKPOINT && self.config.is_none() {
+            return Err("header: a training checkpoint without its training config".into());
+        }
+        Ok(())
+    }
+
     /// The class table of a model set at the pitches the samples use.
     pub fn class_table(models: &ModelSet) -> Vec<ClassEntry> {
         models
@@ -131,6 +215,14 @@ pub struct NetworkFile {
 fn section(out: &mut Vec<u8>, bytes: &[u8]) {
     out.extend_from_slice(&(bytes.len() as u64).to_le_bytes());
     out.extend_from_slice(bytes);
+}
+
+/// Whether `name` is a temporary file of [`write_atomic`] (`.<name>.tmp<pid>`).
+pub fn is_temporary_name(name: &str) -> bool {
+    name.starts_with('.')
+        && name
+            .rsplit_once(".tmp")
+            .is_some_and(|(_, pid)| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
@@ -199,34 +291,59 @@ impl NetworkFile {
         section(&mut out, &header);
         section(&mut out, &self.model);
         section(&mut out, &self.optimizer);
+        let sum = xxhash_rust::xxh3::xxh3_64(&out);
+        out.extend_from_slice(&sum.to_le_bytes());
         write_atomic(path, &out)
     }
 
-    /// Reads a file written by [`Self::write`]; a missing, foreign or truncated file is an
-    /// error saying so.
+    /// Reads a file written by [`Self::write`]; a missing, foreign, old (format 1), truncated,
+    /// extended or damaged file, or one whose header makes no sense, is an error saying so.
     pub fn read(path: &Path) -> Result<Self, String> {
+        Self::read_versions(path, false)
+    }
+
+    /// As [`Self::read`], but also accepts format 1 files (no checksum; the header and, on
+    /// load, the weights are still checked). Only for converting them (`morefusion export`).
+    pub fn read_legacy(path: &Path) -> Result<Self, String> {
+        Self::read_versions(path, true)
+    }
+
+    fn read_versions(path: &Path, legacy: bool) -> Result<Self, String> {
         let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let err = |what: &str| format!("{}: {what}", path.display());
-        if bytes.len() < 8 || &bytes[..8] != MAGIC {
-            return Err(err(
-                "not a morefusion checkpoint or model file (wrong magic bytes)",
-            ));
+        Self::parse(&bytes, legacy).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    /// Parses the bytes of a network file (see the module documentation for what is checked).
+    pub fn parse(bytes: &[u8], legacy: bool) -> Result<Self, String> {
+        let v1 = bytes.len() >= 8 && &bytes[..8] == MAGIC_V1;
+        if v1 && !legacy {
+            return Err(
+                "written by an older morefusion (format 1, without a checksum); convert it once \
+                 with `morefusion export --checkpoint OLD --out NEW` (this checks its header and \
+                 that its weights are finite; the optimiser state is not kept, so training cannot \
+                 be resumed from the result)"
+                    .into(),
+            );
+        }
+        if bytes.len() < 8 || (!v1 && &bytes[..8] != MAGIC) {
+            return Err("not a morefusion checkpoint or model file (wrong magic bytes)".into());
         }
         let mut at = 8usize;
         let mut take = |name: &str| -> Result<Vec<u8>, String> {
             let len_end = at.checked_add(8).filter(|&e| e <= bytes.len());
             let Some(len_end) = len_end else {
-                return Err(err(&format!("truncated before the {name} section")));
+                return Err(format!("truncated before the {name} section"));
             };
-            let len = u64::from_le_bytes(bytes[at..len_end].try_into().expect("8 bytes")) as usize;
-            let end = len_end
-                .checked_add(len)
+            let len = u64::from_le_bytes(bytes[at..len_end].try_into().expect("8 bytes"));
+            let end = usize::try_from(len)
+                .ok()
+                .and_then(|len| len_end.checked_add(len))
                 .filter(|&e| e <= bytes.len())
                 .ok_or_else(|| {
-                    err(&format!(
+                    format!(
                         "truncated: the {name} section needs {len} bytes, {} are left",
                         bytes.len() - len_end
-                    ))
+                    )
                 })?;
             at = end;
             Ok(bytes[len_end..end].to_vec())
@@ -234,8 +351,41 @@ impl NetworkFile {
         let header = take("header")?;
         let model = take("weights")?;
         let optimizer = take("optimiser")?;
+        let body_end = at;
+        if !v1 {
+            let left = bytes.len() - body_end;
+            if left < 8 {
+                return Err(format!(
+                    "truncated: the checksum needs 8 bytes after the sections, {left} are left"
+                ));
+            }
+            if left > 8 {
+                return Err(format!(
+                    "{} unexpected bytes after the end of the file's content (appended to or \
+                     damaged)",
+                    left - 8
+                ));
+            }
+            let stored = u64::from_le_bytes(bytes[body_end..].try_into().expect("8 bytes"));
+            let sum = xxhash_rust::xxh3::xxh3_64(&bytes[..body_end]);
+            if stored != sum {
+                return Err(format!(
+                    "damaged: the checksum does not match the content (stored {stored:016x}, \
+                     computed {sum:016x}); the file changed after it was written"
+                ));
+            }
+        } else if body_end != bytes.len() {
+            return Err(format!(
+                "{} unexpected bytes after the end of the file's content",
+                bytes.len() - body_end
+            ));
+        }
         let header: Header =
-            serde_json::from_slice(&header).map_err(|e| err(&format!("damaged header: {e}")))?;
+            serde_json::from_slice(&header).map_err(|e| format!("damaged header: {e}"))?;
+        header.validate()?;
+        if header.kind == KIND_MODEL && !optimizer.is_empty() {
+            return Err("damaged: an exported model that carries an optimiser state".into());
+        }
         Ok(Self {
             header,
             model,
@@ -256,6 +406,14 @@ impl NetworkFile {
         let net = net
             .try_load_record(record)
             .map_err(|e| format!("weights do not fit the network configuration: {e}"))?;
+        let mut finite = FiniteCheck::default();
+        net.visit(&mut finite);
+        if let Some(name) = finite.first_bad {
+            return Err(format!(
+                "damaged weights: {name} holds NaN or infinite values (a diverged training run \
+                 or a damaged file); use an earlier checkpoint"
+            ));
+        }
         if self.header.param_ids.is_empty() {
             return Ok(net);
         }

@@ -328,6 +328,12 @@ impl TrainConfig {
                 t.epochs
             ));
         }
+        if t.iterations == Some(0) {
+            return Err("[train] iterations = 0: expected a positive number of iterations".into());
+        }
+        if t.val_every == Some(0) {
+            return Err("[train] val_every = 0: expected a positive number of iterations".into());
+        }
         if t.warmup_epochs < 0.0 || t.val_every_epochs <= 0.0 {
             return Err("[train] warmup_epochs must be >= 0 and val_every_epochs > 0".into());
         }

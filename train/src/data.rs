@@ -103,13 +103,29 @@ impl SampleDataset {
         let mut targets = Vec::new();
         match &source {
             FrameSource::Cluttered(ds) => {
-                for (s, f) in ds.frames(split) {
+                let unmodelled: Vec<String> = ds
+                    .info
+                    .classes
+                    .iter()
+                    .filter(|c| models.get(c.id).is_none())
+                    .filter(|c| cfg.classes.is_empty() || cfg.classes.contains(&c.id))
+                    .map(|c| format!("{} ({})", c.id, c.name))
+                    .collect();
+                if !unmodelled.is_empty() {
+                    return Err(DataError::format(
+                        &ds.root,
+                        format!(
+                            "classes {} of the dataset have no object model among the models \
+                             given (pass the models the dataset was generated with, --models)",
+                            unmodelled.join(", ")
+                        ),
+                    ));
+                }
+                for (s, f) in ds.frames(split)? {
                     let dir = morefusion_data::format::scene_dir(&ds.root, s);
-                    let meta = FrameMeta::read(&morefusion_data::format::frame_file(
-                        &dir,
-                        f,
-                        "meta.json",
-                    ))?;
+                    let meta_path = morefusion_data::format::frame_file(&dir, f, "meta.json");
+                    let meta = FrameMeta::read(&meta_path)?;
+                    ds.check_meta(&meta, &meta_path)?;
                     for (k, inst) in meta.instances.iter().enumerate() {
                         if keep(inst.class_id) && inst.visibility > 0.0 {
                             index.push((FrameKey::Cluttered(s, f), k));

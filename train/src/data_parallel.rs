@@ -223,6 +223,56 @@ mod tests {
     }
 
     #[test]
+    fn two_shards_give_the_gradient_of_the_size_weighted_loss() {
+        // Computed independently of the shard weighting and the accumulator: one graph with
+        // both shards' mean losses weighted 3/5 and 2/5 (batch norm normalises per shard, so
+        // this, not the unsharded batch, is what a two-device step must equal), and symmetric
+        // classes on ADD-S.
+        let device = Device::flex().autodiff();
+        device.seed(6);
+        let net = NetworkConfig::tiny().init(&device).without_dropout();
+        let mut items = synthetic_samples(5, 64, 40, 32, 30, 14);
+        items[1].symmetric = 1.0;
+        items[4].symmetric = 1.0;
+        let devices = [device.clone(), device.clone()];
+        let step = step_gradients(
+            &net,
+            &items,
+            64,
+            32,
+            true,
+            &devices,
+            0,
+            ShardRun::Sequential,
+        )
+        .unwrap();
+        let a = PoseBatch::stack(&items[..3], 64, 32, &device).unwrap();
+        let b = PoseBatch::stack(&items[3..], 64, 32, &device).unwrap();
+        let la = pose_loss(&net.forward(&a), &a, true, CONFIDENCE_LAMBDA);
+        let lb = pose_loss(&net.forward(&b), &b, true, CONFIDENCE_LAMBDA);
+        let total = la.mul_scalar(0.6) + lb.mul_scalar(0.4);
+        let value: f32 = total.clone().into_scalar();
+        let grads = GradientsParams::from_grads(total.backward(), &net);
+        assert!(
+            (step.loss - f64::from(value)).abs() < 1e-5 * f64::from(value).abs().max(1e-3),
+            "{} vs {value}",
+            step.loss
+        );
+        let (x, y) = (
+            gradient_values(&net, &step.grads),
+            gradient_values(&net, &grads),
+        );
+        assert_eq!(x.len(), y.len());
+        assert!(x.len() > 10);
+        for ((name, u), (_, v)) in x.iter().zip(&y) {
+            let scale = v.iter().fold(1e-6f32, |m, g| m.max(g.abs()));
+            for (p, q) in u.iter().zip(v) {
+                assert!((p - q).abs() <= 1e-4 * scale, "{name}: {p} vs {q}");
+            }
+        }
+    }
+
+    #[test]
     fn running_statistics_of_the_device_threads_are_folded() {
         // The batch-norm updates happen on the devices' threads; `sync_running_stats` must fold
         // them into the statistics a saved checkpoint holds (no optimiser step here, so only

@@ -481,3 +481,80 @@ fn to_json<T: Serialize>(v: &T) -> String {
     // Infinite errors (missed detections) and unknown visibilities are written as null.
     serde_json::to_string_pretty(v).expect("outputs serialise")
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use morefusion_data::geometry::Pose;
+
+    fn result(class_id: u32, errors: Option<PoseErrors>) -> InstanceResult {
+        let truth = Pose::translation(0.0, 0.0, 0.6);
+        InstanceResult {
+            scene_id: 0,
+            image_id: 0,
+            instance_id: 1,
+            class_id,
+            visibility: 0.5,
+            truth,
+            prediction: errors.map(|_| truth),
+            confidence: 0.9,
+            errors: errors.unwrap_or(PoseErrors::MISSED),
+            image_seconds: 0.1,
+        }
+    }
+
+    fn errors(add: f64, add_s: f64, symmetric: bool) -> PoseErrors {
+        PoseErrors {
+            add,
+            add_s,
+            add_or_add_s: if symmetric { add_s } else { add },
+            rotation_deg: 10.0,
+            translation: 0.001,
+        }
+    }
+
+    /// A hand-made results set: class 1 (asymmetric) with errors 0 and 1.5 cm and one missed
+    /// detection, class 21 (symmetric) one half-turn (ADD 20 cm, ADD-S 0).
+    #[test]
+    fn the_table_takes_class_means_counts_misses_and_picks_add_s_for_symmetric_classes() {
+        let results = vec![
+            result(1, Some(errors(0.0, 0.0, false))),
+            result(1, Some(errors(0.015, 0.01, false))),
+            result(1, None),
+            result(21, Some(errors(0.2, 0.0, true))),
+        ];
+        let models = ModelSet::procedural();
+        let t = table("all", &results, &models, |_| true);
+        assert_eq!(t.rows.len(), 2);
+        let (a, s) = (&t.rows[0], &t.rows[1]);
+        assert_eq!((a.instances, a.missed), (3, 1));
+        // VOCap of [0, 0.015, missed] up to 0.1 m: the toolbox's right-endpoint sum gives each
+        // interval the accuracy at its right end, (0.015 * 2/3 + 0.085 * 2/3) / 0.1 = 2/3.
+        assert!(
+            (a.auc_add_or_add_s - 200.0 / 3.0).abs() < 1e-9,
+            "{}",
+            a.auc_add_or_add_s
+        );
+        assert_eq!(a.auc_add_or_add_s, a.auc_add, "asymmetric: ADD(-S) is ADD");
+        assert_eq!((s.instances, s.missed), (1, 0));
+        assert_eq!(s.auc_add_or_add_s, 100.0, "symmetric: ADD(-S) is ADD-S");
+        assert_eq!(
+            s.auc_add, 0.0,
+            "an ADD of 20 cm is beyond the 10 cm of the curve"
+        );
+        // The mean is over classes, not instances.
+        assert_eq!((t.mean.instances, t.mean.missed), (4, 1));
+        let want = (200.0 / 3.0 + 100.0) / 2.0;
+        assert!((t.mean.auc_add_or_add_s - want).abs() < 1e-9);
+        assert!(
+            t.markdown().contains("| **mean** | 4 | 1 | 83.3 |"),
+            "{}",
+            t.markdown()
+        );
+        let csv = t.csv();
+        let last = csv.lines().last().unwrap();
+        assert!(last.starts_with("0,mean,4,1,83.3333,"), "{csv}");
+        // The share below 2 cm ADD(-S) counts the missed detection as a failure.
+        assert!((a.below_2cm - 200.0 / 3.0).abs() < 1e-9, "{}", a.below_2cm);
+    }
+}

@@ -119,21 +119,31 @@ impl Predictor {
         ))
     }
 
-    /// Runs the network on every object instance of `frame` (instances of classes without a
-    /// model are skipped), in label order.
+    /// Runs the network on every object instance of `frame`, in label order. Instances of a
+    /// class the models do not have come back as [`Outcome::Skipped`] saying so.
     pub fn predict_frame(&self, frame: &Frame) -> Vec<Outcome> {
         let cloud = frame.cloud();
+        let mut outcomes = Vec::new();
         let targets: Vec<usize> = (0..frame.instances.len())
             .filter(|&k| {
-                let c = frame.instances[k].class_id;
-                c > 0 && self.models.get(c).is_some()
+                let inst = &frame.instances[k];
+                let known = self.models.get(inst.class_id).is_some();
+                if inst.class_id > 0 && !known {
+                    outcomes.push(Outcome::Skipped {
+                        instance_id: inst.id,
+                        reason: format!(
+                            "class {} has no object model (not among the models given)",
+                            inst.class_id
+                        ),
+                    });
+                }
+                inst.class_id > 0 && known
             })
             .collect();
         let inputs: Vec<(usize, Result<FlatSample, String>)> = targets
             .par_iter()
             .map(|&k| (k, self.input(frame, &cloud, k, None)))
             .collect();
-        let mut outcomes = Vec::with_capacity(inputs.len());
         let mut ready: Vec<(u16, u32, FlatSample)> = Vec::new();
         for (k, r) in inputs {
             let inst = &frame.instances[k];

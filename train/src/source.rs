@@ -33,7 +33,7 @@ pub fn open_split(format: DatasetFormat, dataset: &Path, split: &str) -> Result<
             let split_name: SplitName = split
                 .parse()
                 .map_err(|e: morefusion_data::DataError| e.to_string())?;
-            let ids = ds.frames(split_name);
+            let ids = ds.frames(split_name).map_err(|e| e.to_string())?;
             FrameList {
                 source: FrameSource::Cluttered(Box::new(ds)),
                 split: split_name,
@@ -60,8 +60,14 @@ pub fn open_split(format: DatasetFormat, dataset: &Path, split: &str) -> Result<
         }
     };
     if list.ids.is_empty() {
+        let why = match format {
+            DatasetFormat::ClutteredYcb => {
+                format!("dataset.json lists no scenes for it (its `split.{split}` is empty)")
+            }
+            DatasetFormat::YcbVideo => format!("image_sets/{split}.txt lists no frames"),
+        };
         return Err(format!(
-            "{}: the `{split}` split has no frames",
+            "{}: the `{split}` split has no frames: {why}",
             dataset.display()
         ));
     }

@@ -10,6 +10,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::sync_channel;
 use std::time::Instant;
 
@@ -58,7 +59,16 @@ pub struct TrainOptions {
     pub progress: bool,
     /// Stop after this many iterations of this invocation (tests; a stand-in for a kill).
     pub stop_after: Option<usize>,
+    /// On `resume`, accept a config that differs from the checkpoint's (the differing keys are
+    /// printed); without it such a resume is refused.
+    pub allow_changed_settings: bool,
+    /// Set (by a SIGINT / SIGTERM handler) to stop after the current iteration: the state is
+    /// checkpointed to `latest.mfpose` and [`train`] returns [`INTERRUPTED`] in its error.
+    pub stop: Option<Arc<AtomicBool>>,
 }
+
+/// Start of the error [`train`] returns after a requested stop (the checkpoint is written).
+pub const INTERRUPTED: &str = "interrupted";
 
 /// One line of `metrics.jsonl`.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -286,6 +296,103 @@ pub fn read_log(path: &Path) -> Result<Vec<LogRow>, String> {
         .collect()
 }
 
+/// Refuses to start over an existing run (without `resume`) or to resume what is not a
+/// resumable run, saying what the folder holds.
+fn check_run_folder(out: &Path, resume: bool) -> Result<(), String> {
+    let present: Vec<&str> = [LATEST, BEST, METRICS]
+        .into_iter()
+        .filter(|f| out.join(f).exists())
+        .collect();
+    if !resume {
+        if !present.is_empty() {
+            return Err(format!(
+                "{}: a run is already there ({}); pass --resume to continue it or choose another \
+                 --out",
+                out.display(),
+                present.join(", ")
+            ));
+        }
+        return Ok(());
+    }
+    if present.contains(&LATEST) {
+        return Ok(());
+    }
+    if present.is_empty() {
+        return Err(format!(
+            "--resume: {} holds no run to resume (no {LATEST}); drop --resume to start one",
+            out.display()
+        ));
+    }
+    let log = out.join(METRICS);
+    let rows = if log.exists() {
+        read_log(&log)
+            .map(|rows| {
+                let last = rows.iter().map(LogRow::iteration).max().unwrap_or(0);
+                format!(" ({} log rows, up to iteration {last})", rows.len())
+            })
+            .unwrap_or_default()
+    } else {
+        String::new()
+    };
+    Err(format!(
+        "--resume: {} has {}{rows} but no {LATEST}, which holds the optimiser state and where \
+         training stood; nothing was changed. Restore {LATEST}, or start a new run in another \
+         --out",
+        out.display(),
+        present.join(" and ")
+    ))
+}
+
+/// Removes temporary files that a killed or failed write left in the run folder
+/// (`.<name>.tmp<pid>`, see [`crate::checkpoint::write_atomic`]).
+fn remove_stale_temporaries(out: &Path) {
+    let Ok(entries) = std::fs::read_dir(out) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if crate::checkpoint::is_temporary_name(&name) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
+/// Dotted keys whose values differ between the config a run was started with and `now`.
+pub fn changed_settings(old: &TrainConfig, now: &TrainConfig) -> Result<Vec<String>, String> {
+    let parse = |c: &TrainConfig| -> Result<toml::Table, String> {
+        c.to_toml()
+            .parse::<toml::Table>()
+            .map_err(|e| e.to_string())
+    };
+    let mut out = Vec::new();
+    diff_tables("", &parse(old)?, &parse(now)?, &mut out);
+    Ok(out)
+}
+
+fn diff_tables(prefix: &str, a: &toml::Table, b: &toml::Table, out: &mut Vec<String>) {
+    let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    for k in keys {
+        let name = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        match (a.get(k), b.get(k)) {
+            (Some(toml::Value::Table(x)), Some(toml::Value::Table(y))) => {
+                diff_tables(&name, x, y, out)
+            }
+            (x, y) if x == y => {}
+            (x, y) => {
+                let show =
+                    |v: Option<&toml::Value>| v.map_or("unset".to_string(), |v| v.to_string());
+                out.push(format!("{name} ({} -> {})", show(x), show(y)));
+            }
+        }
+    }
+}
+
 /// Keeps only the log rows up to `iteration` (used on resume: later rows were not checkpointed).
 fn truncate_log(path: &Path, iteration: usize) -> Result<(), String> {
     if !path.exists() {
@@ -312,6 +419,7 @@ fn adam() -> ModuleOptimizer {
 
 /// Trains according to `cfg` into `opts.out`.
 pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, String> {
+    cfg.validate()?;
     let models =
         Arc::new(ModelSet::from_option(cfg.data.models.as_deref()).map_err(|e| e.to_string())?);
     let train_list = open_split(cfg.data.format, &cfg.data.dataset, &cfg.data.train_split)?;
@@ -369,16 +477,23 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
         iterations: sched.warmup,
     };
 
-    // Run folder.
-    std::fs::create_dir_all(&opts.out).map_err(|e| format!("{}: {e}", opts.out.display()))?;
-    let latest = opts.out.join(LATEST);
-    let log_path = opts.out.join(METRICS);
-    if latest.exists() && !opts.resume {
+    if cfg.train.batch > train_ds.len() {
         return Err(format!(
-            "{}: a run is already there; pass --resume to continue it or choose another --out",
-            opts.out.display()
+            "train.batch = {} but the training split ({} of {}) has {} instances: lower the batch \
+             or use a larger dataset",
+            cfg.train.batch,
+            cfg.data.train_split,
+            cfg.data.dataset.display(),
+            train_ds.len()
         ));
     }
+
+    // Run folder.
+    let latest = opts.out.join(LATEST);
+    let log_path = opts.out.join(METRICS);
+    check_run_folder(&opts.out, opts.resume)?;
+    std::fs::create_dir_all(&opts.out).map_err(|e| format!("{}: {e}", opts.out.display()))?;
+    remove_stale_temporaries(&opts.out);
     let device = opts
         .devices
         .first()
@@ -402,7 +517,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
         }
         Ok(net.freeze_pretrained(cfg.train.freeze_stem, cfg.train.freeze_batch_norm))
     };
-    let (mut net, mut optim, start, mut best) = if opts.resume && latest.exists() {
+    let (mut net, mut optim, start, mut best) = if opts.resume {
         let file = NetworkFile::read(&latest)?;
         let saved = serde_json::to_string(&file.header.network).map_err(|e| e.to_string())?;
         let now = serde_json::to_string(&cfg.network).map_err(|e| e.to_string())?;
@@ -412,11 +527,36 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
                 latest.display()
             ));
         }
-        let net = file.load_into(fresh()?)?;
-        let optim = match file.optimizer_record()? {
-            Some(r) => adam().load_record(r),
-            None => adam(),
+        let Some(record) = file.optimizer_record()? else {
+            return Err(format!(
+                "{}: has no optimiser state (an exported model or a best-only file), so training \
+                 cannot continue exactly; restore the run's own latest.mfpose or start a new run",
+                latest.display()
+            ));
         };
+        let changed = match &file.header.config {
+            Some(old) => changed_settings(old, cfg)?,
+            None => vec!["(the checkpoint has no training config)".to_string()],
+        };
+        if !changed.is_empty() {
+            if !opts.allow_changed_settings {
+                return Err(format!(
+                    "{}: --resume with other settings than the run was started with: {}; \
+                     resume with the run's own config ({}), start a new run in another --out, \
+                     or pass --allow-changed-settings (the best checkpoint is then chosen over \
+                     validations that may differ)",
+                    latest.display(),
+                    changed.join(", "),
+                    opts.out.join(CONFIG).display()
+                ));
+            }
+            eprintln!(
+                "resuming with changed settings (--allow-changed-settings): {}",
+                changed.join(", ")
+            );
+        }
+        let net = file.load_into(fresh()?)?;
+        let optim = adam().load_record(record);
         truncate_log(&log_path, file.header.iteration)?;
         (net, optim, file.header.iteration, file.header.best_auc)
     } else {
@@ -428,7 +568,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
     crate::checkpoint::write_atomic(&opts.out.join(CONFIG), cfg.to_toml().as_bytes())?;
 
     let header = |iteration: usize, best: Option<(f64, usize)>| Header {
-        kind: "checkpoint".into(),
+        kind: crate::checkpoint::KIND_CHECKPOINT.into(),
         network: cfg.network.clone(),
         crop: cfg.data.crop,
         points: cfg.data.points,
@@ -512,7 +652,15 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
         let (loss_value, add) = (step.loss, step.add);
         if !loss_value.is_finite() {
             return Err(format!(
-                "iteration {it}: the loss is {loss_value}; stopping (the last checkpoint is intact)"
+                "iteration {it}: the loss is {loss_value}; stopping ({})",
+                if latest.exists() {
+                    format!(
+                        "{} is intact: lower train.lr and --resume, or start again",
+                        latest.display()
+                    )
+                } else {
+                    "no checkpoint was written yet: lower train.lr and start again".to_string()
+                }
             ));
         }
         let lr = lr_schedule.lr(it);
@@ -572,8 +720,22 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
             }
         }
         append_rows(&log_path, &rows)?;
-        if validate_now || it % cfg.train.checkpoint_every == 0 || it == end {
+        let stop = opts
+            .stop
+            .as_ref()
+            .is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst));
+        if validate_now || it % cfg.train.checkpoint_every == 0 || it == end || stop {
             save_latest(&net, &optim, it, best)?;
+        }
+        if stop && it < end {
+            bar.finish_and_clear();
+            drop(rx);
+            let _ = producer.join();
+            return Err(format!(
+                "{INTERRUPTED} after iteration {it} of {}: {} holds it; continue with --resume",
+                sched.total,
+                latest.display()
+            ));
         }
     }
     drop(rx);

@@ -55,6 +55,8 @@ fn opts(out: &Path, resume: bool, stop_after: Option<usize>) -> TrainOptions {
         devices: vec![Device::flex()],
         progress: false,
         stop_after,
+        allow_changed_settings: false,
+        stop: None,
     }
 }
 
@@ -257,7 +259,12 @@ fn bad_checkpoints_and_datasets_are_clear_errors() {
         crop: 64,
         points: 200,
         grid: 32,
-        classes: vec![],
+        classes: vec![morefusion_train::checkpoint::ClassEntry {
+            id: 1,
+            name: "one".into(),
+            symmetric: false,
+            pitch: 0.01,
+        }],
         config: None,
         iteration: 0,
         best_auc: None,
@@ -290,4 +297,218 @@ fn bad_checkpoints_and_datasets_are_clear_errors() {
     )
     .unwrap_err();
     assert!(e.contains("dataset.json"), "{e}");
+}
+
+/// Sets every float weight to NaN (a diverged run).
+struct Poison;
+
+impl burn::module::ModuleMapper for Poison {
+    fn map_float<const D: usize>(
+        &mut self,
+        p: burn::module::Param<burn::tensor::Tensor<D>>,
+    ) -> burn::module::Param<burn::tensor::Tensor<D>> {
+        p.map(|t| t.mul_scalar(f32::NAN))
+    }
+}
+
+#[test]
+fn damaged_network_files_are_refused() {
+    use burn::module::Module;
+    let tmp = tempfile::tempdir().unwrap();
+    let device = Device::flex();
+    let cfg = morefusion_model::network::NetworkConfig::tiny();
+    let net = cfg.init(&device);
+    let header = morefusion_train::checkpoint::Header {
+        kind: "model".into(),
+        network: cfg.clone(),
+        crop: 64,
+        points: 200,
+        grid: 32,
+        classes: vec![morefusion_train::checkpoint::ClassEntry {
+            id: 1,
+            name: "one".into(),
+            symmetric: false,
+            pitch: 0.01,
+        }],
+        config: None,
+        iteration: 0,
+        best_auc: None,
+        param_ids: vec![],
+    };
+    let write = |name: &str, h: &morefusion_train::checkpoint::Header, n: &_| {
+        let path = tmp.path().join(name);
+        NetworkFile::pack(h.clone(), n, None)
+            .unwrap()
+            .write(&path)
+            .unwrap();
+        path
+    };
+    let good = write("good.mfpose", &header, &net);
+    let bytes = std::fs::read(&good).unwrap();
+    NetworkFile::read(&good).unwrap().network(&device).unwrap();
+
+    // Every single flipped byte is caught (by the magic, a length, or the checksum); a sample of
+    // positions over the whole file, the last 8 (the checksum itself) included.
+    let flipped = tmp.path().join("flipped.mfpose");
+    let step = (bytes.len() / 97).max(1);
+    for at in (0..bytes.len())
+        .step_by(step)
+        .chain(bytes.len() - 8..bytes.len())
+    {
+        let mut b = bytes.clone();
+        b[at] ^= 0x10;
+        std::fs::write(&flipped, &b).unwrap();
+        let e = NetworkFile::read(&flipped).err();
+        assert!(
+            e.is_some(),
+            "a flipped byte at {at} of {} loaded",
+            bytes.len()
+        );
+    }
+    let mut b = bytes.clone();
+    b[bytes.len() / 2] ^= 0x01;
+    std::fs::write(&flipped, &b).unwrap();
+    let e = NetworkFile::read(&flipped).err().unwrap();
+    assert!(
+        e.contains("checksum") && e.contains("flipped.mfpose"),
+        "{e}"
+    );
+
+    // Trailing bytes.
+    let mut b = bytes.clone();
+    b.extend_from_slice(b"extra");
+    std::fs::write(&flipped, &b).unwrap();
+    let e = NetworkFile::read(&flipped).err().unwrap();
+    assert!(e.contains("5 unexpected bytes"), "{e}");
+
+    // Format 1 (no checksum): refused by `read` with the command that converts it, accepted by
+    // `read_legacy`.
+    let mut v1 = bytes[..bytes.len() - 8].to_vec();
+    v1[..8].copy_from_slice(b"MFPOSE01");
+    let old = tmp.path().join("old.mfpose");
+    std::fs::write(&old, &v1).unwrap();
+    let e = NetworkFile::read(&old).err().unwrap();
+    assert!(
+        e.contains("format 1") && e.contains("morefusion export"),
+        "{e}"
+    );
+    NetworkFile::read_legacy(&old)
+        .unwrap()
+        .network(&device)
+        .unwrap();
+
+    // Headers that make no sense.
+    let mut h = header.clone();
+    h.kind = "weights".into();
+    let e = NetworkFile::read(&write("kind.mfpose", &h, &net))
+        .err()
+        .unwrap();
+    assert!(e.contains("unknown kind"), "{e}");
+    let mut h = header.clone();
+    h.classes.clear();
+    let e = NetworkFile::read(&write("noclass.mfpose", &h, &net))
+        .err()
+        .unwrap();
+    assert!(e.contains("class table is empty"), "{e}");
+    let mut h = header.clone();
+    h.classes[0].pitch = f64::NAN;
+    let e = NetworkFile::read(&write("pitch.mfpose", &h, &net))
+        .err()
+        .unwrap();
+    assert!(e.contains("pitch"), "{e}");
+
+    // A whole, checksummed file of NaN weights: read, but refused on load, naming a weight.
+    let nan = write("nan.mfpose", &header, &net.clone().map(&mut Poison));
+    let f = NetworkFile::read(&nan).unwrap();
+    let e = f.network(&device).err().unwrap();
+    assert!(e.contains("NaN or infinite"), "{e}");
+}
+
+#[test]
+fn runs_are_not_damaged_by_resume_mistakes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("cy");
+    dataset(&data);
+    let mut cfg = config(&data, 4, 1e-3);
+    cfg.train.val_every = Some(2);
+    let run = tmp.path().join("run");
+
+    // --resume where there is no run.
+    let e = train(&cfg, &opts(&run, true, None)).unwrap_err();
+    assert!(e.contains("holds no run to resume"), "{e}");
+    assert!(!run.join(LATEST).exists());
+
+    // A stop request (Ctrl-C) after the first iteration: latest written, an error returned.
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(true));
+    let mut o = opts(&run, false, None);
+    o.stop = Some(stop);
+    let e = train(&cfg, &o).unwrap_err();
+    assert!(e.starts_with(morefusion_train::trainer::INTERRUPTED), "{e}");
+    assert!(e.contains("after iteration 1 of 4"), "{e}");
+    assert_eq!(
+        NetworkFile::read(&run.join(LATEST))
+            .unwrap()
+            .header
+            .iteration,
+        1
+    );
+
+    // A temporary file a kill left behind is cleaned up by the next start; the run completes.
+    let stale = run.join(".latest.mfpose.tmp4242");
+    std::fs::write(&stale, b"half").unwrap();
+    let s = train(&cfg, &opts(&run, true, None)).unwrap();
+    assert_eq!((s.start_iteration, s.end_iteration), (1, 4));
+    assert!(!stale.exists());
+
+    // Another batch on resume: refused naming the key; accepted with the override.
+    let mut longer = cfg.clone();
+    longer.train.iterations = Some(5);
+    longer.train.batch = 3;
+    let e = train(&longer, &opts(&run, true, None)).unwrap_err();
+    assert!(
+        e.contains("train.batch (4 -> 3)") && e.contains("train.iterations (4 -> 5)"),
+        "{e}"
+    );
+    let mut o = opts(&run, true, None);
+    o.allow_changed_settings = true;
+    let s = train(&longer, &o).unwrap();
+    assert_eq!((s.start_iteration, s.end_iteration), (4, 5));
+
+    // latest.mfpose gone, best.mfpose and the log there: --resume refuses and changes nothing;
+    // a fresh start there is refused too.
+    std::fs::remove_file(run.join(LATEST)).unwrap();
+    let best = std::fs::read(run.join("best.mfpose")).unwrap();
+    let log = std::fs::read(run.join(METRICS)).unwrap();
+    let e = train(&longer, &opts(&run, true, None)).unwrap_err();
+    assert!(
+        e.contains("best.mfpose and metrics.jsonl") && e.contains("no latest.mfpose"),
+        "{e}"
+    );
+    assert!(e.contains("up to iteration 5"), "{e}");
+    let e = train(&longer, &opts(&run, false, None)).unwrap_err();
+    assert!(
+        e.contains("a run is already there (best.mfpose, metrics.jsonl)"),
+        "{e}"
+    );
+    assert_eq!(std::fs::read(run.join("best.mfpose")).unwrap(), best);
+    assert_eq!(std::fs::read(run.join(METRICS)).unwrap(), log);
+
+    // A latest.mfpose without optimiser state (e.g. best.mfpose copied over it): refused.
+    std::fs::copy(run.join("best.mfpose"), run.join(LATEST)).unwrap();
+    let e = train(&longer, &opts(&run, true, None)).unwrap_err();
+    assert!(e.contains("no optimiser state"), "{e}");
+    assert_eq!(std::fs::read(run.join(METRICS)).unwrap(), log);
+
+    // A batch larger than the training split, and zero iterations.
+    let mut big = cfg.clone();
+    big.train.batch = 10_000;
+    let e = train(&big, &opts(&tmp.path().join("big"), false, None)).unwrap_err();
+    assert!(
+        e.contains("train.batch = 10000") && e.contains("instances"),
+        "{e}"
+    );
+    let mut zero = cfg.clone();
+    zero.train.iterations = Some(0);
+    let e = train(&zero, &opts(&tmp.path().join("zero"), false, None)).unwrap_err();
+    assert!(e.contains("iterations = 0"), "{e}");
 }

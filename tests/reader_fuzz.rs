@@ -1,0 +1,187 @@
+//! Property test of every reader: random truncations and byte flips of valid files never panic,
+//! and, where an integrity check exists (network files), never load as valid.
+
+mod common;
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::Path;
+
+use burn::tensor::Device;
+use common::{morefusion, stderr};
+use morefusion_data::format::{DatasetInfo, FrameMeta};
+use morefusion_data::generate::{GenerateOptions, GeneratorConfig, generate};
+use morefusion_data::imageio;
+use morefusion_data::models::ModelSet;
+use morefusion_train::checkpoint::{ClassEntry, Header, NetworkFile};
+use morefusion_train::config::TrainConfig;
+use morefusion_train::trainer::read_log;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Damaged copies of `bytes`: truncations at random lengths, single and multiple byte flips.
+fn damaged(bytes: &[u8], rng: &mut ChaCha8Rng, n: usize) -> Vec<Vec<u8>> {
+    let mut out = vec![Vec::new(), bytes[..bytes.len() - 1].to_vec()];
+    for k in 0..n {
+        let mut b = bytes.to_vec();
+        match k % 3 {
+            0 => b.truncate(rng.random_range(0..bytes.len())),
+            1 => {
+                let at = rng.random_range(0..b.len());
+                b[at] ^= 1 << rng.random_range(0..8u32);
+            }
+            _ => {
+                for _ in 0..rng.random_range(2..16) {
+                    let at = rng.random_range(0..b.len());
+                    b[at] = rng.random();
+                }
+            }
+        }
+        if b != bytes {
+            out.push(b);
+        }
+    }
+    out
+}
+
+/// Runs `read` on each damaged copy of `file` written to a scratch path; a panic fails the
+/// test naming the reader and the damage. Returns how many copies loaded without error.
+fn survives(name: &str, file: &Path, n: usize, read: &dyn Fn(&Path) -> bool) -> usize {
+    let bytes = std::fs::read(file).unwrap();
+    assert!(read(file), "{name}: the undamaged file must load");
+    let mut rng = ChaCha8Rng::seed_from_u64(bytes.len() as u64);
+    let scratch = file.with_file_name(format!(
+        "damaged-{}",
+        file.file_name().unwrap().to_string_lossy()
+    ));
+    let mut loaded = 0;
+    for (k, b) in damaged(&bytes, &mut rng, n).iter().enumerate() {
+        std::fs::write(&scratch, b).unwrap();
+        match catch_unwind(AssertUnwindSafe(|| read(&scratch))) {
+            Ok(true) => loaded += 1,
+            Ok(false) => {}
+            Err(_) => panic!("{name}: damaged copy {k} ({} bytes) panicked", b.len()),
+        }
+    }
+    loaded
+}
+
+#[test]
+fn damaged_files_never_panic_and_checked_files_never_load() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("cy");
+    let cfg = GeneratorConfig {
+        frames: 1,
+        ..GeneratorConfig::default()
+    };
+    generate(
+        &ModelSet::procedural(),
+        &cfg,
+        &GenerateOptions {
+            out: data.clone(),
+            scenes: 1,
+            seed: 2,
+            jobs: 0,
+        },
+        &|_, _, _| {},
+    )
+    .unwrap();
+    let scene = data.join("000000");
+
+    survives("dataset.json", &data.join("dataset.json"), 150, &|p| {
+        DatasetInfo::read(p).is_ok()
+    });
+    survives("meta.json", &scene.join("000000-meta.json"), 150, &|p| {
+        FrameMeta::read(p).is_ok()
+    });
+    survives("color.png", &scene.join("000000-color.png"), 60, &|p| {
+        imageio::read_rgb(p).is_ok()
+    });
+    survives("depth.png", &scene.join("000000-depth.png"), 60, &|p| {
+        imageio::read_u16(p).is_ok()
+    });
+    survives("label.png", &scene.join("000000-label.png"), 60, &|p| {
+        imageio::read_label(p).is_ok()
+    });
+    let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/cpu_small.toml");
+    let config_copy = tmp.path().join("config.toml");
+    std::fs::copy(&config, &config_copy).unwrap();
+    survives("config", &config_copy, 150, &|p| {
+        std::fs::read_to_string(p)
+            .ok()
+            .is_some_and(|t| TrainConfig::from_toml(&t, "fuzz").is_ok())
+    });
+    let log = tmp.path().join("metrics.jsonl");
+    std::fs::write(
+        &log,
+        concat!(
+            r#"{"kind":"train","iteration":1,"epoch":0.5,"loss":0.06,"add_or_add_s":0.1,"samples_per_s":4.0,"symmetric_loss":false,"lr":0.001}"#,
+            "\n",
+            r#"{"kind":"val","iteration":1,"epoch":0.5,"auc":0.2,"auc_add_s":0.7,"instances":8,"missed":0}"#,
+            "\n"
+        ),
+    )
+    .unwrap();
+    survives("metrics.jsonl", &log, 100, &|p| read_log(p).is_ok());
+
+    // Network files: every damaged copy is refused (checksum), none panics.
+    let device = Device::flex();
+    let net_cfg = morefusion_model::network::NetworkConfig::tiny();
+    let header = Header {
+        kind: "model".into(),
+        network: net_cfg.clone(),
+        crop: 64,
+        points: 200,
+        grid: 32,
+        classes: vec![ClassEntry {
+            id: 1,
+            name: "one".into(),
+            symmetric: false,
+            pitch: 0.01,
+        }],
+        config: None,
+        iteration: 0,
+        best_auc: None,
+        param_ids: vec![],
+    };
+    let model = tmp.path().join("model.mfpose");
+    NetworkFile::pack(header, &net_cfg.init(&device), None)
+        .unwrap()
+        .write(&model)
+        .unwrap();
+    let loaded = survives("model.mfpose", &model, 120, &|p| {
+        NetworkFile::read(p)
+            .and_then(|f| f.network(&device))
+            .is_ok()
+    });
+    assert_eq!(loaded, 0, "damaged network files loaded as valid");
+
+    // results.json through `refine --poses`: exit 1 with a message, never a panic (101).
+    let results = tmp.path().join("results.json");
+    std::fs::write(
+        &results,
+        r#"[{"scene_id":0,"image_id":0,"instance_id":2,"class_id":1,"prediction":[[1,0,0,0.01],[0,1,0,0.02],[0,0,1,0.6],[0,0,0,1]]}]"#,
+    )
+    .unwrap();
+    let bytes = std::fs::read(&results).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    for b in damaged(&bytes, &mut rng, 12) {
+        std::fs::write(&results, &b).unwrap();
+        let o = morefusion(&[
+            "refine",
+            "--dataset",
+            data.to_str().unwrap(),
+            "--poses",
+            results.to_str().unwrap(),
+            "--method",
+            "icp",
+            "--out",
+            tmp.path().join("refined.json").to_str().unwrap(),
+        ]);
+        assert_ne!(
+            o.status.code(),
+            Some(101),
+            "refine panicked: {}",
+            stderr(&o)
+        );
+    }
+}
