@@ -124,7 +124,7 @@ fn a_killed_run_leaves_valid_output_for_the_frames_done() {
         "the run finished before the kill: {status}"
     );
     let rows = lines(&path);
-    assert!(rows.len() >= 2 && rows.len() < 15, "{} frames", rows.len());
+    assert!((2..15).contains(&rows.len()), "{} frames", rows.len());
     // Per-frame outputs written so far are whole files.
     let spawned = std::fs::read_to_string(tmp.path().join("out/spawned.json")).unwrap();
     assert!(

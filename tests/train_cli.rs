@@ -512,7 +512,7 @@ fn a_terminated_training_run_checkpoints_and_resumes() {
     assert!(err.contains("interrupted after iteration"), "{err}");
     let ckpt = NetworkFile::read(&tmp.path().join("run/latest.mfpose")).unwrap();
     let done = ckpt.header.iteration;
-    assert!(done >= 2 && done < 100000, "stopped at {done}");
+    assert!((2..100000).contains(&done), "stopped at {done}");
     assert!(!ckpt.optimizer.is_empty());
     // The log's training rows end at the checkpointed iteration; a resume carries on from it.
     assert_eq!(rows(), done);

@@ -105,8 +105,15 @@ pub struct DatasetInfo {
 impl DatasetInfo {
     pub fn read(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
-        let info: Self = serde_json::from_str(&text)
-            .map_err(|e| DataError::format(path, format!("not a valid dataset.json: {e}")))?;
+        let info: Self = serde_json::from_str(&text).map_err(|e| {
+            DataError::format(
+                path,
+                format!(
+                    "not a valid dataset.json: {e}{}",
+                    non_json_number_hint(&text, &e)
+                ),
+            )
+        })?;
         if info.format != FORMAT_NAME || info.version != FORMAT_VERSION {
             return Err(DataError::format(
                 path,
@@ -168,6 +175,23 @@ impl DatasetInfo {
     }
 }
 
+/// When a JSON parse error sits on a `NaN` / `Infinity` token (which JSON does not have), says
+/// so; serde_json alone reports only "expected value".
+pub fn non_json_number_hint(text: &str, e: &serde_json::Error) -> &'static str {
+    let line = text.lines().nth(e.line().saturating_sub(1)).unwrap_or("");
+    let rest = line.get(e.column().saturating_sub(1)..).unwrap_or("");
+    let rest = rest.trim_start_matches('-');
+    if ["NaN", "nan", "Infinity", "inf"]
+        .iter()
+        .any(|t| rest.starts_with(t))
+    {
+        " (NaN and infinities are not JSON numbers: the value is missing or was written by a \
+         program that produced a non-finite number)"
+    } else {
+        ""
+    }
+}
+
 /// Largest translation accepted in a meta file, metres: anything beyond is a damaged value.
 pub const MAX_TRANSLATION_M: f64 = 100.0;
 
@@ -220,8 +244,15 @@ impl FrameMeta {
 
     pub fn read(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
-        let meta: Self = serde_json::from_str(&text)
-            .map_err(|e| DataError::format(path, format!("not a valid frame meta.json: {e}")))?;
+        let meta: Self = serde_json::from_str(&text).map_err(|e| {
+            DataError::format(
+                path,
+                format!(
+                    "not a valid frame meta.json: {e}{}",
+                    non_json_number_hint(&text, &e)
+                ),
+            )
+        })?;
         meta.validate().map_err(|e| DataError::format(path, e))?;
         Ok(meta)
     }
@@ -239,7 +270,8 @@ impl FrameMeta {
                 ));
             }
             let t = inst.cad_to_cam.translation.vector;
-            if !(t.norm() <= MAX_TRANSLATION_M) {
+            let norm = t.norm();
+            if !norm.is_finite() || norm > MAX_TRANSLATION_M {
                 return Err(format!(
                     "instance {}: translation ({}, {}, {}) m is not finite or beyond {} m",
                     inst.instance_id, t.x, t.y, t.z, MAX_TRANSLATION_M
@@ -285,6 +317,22 @@ mod tests {
         let s = Split::five_to_one(12);
         assert_eq!(s.val, vec![5, 11]);
         assert_eq!(s.train.len(), 10);
+    }
+
+    #[test]
+    fn nan_in_json_is_named() {
+        let tmp = std::env::temp_dir().join(format!("nan-meta-{}.json", std::process::id()));
+        std::fs::write(
+            &tmp,
+            r#"{"K":[[500,0,320],[0,500,240],[0,0,1]],"width":640,"height":480,"depth_scale":NaN,"instances":[]}"#,
+        )
+        .unwrap();
+        let e = FrameMeta::read(&tmp).unwrap_err().to_string();
+        let _ = std::fs::remove_file(&tmp);
+        assert!(
+            e.contains("expected value") && e.contains("not JSON numbers"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -15,21 +15,35 @@ pub const SUCCESS_THRESHOLD: f64 = 0.02;
 /// The three distances of one pose estimate, metres (`f64::INFINITY` for a missed detection).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PoseErrors {
+    #[serde(deserialize_with = "null_as_infinity")]
     pub add: f64,
+    #[serde(deserialize_with = "null_as_infinity")]
     pub add_s: f64,
     /// ADD-S for symmetric classes, ADD otherwise.
+    #[serde(deserialize_with = "null_as_infinity")]
     pub add_or_add_s: f64,
     /// Geodesic angle between the two rotations, degrees, in [0, 180] (NaN in files written
     /// before it was recorded).
-    #[serde(default = "unknown")]
+    #[serde(default = "unknown", deserialize_with = "null_as_nan")]
     pub rotation_deg: f64,
     /// Distance between the two translations (the CAD origins), metres.
-    #[serde(default = "unknown")]
+    #[serde(default = "unknown", deserialize_with = "null_as_nan")]
     pub translation: f64,
 }
 
 fn unknown() -> f64 {
     f64::NAN
+}
+
+/// JSON has no infinity: serde_json writes the distances of a missed detection as `null`; read
+/// them back as infinite.
+fn null_as_infinity<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(<Option<f64> as serde::Deserialize>::deserialize(d)?.unwrap_or(f64::INFINITY))
+}
+
+/// A `null` (how serde_json writes NaN) read back as NaN: an unknown value.
+pub fn null_as_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(<Option<f64> as serde::Deserialize>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// Rotation error above which a pose counts as a near-symmetry flip when its ADD-S is small.
@@ -201,6 +215,18 @@ pub fn accuracy_curve(errors: &[f64], max: f64, steps: usize) -> Vec<(f64, f64)>
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn missed_and_unknown_errors_survive_a_json_round_trip() {
+        let json = serde_json::to_string(&PoseErrors::MISSED).unwrap();
+        assert!(json.contains("null"), "{json}");
+        let back: PoseErrors = serde_json::from_str(&json).unwrap();
+        assert!(back.add.is_infinite() && back.add_s.is_infinite());
+        assert!(back.add_or_add_s.is_infinite());
+        let old: PoseErrors =
+            serde_json::from_str(r#"{"add":0.01,"add_s":0.005,"add_or_add_s":0.01}"#).unwrap();
+        assert!(old.rotation_deg.is_nan() && old.translation.is_nan());
+    }
     use nalgebra::{Translation3, UnitQuaternion, Vector3};
 
     #[test]

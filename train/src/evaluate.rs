@@ -29,7 +29,8 @@ pub struct InstanceResult {
     pub image_id: u32,
     pub instance_id: u16,
     pub class_id: u32,
-    /// Visible fraction (NaN when unknown).
+    /// Visible fraction (NaN when unknown; `null` in JSON).
+    #[serde(deserialize_with = "morefusion_data::metrics::null_as_nan")]
     pub visibility: f64,
     #[serde(with = "morefusion_data::format::pose_rows")]
     pub truth: Pose,
@@ -445,6 +446,31 @@ pub fn write_outputs(
     occluded: &Table,
 ) -> Result<(), String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    // Everything is written into a scratch folder inside `dir` first and moved into place only
+    // once all of it is written: a full disk or a failure midway leaves `dir` as it was (no
+    // folder that looks finished with half of the outputs), and the scratch folder is removed.
+    let scratch = dir.join(format!(".partial-{}", std::process::id()));
+    let written = write_all(&scratch, results, models, all, occluded);
+    let moved = written.and_then(|names| {
+        for name in names {
+            std::fs::rename(scratch.join(name), dir.join(name))
+                .map_err(|e| format!("{}: cannot write: {e}", dir.join(name).display()))?;
+        }
+        Ok(())
+    });
+    let _ = std::fs::remove_dir_all(&scratch);
+    moved
+}
+
+/// Writes every evaluation output into `dir`; returns their names.
+fn write_all(
+    dir: &Path,
+    results: &[InstanceResult],
+    models: &ModelSet,
+    all: &Table,
+    occluded: &Table,
+) -> Result<Vec<&'static str>, String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     write_atomic(&dir.join("results.json"), to_json(&results).as_bytes())?;
     write_atomic(
         &dir.join("table.md"),
@@ -474,7 +500,17 @@ pub fn write_outputs(
     rotation_histogram_plot(results, models)
         .render(720, 520)
         .save_png(&dir.join("rotation_error.png"))
-        .map_err(|e| e.to_string())
+        .map_err(|e| e.to_string())?;
+    Ok(vec![
+        "results.json",
+        "table.md",
+        "table.csv",
+        "occluded.csv",
+        "summary.json",
+        "bop.csv",
+        "auc.png",
+        "rotation_error.png",
+    ])
 }
 
 fn to_json<T: Serialize>(v: &T) -> String {
@@ -554,6 +590,46 @@ mod tests {
         let csv = t.csv();
         let last = csv.lines().last().unwrap();
         assert!(last.starts_with("0,mean,4,1,83.3333,"), "{csv}");
+        // Written outputs hold these tables; a failure midway leaves the folder as it was.
+        let tmp = tempfile::tempdir().unwrap();
+        let occluded = table("occluded", &results, &models, |_| false);
+        write_outputs(tmp.path(), &results, &models, &t, &occluded).unwrap();
+        let md = std::fs::read_to_string(tmp.path().join("table.md")).unwrap();
+        assert!(md.contains("| **mean** | 4 | 1 | 83.3 |"), "{md}");
+        // (NaN metrics of the empty occluded table are JSON nulls: read as values.)
+        let summary: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(tmp.path().join("summary.json")).unwrap())
+                .unwrap();
+        let mean = &summary[0]["mean"];
+        assert_eq!(
+            (mean["instances"].as_u64(), mean["missed"].as_u64()),
+            (Some(4), Some(1))
+        );
+        assert!((mean["auc_add_or_add_s"].as_f64().unwrap() - want).abs() < 1e-9);
+        assert_eq!(summary[1]["mean"]["instances"].as_u64(), Some(0));
+        let back: Vec<InstanceResult> =
+            serde_json::from_slice(&std::fs::read(tmp.path().join("results.json")).unwrap())
+                .unwrap();
+        assert_eq!(back.len(), 4);
+        assert!(back[2].prediction.is_none() && back[3].errors.add_s == 0.0);
+        let bop = std::fs::read_to_string(tmp.path().join("bop.csv")).unwrap();
+        assert_eq!(
+            bop.lines().count(),
+            1 + 3,
+            "one row per prediction made: {bop}"
+        );
+        let fresh = tmp.path().join("fresh");
+        std::fs::create_dir_all(fresh.join(format!(".partial-{}", std::process::id()))).unwrap();
+        // A folder where a file must go: the scratch `results.json` cannot be written.
+        std::fs::create_dir_all(
+            fresh
+                .join(format!(".partial-{}", std::process::id()))
+                .join("results.json"),
+        )
+        .unwrap();
+        assert!(write_outputs(&fresh, &results, &models, &t, &occluded).is_err());
+        let left: Vec<_> = std::fs::read_dir(&fresh).unwrap().collect();
+        assert!(left.is_empty(), "{left:?}");
         // The share below 2 cm ADD(-S) counts the missed detection as a failure.
         assert!((a.below_2cm - 200.0 / 3.0).abs() < 1e-9, "{}", a.below_2cm);
     }
