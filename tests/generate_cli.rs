@@ -125,6 +125,18 @@ fn same_seed_same_bytes_whatever_the_jobs_and_resume_skips_complete_scenes() {
         "{}",
         stderr(&o)
     );
+    // A depth image of another size than the camera's: refused naming the file, no sheet.
+    let small = image::ImageBuffer::<image::Luma<u16>, _>::from_pixel(8, 6, image::Luma([0u16]));
+    small.save(a.join("000001/000000-depth.png")).unwrap();
+    std::fs::remove_file(a.join("inspect-000001.png")).unwrap();
+    let o = morefusion(&["inspect", a_s, "--scene", "1"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("000000-depth.png") && stderr(&o).contains("image is 8x6"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!a.join("inspect-000001.png").exists());
 }
 
 #[test]

@@ -92,7 +92,13 @@ impl Frame {
 
 /// The image at `path` has the size `w` x `h` that `source` (a meta file or the colour image)
 /// gives.
-fn same_size<T>(path: &Path, img: &Image<T>, w: u32, h: u32, source: &Path) -> Result<()> {
+pub(crate) fn same_size<T>(
+    path: &Path,
+    img: &Image<T>,
+    w: u32,
+    h: u32,
+    source: &Path,
+) -> Result<()> {
     if img.width != w || img.height != h {
         return Err(DataError::format(
             path,

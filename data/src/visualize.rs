@@ -170,11 +170,20 @@ pub fn scene_contact_sheet(
 ) -> Result<Canvas> {
     let mut rows = Vec::new();
     for &f in frames {
-        let meta = FrameMeta::read(&format::frame_file(scene_dir, f, "meta.json"))?;
-        let intr = meta.intrinsics()?;
-        let color = imageio::read_rgb(&format::frame_file(scene_dir, f, "color.png"))?;
-        let depth = imageio::read_u16(&format::frame_file(scene_dir, f, "depth.png"))?;
-        let label = imageio::read_label(&format::frame_file(scene_dir, f, "label.png"))?;
+        let meta_path = format::frame_file(scene_dir, f, "meta.json");
+        let meta = FrameMeta::read(&meta_path)?;
+        let intr = meta
+            .intrinsics()
+            .map_err(|e| crate::error::DataError::format(&meta_path, e.to_string()))?;
+        // Every image at the camera size of the meta: a sheet of mismatched images is an error.
+        let file = |kind: &str| format::frame_file(scene_dir, f, kind);
+        let (w, h) = (intr.width, intr.height);
+        let color = imageio::read_rgb(&file("color.png"))?;
+        crate::frame::same_size(&file("color.png"), &color, w, h, &meta_path)?;
+        let depth = imageio::read_u16(&file("depth.png"))?;
+        crate::frame::same_size(&file("depth.png"), &depth, w, h, &meta_path)?;
+        let label = imageio::read_label(&file("label.png"))?;
+        crate::frame::same_size(&file("label.png"), &label, w, h, &meta_path)?;
         let mut c = Canvas {
             width: color.width,
             height: color.height,
