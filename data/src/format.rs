@@ -147,29 +147,13 @@ impl DatasetInfo {
                 ));
             }
         }
-        let mut in_train = std::collections::HashSet::new();
-        for &s in &self.split.train {
-            if s >= self.scenes || !in_train.insert(s) {
-                return Err(format!(
-                    "split.train: scene {s} is listed twice or not below scenes = {}",
-                    self.scenes
-                ));
-            }
-        }
-        let mut in_val = std::collections::HashSet::new();
-        for &s in &self.split.val {
-            if s >= self.scenes || !in_val.insert(s) {
-                return Err(format!(
-                    "split.val: scene {s} is listed twice or not below scenes = {}",
-                    self.scenes
-                ));
-            }
-            if in_train.contains(&s) {
-                return Err(format!(
-                    "split: scene {s} is in both train and val (validation would measure \
-                     training frames)"
-                ));
-            }
+        let train = scene_set("split.train", &self.split.train, self.scenes)?;
+        scene_set("split.val", &self.split.val, self.scenes)?;
+        if let Some(s) = self.split.val.iter().find(|s| train.contains(s)) {
+            return Err(format!(
+                "split: scene {s} is in both train and val (validation would measure \
+                 training frames)"
+            ));
         }
         Ok(())
     }
@@ -190,6 +174,24 @@ pub fn non_json_number_hint(text: &str, e: &serde_json::Error) -> &'static str {
     } else {
         ""
     }
+}
+
+/// The scenes of one split list as a set; a scene listed twice or not below `scenes` is an
+/// error naming the list.
+fn scene_set(
+    name: &str,
+    list: &[u32],
+    scenes: u32,
+) -> std::result::Result<std::collections::HashSet<u32>, String> {
+    let mut set = std::collections::HashSet::new();
+    for &s in list {
+        if s >= scenes || !set.insert(s) {
+            return Err(format!(
+                "{name}: scene {s} is listed twice or not below scenes = {scenes}"
+            ));
+        }
+    }
+    Ok(set)
 }
 
 /// Largest translation accepted in a meta file, metres: anything beyond is a damaged value.

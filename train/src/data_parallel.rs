@@ -191,6 +191,20 @@ mod tests {
         v.2
     }
 
+    /// Every gradient of `other` equals that of `reference` within 1e-4 of the reference
+    /// tensor's largest magnitude; more than 10 tensors have gradients.
+    fn assert_same_gradients(net: &PoseNet, reference: &GradientsParams, other: &GradientsParams) {
+        let (a, b) = (gradient_values(net, reference), gradient_values(net, other));
+        assert_eq!(a.len(), b.len());
+        assert!(a.len() > 10, "gradients for {} tensors", a.len());
+        for ((name, x), (_, y)) in a.iter().zip(&b) {
+            let scale = x.iter().fold(1e-6f32, |m, v| m.max(v.abs()));
+            for (u, v) in x.iter().zip(y) {
+                assert!((u - v).abs() <= 1e-4 * scale, "{name}: {u} vs {v}");
+            }
+        }
+    }
+
     #[test]
     fn parallel_shards_give_the_sequential_accumulation() {
         // Two "devices" (both flex: CI has no GPU) run their shards in two threads; the result
@@ -208,18 +222,7 @@ mod tests {
         let par = run(ShardRun::Parallel);
         assert!((seq.loss - par.loss).abs() < 1e-6 * seq.loss.abs().max(1.0));
         assert!((seq.add - par.add).abs() < 1e-9);
-        let (a, b) = (
-            gradient_values(&net, &seq.grads),
-            gradient_values(&net, &par.grads),
-        );
-        assert_eq!(a.len(), b.len());
-        assert!(a.len() > 10, "gradients for {} tensors", a.len());
-        for ((name, x), (_, y)) in a.iter().zip(&b) {
-            let scale = x.iter().fold(1e-6f32, |m, v| m.max(v.abs()));
-            for (u, v) in x.iter().zip(y) {
-                assert!((u - v).abs() <= 1e-4 * scale, "{name}: {u} vs {v}");
-            }
-        }
+        assert_same_gradients(&net, &seq.grads, &par.grads);
     }
 
     #[test]
@@ -258,18 +261,7 @@ mod tests {
             "{} vs {value}",
             step.loss
         );
-        let (x, y) = (
-            gradient_values(&net, &step.grads),
-            gradient_values(&net, &grads),
-        );
-        assert_eq!(x.len(), y.len());
-        assert!(x.len() > 10);
-        for ((name, u), (_, v)) in x.iter().zip(&y) {
-            let scale = v.iter().fold(1e-6f32, |m, g| m.max(g.abs()));
-            for (p, q) in u.iter().zip(v) {
-                assert!((p - q).abs() <= 1e-4 * scale, "{name}: {p} vs {q}");
-            }
-        }
+        assert_same_gradients(&net, &grads, &step.grads);
     }
 
     #[test]

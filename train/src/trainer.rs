@@ -622,6 +622,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
     let (mut first_loss, mut last_loss) = (None, None);
     let mut samples = 0usize;
     let mut it = start;
+    let mut interrupted = false;
     let lr_schedule = cfg.lr_schedule(sched.total);
     let save_latest = |net: &PoseNet, optim: &ModuleOptimizer, it: usize, best| {
         NetworkFile::pack(header(it, best), net, Some(optim.to_record()))?.write(&latest)
@@ -728,19 +729,20 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
             save_latest(&net, &optim, it, best)?;
         }
         if stop && it < end {
-            bar.finish_and_clear();
-            drop(rx);
-            let _ = producer.join();
-            return Err(format!(
-                "{INTERRUPTED} after iteration {it} of {}: {} holds it; continue with --resume",
-                sched.total,
-                latest.display()
-            ));
+            interrupted = true;
+            break;
         }
     }
     drop(rx);
     let _ = producer.join();
     bar.finish_and_clear();
+    if interrupted {
+        return Err(format!(
+            "{INTERRUPTED} after iteration {it} of {}: {} holds it; continue with --resume",
+            sched.total,
+            latest.display()
+        ));
+    }
     let seconds = t0.elapsed().as_secs_f64();
     Ok(TrainSummary {
         start_iteration: start,

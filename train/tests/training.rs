@@ -33,6 +33,29 @@ fn dataset(dir: &Path) {
     .unwrap();
 }
 
+/// The header of an exported model of `network` with one class.
+fn model_header(
+    network: &morefusion_model::network::NetworkConfig,
+) -> morefusion_train::checkpoint::Header {
+    morefusion_train::checkpoint::Header {
+        kind: "model".into(),
+        network: network.clone(),
+        crop: 64,
+        points: 200,
+        grid: 32,
+        classes: vec![morefusion_train::checkpoint::ClassEntry {
+            id: 1,
+            name: "one".into(),
+            symmetric: false,
+            pitch: 0.01,
+        }],
+        config: None,
+        iteration: 0,
+        best_auc: None,
+        param_ids: vec![],
+    }
+}
+
 fn config(dataset: &Path, iterations: usize, lr: f64) -> TrainConfig {
     let text = std::fs::read_to_string(
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/test_tiny.toml"),
@@ -253,23 +276,7 @@ fn bad_checkpoints_and_datasets_are_clear_errors() {
     let device = Device::flex();
     let cfg = morefusion_model::network::NetworkConfig::tiny();
     let net = cfg.init(&device);
-    let header = morefusion_train::checkpoint::Header {
-        kind: "model".into(),
-        network: cfg.clone(),
-        crop: 64,
-        points: 200,
-        grid: 32,
-        classes: vec![morefusion_train::checkpoint::ClassEntry {
-            id: 1,
-            name: "one".into(),
-            symmetric: false,
-            pitch: 0.01,
-        }],
-        config: None,
-        iteration: 0,
-        best_auc: None,
-        param_ids: vec![],
-    };
+    let header = model_header(&cfg);
     let good = tmp.path().join("good.mfpose");
     NetworkFile::pack(header.clone(), &net, None)
         .unwrap()
@@ -318,23 +325,7 @@ fn damaged_network_files_are_refused() {
     let device = Device::flex();
     let cfg = morefusion_model::network::NetworkConfig::tiny();
     let net = cfg.init(&device);
-    let header = morefusion_train::checkpoint::Header {
-        kind: "model".into(),
-        network: cfg.clone(),
-        crop: 64,
-        points: 200,
-        grid: 32,
-        classes: vec![morefusion_train::checkpoint::ClassEntry {
-            id: 1,
-            name: "one".into(),
-            symmetric: false,
-            pitch: 0.01,
-        }],
-        config: None,
-        iteration: 0,
-        best_auc: None,
-        param_ids: vec![],
-    };
+    let header = model_header(&cfg);
     let write = |name: &str, h: &morefusion_train::checkpoint::Header, n: &_| {
         let path = tmp.path().join(name);
         NetworkFile::pack(h.clone(), n, None)
