@@ -1,5 +1,6 @@
 //! ICC speed: one iteration and 30 iterations for 10 objects with 32^3 grids on flex
-//! (target: 30 iterations under 1.5 s on a 2-core CPU).
+//! (target: 30 iterations under 1.5 s on a 2-core CPU), or on the backend that
+//! `MOREFUSION_DEVICE=cpu|wgpu|cuda` names (`tools/gpu_check.sh`).
 
 use burn::tensor::Device;
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -47,8 +48,12 @@ fn bench(c: &mut Criterion) {
         .collect();
     let points: usize = icc_models.iter().map(|m| m.points.len()).sum();
     eprintln!("10 objects, {points} model points in all");
-    let device = Device::flex().autodiff();
-    let mut group = c.benchmark_group("icc_10_objects");
+    let choice: morefusion_model::device::DeviceChoice = std::env::var("MOREFUSION_DEVICE")
+        .unwrap_or_else(|_| "cpu".into())
+        .parse()
+        .expect("MOREFUSION_DEVICE");
+    let device: Device = choice.device().expect("the device").autodiff();
+    let mut group = c.benchmark_group(format!("icc_10_objects_{}", choice.name()));
     group.sample_size(10);
     for iters in [1usize, 30] {
         let cfg = IccConfig {

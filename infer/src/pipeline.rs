@@ -127,6 +127,13 @@ impl<'a> Pipeline<'a> {
         }
     }
 
+    /// Runs ICC (and its autodiff) on `device` instead of the CPU (`--device`); the network's
+    /// device is the predictor's.
+    pub fn with_device(mut self, device: &Device) -> Self {
+        self.device = device.clone().autodiff();
+        self
+    }
+
     /// Whether world point `p` lies inside a spawned object other than `id`.
     /// The map grids of instance `id` in the camera of `cam_to_world`, in grid frame `gf`;
     /// voxels inside spawned objects other than `id` count as other objects' space.

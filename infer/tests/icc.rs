@@ -74,52 +74,100 @@ fn add(model: &ObjectModel, a: &Pose, b: &Pose) -> f64 {
         / model.points.len() as f64
 }
 
+/// Two sugar boxes side by side, 5 mm apart, lying flat, each hypothesis pushed `shift` metres
+/// towards the other, the first one's also turned by `turn`.
+struct TwoBoxes {
+    models: ModelSet,
+    icc_model: IccModel,
+    frame: Frame,
+    /// Hypotheses and true poses (camera frame).
+    ha: Pose,
+    hb: Pose,
+    ta: Pose,
+    tb: Pose,
+}
+
+impl TwoBoxes {
+    fn new(shift: f64, turn: UnitQuaternion<f64>) -> Self {
+        let models = ModelSet::procedural();
+        let m = models.require(BOX_CLASS).unwrap();
+        let icc_model = IccModel::from_object(m);
+        let ext = m.aabb();
+        let width = ext.max.x - ext.min.x;
+        let gap = 0.005;
+        let world_a = Pose::from_parts(
+            Translation3::new(-(width + gap) / 2.0, 0.0, 0.0),
+            UnitQuaternion::identity(),
+        );
+        let world_b = Pose::from_parts(
+            Translation3::new((width + gap) / 2.0, 0.0, 0.0),
+            UnitQuaternion::identity(),
+        );
+        let frame = view(&[(m, world_a), (m, world_b)]);
+        let (ta, tb) = (frame.instances[0].cad_to_cam, frame.instances[1].cad_to_cam);
+        let (_, cam_to_world) = camera();
+        let shift = cam_to_world.inverse().rotation * Vector3::new(shift, 0.0, 0.0);
+        let ha = Pose::from_parts(
+            Translation3::from(ta.translation.vector + shift),
+            turn * ta.rotation,
+        );
+        let hb = Pose::from_parts(
+            Translation3::from(tb.translation.vector - shift),
+            tb.rotation,
+        );
+        Self {
+            models,
+            icc_model,
+            frame,
+            ha,
+            hb,
+            ta,
+            tb,
+        }
+    }
+
+    fn model(&self) -> &ObjectModel {
+        self.models.require(BOX_CLASS).unwrap()
+    }
+
+    /// The ICC input of both boxes.
+    fn objects(&self) -> Vec<IccObject<'_>> {
+        let m = self.model();
+        vec![
+            object(&self.frame, 0, m, &self.icc_model, self.ha),
+            object(&self.frame, 1, m, &self.icc_model, self.hb),
+        ]
+    }
+}
+
 #[test]
 fn interpenetrating_boxes_are_separated_onto_their_observed_surfaces() {
-    let models = ModelSet::procedural();
-    let m = models.require(BOX_CLASS).unwrap();
-    let icc_model = IccModel::from_object(m);
-    let ext = m.aabb();
-    let width = ext.max.x - ext.min.x;
-    // Side by side along x, 5 mm apart, lying flat.
-    let gap = 0.005;
-    let world_a = Pose::from_parts(
-        Translation3::new(-(width + gap) / 2.0, 0.0, 0.0),
-        UnitQuaternion::identity(),
-    );
-    let world_b = Pose::from_parts(
-        Translation3::new((width + gap) / 2.0, 0.0, 0.0),
-        UnitQuaternion::identity(),
-    );
-    let frame = view(&[(m, world_a), (m, world_b)]);
-    let (ta, tb) = (frame.instances[0].cad_to_cam, frame.instances[1].cad_to_cam);
-    // Hypotheses: each pushed 1.25 cm towards the other: 2 cm of interpenetration.
-    let (_, cam_to_world) = camera();
-    let shift = cam_to_world.inverse().rotation * Vector3::new(0.0125, 0.0, 0.0);
-    let ha = Pose::from_parts(
-        Translation3::from(ta.translation.vector + shift),
-        ta.rotation,
-    );
-    let hb = Pose::from_parts(
-        Translation3::from(tb.translation.vector - shift),
-        tb.rotation,
-    );
-    let before = penetration(&icc_model, &ha, m, &hb);
+    // 1.25 cm each: 2 cm of interpenetration.
+    let set_up = TwoBoxes::new(0.0125, UnitQuaternion::identity());
+    let TwoBoxes {
+        icc_model,
+        frame,
+        ha,
+        hb,
+        ta,
+        tb,
+        ..
+    } = &set_up;
+    let (ha, hb, ta, tb) = (*ha, *hb, *ta, *tb);
+    let m = set_up.model();
+    let before = penetration(icc_model, &ha, m, &hb);
     // The faces overlap by 2 cm; the deepest solid sample point (voxel centres at the class
     // pitch, 6 mm) sits a little less deep.
     assert!(
         before > 0.012 && before <= 0.02,
         "set-up penetration {before}"
     );
-    let objects = vec![
-        object(&frame, 0, m, &icc_model, ha),
-        object(&frame, 1, m, &icc_model, hb),
-    ];
+    let objects = set_up.objects();
     let device = Device::flex().autodiff();
     let r = icc(&objects, &IccConfig::default(), &device).unwrap();
     assert!(r.warnings.is_empty(), "{:?}", r.warnings);
     assert!(r.refined.iter().all(|&x| x));
-    let after = penetration(&icc_model, &r.poses[0], m, &r.poses[1]);
+    let after = penetration(icc_model, &r.poses[0], m, &r.poses[1]);
     let (ea, eb) = (add(m, &r.poses[0], &ta), add(m, &r.poses[1], &tb));
     eprintln!(
         "penetration {:.1} -> {:.1} mm in {} iterations; ADD {:.1} / {:.1} mm (from {:.1} / {:.1}); loss {:.3} -> {:.3}",
@@ -243,35 +291,9 @@ fn bad_input_leaves_objects_unrefined_and_never_yields_nan() {
 /// precision.
 #[test]
 fn the_icc_gradient_matches_finite_differences_in_q_and_t() {
-    let models = ModelSet::procedural();
-    let m = models.require(BOX_CLASS).unwrap();
-    let icc_model = IccModel::from_object(m);
-    let width = m.aabb().max.x - m.aabb().min.x;
-    let world_a = Pose::from_parts(
-        Translation3::new(-(width + 0.005) / 2.0, 0.0, 0.0),
-        UnitQuaternion::identity(),
-    );
-    let world_b = Pose::from_parts(
-        Translation3::new((width + 0.005) / 2.0, 0.0, 0.0),
-        UnitQuaternion::identity(),
-    );
-    let frame = view(&[(m, world_a), (m, world_b)]);
-    let (ta, tb) = (frame.instances[0].cad_to_cam, frame.instances[1].cad_to_cam);
-    let (_, cam_to_world) = camera();
-    let shift = cam_to_world.inverse().rotation * Vector3::new(0.012, 0.0, 0.0);
-    let turn = UnitQuaternion::from_euler_angles(0.05, -0.08, 0.1);
-    let ha = Pose::from_parts(
-        Translation3::from(ta.translation.vector + shift),
-        turn * ta.rotation,
-    );
-    let hb = Pose::from_parts(
-        Translation3::from(tb.translation.vector - shift),
-        tb.rotation,
-    );
-    let objects = vec![
-        object(&frame, 0, m, &icc_model, ha),
-        object(&frame, 1, m, &icc_model, hb),
-    ];
+    let set_up = TwoBoxes::new(0.012, UnitQuaternion::from_euler_angles(0.05, -0.08, 0.1));
+    let ha = set_up.ha;
+    let objects = set_up.objects();
     let device = Device::flex().autodiff();
     let cfg = IccConfig::default();
     let (loss, grad) = morefusion_infer::icc::icc_objective(&objects, &cfg, &device);
@@ -316,5 +338,36 @@ fn the_icc_gradient_matches_finite_differences_in_q_and_t() {
     assert!(
         norm_t > 0.0 && norm_q > 0.0,
         "a zero gradient: q {norm_q}, t {norm_t}"
+    );
+}
+
+/// ICC on the wgpu backend (Mesa's software Vulkan in CI) gives the poses it gives on flex: the
+/// two-box separation, 30 iterations, within 0.1 mm and 0.1 degree (f32 reductions in another
+/// order over 30 Adam steps; measured: see README "GPU path").
+#[cfg(feature = "wgpu")]
+#[test]
+fn icc_on_wgpu_gives_the_poses_of_flex() {
+    let Some(gpu) = morefusion_model::device::test_wgpu_device() else {
+        return;
+    };
+    let set_up = TwoBoxes::new(0.0125, UnitQuaternion::identity());
+    let objects = set_up.objects();
+    let cfg = IccConfig {
+        max_iterations: 30,
+        ..IccConfig::default()
+    };
+    let on_flex = icc(&objects, &cfg, &Device::flex().autodiff()).unwrap();
+    let on_gpu = icc(&objects, &cfg, &gpu.autodiff()).unwrap();
+    assert_eq!(on_flex.iterations, on_gpu.iterations);
+    for (k, (a, b)) in on_flex.poses.iter().zip(&on_gpu.poses).enumerate() {
+        let dt = (a.translation.vector - b.translation.vector).norm();
+        let dr = a.rotation.angle_to(&b.rotation).to_degrees();
+        eprintln!("object {k}: flex vs wgpu {:.4} mm, {:.4} deg", dt * 1e3, dr);
+        assert!(dt < 1e-4 && dr < 0.1, "object {k}: {dt} m, {dr} deg");
+    }
+    let moved = (on_flex.poses[0].translation.vector - set_up.ha.translation.vector).norm();
+    assert!(
+        moved > 1e-3,
+        "ICC did not move the box ({moved} m): nothing was compared"
     );
 }

@@ -12,6 +12,10 @@ fn main() {
         (16, 512, 512, 32, 3, 4, 1),
         (16, 3, 64, 256, 7, 1, 2),
         (16, 2560, 1024, 32, 1, 1, 1),
+        // the `cpu_small` ResNet's stride-2 3x3 convolutions (widths 16..128, crop 128)
+        (16, 16, 32, 32, 3, 1, 2),
+        (16, 32, 64, 16, 3, 1, 2),
+        (16, 64, 128, 8, 3, 1, 2),
     ];
     for (b, ci, co, hw, k, d, s) in cases {
         for (name, f) in [

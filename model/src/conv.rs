@@ -36,8 +36,9 @@ use burn::tensor::{Device, Shape, Slice, Tensor};
 /// 0.47 s for batch 16 at 256x256), and Burn's path is kept.
 const GEMM_MIN_C_IN: usize = 8;
 
-/// The convolutions with a GEMM weight gradient, as a Burn backend extension.
-#[backend_extension(Autodiff, Flex)]
+/// The convolutions with a GEMM weight gradient, as a Burn backend extension (flex; and the
+/// cubecl GPU backends, where Burn 0.22.1's own 3D weight gradient is wrong, see [`conv3d`]).
+#[backend_extension(Autodiff, Flex, Cube: cfg(any(feature = "wgpu", feature = "cuda")))]
 pub trait GemmGradConv: Backend {
     /// 2D convolution without bias: `x` `[batch, c_in, h, w]`, `weight` `[c_out, c_in, kh, kw]`
     /// -> `[batch, c_out, h_out, w_out]`.
@@ -71,6 +72,25 @@ impl GemmGradConv for Flex {
         options: ConvOptions<3>,
     ) -> FloatTensor<Self> {
         Rank::forward::<Flex>(x, weight, options)
+    }
+}
+
+#[cfg(any(feature = "wgpu", feature = "cuda"))]
+impl GemmGradConv for burn::backend::Cube {
+    fn conv2d_gemm_grad(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self> {
+        Rank::forward::<Self>(x, weight, options)
+    }
+
+    fn conv3d_gemm_grad(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        options: ConvOptions<3>,
+    ) -> FloatTensor<Self> {
+        Rank::forward::<Self>(x, weight, options)
     }
 }
 
@@ -354,9 +374,47 @@ pub fn conv3d(
     bias: Option<Tensor<1>>,
     options: ConvOptions<3>,
 ) -> Tensor<5> {
+    let device = x.device();
+    if options.groups == 1 && device.is_autodiff() && device.clone().inner() != Device::flex() {
+        // On the cubecl GPU backends every 3D convolution takes the per-tap GEMM weight
+        // gradient: Burn 0.22.1's own is wrong there once the grid is large (wgpu on Mesa's
+        // lavapipe, `examples/wgrad_check.rs`: for batch 3 at 24^3 and 32^3 its error is as
+        // large as the gradient, 2.6e2 of 3.0e2; at 8^3 and 16^3 it is right), which
+        // silently corrupted the occupancy branch's weight gradients; the per-tap products
+        // are right there (2e-6 relative). Tested in `model/tests/gpu.rs`.
+        return gemm_grad_conv3d(x, weight, bias, options);
+    }
+    if options.stride.iter().any(|&s| s > 1) {
+        // Strided 3D convolutions keep Burn's backward on flex: its weight gradient beats one
+        // GEMM per tap there (`examples/conv3d_probe.rs`, batch 16: the `cpu_small` conv3
+        // occupancy part 16 -> 32, k4 s2 at 32^3, backward 0.32 s against 0.66 s; conv4
+        // 0.06 s against 0.14 s), where the 64 strided tap copies dominate.
+        return burn::tensor::module::conv3d(x, weight, bias, options);
+    }
+    conv3d_tap_gemm(x, weight, bias, options)
+}
+
+/// [`conv3d`] with the one-GEMM-per-tap weight gradient at any stride (where
+/// [`uses_gemm_grad`] allows it; `examples/conv3d_probe.rs` compares it with Burn's).
+pub fn conv3d_tap_gemm(
+    x: Tensor<5>,
+    weight: Tensor<5>,
+    bias: Option<Tensor<1>>,
+    options: ConvOptions<3>,
+) -> Tensor<5> {
     if !uses_gemm_grad(&x.device(), x.dims()[1], options.groups) {
         return burn::tensor::module::conv3d(x, weight, bias, options);
     }
+    gemm_grad_conv3d(x, weight, bias, options)
+}
+
+/// The 3D convolution through the backend extension, whatever the channels.
+fn gemm_grad_conv3d(
+    x: Tensor<5>,
+    weight: Tensor<5>,
+    bias: Option<Tensor<1>>,
+    options: ConvOptions<3>,
+) -> Tensor<5> {
     let y = Tensor::<5>::from_dispatch(<Dispatch as GemmGradConv>::conv3d_gemm_grad(
         x.into_dispatch(),
         weight.into_dispatch(),

@@ -1,4 +1,9 @@
-//! Run-time choice of the Burn backend.
+//! Run-time choice of the Burn backend: `--device cpu|wgpu|cuda`.
+//!
+//! The GPU backends are cargo features (`wgpu`, `cuda`); a build without one names the feature
+//! to rebuild with. A GPU device is probed with one tiny operation before it is handed out, so a
+//! missing Vulkan / CUDA driver is a clear error at start-up instead of a panic deep inside the
+//! first kernel launch.
 
 use burn::tensor::Device;
 
@@ -7,8 +12,11 @@ use burn::tensor::Device;
 pub enum DeviceChoice {
     /// burn-flex, the pure-Rust CPU backend.
     Cpu,
-    /// burn-wgpu (needs the `wgpu` cargo feature).
+    /// burn-wgpu (needs the `wgpu` cargo feature): Vulkan, Metal or DX12 GPUs, or Mesa's
+    /// software Vulkan (lavapipe).
     Wgpu,
+    /// burn-cuda (needs the `cuda` cargo feature): NVIDIA GPUs through the CUDA driver.
+    Cuda,
 }
 
 impl std::str::FromStr for DeviceChoice {
@@ -17,28 +25,53 @@ impl std::str::FromStr for DeviceChoice {
         match s {
             "cpu" | "flex" => Ok(Self::Cpu),
             "wgpu" | "gpu" => Ok(Self::Wgpu),
-            _ => Err(format!("device `{s}`: expected cpu or wgpu")),
+            "cuda" => Ok(Self::Cuda),
+            _ => Err(format!("device `{s}`: expected cpu, wgpu or cuda")),
         }
     }
 }
 
 impl DeviceChoice {
-    /// The Burn device, or an error naming the missing cargo feature.
+    /// The Burn device (GPU 0 for the GPU backends), checked to run, or an error naming the
+    /// missing cargo feature or driver.
     pub fn device(self) -> Result<Device, String> {
+        let device = self.device_at(None)?;
+        probe(self, &device)?;
+        Ok(device)
+    }
+
+    /// The unprobed device: `index` None is the backend's default adapter.
+    fn device_at(self, index: Option<usize>) -> Result<Device, String> {
         match self {
             Self::Cpu => Ok(Device::flex()),
             #[cfg(feature = "wgpu")]
-            Self::Wgpu => Ok(Device::wgpu(burn::tensor::DeviceKind::DefaultDevice)),
+            Self::Wgpu => Ok(Device::wgpu(match index {
+                None => burn::tensor::DeviceKind::DefaultDevice,
+                Some(i) => burn::tensor::DeviceKind::DiscreteGpu(i),
+            })),
             #[cfg(not(feature = "wgpu"))]
-            Self::Wgpu => Err(
-                "--device wgpu: this build has no wgpu backend; rebuild with `--features wgpu`"
-                    .to_string(),
-            ),
+            Self::Wgpu => {
+                let _ = index;
+                Err(
+                    "--device wgpu: this build has no wgpu backend; rebuild with `--features wgpu`"
+                        .to_string(),
+                )
+            }
+            #[cfg(feature = "cuda")]
+            Self::Cuda => Ok(Device::cuda(index.unwrap_or(0))),
+            #[cfg(not(feature = "cuda"))]
+            Self::Cuda => {
+                let _ = index;
+                Err(
+                    "--device cuda: this build has no CUDA backend; rebuild with `--features cuda`"
+                        .to_string(),
+                )
+            }
         }
     }
 
-    /// `count` devices for data-parallel training: GPUs 0..count (wgpu's discrete adapters), or
-    /// the CPU once (burn-flex already runs every core on one device).
+    /// `count` devices for data-parallel training: GPUs 0..count (wgpu's discrete adapters or
+    /// CUDA's devices), or the CPU once (burn-flex already runs every core on one device).
     pub fn devices(self, count: usize) -> Result<Vec<Device>, String> {
         if count == 0 {
             return Err("--devices 0: at least one device is needed".to_string());
@@ -46,17 +79,176 @@ impl DeviceChoice {
         if count == 1 {
             return Ok(vec![self.device()?]);
         }
-        match self {
-            Self::Cpu => Err(format!(
+        if self == Self::Cpu {
+            return Err(format!(
                 "--devices {count} with --device cpu: burn-flex is one device that already \
-                 uses every core; several devices need --device wgpu (one per GPU)"
-            )),
-            #[cfg(feature = "wgpu")]
-            Self::Wgpu => Ok((0..count)
-                .map(|i| Device::wgpu(burn::tensor::DeviceKind::DiscreteGpu(i)))
-                .collect()),
-            #[cfg(not(feature = "wgpu"))]
-            Self::Wgpu => self.device().map(|d| vec![d]),
+                 uses every core; several devices need --device wgpu or cuda (one per GPU)"
+            ));
+        }
+        (0..count)
+            .map(|i| {
+                let device = self.device_at(Some(i))?;
+                probe(self, &device).map_err(|e| format!("--devices {count}: GPU {i}: {e}"))?;
+                Ok(device)
+            })
+            .collect()
+    }
+}
+
+/// Runs one tiny operation on `device` and turns a backend panic (no adapter, no driver) into
+/// an error that says what to install.
+pub fn probe(choice: DeviceChoice, device: &Device) -> Result<(), String> {
+    if choice == DeviceChoice::Cpu {
+        return Ok(());
+    }
+    let d = device.clone();
+    let result = silently(move || {
+        let t = burn::tensor::Tensor::<1>::from_floats([1.0, 2.0], &d);
+        t.sum().into_scalar::<f32>()
+    });
+    let hint = match choice {
+        DeviceChoice::Wgpu => {
+            "no usable wgpu adapter: a GPU with a Vulkan, Metal or DX12 driver is needed (on \
+             Linux without a GPU, Mesa's software Vulkan: `apt-get install mesa-vulkan-drivers`)"
+        }
+        DeviceChoice::Cuda => {
+            "no usable CUDA device: the NVIDIA driver (libcuda.so) and a CUDA GPU are needed; \
+             the CUDA toolkit is not"
+        }
+        DeviceChoice::Cpu => unreachable!(),
+    };
+    match result {
+        Ok(v) if (v - 3.0).abs() < 1e-6 => Ok(()),
+        Ok(v) => Err(format!("{device:?}: 1 + 2 gave {v}: the backend is broken")),
+        Err(panic) => {
+            let msg = panic
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_default();
+            let first = msg.lines().next().unwrap_or("").trim();
+            Err(if first.is_empty() {
+                format!("--device {}: {hint}", choice.name())
+            } else {
+                format!("--device {}: {hint} ({first})", choice.name())
+            })
+        }
+    }
+}
+
+std::thread_local! {
+    /// Whether this thread's panics are being caught by [`silently`].
+    static SILENT: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// `f` under `catch_unwind`, without the panic message on stderr for panics of this thread
+/// (other threads' panics print as before).
+fn silently<T>(f: impl FnOnce() -> T + std::panic::UnwindSafe) -> std::thread::Result<T> {
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !SILENT.with(|s| s.get()) {
+                previous(info)
+            }
+        }));
+    });
+    SILENT.with(|s| s.set(true));
+    let result = std::panic::catch_unwind(f);
+    SILENT.with(|s| s.set(false));
+    result
+}
+
+impl DeviceChoice {
+    /// The `--device` spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Cpu => "cpu",
+            Self::Wgpu => "wgpu",
+            Self::Cuda => "cuda",
+        }
+    }
+}
+
+/// For the wgpu tests: the wgpu device, or None (with a note on stderr) where this machine has no
+/// adapter; under `CI=true` a missing adapter is a failure, not a skip (CI installs Mesa's
+/// software Vulkan, so the wgpu code path is executed there).
+#[cfg(feature = "wgpu")]
+pub fn test_wgpu_device() -> Option<Device> {
+    match DeviceChoice::Wgpu.device() {
+        Ok(d) => Some(d),
+        Err(e) if std::env::var("CI").as_deref() == Ok("true") => {
+            panic!("CI=true but the wgpu device is not usable: {e}")
+        }
+        Err(e) => {
+            eprintln!("wgpu test skipped (no adapter; CI=true makes this a failure): {e}");
+            None
+        }
+    }
+}
+
+/// For the GPU equivalence tests: every GPU backend of this build that can run here — wgpu
+/// (as [`test_wgpu_device`]: required under `CI=true`) and CUDA (skipped without a driver,
+/// required under `MOREFUSION_REQUIRE_CUDA=1`, which `tools/gpu_check.sh` sets on an NVIDIA
+/// machine).
+pub fn test_gpu_devices() -> Vec<(DeviceChoice, Device)> {
+    #[allow(unused_mut)]
+    let mut out = Vec::new();
+    #[cfg(feature = "wgpu")]
+    if let Some(d) = test_wgpu_device() {
+        out.push((DeviceChoice::Wgpu, d));
+    }
+    #[cfg(feature = "cuda")]
+    match DeviceChoice::Cuda.device() {
+        Ok(d) => out.push((DeviceChoice::Cuda, d)),
+        Err(e) if std::env::var("MOREFUSION_REQUIRE_CUDA").as_deref() == Ok("1") => {
+            panic!("MOREFUSION_REQUIRE_CUDA=1 but {e}")
+        }
+        Err(e) => eprintln!("CUDA test skipped: {e}"),
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_parse_and_unknown_ones_are_refused() {
+        for c in [DeviceChoice::Cpu, DeviceChoice::Wgpu, DeviceChoice::Cuda] {
+            assert_eq!(c.name().parse::<DeviceChoice>(), Ok(c));
+        }
+        let e = "tpu".parse::<DeviceChoice>().unwrap_err();
+        assert!(e.contains("cpu, wgpu or cuda"), "{e}");
+    }
+
+    #[test]
+    fn several_cpu_devices_are_refused() {
+        let e = DeviceChoice::Cpu.devices(2).unwrap_err();
+        assert!(e.contains("burn-flex is one device"), "{e}");
+        assert!(DeviceChoice::Cpu.devices(0).is_err());
+        assert_eq!(DeviceChoice::Cpu.devices(1).unwrap().len(), 1);
+    }
+
+    #[cfg(not(feature = "cuda"))]
+    #[test]
+    fn a_build_without_cuda_names_the_feature() {
+        let e = DeviceChoice::Cuda.device().unwrap_err();
+        assert!(e.contains("--features cuda"), "{e}");
+    }
+
+    /// On a machine without the NVIDIA driver (this one, CI), `--device cuda` is an error that
+    /// says what is missing, not a panic.
+    #[cfg(feature = "cuda")]
+    #[test]
+    fn cuda_without_a_driver_is_a_clear_error() {
+        let has_driver = std::path::Path::new("/proc/driver/nvidia/version").exists();
+        match DeviceChoice::Cuda.device() {
+            Ok(_) => assert!(has_driver, "a CUDA device without the NVIDIA driver?"),
+            Err(e) => {
+                assert!(!has_driver, "the NVIDIA driver is there but: {e}");
+                assert!(e.contains("no usable CUDA device"), "{e}");
+            }
         }
     }
 }

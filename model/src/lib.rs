@@ -12,6 +12,7 @@ pub mod mlp;
 pub mod morefusion;
 pub mod network;
 pub mod occupancy_voxelize;
+pub mod params;
 pub mod pixel_features;
 pub mod psp;
 pub mod quaternion;

@@ -62,17 +62,32 @@ impl NetworkConfig {
         )
     }
 
-    /// A very small network for tests (seconds per step).
-    pub fn tiny() -> Self {
-        let pixel = PixelFeaturesConfig::new()
+    /// The 2D branch of the tiny networks.
+    fn tiny_pixel() -> PixelFeaturesConfig {
+        PixelFeaturesConfig::new()
             .with_resnet(ResNetConfig::new().with_widths([8, 8, 16, 16]))
             .with_bottleneck(16)
             .with_up([16, 8, 8])
             .with_channels(8)
-            .with_stages(1);
+            .with_stages(1)
+    }
+
+    /// DenseFusion* as small as [`Self::tiny`], for tests.
+    pub fn tiny_densefusion() -> Self {
+        Self::DenseFusion(
+            DenseFusionConfig::new()
+                .with_pixel(Self::tiny_pixel())
+                .with_fused([16, 16])
+                .with_global([16, 32])
+                .with_heads([32, 32, 16]),
+        )
+    }
+
+    /// A very small network for tests (seconds per step).
+    pub fn tiny() -> Self {
         Self::MoreFusion(
             MoreFusionConfig::new()
-                .with_pixel(pixel)
+                .with_pixel(Self::tiny_pixel())
                 .with_rgb_encoder([16, 16])
                 .with_occupancy_encoder([4, 4])
                 .with_conv3d([16, 16])

@@ -17,11 +17,13 @@ pub struct Args {
     /// A network TOML (as in `configs/network-*.toml`) instead of a preset.
     #[arg(long)]
     network: Option<std::path::PathBuf>,
-    /// An experiment config (configs/cpu_small.toml ...): its network, crop, points and batch.
+    /// An experiment config (configs/cpu_small.toml ...): its network, and its crop, points and
+    /// batch where `--crop`, `--points`, `--batch` are not given.
     #[arg(long)]
     config: Option<std::path::PathBuf>,
-    #[arg(long, default_value_t = 16)]
-    batch: usize,
+    /// Batch size (default: the config's, else 16).
+    #[arg(long)]
+    batch: Option<usize>,
     /// Crop side (default: 256 for paper presets, 128 otherwise).
     #[arg(long)]
     crop: Option<usize>,
@@ -31,7 +33,7 @@ pub struct Args {
     /// Timed iterations after one warm-up.
     #[arg(long, default_value_t = 3)]
     iters: usize,
-    /// cpu (flex) or wgpu.
+    /// cpu (flex), wgpu or cuda.
     #[arg(long, default_value = "cpu")]
     device: String,
     /// Skip the training step.
@@ -59,9 +61,9 @@ pub fn run(mut a: Args) -> anyhow::Result<()> {
         .map(|p| morefusion_train::config::TrainConfig::read(p).map_err(anyhow::Error::msg))
         .transpose()?;
     if let Some(e) = &experiment {
-        a.crop = Some(e.data.crop);
-        a.points = Some(e.data.points);
-        a.batch = e.train.batch;
+        a.crop = a.crop.or(Some(e.data.crop));
+        a.points = a.points.or(Some(e.data.points));
+        a.batch = a.batch.or(Some(e.train.batch));
     }
     let cfg = if let Some(e) = experiment {
         e.network
@@ -84,7 +86,8 @@ pub fn run(mut a: Args) -> anyhow::Result<()> {
     let paper = a.preset.starts_with("paper");
     let crop = a.crop.unwrap_or(if paper { 256 } else { 128 });
     let points = a.points.unwrap_or(if paper { 1000 } else { 500 });
-    if a.batch == 0 {
+    let batch_size = a.batch.unwrap_or(16);
+    if batch_size == 0 {
         anyhow::bail!("--batch 0: expected a batch of 1 or more");
     }
     if !(16..=1024).contains(&crop) {
@@ -104,10 +107,10 @@ pub fn run(mut a: Args) -> anyhow::Result<()> {
         },
         a.preset,
         net.num_params(),
-        a.batch,
+        batch_size,
         device
     );
-    let batch = synthetic_batch(a.batch, crop, points, 32, 500, 0, &device);
+    let batch = synthetic_batch(batch_size, crop, points, 32, 500, 0, &device);
     let mut fwd = Vec::new();
     for i in 0..=iters {
         let t = Instant::now();
@@ -121,7 +124,7 @@ pub fn run(mut a: Args) -> anyhow::Result<()> {
     println!(
         "forward:            median {:.3} s over {iters} ({:.1} samples/s), peak RSS {:.0} MiB",
         median(fwd.clone()),
-        a.batch as f64 / median(fwd),
+        batch_size as f64 / median(fwd),
         mem_fwd.unwrap_or(f64::NAN)
     );
     if a.forward_only {
@@ -129,7 +132,7 @@ pub fn run(mut a: Args) -> anyhow::Result<()> {
     }
     let ad = device.clone().autodiff();
     let mut net = cfg.init(&ad);
-    let batch = synthetic_batch(a.batch, crop, points, 32, 500, 0, &ad);
+    let batch = synthetic_batch(batch_size, crop, points, 32, 500, 0, &ad);
     let mut optim = AdamConfig::new().init();
     let (mut fb, mut step) = (Vec::new(), Vec::new());
     for i in 0..=iters {
@@ -149,7 +152,7 @@ pub fn run(mut a: Args) -> anyhow::Result<()> {
     println!(
         "forward + backward: median {:.3} s ({:.1} samples/s); with the Adam step {:.3} s; peak RSS {:.0} MiB",
         median(fb.clone()),
-        a.batch as f64 / median(fb),
+        batch_size as f64 / median(fb),
         median(step),
         peak_rss_mib().unwrap_or(f64::NAN)
     );

@@ -32,7 +32,7 @@ pub struct Args {
     /// Keep the run here instead of a temporary folder.
     #[arg(long)]
     out: Option<PathBuf>,
-    /// cpu (burn-flex) or wgpu.
+    /// cpu (burn-flex), wgpu or cuda.
     #[arg(long, default_value = "cpu")]
     device: String,
     /// Write the result as JSON here too.

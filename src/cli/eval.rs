@@ -44,7 +44,7 @@ pub struct Args {
     /// Output folder (default: <checkpoint folder>/eval-<split>-<occupancy>).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// cpu (burn-flex) or wgpu.
+    /// cpu (burn-flex), wgpu or cuda.
     #[arg(long, default_value = "cpu")]
     device: String,
 }

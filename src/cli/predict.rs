@@ -43,7 +43,7 @@ pub struct Args {
     /// Output folder for poses.json and overlay.png.
     #[arg(long, default_value = "predict-out")]
     out: PathBuf,
-    /// cpu (burn-flex) or wgpu.
+    /// cpu (burn-flex), wgpu or cuda.
     #[arg(long, default_value = "cpu")]
     device: String,
 }

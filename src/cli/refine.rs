@@ -6,7 +6,6 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context, anyhow};
-use burn::tensor::Device;
 use indicatif::{ProgressBar, ProgressStyle};
 use morefusion_data::geometry::{pose_from_rows, pose_to_rows};
 use morefusion_data::grids::OccupancyCase;
@@ -43,6 +42,9 @@ pub struct RefineArgs {
     /// Output JSON (the input rows with refined poses and their errors).
     #[arg(long)]
     out: PathBuf,
+    /// cpu (flex), wgpu or cuda: the network and ICC run there.
+    #[arg(long, default_value = "cpu")]
+    device: String,
 }
 
 #[derive(Debug, clap::Args)]
@@ -71,6 +73,9 @@ pub struct RefineEvalArgs {
     /// Output folder for refine.md, refine.csv and refine.png.
     #[arg(long, default_value = "refine-eval")]
     out: PathBuf,
+    /// cpu (flex), wgpu or cuda: the network and ICC run there.
+    #[arg(long, default_value = "cpu")]
+    device: String,
 }
 
 fn models_from(path: Option<&std::path::Path>) -> anyhow::Result<ModelSet> {
@@ -126,7 +131,7 @@ pub fn run_refine(a: RefineArgs) -> anyhow::Result<()> {
         .enumerate()
         .map(|(k, &id)| (id, k))
         .collect();
-    let device = Device::flex().autodiff();
+    let device = super::device(&a.device)?.autodiff();
     let mut icc_models = IccModels::default();
     let cfg = RefineConfig::default();
     let mut out = rows.clone();
@@ -191,16 +196,17 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
     let list =
         open_split(DatasetFormat::ClutteredYcb, &a.dataset, &a.split).map_err(|e| anyhow!(e))?;
     super::writable_dir("--out", &a.out)?;
+    let base_device = super::device(&a.device)?;
     let predictor = network
         .as_ref()
-        .map(|f| f.cpu_predictor(models.clone(), OccupancyCase::EmptyNontarget))
+        .map(|f| f.predictor(models.clone(), OccupancyCase::EmptyNontarget, &base_device))
         .transpose()
         .map_err(|e| anyhow!(e))?;
     let classes = network
         .as_ref()
         .map(|f| f.trained_classes())
         .unwrap_or_default();
-    let device = Device::flex().autodiff();
+    let device = base_device.clone().autodiff();
     let mut icc_models = IccModels::default();
     let cfg = RefineConfig {
         icp_after_icc_iterations: Some(30),

@@ -52,6 +52,9 @@ pub struct Args {
     poses: String,
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// cpu (flex), wgpu or cuda: the network and ICC run there.
+    #[arg(long, default_value = "cpu")]
+    device: String,
 }
 
 fn write_ply(
@@ -162,9 +165,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             morefusion_data::models::ModelSource::Procedural => ModelSet::procedural(),
         },
     });
+    let device = super::device(&a.device)?;
     let predictor = file
         .as_ref()
-        .map(|f| f.cpu_predictor(models.clone(), OccupancyCase::EmptyNontarget))
+        .map(|f| f.predictor(models.clone(), OccupancyCase::EmptyNontarget, &device))
         .transpose()
         .map_err(|e| anyhow!(e))?;
     let source = match &predictor {
@@ -183,7 +187,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .unwrap_or_default(),
         ..PipelineConfig::default()
     };
-    let mut pipe = Pipeline::new(&models, source, cfg);
+    let mut pipe = Pipeline::new(&models, source, cfg).with_device(&device);
     std::fs::create_dir_all(a.out.join("overlays")).with_context(|| a.out.display().to_string())?;
     let poses_path = a.out.join("poses.jsonl");
     let mut poses_file =

@@ -23,7 +23,7 @@ pub struct Args {
     /// With --resume: accept settings that differ from the run's (they are listed).
     #[arg(long, requires = "resume")]
     allow_changed_settings: bool,
-    /// cpu (burn-flex) or wgpu.
+    /// cpu (burn-flex), wgpu or cuda.
     #[arg(long, default_value = "cpu")]
     device: String,
     /// Override the config's dataset folder.
@@ -39,7 +39,7 @@ pub struct Args {
     /// Override the number of iterations.
     #[arg(long)]
     iterations: Option<usize>,
-    /// Devices for data-parallel training (with --device wgpu: GPUs 0..N); the config's batch is
+    /// Devices for data-parallel training (with --device wgpu or cuda: GPUs 0..N); the config's batch is
     /// split over them.
     #[arg(long, default_value_t = 1)]
     devices: usize,

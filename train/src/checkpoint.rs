@@ -493,16 +493,16 @@ impl NetworkFile {
 impl NetworkFile {
     /// A [`crate::predict::Predictor`] of this network on the CPU (flex) with occupancy case
     /// `case`.
-    pub fn cpu_predictor(
+    pub fn predictor(
         &self,
         models: std::sync::Arc<ModelSet>,
         case: morefusion_data::grids::OccupancyCase,
+        device: &Device,
     ) -> Result<crate::predict::Predictor, String> {
-        let device = Device::flex();
-        let net = self.network(&device)?;
+        let net = self.network(device)?;
         Ok(crate::predict::Predictor::new(
             &net,
-            device,
+            device.clone(),
             self.sample_config(),
             case,
             models,

@@ -154,9 +154,9 @@ pub fn step_gradients(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use burn::module::{ModuleVisitor, Param};
     use morefusion_model::input::synthetic_samples;
     use morefusion_model::network::NetworkConfig;
+    use morefusion_model::params::named_gradients;
 
     #[test]
     fn shards_cover_the_batch_evenly() {
@@ -165,42 +165,21 @@ mod tests {
         assert_eq!(shard_ranges(3, 3), vec![0..1, 1..2, 2..3]);
     }
 
-    /// Every gradient of a step, by parameter path.
-    fn gradient_values(net: &PoseNet, grads: &GradientsParams) -> Vec<(String, Vec<f32>)> {
-        struct V<'a>(&'a GradientsParams, Vec<String>, Vec<(String, Vec<f32>)>);
-        impl ModuleVisitor for V<'_> {
-            fn enter_module(&mut self, n: &str, _: &str) {
-                self.1.push(n.into());
-            }
-            fn exit_module(&mut self, _: &str, _: &str) {
-                self.1.pop();
-            }
-            fn visit_float<const D: usize>(&mut self, p: &Param<burn::tensor::Tensor<D>>) {
-                if let Some(g) = self.0.get::<D>(p.id) {
-                    let v = g
-                        .into_data()
-                        .convert::<f32>()
-                        .try_into_vec::<f32>()
-                        .unwrap();
-                    self.2.push((self.1.join("."), v));
-                }
-            }
-        }
-        let mut v = V(grads, Vec::new(), Vec::new());
-        net.visit(&mut v);
-        v.2
-    }
-
-    /// Every gradient of `other` equals that of `reference` within 1e-4 of the reference
+    /// Every gradient of `other` equals that of `reference` within `rel` of the reference
     /// tensor's largest magnitude; more than 10 tensors have gradients.
-    fn assert_same_gradients(net: &PoseNet, reference: &GradientsParams, other: &GradientsParams) {
-        let (a, b) = (gradient_values(net, reference), gradient_values(net, other));
+    fn assert_same_gradients(
+        net: &PoseNet,
+        reference: &GradientsParams,
+        other: &GradientsParams,
+        rel: f32,
+    ) {
+        let (a, b) = (named_gradients(net, reference), named_gradients(net, other));
         assert_eq!(a.len(), b.len());
         assert!(a.len() > 10, "gradients for {} tensors", a.len());
         for ((name, x), (_, y)) in a.iter().zip(&b) {
             let scale = x.iter().fold(1e-6f32, |m, v| m.max(v.abs()));
             for (u, v) in x.iter().zip(y) {
-                assert!((u - v).abs() <= 1e-4 * scale, "{name}: {u} vs {v}");
+                assert!((u - v).abs() <= rel * scale, "{name}: {u} vs {v}");
             }
         }
     }
@@ -222,7 +201,7 @@ mod tests {
         let par = run(ShardRun::Parallel);
         assert!((seq.loss - par.loss).abs() < 1e-6 * seq.loss.abs().max(1.0));
         assert!((seq.add - par.add).abs() < 1e-9);
-        assert_same_gradients(&net, &seq.grads, &par.grads);
+        assert_same_gradients(&net, &seq.grads, &par.grads, 1e-4);
     }
 
     #[test]
@@ -261,7 +240,7 @@ mod tests {
             "{} vs {value}",
             step.loss
         );
-        assert_same_gradients(&net, &grads, &step.grads);
+        assert_same_gradients(&net, &grads, &step.grads, 1e-4);
     }
 
     #[test]
@@ -338,5 +317,56 @@ mod tests {
             .err()
             .unwrap();
         assert!(err.contains("smaller than the 2 devices"), "{err}");
+    }
+
+    /// `--devices 2` on two wgpu devices (in CI: two devices of Mesa's software Vulkan adapter,
+    /// the default one and the CPU-type one, which are separate Burn devices with their own
+    /// queues): the shards' gradients, moved to the first device and accumulated there, equal
+    /// the same shards accumulated on flex within 2e-3 of each tensor's largest magnitude.
+    #[cfg(feature = "wgpu")]
+    #[test]
+    fn two_wgpu_devices_give_the_accumulated_gradient() {
+        let Some(first) = morefusion_model::device::test_wgpu_device() else {
+            return;
+        };
+        let second = Device::wgpu(burn::tensor::DeviceKind::Cpu);
+        if let Err(e) =
+            morefusion_model::device::probe(morefusion_model::device::DeviceChoice::Wgpu, &second)
+        {
+            assert!(
+                std::env::var("CI").as_deref() != Ok("true"),
+                "CI=true: no second wgpu device (the CPU adapter): {e}"
+            );
+            eprintln!("skipped: no CPU-type wgpu adapter for a second device: {e}");
+            return;
+        }
+        assert_ne!(first, second, "two handles of one device");
+        let flex = Device::flex().autodiff();
+        flex.seed(8);
+        let net = NetworkConfig::tiny().init(&flex).without_dropout();
+        let mut items = synthetic_samples(5, 64, 40, 32, 30, 15);
+        items[3].symmetric = 1.0;
+        let on_flex = step_gradients(
+            &net,
+            &items,
+            64,
+            32,
+            true,
+            &[flex.clone(), flex.clone()],
+            0,
+            ShardRun::Sequential,
+        )
+        .unwrap();
+        let gpus = [first.autodiff(), second.autodiff()];
+        let on_gpus =
+            step_gradients(&net, &items, 64, 32, true, &gpus, 0, ShardRun::Parallel).unwrap();
+        assert!(
+            (on_flex.loss - on_gpus.loss).abs() < 2e-3 * on_flex.loss.abs().max(1e-3),
+            "loss {} on flex, {} on two wgpu devices",
+            on_flex.loss,
+            on_gpus.loss
+        );
+        let grads = on_gpus.grads.to_device(&flex, &net);
+        assert_same_gradients(&net, &on_flex.grads, &grads, 2e-3);
     }
 }
