@@ -20,9 +20,9 @@ fn train_eval_predict_refine_eval_and_run_on_wgpu() {
         "--out",
         &p("cy"),
         "--scenes",
-        "3",
+        "6",
         "--frames",
-        "2",
+        "1",
         "--seed",
         "8",
     ]);
@@ -71,7 +71,8 @@ fn train_eval_predict_refine_eval_and_run_on_wgpu() {
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(tmp.path().join("eval/summary.json")).unwrap())
             .unwrap();
-    assert!(summary.is_object(), "{summary}");
+    let instances = summary[0]["mean"]["instances"].as_u64().unwrap_or(0);
+    assert!(instances > 0, "{summary}");
 
     let file = |k: &str| p(&format!("cy/000001/000000-{k}"));
     let o = morefusion(&[
@@ -124,19 +125,44 @@ fn train_eval_predict_refine_eval_and_run_on_wgpu() {
     assert!(tmp.path().join("run-out/poses.jsonl").exists());
 }
 
-/// Without a Vulkan driver (the loader pointed at none) `--device wgpu` is an error that says
-/// what to install, exit status 1, no panic.
+/// A GPU that is not there (`--devices 8` asks for discrete GPUs 0..7; CI's software Vulkan
+/// adapter is a CPU-type one, and no machine here has eight) is an error that names the
+/// missing device and says what to install, exit status 1, no panic message.
 #[test]
-fn no_adapter_is_a_clear_error() {
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_morefusion"))
-        .args(["bench-network", "--preset", "tiny", "--device", "wgpu"])
-        .env("VK_ICD_FILENAMES", "/nonexistent/icd.json")
-        .env("VK_DRIVER_FILES", "/nonexistent/icd.json")
-        .env("WGPU_BACKEND", "vulkan")
-        .output()
-        .unwrap();
+fn a_missing_gpu_is_a_clear_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
+    let o = morefusion(&[
+        "generate",
+        "--out",
+        &p("cy"),
+        "--scenes",
+        "6",
+        "--frames",
+        "1",
+        "--seed",
+        "8",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = morefusion(&[
+        "train",
+        "--config",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/configs/test_tiny.toml"),
+        "--dataset",
+        &p("cy"),
+        "--out",
+        &p("run"),
+        "--iterations",
+        "1",
+        "--device",
+        "wgpu",
+        "--devices",
+        "8",
+    ]);
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("--devices 8: GPU"), "{err}");
     assert!(err.contains("no usable wgpu adapter"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
+    assert!(!tmp.path().join("run/latest.mfpose").exists());
 }

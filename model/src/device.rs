@@ -120,43 +120,61 @@ pub fn probe(choice: DeviceChoice, device: &Device) -> Result<(), String> {
     match result {
         Ok(v) if (v - 3.0).abs() < 1e-6 => Ok(()),
         Ok(v) => Err(format!("{device:?}: 1 + 2 gave {v}: the backend is broken")),
-        Err(panic) => {
-            let msg = panic
-                .downcast_ref::<String>()
-                .cloned()
-                .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
-                .unwrap_or_default();
-            let first = msg.lines().next().unwrap_or("").trim();
-            Err(if first.is_empty() {
+        Err(msg) => {
+            // The backend's own words, shortened: which adapters it saw, what failed.
+            let detail: String = msg.split_whitespace().collect::<Vec<_>>().join(" ");
+            let detail = match detail.char_indices().nth(400) {
+                Some((cut, _)) => format!("{}...", &detail[..cut]),
+                None => detail,
+            };
+            Err(if detail.is_empty() {
                 format!("--device {}: {hint}", choice.name())
             } else {
-                format!("--device {}: {hint} ({first})", choice.name())
+                format!("--device {}: {hint} ({detail})", choice.name())
             })
         }
     }
 }
 
-std::thread_local! {
-    /// Whether this thread's panics are being caught by [`silently`].
-    static SILENT: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
+/// Whether a [`silently`] call is running: panics of any thread are then recorded in
+/// [`PROBE_PANIC`] instead of printed (the GPU runtimes fail on their own threads).
+static PROBING: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+/// The first panic message seen during the probe.
+static PROBE_PANIC: std::sync::Mutex<Option<String>> = std::sync::Mutex::new(None);
 
-/// `f` under `catch_unwind`, without the panic message on stderr for panics of this thread
-/// (other threads' panics print as before).
-fn silently<T>(f: impl FnOnce() -> T + std::panic::UnwindSafe) -> std::thread::Result<T> {
+/// `f` under `catch_unwind`, with the panics of every thread meanwhile kept off stderr; returns
+/// the first panic message seen (this thread's or a backend thread's) on failure.
+fn silently<T>(f: impl FnOnce() -> T + std::panic::UnwindSafe) -> Result<T, String> {
+    use std::sync::atomic::Ordering;
     static HOOK: std::sync::Once = std::sync::Once::new();
     HOOK.call_once(|| {
         let previous = std::panic::take_hook();
         std::panic::set_hook(Box::new(move |info| {
-            if !SILENT.with(|s| s.get()) {
+            if PROBING.load(Ordering::SeqCst) {
+                let msg = info
+                    .payload()
+                    .downcast_ref::<String>()
+                    .cloned()
+                    .or_else(|| info.payload().downcast_ref::<&str>().map(|s| s.to_string()))
+                    .unwrap_or_default();
+                let mut first = PROBE_PANIC.lock().unwrap_or_else(|e| e.into_inner());
+                first.get_or_insert(msg);
+            } else {
                 previous(info)
             }
         }));
     });
-    SILENT.with(|s| s.set(true));
+    *PROBE_PANIC.lock().unwrap_or_else(|e| e.into_inner()) = None;
+    PROBING.store(true, Ordering::SeqCst);
     let result = std::panic::catch_unwind(f);
-    SILENT.with(|s| s.set(false));
-    result
+    PROBING.store(false, Ordering::SeqCst);
+    result.map_err(|_| {
+        PROBE_PANIC
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .take()
+            .unwrap_or_default()
+    })
 }
 
 impl DeviceChoice {

@@ -358,8 +358,19 @@ mod tests {
         )
         .unwrap();
         let gpus = [first.autodiff(), second.autodiff()];
-        let on_gpus =
-            step_gradients(&net, &items, 64, 32, true, &gpus, 0, ShardRun::Parallel).unwrap();
+        // The network lives on the first device, as in training.
+        let on_first = net.clone().fork(&gpus[0]);
+        let on_gpus = step_gradients(
+            &on_first,
+            &items,
+            64,
+            32,
+            true,
+            &gpus,
+            0,
+            ShardRun::Parallel,
+        )
+        .unwrap();
         assert!(
             (on_flex.loss - on_gpus.loss).abs() < 2e-3 * on_flex.loss.abs().max(1e-3),
             "loss {} on flex, {} on two wgpu devices",
