@@ -14,12 +14,12 @@
 #
 #   tools/gpu_check.sh                      # every GPU backend of the machine
 #   BACKENDS="wgpu" tools/gpu_check.sh      # one backend
-#   QUICK=1 BACKENDS=wgpu tools/gpu_check.sh  # tiny settings: how CI-less machines (lavapipe) try it
+#   QUICK=1 FEATURES=wgpu BACKENDS=wgpu tools/gpu_check.sh  # tiny sizes, e.g. on Mesa's lavapipe
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-gpu-check}
 QUICK=${QUICK:-0}
-FEATURES=wgpu,cuda
+FEATURES=${FEATURES:-wgpu,cuda} # FEATURES=wgpu where the CUDA backend cannot be built
 mkdir -p "$OUT"
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"
 BIN=target/release/morefusion
@@ -32,26 +32,25 @@ if [ -z "${BACKENDS:-}" ]; then
     if [ "$HAVE_NVIDIA" = 1 ]; then BACKENDS="cuda wgpu"; fi
 fi
 if [ "$QUICK" = 1 ]; then
-    PRESETS="tiny"; ITERS=1; TRAIN_ITERS=2; TRAIN_CONFIG=configs/test_tiny.toml; SCENES=3
+    PRESETS="tiny"; ITERS=1; TRAIN_ITERS=2; TRAIN_CONFIG=configs/test_tiny.toml; SCENES=6
 else
     PRESETS="paper small"; ITERS=3; TRAIN_ITERS=50; TRAIN_CONFIG=configs/cluttered_ycb.toml; SCENES=12
 fi
 t0=$(date +%s)
+failures=0
 stamp() { echo "[$(( $(date +%s) - t0 )) s] $*"; }
 
 stamp "1. build (features $FEATURES)"
-cargo build --release --features "$FEATURES" --bin morefusion 2>&1 | tail -n 3
-cargo test --release --features "$FEATURES" -p morefusion-model --test gpu --no-run 2>&1 | tail -n 1
-cargo test --release --features "$FEATURES" -p morefusion-infer --test icc --no-run 2>&1 | tail -n 1
+# One feature set for everything (the binary, the tests, the bench): building the binary alone
+# would resolve other features and compile Burn a second time.
+cargo test --workspace --release --features "$FEATURES" --no-run 2>&1 | tail -n 1
 
 stamp "2. equivalence tests"
 export CI=true # a backend that cannot start is a failure here, not a skip
 if [ "$HAVE_NVIDIA" = 1 ]; then export MOREFUSION_REQUIRE_CUDA=1; fi
 equivalence=passed
-cargo test --release --features "$FEATURES" -p morefusion-model --test gpu -- --nocapture \
-    >"$OUT/equivalence.log" 2>&1 || equivalence=FAILED
-cargo test --release --features "$FEATURES" -p morefusion-infer --test icc icc_on_wgpu -- --nocapture \
-    >>"$OUT/equivalence.log" 2>&1 || equivalence=FAILED
+cargo test --workspace --release --features "$FEATURES" -- --nocapture on_the_gpu icc_on_wgpu \
+    two_wgpu_devices cuda >"$OUT/equivalence.log" 2>&1 || equivalence=FAILED
 stamp "   $equivalence ($OUT/equivalence.log)"
 
 # Peak GPU memory (MiB) used while "$@" runs, sampled by nvidia-smi; "-" without NVIDIA.
@@ -62,6 +61,7 @@ gpu_peak() {
         local pid=$!
         "$@" >"$log" 2>&1 || echo "FAILED" >>"$log"
         kill "$pid" 2>/dev/null || true
+        wait "$pid" 2>/dev/null || true
         sort -n "$log.mem" | tail -n 1
     else
         "$@" >"$log" 2>&1 || echo "FAILED" >>"$log"
@@ -75,8 +75,9 @@ for b in $BACKENDS; do
     for preset in $PRESETS; do
         log="$OUT/bench-$preset-$b.txt"
         mem=$(gpu_peak "$log" "$BIN" bench-network --preset "$preset" --device "$b" --iters "$ITERS")
-        fwd=$(grep -oP 'forward: +median \K[0-9.]+ s' "$log" || echo "failed")
-        fb=$(grep -oP 'forward \+ backward: median \K[0-9.]+ s' "$log" || echo "failed")
+        fwd=$(grep -oP 'forward: +median \K[0-9.]+ s' "$log" || echo "FAILED")
+        fb=$(grep -oP 'forward \+ backward: median \K[0-9.]+ s' "$log" || echo "FAILED")
+        if [ "$fb" = FAILED ]; then failures=$((failures + 1)); fi
         rss=$(grep -oP 'with the Adam step .*peak RSS \K[0-9]+ MiB' "$log" || echo "-")
         rows+=("| bench-network $preset (batch 16) | $b | forward $fwd, forward + backward $fb | host RSS $rss, GPU $mem MiB |")
         stamp "   $preset on $b: forward $fwd, forward + backward $fb"
@@ -99,7 +100,8 @@ for b in $BACKENDS; do
         --iterations "$TRAIN_ITERS" --device "$b" --out "$run")
     secs=$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN { printf "%.1f", b - a }')
     rate=$(grep -h '"kind":"train"' "$run/metrics.jsonl" 2>/dev/null | tail -n 1 |
-        grep -oP '"samples_per_s":\K[0-9.]+' || echo "failed")
+        grep -oP '"samples_per_s":\K[0-9.]+' || true)
+    if [ -z "$rate" ] || grep -q FAILED "$log"; then rate="FAILED ($log)"; failures=$((failures + 1)); fi
     rows+=("| train $(basename "$TRAIN_CONFIG") $TRAIN_ITERS iterations | $b | $secs s in all, $rate samples/s at the end | GPU $mem MiB |")
     stamp "   train on $b: ${secs} s, $rate samples/s"
 done
@@ -108,8 +110,8 @@ stamp "5. ICC 30 iterations x 10 objects"
 for b in $BACKENDS; do
     log="$OUT/icc-$b.txt"
     if [ "$QUICK" = 1 ]; then filter="1_iterations"; else filter=""; fi
-    MOREFUSION_DEVICE="$b" cargo bench --features "$FEATURES" -p morefusion-infer --bench icc -- \
-        --noplot $filter >"$log" 2>&1 || echo "FAILED" >>"$log"
+    MOREFUSION_DEVICE="$b" cargo bench --workspace --features "$FEATURES" --bench icc -- \
+        --noplot $filter >"$log" 2>&1 || { echo "FAILED" >>"$log"; failures=$((failures + 1)); }
     for n in 1 30; do
         t=$(grep -A1 "${n}_iterations" "$log" | grep -oP 'time: +\[[^ ]+ [^ ]+ \K[0-9.]+ [a-zµ]+' | head -n 1 || true)
         [ -n "$t" ] && rows+=("| ICC $n iterations x 10 objects | $b | $t (criterion median) | |")
@@ -120,7 +122,7 @@ done
     echo "# GPU check ($(date -u +%Y-%m-%d), $(uname -n))"
     echo
     if [ "$HAVE_NVIDIA" = 1 ]; then nvidia-smi -L; echo; fi
-    echo "Equivalence tests: **$equivalence** (equivalence.log). Total $(( $(date +%s) - t0 )) s."
+    echo "Equivalence tests: **$equivalence** (equivalence.log); $failures other step(s) failed. Total $(( $(date +%s) - t0 )) s."
     echo
     echo "| what | backend | time | memory |"
     echo "|---|---|---|---|"
@@ -128,4 +130,4 @@ done
 } >"$OUT/table.md"
 stamp "wrote $OUT/table.md"
 cat "$OUT/table.md"
-[ "$equivalence" = passed ]
+[ "$equivalence" = passed ] && [ "$failures" = 0 ]
