@@ -42,7 +42,7 @@ pub struct RefineArgs {
     /// Output JSON (the input rows with refined poses and their errors).
     #[arg(long)]
     out: PathBuf,
-    /// cpu (flex), wgpu or cuda: the network and ICC run there.
+    /// cpu (flex), wgpu or cuda: ICC runs there.
     #[arg(long, default_value = "cpu")]
     device: String,
 }
