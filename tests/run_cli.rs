@@ -20,18 +20,7 @@ fn lines(path: &std::path::Path) -> Vec<serde_json::Value> {
 fn run_skips_bad_frames_and_writes_its_outputs() {
     let tmp = tempfile::tempdir().unwrap();
     let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
-    let o = morefusion(&[
-        "generate",
-        "--out",
-        &p("cy"),
-        "--scenes",
-        "1",
-        "--frames",
-        "6",
-        "--seed",
-        "4",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    common::generate(&tmp.path().join("cy"), 1, 6, 4);
     let scene = tmp.path().join("cy/000000");
     // Frame 2 misses its colour image, frame 3 has a camera pose that is not rigid, frame 4 a
     // label image of the wrong size.
@@ -83,18 +72,7 @@ fn run_skips_bad_frames_and_writes_its_outputs() {
 fn a_killed_run_leaves_valid_output_for_the_frames_done() {
     let tmp = tempfile::tempdir().unwrap();
     let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
-    let o = morefusion(&[
-        "generate",
-        "--out",
-        &p("cy"),
-        "--scenes",
-        "1",
-        "--frames",
-        "15",
-        "--seed",
-        "4",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    common::generate(&tmp.path().join("cy"), 1, 15, 4);
     let mut child = Command::new(env!("CARGO_BIN_EXE_morefusion"))
         .args(["run", "--sequence", &p("cy/000000"), "--out", &p("out")])
         .stdout(std::process::Stdio::null())
@@ -144,18 +122,7 @@ fn a_killed_run_leaves_valid_output_for_the_frames_done() {
 fn run_tracks_a_sequence_without_camera_poses_by_odometry() {
     let tmp = tempfile::tempdir().unwrap();
     let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
-    let o = morefusion(&[
-        "generate",
-        "--out",
-        &p("cy"),
-        "--scenes",
-        "1",
-        "--frames",
-        "8",
-        "--seed",
-        "5",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    common::generate(&tmp.path().join("cy"), 1, 8, 5);
     let scene = tmp.path().join("cy/000000");
     // A sensor recording: no camera poses at all.
     for f in 0..8 {

@@ -18,19 +18,8 @@ use morefusion_train::predict::{Outcome, Predictor};
 fn train_eval_export_predict_round_trip() {
     let tmp = tempfile::tempdir().unwrap();
     let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
-    let o = morefusion(&[
-        "generate",
-        "--out",
-        &p("cy"),
-        "--scenes",
-        "6",
-        "--frames",
-        "2",
-        "--seed",
-        "3",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/test_tiny.toml");
+    common::generate(&tmp.path().join("cy"), 6, 2, 3);
+    let config = common::TINY_CONFIG;
     let o = morefusion(&[
         "train",
         "--config",
@@ -393,19 +382,8 @@ fn train_eval_export_predict_round_trip() {
 fn bench_learning_reports_the_validation_auc_after_n_iterations() {
     let tmp = tempfile::tempdir().unwrap();
     let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
-    let o = morefusion(&[
-        "generate",
-        "--out",
-        &p("cy"),
-        "--scenes",
-        "6",
-        "--frames",
-        "2",
-        "--seed",
-        "5",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/test_tiny.toml");
+    common::generate(&tmp.path().join("cy"), 6, 2, 5);
+    let config = common::TINY_CONFIG;
     let o = morefusion(&[
         "bench-learning",
         "--config",
@@ -453,19 +431,8 @@ fn bench_learning_reports_the_validation_auc_after_n_iterations() {
 fn a_terminated_training_run_checkpoints_and_resumes() {
     let tmp = tempfile::tempdir().unwrap();
     let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
-    let o = morefusion(&[
-        "generate",
-        "--out",
-        &p("cy"),
-        "--scenes",
-        "6",
-        "--frames",
-        "2",
-        "--seed",
-        "4",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/test_tiny.toml");
+    common::generate(&tmp.path().join("cy"), 6, 2, 4);
+    let config = common::TINY_CONFIG;
     let args = [
         "train",
         "--config",

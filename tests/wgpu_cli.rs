@@ -15,19 +15,8 @@ fn train_eval_predict_refine_eval_and_run_on_wgpu() {
     }
     let tmp = tempfile::tempdir().unwrap();
     let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
-    let o = morefusion(&[
-        "generate",
-        "--out",
-        &p("cy"),
-        "--scenes",
-        "6",
-        "--frames",
-        "1",
-        "--seed",
-        "8",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/test_tiny.toml");
+    common::generate(&tmp.path().join("cy"), 6, 1, 8);
+    let config = common::TINY_CONFIG;
     let o = morefusion(&[
         "train",
         "--config",
@@ -132,22 +121,11 @@ fn train_eval_predict_refine_eval_and_run_on_wgpu() {
 fn a_missing_gpu_is_a_clear_error() {
     let tmp = tempfile::tempdir().unwrap();
     let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
-    let o = morefusion(&[
-        "generate",
-        "--out",
-        &p("cy"),
-        "--scenes",
-        "6",
-        "--frames",
-        "1",
-        "--seed",
-        "8",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    common::generate(&tmp.path().join("cy"), 6, 1, 8);
     let o = morefusion(&[
         "train",
         "--config",
-        concat!(env!("CARGO_MANIFEST_DIR"), "/configs/test_tiny.toml"),
+        common::TINY_CONFIG,
         "--dataset",
         &p("cy"),
         "--out",

@@ -144,16 +144,8 @@ impl TwoBoxes {
 fn interpenetrating_boxes_are_separated_onto_their_observed_surfaces() {
     // 1.25 cm each: 2 cm of interpenetration.
     let set_up = TwoBoxes::new(0.0125, UnitQuaternion::identity());
-    let TwoBoxes {
-        icc_model,
-        frame,
-        ha,
-        hb,
-        ta,
-        tb,
-        ..
-    } = &set_up;
-    let (ha, hb, ta, tb) = (*ha, *hb, *ta, *tb);
+    let (icc_model, frame) = (&set_up.icc_model, &set_up.frame);
+    let (ha, hb, ta, tb) = (set_up.ha, set_up.hb, set_up.ta, set_up.tb);
     let m = set_up.model();
     let before = penetration(icc_model, &ha, m, &hb);
     // The faces overlap by 2 cm; the deepest solid sample point (voxel centres at the class

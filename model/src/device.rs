@@ -32,6 +32,15 @@ impl std::str::FromStr for DeviceChoice {
 }
 
 impl DeviceChoice {
+    /// The `--device` spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Cpu => "cpu",
+            Self::Wgpu => "wgpu",
+            Self::Cuda => "cuda",
+        }
+    }
+
     /// The Burn device (GPU 0 for the GPU backends), checked to run, or an error naming the
     /// missing cargo feature or driver.
     pub fn device(self) -> Result<Device, String> {
@@ -175,17 +184,6 @@ fn silently<T>(f: impl FnOnce() -> T + std::panic::UnwindSafe) -> Result<T, Stri
             .take()
             .unwrap_or_default()
     })
-}
-
-impl DeviceChoice {
-    /// The `--device` spelling.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Cpu => "cpu",
-            Self::Wgpu => "wgpu",
-            Self::Cuda => "cuda",
-        }
-    }
 }
 
 /// For the wgpu tests: the wgpu device, or None (with a note on stderr) where this machine has no

@@ -37,3 +37,23 @@ pub fn morefusion(args: &[&str]) -> Output {
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
+
+/// `configs/test_tiny.toml`: the seconds-per-step training config of the tests.
+pub const TINY_CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/test_tiny.toml");
+
+/// `morefusion generate --out out --scenes N --frames F --seed S` (procedural objects), which must
+/// succeed.
+pub fn generate(out: &std::path::Path, scenes: u32, frames: u32, seed: u64) {
+    let o = morefusion(&[
+        "generate",
+        "--out",
+        out.to_str().expect("UTF-8 temporary path"),
+        "--scenes",
+        &scenes.to_string(),
+        "--frames",
+        &frames.to_string(),
+        "--seed",
+        &seed.to_string(),
+    ]);
+    assert!(o.status.success(), "generate: {}", stderr(&o));
+}
