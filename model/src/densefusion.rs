@@ -34,6 +34,12 @@ pub struct DenseFusionConfig {
     /// the key existed still parse.
     #[config(default = "None")]
     pub rotation: Option<RotationRepr>,
+    /// Adds the coordinate head: each point also regresses its position on the CAD model, and
+    /// the pose of an asymmetric object is the robust rigid fit of the points to those
+    /// coordinates (`rigid_fit`; dense correspondences as in NOCS / PVN3D / GDR-Net, not in
+    /// the paper). Absent / `None` = off (the paper), so older configs and checkpoints parse.
+    #[config(default = "None")]
+    pub coordinates: Option<bool>,
 }
 
 #[derive(Module, Debug)]
@@ -64,6 +70,7 @@ impl DenseFusionConfig {
                 ],
                 self.classes,
                 self.rotation.unwrap_or(RotationRepr::Quaternion),
+                self.coordinates.unwrap_or(false),
                 device,
             ),
             grid: self.grid,
@@ -101,13 +108,22 @@ impl DenseFusion {
         let [_, _, gc] = g.dims();
         let feat3 = g.expand([b, p, gc]);
         let feat = Tensor::cat(vec![feat1, feat2, feat3], 2);
-        let (rotation, offset, confidence) = self.heads.forward(feat, &batch.class_ids);
+        let out = self.heads.forward(feat, &batch.class_ids);
         // Offsets in metres (no pitch scaling) from the uncentred point.
-        let translation = batch.points.clone() + offset;
+        let translation = batch.points.clone() + out.offset;
         PoseOutput {
-            rotation,
+            rotation: out.rotation,
             translation,
-            confidence,
+            confidence: out.confidence,
+            // In units of the grid's half extent (pitch * D / 2, about the object's radius),
+            // as MoreFusion's.
+            coordinates: out.coordinates.map(|c| {
+                c * batch
+                    .pitch
+                    .clone()
+                    .reshape([b, 1, 1])
+                    .mul_scalar(self.grid as f64 / 2.0)
+            }),
         }
     }
 }

@@ -7,6 +7,7 @@ use burn::tensor::{Device, Int, Tensor};
 
 use crate::mlp::Mlp;
 use crate::quaternion::RotationRepr;
+use nalgebra::{Matrix3, Vector3};
 
 /// Per-point predictions of a batch.
 #[derive(Debug, Clone)]
@@ -18,6 +19,9 @@ pub struct PoseOutput {
     pub translation: Tensor<3>,
     /// Confidences in (0, 1): `[batch, points]`.
     pub confidence: Tensor<2>,
+    /// With the coordinate head only: each point's predicted position on the CAD model
+    /// (object frame, metres), for the rigid fit of [`crate::rigid_fit`]: `[batch, points, 3]`.
+    pub coordinates: Option<Tensor<3>>,
 }
 
 impl PoseOutput {
@@ -42,11 +46,108 @@ impl PoseOutput {
     }
 }
 
+/// What [`PoseHeads::forward`] gives, before the network scales it.
+#[derive(Debug, Clone)]
+pub struct HeadOutput {
+    /// `[b, p, 3, 3]`.
+    pub rotation: Tensor<4>,
+    /// Translation offsets from the points (network units): `[b, p, 3]`.
+    pub offset: Tensor<3>,
+    /// `[b, p]`.
+    pub confidence: Tensor<2>,
+    /// Object-frame coordinates in network units (the network scales them to metres):
+    /// `[b, p, 3]`, with the coordinate head only.
+    pub coordinates: Option<Tensor<3>>,
+}
+
+/// One sample's pose estimate, on the host.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseEstimate {
+    /// CAD to camera.
+    pub rotation: Matrix3<f64>,
+    /// Camera frame, metres.
+    pub translation: Vector3<f64>,
+    /// The most confident point's confidence.
+    pub confidence: f32,
+    /// Whether the pose is the rigid fit of the coordinates (else the best point's).
+    pub fitted: bool,
+}
+
+impl PoseOutput {
+    /// Each sample's pose: with the coordinate head, for a sample with `symmetric = 0`, the
+    /// robust rigid fit of its `points` `[b, p, 3]` to their predicted coordinates
+    /// ([`crate::rigid_fit::robust_rigid_fit`]); otherwise (and where the fit is degenerate)
+    /// the most confident point's rotation and translation (paper §3.2.3). `symmetric`: `[b]`.
+    pub fn estimates(&self, points: &Tensor<3>, symmetric: &Tensor<1>) -> Vec<PoseEstimate> {
+        let host = |x: Tensor<3>| host_f32(x.detach().into_data());
+        let (r, t, c) = self.best();
+        let [b] = c.dims();
+        let (r, t, c) = (
+            host(r),
+            host_f32(t.detach().into_data()),
+            host_f32(c.detach().into_data()),
+        );
+        let fitted = self.coordinates.as_ref().map(|coords| {
+            let sym = host_f32(symmetric.clone().detach().into_data());
+            let (q, p) = (host(coords.clone()), host(points.clone()));
+            let [_, n, _] = points.dims();
+            let v = |x: &[f32], i: usize| {
+                Vector3::new(
+                    f64::from(x[3 * i]),
+                    f64::from(x[3 * i + 1]),
+                    f64::from(x[3 * i + 2]),
+                )
+            };
+            (0..b)
+                .map(|i| {
+                    if sym.get(i).is_none_or(|&s| s > 0.5) {
+                        return None;
+                    }
+                    let src: Vec<_> = (0..n).map(|k| v(&q, i * n + k)).collect();
+                    let dst: Vec<_> = (0..n).map(|k| v(&p, i * n + k)).collect();
+                    crate::rigid_fit::robust_rigid_fit(&src, &dst)
+                })
+                .collect::<Vec<_>>()
+        });
+        (0..b)
+            .map(|i| match fitted.as_ref().and_then(|f| f[i]) {
+                Some(fit) => PoseEstimate {
+                    rotation: fit.rotation,
+                    translation: fit.translation,
+                    confidence: c[i],
+                    fitted: true,
+                },
+                None => PoseEstimate {
+                    rotation: Matrix3::from_row_slice(
+                        &r[9 * i..9 * i + 9]
+                            .iter()
+                            .map(|&x| f64::from(x))
+                            .collect::<Vec<_>>(),
+                    ),
+                    translation: Vector3::new(
+                        f64::from(t[3 * i]),
+                        f64::from(t[3 * i + 1]),
+                        f64::from(t[3 * i + 2]),
+                    ),
+                    confidence: c[i],
+                    fitted: false,
+                },
+            })
+            .collect()
+    }
+}
+
+fn host_f32(x: burn::tensor::TensorData) -> Vec<f32> {
+    x.convert::<f32>().try_into_vec::<f32>().unwrap_or_default()
+}
+
 #[derive(Module, Debug)]
 pub struct PoseHeads {
     rot: Mlp,
     trans: Mlp,
     conf: Mlp,
+    /// The coordinate head: each point's object-frame coordinates (see [`PoseOutput`]).
+    coord: Option<Mlp>,
     classes: usize,
     /// Rotation outputs per class: 4 (quaternion) or 6 (6D), see [`RotationRepr::dims`].
     rotation_dims: usize,
@@ -67,8 +168,15 @@ fn select_class(x: Tensor<3>, class_ids: &Tensor<1, Int>, classes: usize, k: usi
 }
 
 impl PoseHeads {
-    /// `widths`: input then hidden widths, e.g. `[984, 640, 256, 128]`.
-    pub fn new(widths: &[usize], classes: usize, rotation: RotationRepr, device: &Device) -> Self {
+    /// `widths`: input then hidden widths, e.g. `[984, 640, 256, 128]`; `coordinates` adds the
+    /// coordinate head.
+    pub fn new(
+        widths: &[usize],
+        classes: usize,
+        rotation: RotationRepr,
+        coordinates: bool,
+        device: &Device,
+    ) -> Self {
         let with = |out: usize| {
             let mut w = widths.to_vec();
             w.push(out * classes);
@@ -78,18 +186,14 @@ impl PoseHeads {
             rot: with(rotation.dims()),
             trans: with(3),
             conf: with(1),
+            coord: coordinates.then(|| with(3)),
             classes,
             rotation_dims: rotation.dims(),
         }
     }
 
-    /// Per-point features `[b, p, c]` -> (rotation matrix, offset, confidence) of the sample's
-    /// class: `[b, p, 3, 3]`, `[b, p, 3]`, `[b, p]`.
-    pub fn forward(
-        &self,
-        feat: Tensor<3>,
-        class_ids: &Tensor<1, Int>,
-    ) -> (Tensor<4>, Tensor<3>, Tensor<2>) {
+    /// Per-point features `[b, p, c]` -> the sample's class's outputs.
+    pub fn forward(&self, feat: Tensor<3>, class_ids: &Tensor<1, Int>) -> HeadOutput {
         let k = self.rotation_dims;
         let raw = select_class(self.rot.forward(feat.clone()), class_ids, self.classes, k);
         let [b, p, _] = raw.dims();
@@ -111,12 +215,97 @@ impl PoseHeads {
             .to_matrix(raw.reshape([b * p, k]))
             .reshape([b, p, 3, 3]);
         let t = select_class(self.trans.forward(feat.clone()), class_ids, self.classes, 3);
+        let coordinates = self
+            .coord
+            .as_ref()
+            .map(|m| select_class(m.forward(feat.clone()), class_ids, self.classes, 3));
         let c = sigmoid(select_class(
             self.conf.forward(feat),
             class_ids,
             self.classes,
             1,
         ));
-        (q, t, c.reshape([b, p]))
+        HeadOutput {
+            rotation: q,
+            offset: t,
+            confidence: c.reshape([b, p]),
+            coordinates,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::TensorData;
+    use nalgebra::{Rotation3, Unit};
+
+    /// Two samples of 12 points: sample 0 asymmetric with exact coordinates of a hand-made
+    /// pose, sample 1 symmetric. Every point's own rotation is the identity, its translation 0.
+    #[test]
+    fn estimates_fit_the_coordinates_of_asymmetric_samples_only() {
+        let device = Device::flex();
+        let (b, p) = (2, 12);
+        let r =
+            *Rotation3::from_axis_angle(&Unit::new_normalize(Vector3::new(0.3, -1.0, 0.5)), 2.0)
+                .matrix();
+        let t = Vector3::new(0.05, -0.1, 0.9);
+        let model: Vec<Vector3<f64>> = (0..p)
+            .map(|i| {
+                let a = i as f64;
+                Vector3::new(
+                    0.04 * (a * 0.7).cos(),
+                    0.03 * (a * 1.3).sin(),
+                    0.01 * a - 0.05,
+                )
+            })
+            .collect();
+        let mut coords = Vec::new();
+        let mut points = Vec::new();
+        for _ in 0..b {
+            for m in &model {
+                let c = r * m + t;
+                coords.extend([m.x, m.y, m.z].map(|v| v as f32));
+                points.extend([c.x, c.y, c.z].map(|v| v as f32));
+            }
+        }
+        let eye: Vec<f32> = (0..b * p)
+            .flat_map(|_| [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])
+            .collect();
+        let conf: Vec<f32> = (0..b * p).map(|i| (i % 5) as f32 / 10.0 + 0.1).collect();
+        let out = PoseOutput {
+            rotation: Tensor::<4>::from_data(TensorData::new(eye, [b, p, 3, 3]), &device),
+            translation: Tensor::<3>::zeros([b, p, 3], &device),
+            confidence: Tensor::<2>::from_data(TensorData::new(conf, [b, p]), &device),
+            coordinates: Some(Tensor::<3>::from_data(
+                TensorData::new(coords, [b, p, 3]),
+                &device,
+            )),
+        };
+        let points = Tensor::<3>::from_data(TensorData::new(points, [b, p, 3]), &device);
+        let symmetric = Tensor::<1>::from_data(TensorData::new(vec![0.0f32, 1.0], [2]), &device);
+        let est = out.estimates(&points, &symmetric);
+        assert!(est[0].fitted && !est[1].fitted);
+        assert!(
+            (est[0].rotation - r).abs().max() < 1e-5,
+            "{}",
+            est[0].rotation
+        );
+        assert!((est[0].translation - t).norm() < 1e-5);
+        assert_eq!(est[1].rotation, Matrix3::identity());
+        assert_eq!(est[1].translation, Vector3::zeros());
+        // The best point's confidence is reported: 0.5 (i % 5 == 4).
+        assert!((est[0].confidence - 0.5).abs() < 1e-6);
+        // Without the coordinate head every sample takes the best point's pose.
+        let plain = PoseOutput {
+            coordinates: None,
+            ..out
+        };
+        assert!(
+            plain
+                .estimates(&points, &symmetric)
+                .iter()
+                .all(|e| !e.fitted)
+        );
     }
 }

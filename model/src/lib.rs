@@ -18,6 +18,7 @@ pub mod psp;
 pub mod quaternion;
 pub mod resize;
 pub mod resnet;
+pub mod rigid_fit;
 pub mod sparse_conv;
 pub mod trilinear;
 pub mod voxelize;

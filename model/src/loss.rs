@@ -235,7 +235,49 @@ pub fn pose_loss(
         batch.model_points.clone(),
         &symmetric,
     );
-    confidence_loss(d, out.confidence.clone(), lambda)
+    let loss = confidence_loss(d, out.confidence.clone(), lambda);
+    match &out.coordinates {
+        Some(coordinates) => {
+            let asymmetric = batch.symmetric.clone().neg().add_scalar(1.0);
+            loss + coordinate_loss(
+                coordinates.clone(),
+                batch.points.clone(),
+                batch.quaternion.clone(),
+                batch.translation.clone(),
+                asymmetric,
+            )
+            .mul_scalar(COORDINATE_WEIGHT)
+        }
+        None => loss,
+    }
+}
+
+/// Weight of [`coordinate_loss`] beside eq. 3's pose loss (both are distances in metres).
+pub const COORDINATE_WEIGHT: f64 = 1.0;
+
+/// The coordinate head's loss: the mean distance between each point's predicted object-frame
+/// coordinates and its true ones, `R*^T (p - t*)` (metres), with each sample weighted by
+/// `weight` `[b]` (1 for asymmetric samples, 0 for symmetric ones, whose points have no unique
+/// coordinates: their pose comes from the rotation head). `coordinates`, `points`: `[b, p, 3]`;
+/// `q_true` `[b, 4]`; `t_true` `[b, 3]`. Averaged over all `b * p` points, as eq. 3.
+pub fn coordinate_loss(
+    coordinates: Tensor<3>,
+    points: Tensor<3>,
+    q_true: Tensor<2>,
+    t_true: Tensor<2>,
+    weight: Tensor<1>,
+) -> Tensor<1> {
+    let [b, p, _] = points.dims();
+    let rot_true = quaternion_to_matrix(q_true); // [b, 3, 3]
+    // Row vectors: (R^T (p - t))^T = (p - t)^T R.
+    let target = (points - t_true.reshape([b, 1, 3])).matmul(rot_true);
+    let d = (coordinates - target.detach())
+        .powi_scalar(2)
+        .sum_dim(2)
+        .add_scalar(1e-12)
+        .sqrt()
+        .reshape([b, p]);
+    (d * weight.reshape([b, 1])).mean()
 }
 
 #[cfg(test)]
@@ -455,5 +497,59 @@ mod tests {
         let l: f32 = confidence_loss(d, c, CONFIDENCE_LAMBDA).into_scalar();
         let want = ((0.1 * 0.5 - 0.015 * 0.5f32.ln()) + (0.2 * 0.25 - 0.015 * 0.25f32.ln())) / 2.0;
         assert!((l - want).abs() < 1e-6);
+    }
+
+    #[test]
+    fn coordinate_loss_has_the_hand_computed_value_and_gradient() {
+        let device = Device::flex().autodiff();
+        let h = std::f32::consts::FRAC_1_SQRT_2;
+        // Sample 0: a quarter turn about z (x -> y, y -> -x), t = (0, 0, 1); its points
+        // (0, 0.1, 1) and (-0.2, 0, 1) lie at (0.1, 0, 0) and (0, 0.2, 0) on the model.
+        // Sample 1 is symmetric (weight 0): its coordinates are anything.
+        let q = Tensor::<2>::from_data(
+            TensorData::new(vec![h, 0.0, 0.0, h, 1.0, 0.0, 0.0, 0.0], [2, 4]),
+            &device,
+        );
+        let t = Tensor::<2>::from_data(
+            TensorData::new(vec![0.0f32, 0.0, 1.0, 0.0, 0.0, 0.5], [2, 3]),
+            &device,
+        );
+        let points = Tensor::<3>::from_data(
+            TensorData::new(
+                vec![
+                    0.0f32, 0.1, 1.0, -0.2, 0.0, 1.0, 0.0, 0.0, 0.5, 0.1, 0.0, 0.5,
+                ],
+                [2, 2, 3],
+            ),
+            &device,
+        );
+        // Predicted: exact for the first point, 0.3 m off along z for the second.
+        let coords = Tensor::<3>::from_data(
+            TensorData::new(
+                vec![
+                    0.1f32, 0.0, 0.0, 0.0, 0.2, 0.3, 5.0, 5.0, 5.0, -1.0, 2.0, 0.0,
+                ],
+                [2, 2, 3],
+            ),
+            &device,
+        )
+        .require_grad();
+        let weight = Tensor::<1>::from_data(TensorData::new(vec![1.0f32, 0.0], [2]), &device);
+        let loss = coordinate_loss(coords.clone(), points, q, t, weight);
+        let l: f32 = loss.clone().into_scalar();
+        assert!((l - 0.3 / 4.0).abs() < 1e-6, "{l}");
+        let g = coords
+            .grad(&loss.backward())
+            .unwrap()
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .unwrap();
+        // d/dc |c - c*| / 4 = unit(c - c*) / 4 = (0, 0, 0.25) on the second point, 0 elsewhere
+        // (the exact point's gradient is 0 up to the 1e-12 guard).
+        let want = [0.0, 0.0, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        for (a, b) in g.iter().zip(want) {
+            assert!((a - b).abs() < 1e-4, "{g:?}");
+        }
     }
 }

@@ -63,6 +63,12 @@ pub struct MoreFusionConfig {
     /// the key existed still parse.
     #[config(default = "None")]
     pub rotation: Option<RotationRepr>,
+    /// Adds the coordinate head: each point also regresses its position on the CAD model, and
+    /// the pose of an asymmetric object is the robust rigid fit of the points to those
+    /// coordinates (`rigid_fit`; dense correspondences as in NOCS / PVN3D / GDR-Net, not in
+    /// the paper). Absent / `None` = off (the paper), so older configs and checkpoints parse.
+    #[config(default = "None")]
+    pub coordinates: Option<bool>,
     /// Convolve the voxelised point features only where points are (same weights and result
     /// as the dense layer, far fewer operations; see `sparse_conv`).
     #[config(default = true)]
@@ -118,6 +124,7 @@ impl MoreFusionConfig {
                 &[feat, self.heads[0], self.heads[1], self.heads[2]],
                 self.classes,
                 self.rotation.unwrap_or(RotationRepr::Quaternion),
+                self.coordinates.unwrap_or(false),
                 device,
             ),
             grid: self.grid,
@@ -201,13 +208,18 @@ impl MoreFusion {
         let h4 = relu(forward3d(&self.conv4, h3));
         let feat4 = trilinear_sample(h4, vox.div_scalar(4.0));
         let feat = Tensor::cat(vec![feat1, feat2, feat3, feat4], 2);
-        let (rotation, offset, confidence) = self.heads.forward(feat, &batch.class_ids);
+        let out = self.heads.forward(feat, &batch.class_ids);
+        let pitch = batch.pitch.clone().reshape([b, 1, 1]);
         // Translation = point + pitch * offset (notes §1.11).
-        let translation = batch.points.clone() + offset * batch.pitch.clone().reshape([b, 1, 1]);
+        let translation = batch.points.clone() + out.offset * pitch.clone();
         PoseOutput {
-            rotation,
+            rotation: out.rotation,
             translation,
-            confidence,
+            confidence: out.confidence,
+            // In units of the grid's half extent (pitch * D / 2, about the object's radius).
+            coordinates: out
+                .coordinates
+                .map(|c| c * pitch.mul_scalar(d as f64 / 2.0)),
         }
     }
 }

@@ -107,7 +107,7 @@ pub fn step_gradients(
         };
         Ok(StepGradients {
             loss: f64::from(value) * weight,
-            add: batch_add(&out, part) * weight,
+            add: batch_add(&out, &batch, part) * weight,
             grads,
         })
     };

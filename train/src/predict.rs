@@ -10,6 +10,7 @@ use morefusion_data::geometry::Pose;
 use morefusion_data::grids::{GridFrame, ObservedGrids, OccupancyCase, occupancy_input};
 use morefusion_data::models::ModelSet;
 use morefusion_data::sample::{Extracted, Mode, SampleConfig, extract_sample};
+use morefusion_model::heads::PoseOutput;
 use morefusion_model::input::{FlatSample, PoseBatch};
 use morefusion_model::network::PoseNet;
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
@@ -217,27 +218,35 @@ pub fn pose_from_wxyz(q: [f64; 4], t: [f64; 3]) -> Pose {
 /// f64 against float round-off) and a translation.
 pub fn pose_from_matrix(m: &[f32], t: [f64; 3]) -> Pose {
     let m = nalgebra::Matrix3::from_row_slice(&m.iter().map(|&v| f64::from(v)).collect::<Vec<_>>());
-    let r = nalgebra::Rotation3::from_matrix_eps(&m, 1e-12, 100, nalgebra::Rotation3::identity());
+    pose_from_rotation(&m, t)
+}
+
+/// A pose from a rotation matrix, re-orthonormalised in f64, and a translation.
+pub fn pose_from_rotation(m: &nalgebra::Matrix3<f64>, t: [f64; 3]) -> Pose {
+    let r = nalgebra::Rotation3::from_matrix_eps(m, 1e-12, 100, nalgebra::Rotation3::identity());
     Pose::from_parts(
         Translation3::new(t[0], t[1], t[2]),
         UnitQuaternion::from_rotation_matrix(&r),
     )
 }
 
-/// The most confident point's pose of every sample of `batch`.
-pub fn best_poses(net: &PoseNet, batch: &PoseBatch) -> Vec<(Pose, f32)> {
-    let out = net.forward(batch);
-    let (q, t, c) = out.best();
-    let host = |x: burn::tensor::TensorData| x.convert::<f32>().try_into_vec::<f32>().expect("f32");
-    let (q, t, c) = (
-        host(q.into_data()),
-        host(t.into_data()),
-        host(c.into_data()),
-    );
-    (0..c.len())
-        .map(|i| {
-            let tr = [t[3 * i], t[3 * i + 1], t[3 * i + 2]].map(f64::from);
-            (pose_from_matrix(&q[9 * i..9 * i + 9], tr), c[i])
+/// The pose of every sample of a network output ([`PoseOutput::estimates`]: the rigid fit of
+/// the coordinates where the network has the coordinate head and the class is asymmetric,
+/// else the most confident point's pose) with its confidence.
+pub fn output_poses(out: &PoseOutput, batch: &PoseBatch) -> Vec<(Pose, f32)> {
+    out.estimates(&batch.points, &batch.symmetric)
+        .into_iter()
+        .map(|e| {
+            let t = e.translation;
+            (
+                pose_from_rotation(&e.rotation, [t.x, t.y, t.z]),
+                e.confidence,
+            )
         })
         .collect()
+}
+
+/// The pose of every sample of `batch` (see [`output_poses`]).
+pub fn best_poses(net: &PoseNet, batch: &PoseBatch) -> Vec<(Pose, f32)> {
+    output_poses(&net.forward(batch), batch)
 }

@@ -34,7 +34,7 @@ use crate::checkpoint::{Header, NetworkFile};
 use crate::config::TrainConfig;
 use crate::data::{DatasetConfig, DrawMode, SampleDataset};
 use crate::data_parallel::{ShardRun, step_gradients};
-use crate::predict::{best_poses, pose_from_matrix, pose_from_wxyz};
+use crate::predict::{best_poses, output_poses, pose_from_wxyz};
 use crate::source::open_split;
 use burn::data::dataset::Dataset;
 
@@ -244,28 +244,23 @@ pub fn validate(
     })
 }
 
-/// Mean ADD(-S) of the most confident points of a training batch (host side, no gradient).
-pub(crate) fn batch_add(out: &morefusion_model::heads::PoseOutput, items: &[FlatSample]) -> f64 {
-    let (q, t, _) = out.best();
-    let host =
-        |x: burn::tensor::TensorData| x.convert::<f32>().try_into_vec::<f32>().unwrap_or_default();
-    let (q, t) = (host(q.detach().into_data()), host(t.detach().into_data()));
+/// Mean ADD(-S) of the poses of a training batch (host side, no gradient; the rigid fit
+/// where the network has the coordinate head, else the most confident points).
+pub(crate) fn batch_add(
+    out: &morefusion_model::heads::PoseOutput,
+    batch: &PoseBatch,
+    items: &[FlatSample],
+) -> f64 {
+    let poses = output_poses(out, batch);
     let mut sum = 0.0;
-    for (i, s) in items.iter().enumerate() {
-        if q.len() < 9 * (i + 1) {
-            break;
-        }
-        let pred = pose_from_matrix(
-            &q[9 * i..9 * i + 9],
-            [t[3 * i], t[3 * i + 1], t[3 * i + 2]].map(f64::from),
-        );
+    for (s, (pred, _)) in items.iter().zip(&poses) {
         let truth = pose_from_wxyz(s.quaternion.map(f64::from), s.translation.map(f64::from));
         let pts: Vec<nalgebra::Point3<f32>> = s
             .model_points
             .chunks_exact(3)
             .map(|c| nalgebra::Point3::new(c[0], c[1], c[2]))
             .collect();
-        let e = PoseErrors::compute(&pts, &truth, &pred, s.symmetric > 0.5);
+        let e = PoseErrors::compute(&pts, &truth, pred, s.symmetric > 0.5);
         sum += e.add_or_add_s;
     }
     sum / items.len().max(1) as f64
