@@ -172,9 +172,16 @@ impl ObjectModel {
         self.sdf().sample_solid(n, rng)
     }
 
-    /// Solid voxel centres at the object's pitch (the ICC point set of notes §3.2).
+    /// Pitch-cell centres inside the mesh (a coarse solid; misses thin walls).
     pub fn solid_grid_points(&self) -> Vec<Point3<f32>> {
         self.sdf().solid_grid_points(self.pitch())
+    }
+
+    /// The ICC point set of notes §3.2, as the authors build it: the 64-voxel solid averaged
+    /// per pitch cell ([`crate::grids::SolidGrid::cell_points`]), one point in every cell the
+    /// solid touches.
+    pub fn icc_points(&self) -> Vec<Point3<f32>> {
+        self.solid_occupancy().cell_points(self.pitch())
     }
 }
 

@@ -85,7 +85,7 @@ pub struct IccModel {
 
 impl IccModel {
     pub fn from_object(model: &ObjectModel) -> Self {
-        let points = model.solid_grid_points();
+        let points = model.icc_points();
         let sdf = points.iter().map(|p| model.signed_distance(p)).collect();
         let on_surface: Vec<Point3<f64>> = model.points.iter().map(|p| p.cast()).collect();
         let surface = crate::icp::voxel_downsample(&on_surface, model.pitch() / 2.0)

@@ -104,6 +104,23 @@ impl NetworkConfig {
         }
     }
 
+    /// The same network with (`true`) or without the coordinate head (see
+    /// [`MoreFusionConfig::coordinates`]).
+    pub fn with_coordinates(self, on: bool) -> Self {
+        match self {
+            Self::MoreFusion(c) => Self::MoreFusion(c.with_coordinates(Some(on))),
+            Self::DenseFusion(c) => Self::DenseFusion(c.with_coordinates(Some(on))),
+        }
+    }
+
+    /// Whether the network has the coordinate head.
+    pub fn has_coordinates(&self) -> bool {
+        match self {
+            Self::MoreFusion(c) => c.coordinates == Some(true),
+            Self::DenseFusion(c) => c.coordinates == Some(true),
+        }
+    }
+
     pub fn init(&self, device: &Device) -> PoseNet {
         match self {
             Self::MoreFusion(c) => PoseNet::MoreFusion(c.init(device)),

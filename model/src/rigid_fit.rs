@@ -42,7 +42,7 @@ pub fn weighted_kabsch(
     }
     let used = weights.iter().filter(|&&w| w > 0.0).count();
     let total: f64 = weights.iter().filter(|w| w.is_finite()).sum();
-    if used < 3 || !(total > 0.0) {
+    if used < 3 || total.is_nan() || total <= 0.0 {
         return None;
     }
     let mut cs = Vector3::zeros();
@@ -67,7 +67,7 @@ pub fn weighted_kabsch(
     sv.as_mut_slice()
         .sort_by(|a, b| b.partial_cmp(a).unwrap_or(std::cmp::Ordering::Equal));
     // The second singular value vanishes for collinear points (scale-free test).
-    if !(sv[1] > 1e-9 * sv[0].max(1e-300)) {
+    if sv[1].is_nan() || sv[1] <= 1e-9 * sv[0].max(1e-300) {
         return None;
     }
     let v = v_t.transpose();

@@ -26,7 +26,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     );
     for m in models.iter() {
         println!(
-            "  {:2} {:24} diag {:.4} m  pitch {:.2} mm  {} triangles{}  {} collision pieces{}",
+            "  {:2} {:24} diag {:.4} m  pitch {:.2} mm  {} triangles{}  {} collision pieces  {} ICC points{}",
             m.class.id,
             m.class.name,
             m.diagonal(),
@@ -34,6 +34,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             m.mesh.triangles.len(),
             if m.mesh.closed { " (closed)" } else { "" },
             m.collision.len(),
+            m.icc_points().len(),
             if m.class.symmetric {
                 "  (symmetric)"
             } else {
