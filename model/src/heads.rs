@@ -87,54 +87,48 @@ impl PoseOutput {
             host_f32(t.detach().into_data()),
             host_f32(c.detach().into_data()),
         );
-        let fitted = self.coordinates.as_ref().map(|coords| {
-            let sym = host_f32(symmetric.clone().detach().into_data());
-            let (q, p) = (host(coords.clone()), host(points.clone()));
-            let [_, n, _] = points.dims();
-            let v = |x: &[f32], i: usize| {
-                Vector3::new(
-                    f64::from(x[3 * i]),
-                    f64::from(x[3 * i + 1]),
-                    f64::from(x[3 * i + 2]),
-                )
-            };
-            (0..b)
-                .map(|i| {
-                    if sym.get(i).is_none_or(|&s| s > 0.5) {
-                        return None;
-                    }
-                    let src: Vec<_> = (0..n).map(|k| v(&q, i * n + k)).collect();
-                    let dst: Vec<_> = (0..n).map(|k| v(&p, i * n + k)).collect();
-                    crate::rigid_fit::robust_rigid_fit(&src, &dst)
-                })
-                .collect::<Vec<_>>()
+        let [_, n, _] = points.dims();
+        // Host copies for the fit: coordinates, points, symmetry flags.
+        let fit_input = self.coordinates.as_ref().map(|q| {
+            (
+                host(q.clone()),
+                host(points.clone()),
+                host_f32(symmetric.clone().detach().into_data()),
+            )
         });
         (0..b)
-            .map(|i| match fitted.as_ref().and_then(|f| f[i]) {
-                Some(fit) => PoseEstimate {
-                    rotation: fit.rotation,
-                    translation: fit.translation,
-                    confidence: c[i],
-                    fitted: true,
-                },
-                None => PoseEstimate {
-                    rotation: Matrix3::from_row_slice(
-                        &r[9 * i..9 * i + 9]
-                            .iter()
-                            .map(|&x| f64::from(x))
-                            .collect::<Vec<_>>(),
-                    ),
-                    translation: Vector3::new(
-                        f64::from(t[3 * i]),
-                        f64::from(t[3 * i + 1]),
-                        f64::from(t[3 * i + 2]),
-                    ),
-                    confidence: c[i],
-                    fitted: false,
-                },
+            .map(|i| {
+                let fit = fit_input
+                    .as_ref()
+                    .filter(|(_, _, sym)| !sym.get(i).is_none_or(|&s| s > 0.5))
+                    .and_then(|(q, p, _)| {
+                        let rows = |x: &[f32]| -> Vec<Vector3<f64>> {
+                            (i * n..(i + 1) * n).map(|k| vec3(x, k)).collect()
+                        };
+                        crate::rigid_fit::robust_rigid_fit(&rows(q), &rows(p))
+                    });
+                match fit {
+                    Some(fit) => PoseEstimate {
+                        rotation: fit.rotation,
+                        translation: fit.translation,
+                        confidence: c[i],
+                        fitted: true,
+                    },
+                    None => PoseEstimate {
+                        rotation: Matrix3::from_row_slice(&r[9 * i..9 * i + 9]).cast(),
+                        translation: vec3(&t, i),
+                        confidence: c[i],
+                        fitted: false,
+                    },
+                }
             })
             .collect()
     }
+}
+
+/// Row `i` of a flat `[.., 3]` array.
+fn vec3(x: &[f32], i: usize) -> Vector3<f64> {
+    Vector3::new(x[3 * i], x[3 * i + 1], x[3 * i + 2]).cast()
 }
 
 fn host_f32(x: burn::tensor::TensorData) -> Vec<f32> {
