@@ -62,7 +62,7 @@ impl DeviceChoice {
             Self::Wgpu => {
                 let _ = index;
                 Err(
-                    "--device wgpu: this build has no wgpu backend; rebuild with `--features wgpu`"
+                    "--device wgpu: this build has no wgpu backend (built with `--no-default-features`); rebuild with the default features or `--features wgpu`"
                         .to_string(),
                 )
             }
