@@ -35,9 +35,9 @@ pub struct DenseFusionConfig {
     #[config(default = "None")]
     pub rotation: Option<RotationRepr>,
     /// Adds the coordinate head: each point also regresses its position on the CAD model, and
-    /// the pose of an asymmetric object is the robust rigid fit of the points to those
+    /// the rotation of an asymmetric object is the robust rigid fit's of the points to those
     /// coordinates (`rigid_fit`; dense correspondences as in NOCS / PVN3D / GDR-Net, not in
-    /// the paper). Absent / `None` = off (the paper), so older configs and checkpoints parse.
+    /// the paper), its translation the most confident point's. Absent / `None` = off (the paper), so older configs and checkpoints parse.
     #[config(default = "None")]
     pub coordinates: Option<bool>,
 }

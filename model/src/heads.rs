@@ -69,15 +69,16 @@ pub struct PoseEstimate {
     pub translation: Vector3<f64>,
     /// The most confident point's confidence.
     pub confidence: f32,
-    /// Whether the pose is the rigid fit of the coordinates (else the best point's).
+    /// Whether the rotation is the rigid fit's of the coordinates (else the best point's).
     pub fitted: bool,
 }
 
 impl PoseOutput {
     /// Each sample's pose: with the coordinate head, for a sample with `symmetric = 0`, the
-    /// robust rigid fit of its `points` `[b, p, 3]` to their predicted coordinates
-    /// ([`crate::rigid_fit::robust_rigid_fit`]); otherwise (and where the fit is degenerate)
-    /// the most confident point's rotation and translation (paper §3.2.3). `symmetric`: `[b]`.
+    /// rotation of the robust rigid fit of its `points` `[b, p, 3]` to their predicted
+    /// coordinates ([`crate::rigid_fit::robust_rigid_fit`]) and the most confident point's
+    /// translation; otherwise (and where the fit is degenerate) the most confident point's
+    /// rotation and translation (paper §3.2.3). `symmetric`: `[b]`.
     pub fn estimates(&self, points: &Tensor<3>, symmetric: &Tensor<1>) -> Vec<PoseEstimate> {
         let host = |x: Tensor<3>| host_f32(x.detach().into_data());
         let (r, t, c) = self.best();
@@ -108,9 +109,13 @@ impl PoseOutput {
                         crate::rigid_fit::robust_rigid_fit(&rows(q), &rows(p))
                     });
                 match fit {
+                    // The fit's rotation with the most confident point's translation: on the
+                    // 1,200-iteration cpu_small checkpoint (every 4th val frame) the fit's own
+                    // translation had a median error of 37 mm against 23 mm for the point's,
+                    // and ADD(-S) AUC 37.7 against 41.1 (README "Training within a CPU budget").
                     Some(fit) => PoseEstimate {
                         rotation: fit.rotation,
-                        translation: fit.translation,
+                        translation: vec3(&t, i),
                         confidence: c[i],
                         fitted: true,
                     },
@@ -235,7 +240,8 @@ mod tests {
     use nalgebra::{Rotation3, Unit};
 
     /// Two samples of 12 points: sample 0 asymmetric with exact coordinates of a hand-made
-    /// pose, sample 1 symmetric. Every point's own rotation is the identity, its translation 0.
+    /// pose, sample 1 symmetric. Every point's own rotation is the identity, its translation
+    /// its own (a function of its index), its confidence unique.
     #[test]
     fn estimates_fit_the_coordinates_of_asymmetric_samples_only() {
         let device = Device::flex();
@@ -266,10 +272,17 @@ mod tests {
         let eye: Vec<f32> = (0..b * p)
             .flat_map(|_| [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])
             .collect();
-        let conf: Vec<f32> = (0..b * p).map(|i| (i % 5) as f32 / 10.0 + 0.1).collect();
+        // The most confident points: 9 in sample 0 (0.509), 19 in sample 1 (0.519).
+        let conf: Vec<f32> = (0..b * p)
+            .map(|i| (i % 5) as f32 / 10.0 + 0.1 + i as f32 * 1e-3)
+            .collect();
+        let own_t = |i: usize| Vector3::new(0.001 * i as f64, -0.002 * i as f64, 0.7);
+        let trans: Vec<f32> = (0..b * p)
+            .flat_map(|i| own_t(i).iter().map(|&v| v as f32).collect::<Vec<_>>())
+            .collect();
         let out = PoseOutput {
             rotation: Tensor::<4>::from_data(TensorData::new(eye, [b, p, 3, 3]), &device),
-            translation: Tensor::<3>::zeros([b, p, 3], &device),
+            translation: Tensor::<3>::from_data(TensorData::new(trans, [b, p, 3]), &device),
             confidence: Tensor::<2>::from_data(TensorData::new(conf, [b, p]), &device),
             coordinates: Some(Tensor::<3>::from_data(
                 TensorData::new(coords, [b, p, 3]),
@@ -285,11 +298,13 @@ mod tests {
             "{}",
             est[0].rotation
         );
-        assert!((est[0].translation - t).norm() < 1e-5);
+        // The translation is the most confident point's, not the fit's (`t`).
+        assert!((est[0].translation - own_t(9)).norm() < 1e-6);
+        assert!((est[0].translation - t).norm() > 0.1);
         assert_eq!(est[1].rotation, Matrix3::identity());
-        assert_eq!(est[1].translation, Vector3::zeros());
-        // The best point's confidence is reported: 0.5 (i % 5 == 4).
-        assert!((est[0].confidence - 0.5).abs() < 1e-6);
+        assert!((est[1].translation - own_t(19)).norm() < 1e-6);
+        // The best point's confidence is reported.
+        assert!((est[0].confidence - 0.509).abs() < 1e-6);
         // Without the coordinate head every sample takes the best point's pose.
         let plain = PoseOutput {
             coordinates: None,

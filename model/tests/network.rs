@@ -75,9 +75,9 @@ fn paper_configs_give_per_point_poses() {
     );
 }
 
-/// With the coordinate head, one batch is fitted until the rigid fit of the asymmetric
-/// sample's points to their predicted coordinates gives its true pose (within 5 degrees and
-/// 5 mm), which it does not at the start.
+/// With the coordinate head, one batch is fitted until the estimate of the asymmetric sample
+/// (the rigid fit's rotation of its points to their predicted coordinates, the best point's
+/// translation) is its true pose (within 5 degrees and 5 mm), which it is not at the start.
 #[test]
 fn tiny_models_with_coordinates_fit_one_batch_to_the_true_pose() {
     for cfg in [NetworkConfig::tiny(), NetworkConfig::tiny_densefusion()] {

@@ -230,9 +230,10 @@ pub fn pose_from_rotation(m: &nalgebra::Matrix3<f64>, t: [f64; 3]) -> Pose {
     )
 }
 
-/// The pose of every sample of a network output ([`PoseOutput::estimates`]: the rigid fit of
-/// the coordinates where the network has the coordinate head and the class is asymmetric,
-/// else the most confident point's pose) with its confidence.
+/// The pose of every sample of a network output ([`PoseOutput::estimates`]: the rotation of
+/// the rigid fit of the coordinates where the network has the coordinate head and the class is
+/// asymmetric, else the most confident point's; the translation always the most confident
+/// point's) with its confidence.
 pub fn output_poses(out: &PoseOutput, batch: &PoseBatch) -> Vec<(Pose, f32)> {
     out.estimates(&batch.points, &batch.symmetric)
         .into_iter()
