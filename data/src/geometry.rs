@@ -245,9 +245,12 @@ pub fn pose_from_rt(r: &Matrix3<f64>, t: &Vector3<f64>) -> Result<Pose, DataErro
         )));
     }
     let rot = Rotation3::from_matrix_unchecked(*r);
+    // Within the tolerance `r` may be off orthonormal (YCB-Video's poses are single precision):
+    // the quaternion of such a matrix is not of unit length, so it is normalised here.
+    let q = UnitQuaternion::from_rotation_matrix(&rot).into_inner();
     Ok(Isometry3::from_parts(
         Translation3::from(*t),
-        UnitQuaternion::from_rotation_matrix(&rot),
+        UnitQuaternion::new_normalize(q),
     ))
 }
 

@@ -2,9 +2,10 @@
 //!
 //! Geometry and cameras, object models (YCB-Video folders and the embedded procedural set),
 //! the CPU renderer, physics scenes (rapier3d), camera trajectories, the Cluttered-YCB
-//! generator and its on-disk format, and the YCB-Video `meta.mat` reader.
+//! generator and its on-disk format, the YCB-Video `meta.mat` reader and the BOP layout.
 
 pub mod augment;
+pub mod bop;
 pub mod error;
 pub mod font;
 pub mod format;

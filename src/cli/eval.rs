@@ -6,7 +6,6 @@ use std::sync::Arc;
 use anyhow::anyhow;
 use morefusion_data::grids::OccupancyCase;
 use morefusion_train::checkpoint::NetworkFile;
-use morefusion_train::config::DatasetFormat;
 use morefusion_train::evaluate::{OCCLUDED_VISIBILITY, evaluate, table, write_outputs};
 use morefusion_train::predict::Predictor;
 use morefusion_train::source::open_split;
@@ -19,10 +18,11 @@ pub struct Args {
     /// Dataset folder (default: the one the network was trained on).
     #[arg(long)]
     dataset: Option<PathBuf>,
-    /// cluttered_ycb or ycb_video (default: as in training).
+    /// cluttered_ycb, ycb_video or bop (default: detected from the folder, else as in training).
     #[arg(long)]
     format: Option<String>,
-    /// Split (train / val / all, or a YCB-Video image set such as keyframe).
+    /// Split (train / val / all, a YCB-Video image set such as keyframe, or a BOP split folder
+    /// such as test).
     #[arg(long, default_value = "val")]
     split: String,
     /// Occupancy input: none, observed, target (oracle of the target's free space), target+bg.
@@ -72,12 +72,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .clone()
         .or_else(|| trained.map(|c| c.data.dataset.clone()))
         .ok_or_else(|| anyhow!("--dataset: this model file names no dataset; pass one"))?;
-    let format = match a.format.as_deref() {
-        Some("cluttered_ycb") => DatasetFormat::ClutteredYcb,
-        Some("ycb_video") => DatasetFormat::YcbVideo,
-        Some(other) => anyhow::bail!("--format {other}: expected cluttered_ycb or ycb_video"),
-        None => trained.map_or(DatasetFormat::ClutteredYcb, |c| c.data.format),
-    };
+    let format = super::dataset_format(
+        a.format.as_deref(),
+        &dataset,
+        trained.map(|c| c.data.format),
+    )?;
     let case =
         OccupancyCase::from_eval_name(&a.occupancy).map_err(|e| anyhow!("--occupancy: {e}"))?;
     if a.every == 0 {

@@ -111,6 +111,22 @@ fn writable_file(flag: &str, path: &std::path::Path) -> anyhow::Result<()> {
 }
 
 /// The Burn device of a `--device cpu|wgpu` option.
+/// The layout of `dataset`: `--format` when given, else what the folder is (see
+/// `DatasetFormat::detect`), else `fallback` (the training config's), else generated.
+fn dataset_format(
+    arg: Option<&str>,
+    dataset: &std::path::Path,
+    fallback: Option<morefusion_train::config::DatasetFormat>,
+) -> anyhow::Result<morefusion_train::config::DatasetFormat> {
+    use morefusion_train::config::DatasetFormat;
+    match arg {
+        Some(s) => s.parse().map_err(|e| anyhow::anyhow!("--format: {e}")),
+        None => Ok(DatasetFormat::detect(dataset)
+            .or(fallback)
+            .unwrap_or(DatasetFormat::ClutteredYcb)),
+    }
+}
+
 fn device(name: &str) -> anyhow::Result<burn::tensor::Device> {
     name.parse::<morefusion_model::device::DeviceChoice>()
         .map_err(anyhow::Error::msg)?

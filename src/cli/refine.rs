@@ -16,7 +16,6 @@ use morefusion_infer::refine::{
     Hypothesis, IccModels, Method, RefineConfig, perturb, refine_frame,
 };
 use morefusion_train::checkpoint::{NetworkFile, write_atomic};
-use morefusion_train::config::DatasetFormat;
 use morefusion_train::predict::Outcome;
 use morefusion_train::source::open_split;
 use morefusion_train::trainer::println_above;
@@ -26,9 +25,16 @@ use serde_json::json;
 
 #[derive(Debug, clap::Args)]
 pub struct RefineArgs {
-    /// Generated Cluttered-YCB dataset the poses belong to.
+    /// Dataset the poses belong to (generated Cluttered YCB, YCB-Video or BOP).
     #[arg(long)]
     dataset: PathBuf,
+    /// cluttered_ycb, ycb_video or bop (default: detected from the folder).
+    #[arg(long)]
+    format: Option<String>,
+    /// Split of the dataset the poses' frames are in (generated data: all; YCB-Video: an image
+    /// set; BOP: a split folder such as test).
+    #[arg(long, default_value = "all")]
+    split: String,
     /// Poses: `results.json` of `morefusion eval` (scene_id, image_id, instance_id, class_id,
     /// prediction as 4x4 rows).
     #[arg(long)]
@@ -49,9 +55,13 @@ pub struct RefineArgs {
 
 #[derive(Debug, clap::Args)]
 pub struct RefineEvalArgs {
-    /// Generated Cluttered-YCB dataset.
+    /// Dataset: generated Cluttered YCB, YCB-Video or BOP (needs ground-truth poses).
     #[arg(long)]
     dataset: PathBuf,
+    /// cluttered_ycb, ycb_video or bop (default: detected from the folder).
+    #[arg(long)]
+    format: Option<String>,
+    /// Split: train / val / all, a YCB-Video image set, or a BOP split folder.
     #[arg(long, default_value = "val")]
     split: String,
     /// Hypotheses from this network (checkpoint or exported model) ...
@@ -70,7 +80,8 @@ pub struct RefineEvalArgs {
     models: Option<PathBuf>,
     #[arg(long)]
     max_frames: Option<usize>,
-    /// Output folder for refine.md, refine.csv and refine.png.
+    /// Output folder for refine.md, refine.csv, refine.png and summary.json (per method: AUC,
+    /// mean ADD and ADD(-S) in mm, seconds per frame).
     #[arg(long, default_value = "refine-eval")]
     out: PathBuf,
     /// cpu (flex), wgpu or cuda: the network and ICC run there.
@@ -91,8 +102,8 @@ pub fn run_refine(a: RefineArgs) -> anyhow::Result<()> {
         .parse()
         .map_err(|e: String| anyhow!("--method: {e}"))?;
     let models = models_from(a.models.as_deref())?;
-    let list =
-        open_split(DatasetFormat::ClutteredYcb, &a.dataset, "all").map_err(|e| anyhow!(e))?;
+    let format = super::dataset_format(a.format.as_deref(), &a.dataset, None)?;
+    let list = open_split(format, &a.dataset, &a.split).map_err(|e| anyhow!(e))?;
     super::writable_file("--out", &a.out)?;
     let text = std::fs::read_to_string(&a.poses).with_context(|| a.poses.display().to_string())?;
     let rows: Vec<serde_json::Value> = serde_json::from_str(&text)
@@ -193,8 +204,8 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
         (Some(f), m) => f.models(m.as_deref()).map_err(|e| anyhow!(e))?,
         (None, m) => models_from(m.as_deref())?,
     });
-    let list =
-        open_split(DatasetFormat::ClutteredYcb, &a.dataset, &a.split).map_err(|e| anyhow!(e))?;
+    let format = super::dataset_format(a.format.as_deref(), &a.dataset, None)?;
+    let list = open_split(format, &a.dataset, &a.split).map_err(|e| anyhow!(e))?;
     super::writable_dir("--out", &a.out)?;
     let base_device = super::device(&a.device)?;
     let predictor = network
@@ -216,6 +227,8 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
     let n = a.max_frames.unwrap_or(usize::MAX).min(list.len());
     // errors[method][bin] (and the last bin index BINS = all).
     let mut errors = vec![vec![Vec::<f64>::new(); BINS + 1]; Method::ALL.len()];
+    // Plain ADD (metres) of every instance, per method.
+    let mut adds = vec![Vec::<f64>::new(); Method::ALL.len()];
     let mut seconds = vec![0.0; Method::ALL.len()];
     let bar = ProgressBar::new(n as u64);
     bar.set_style(
@@ -283,8 +296,9 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
                     .find(|x| x.id == h.instance_id)
                     .expect("a target");
                 let m = models.require(h.class_id)?;
-                let e = PoseErrors::compute(&m.points, &inst.cad_to_cam, pose, m.class.symmetric)
-                    .add_or_add_s;
+                let pe = PoseErrors::compute(&m.points, &inst.cad_to_cam, pose, m.class.symmetric);
+                adds[mi].push(pe.add);
+                let e = pe.add_or_add_s;
                 let vis = inst.visibility.unwrap_or(1.0);
                 let bin = ((vis * BINS as f64) as usize).min(BINS - 1);
                 errors[mi][bin].push(e);
@@ -363,7 +377,37 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
         ));
     }
     md.push('\n');
+    let mean_mm = |v: &[f64]| 1e3 * v.iter().sum::<f64>() / v.len().max(1) as f64;
+    md.push_str("Mean ADD / ADD(-S), mm:");
+    for (mi, m) in Method::ALL.iter().enumerate() {
+        md.push_str(&format!(
+            " {} {:.1} / {:.1};",
+            m.name(),
+            mean_mm(&adds[mi]),
+            mean_mm(&errors[mi][BINS])
+        ));
+    }
+    md.push('\n');
+    let summary = json!({
+        "dataset": a.dataset.display().to_string(),
+        "split": a.split,
+        "frames": n,
+        "hypotheses": source,
+        "methods": Method::ALL.iter().enumerate().map(|(mi, m)| json!({
+            "method": m.name(),
+            "instances": errors[mi][BINS].len(),
+            "auc": 100.0 * vocap_auc(&errors[mi][BINS], AUC_MAX_THRESHOLD),
+            "mean_add_mm": mean_mm(&adds[mi]),
+            "mean_add_or_add_s_mm": mean_mm(&errors[mi][BINS]),
+            "seconds_per_frame": seconds[mi] / n.max(1) as f64,
+        })).collect::<Vec<_>>(),
+    });
     std::fs::create_dir_all(&a.out)?;
+    write_atomic(
+        &a.out.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )
+    .map_err(|e| anyhow!(e))?;
     write_atomic(&a.out.join("refine.md"), md.as_bytes()).map_err(|e| anyhow!(e))?;
     write_atomic(&a.out.join("refine.csv"), csv.as_bytes()).map_err(|e| anyhow!(e))?;
     LinePlot {
@@ -380,7 +424,7 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
     .map_err(|e| anyhow!(e))?;
     println!("{md}");
     println!(
-        "wrote {}/refine.md, refine.csv, refine.png",
+        "wrote {}/refine.md, refine.csv, refine.png, summary.json",
         a.out.display()
     );
     Ok(())

@@ -29,6 +29,16 @@ pub struct Args {
     /// Override the config's dataset folder.
     #[arg(long)]
     dataset: Option<PathBuf>,
+    /// Override the config's dataset format: cluttered_ycb, ycb_video or bop (default: the
+    /// config's, or detected from the folder given by --dataset).
+    #[arg(long)]
+    format: Option<String>,
+    /// Override the config's training split (YCB-Video: an image set; BOP: a split folder).
+    #[arg(long)]
+    train_split: Option<String>,
+    /// Override the config's validation split.
+    #[arg(long)]
+    val_split: Option<String>,
     /// Override the config's models folder ("procedural" for the embedded objects).
     #[arg(long)]
     models: Option<PathBuf>,
@@ -56,7 +66,21 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     .map_err(|e| anyhow!(e))?;
     if let Some(d) = a.dataset {
+        if a.format.is_none()
+            && let Some(f) = morefusion_train::config::DatasetFormat::detect(&d)
+        {
+            cfg.data.format = f;
+        }
         cfg.data.dataset = d;
+    }
+    if let Some(f) = &a.format {
+        cfg.data.format = f.parse().map_err(|e| anyhow!("--format: {e}"))?;
+    }
+    if let Some(s) = a.train_split {
+        cfg.data.train_split = s;
+    }
+    if let Some(s) = a.val_split {
+        cfg.data.val_split = s;
     }
     if let Some(m) = a.models {
         cfg.data.models = (m.as_os_str() != "procedural").then_some(m);

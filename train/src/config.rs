@@ -18,6 +18,47 @@ pub enum DatasetFormat {
     ClutteredYcb,
     /// A YCB-Video root (`data/`, `image_sets/`); splits are image-set names.
     YcbVideo,
+    /// A BOP dataset root (`<split>/<scene>/scene_gt.json`, ...); splits are its split folders
+    /// (`test`, `train_real`, ...).
+    Bop,
+}
+
+impl std::str::FromStr for DatasetFormat {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "cluttered_ycb" => Ok(Self::ClutteredYcb),
+            "ycb_video" => Ok(Self::YcbVideo),
+            "bop" => Ok(Self::Bop),
+            _ => Err(format!(
+                "dataset format `{s}`: expected cluttered_ycb, ycb_video or bop"
+            )),
+        }
+    }
+}
+
+impl DatasetFormat {
+    /// The layout of the folder `dataset`, when it is one of the three: `dataset.json`
+    /// (generated), `data/` with `image_sets/` (YCB-Video), or a split folder holding scene
+    /// folders with `scene_gt.json` (BOP).
+    pub fn detect(dataset: &Path) -> Option<Self> {
+        if dataset.join("dataset.json").is_file() {
+            return Some(Self::ClutteredYcb);
+        }
+        if dataset.join("data").is_dir() && dataset.join("image_sets").is_dir() {
+            return Some(Self::YcbVideo);
+        }
+        let has_scene = |split: &Path| {
+            std::fs::read_dir(split).is_ok_and(|mut d| {
+                d.any(|e| e.is_ok_and(|e| e.path().join("scene_gt.json").is_file()))
+            })
+        };
+        std::fs::read_dir(dataset)
+            .ok()?
+            .filter_map(|e| e.ok())
+            .any(|e| has_scene(&e.path()))
+            .then_some(Self::Bop)
+    }
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -9,6 +9,7 @@ use burn::data::dataloader::batcher::Batcher;
 use burn::data::dataset::{Dataset, DatasetError};
 use burn::tensor::Device;
 use morefusion_data::augment::Augmentation;
+use morefusion_data::bop::Bop;
 use morefusion_data::error::DataError;
 use morefusion_data::format::FrameMeta;
 use morefusion_data::frame::{ClutteredYcb, Frame, SplitName, YcbVideo};
@@ -27,6 +28,8 @@ pub enum FrameSource {
     Cluttered(Box<ClutteredYcb>),
     /// Real YCB-Video with the frame ids of an image set.
     YcbVideo(YcbVideo, Vec<String>),
+    /// One split of a BOP dataset with its `(scene, image)` ids.
+    Bop(Box<Bop>, Vec<(u32, u32)>),
 }
 
 /// A frame of a source: `(scene, frame)` or an index into the YCB-Video id list.
@@ -34,6 +37,7 @@ pub enum FrameSource {
 enum FrameKey {
     Cluttered(u32, u32),
     YcbVideo(usize),
+    Bop(u32, u32),
 }
 
 /// How items are drawn.
@@ -147,6 +151,17 @@ impl SampleDataset {
                     }
                 }
             }
+            FrameSource::Bop(ds, ids) => {
+                for &(s, im) in ids {
+                    for (k, (c, vis)) in ds.instance_classes(s, im)?.into_iter().enumerate() {
+                        // `visib_fract` 0: not in view; unknown visibility is kept.
+                        if keep(c) && vis.is_none_or(|v| v > 0.0) {
+                            index.push((FrameKey::Bop(s, im), k));
+                            targets.push((c, vis.unwrap_or(f64::NAN)));
+                        }
+                    }
+                }
+            }
         }
         if index.is_empty() {
             return Err(DataError::invalid("the dataset split has no target instances (no frames, or no visible objects of the chosen classes)".to_string()));
@@ -181,6 +196,7 @@ impl SampleDataset {
         match (&self.source, key) {
             (FrameSource::Cluttered(ds), FrameKey::Cluttered(s, f)) => ds.read_frame(s, f),
             (FrameSource::YcbVideo(ds, ids), FrameKey::YcbVideo(i)) => ds.read_frame(&ids[i], None),
+            (FrameSource::Bop(ds, _), FrameKey::Bop(s, im)) => ds.read_frame(s, im),
             _ => unreachable!("keys come from their own source"),
         }
     }

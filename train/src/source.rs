@@ -2,6 +2,7 @@
 
 use std::path::Path;
 
+use morefusion_data::bop::Bop;
 use morefusion_data::frame::{ClutteredYcb, Frame, SplitName, YcbVideo};
 use morefusion_data::models::ModelSet;
 
@@ -18,7 +19,7 @@ pub struct FrameList {
 }
 
 /// Opens `dataset` as `format` and selects `split` (train / val / all for generated data, an
-/// image-set name for YCB-Video). A dataset without frames in the split is an error.
+/// image-set name for YCB-Video, a split folder for BOP). A dataset without frames in the split is an error.
 pub fn open_split(format: DatasetFormat, dataset: &Path, split: &str) -> Result<FrameList, String> {
     let list = match format {
         DatasetFormat::ClutteredYcb => {
@@ -58,6 +59,15 @@ pub fn open_split(format: DatasetFormat, dataset: &Path, split: &str) -> Result<
                 ids,
             }
         }
+        DatasetFormat::Bop => {
+            let ds = Bop::open(dataset, split).map_err(|e| e.to_string())?;
+            let ids = ds.frames().to_vec();
+            FrameList {
+                source: FrameSource::Bop(Box::new(ds), ids.clone()),
+                split: SplitName::All,
+                ids,
+            }
+        }
     };
     if list.ids.is_empty() {
         let why = match format {
@@ -65,6 +75,14 @@ pub fn open_split(format: DatasetFormat, dataset: &Path, split: &str) -> Result<
                 format!("dataset.json lists no scenes for it (its `split.{split}` is empty)")
             }
             DatasetFormat::YcbVideo => format!("image_sets/{split}.txt lists no frames"),
+            DatasetFormat::Bop => format!(
+                "its scenes list no images{}",
+                if dataset.join("test_targets_bop19.json").exists() {
+                    " (or test_targets_bop19.json selects none of them)"
+                } else {
+                    ""
+                }
+            ),
         };
         return Err(format!(
             "{}: the `{split}` split has no frames: {why}",
@@ -95,13 +113,17 @@ impl FrameList {
             .filter(|(i, _)| keep(*i))
             .map(|(_, x)| *x)
             .collect();
-        if let FrameSource::YcbVideo(_, frames) = &mut self.source {
-            *frames = std::mem::take(frames)
-                .into_iter()
-                .enumerate()
-                .filter(|(i, _)| keep(*i))
-                .map(|(_, x)| x)
-                .collect();
+        match &mut self.source {
+            FrameSource::YcbVideo(_, frames) => {
+                *frames = std::mem::take(frames)
+                    .into_iter()
+                    .enumerate()
+                    .filter(|(i, _)| keep(*i))
+                    .map(|(_, x)| x)
+                    .collect();
+            }
+            FrameSource::Bop(_, ids) => ids.clone_from(&self.ids),
+            FrameSource::Cluttered(_) => {}
         }
         self
     }
@@ -116,6 +138,10 @@ impl FrameList {
             FrameSource::YcbVideo(ds, frames) => ds
                 .read_frame(&frames[i], Some(models))
                 .map_err(|e| e.to_string()),
+            FrameSource::Bop(ds, ids) => {
+                let (s, im) = ids[i];
+                ds.read_frame(s, im).map_err(|e| e.to_string())
+            }
         }
     }
 }

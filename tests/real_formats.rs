@@ -1,0 +1,276 @@
+//! The real YCB-Video frame of `../shared/ycb/ycb_video_sample` through the commands in both real
+//! layouts: as a YCB-Video root (`data/<seq>/<frame>-*`, `image_sets/`) and as the BOP copy the
+//! test writes with `bop::write_scene` (`test/<scene>/scene_gt.json`, masks, ...).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use morefusion_data::bop::{self, Bop};
+use morefusion_data::frame::{Frame, YcbVideo};
+use morefusion_data::models::ModelSet;
+
+/// YCB-Video sequence and frame the sample is filed under in the copies.
+const SEQ: u32 = 48;
+const IMAGE: u32 = 1;
+
+/// A YCB-Video root holding the sample frame as `data/0048/000001-*` and the image set
+/// `sample`.
+fn ycb_video_root(tmp: &Path, shared: &Path) -> PathBuf {
+    let root = tmp.join("ycbv");
+    let seq = root.join(format!("data/{SEQ:04}"));
+    std::fs::create_dir_all(&seq).unwrap();
+    std::fs::create_dir_all(root.join("image_sets")).unwrap();
+    for kind in ["color.png", "depth.png", "label.png", "meta.mat"] {
+        std::fs::copy(
+            shared.join(format!("ycb/ycb_video_sample/000001-{kind}")),
+            seq.join(format!("{IMAGE:06}-{kind}")),
+        )
+        .unwrap();
+    }
+    std::fs::write(
+        root.join("image_sets/sample.txt"),
+        format!("{SEQ:04}/{IMAGE:06}\n"),
+    )
+    .unwrap();
+    root
+}
+
+/// The sample frame through the YCB-Video reader (visibility rendered with the models) and
+/// its BOP copy under `<tmp>/bop/test`.
+fn both_layouts(tmp: &Path, shared: &Path, models: &ModelSet) -> (PathBuf, PathBuf, Frame) {
+    let ycbv = ycb_video_root(tmp, shared);
+    let frame = YcbVideo::open(&ycbv)
+        .unwrap()
+        .read_frame(&format!("{SEQ:04}/{IMAGE:06}"), Some(models))
+        .unwrap();
+    let bop_root = tmp.join("bop");
+    bop::write_scene(&bop_root.join("test"), SEQ, &[(IMAGE, &frame)]).unwrap();
+    (ycbv, bop_root, frame)
+}
+
+#[test]
+fn the_bop_reader_gives_the_ycb_video_frame_back_and_its_poses_reproject_onto_the_masks() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let models = ModelSet::load_folder(&shared.join("ycb/models")).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let (_, bop_root, ycb) = both_layouts(tmp.path(), &shared, &models);
+    let ds = Bop::open(&bop_root, "test").unwrap();
+    assert_eq!(ds.frames(), &[(SEQ, IMAGE)]);
+    let f = ds.read_frame(SEQ, IMAGE).unwrap();
+    assert_eq!(f.intrinsics, ycb.intrinsics);
+    assert_eq!(f.rgb, ycb.rgb);
+    for (a, b) in f.depth.iter().zip(&ycb.depth) {
+        assert!((a - b).abs() < 1e-6, "depth {a} against {b}");
+    }
+    assert_eq!(f.instances.len(), ycb.instances.len());
+    assert!(f.instances.len() >= 3, "{} objects", f.instances.len());
+    for (k, (a, b)) in f.instances.iter().zip(&ycb.instances).enumerate() {
+        // BOP numbers instances by ground-truth index; YCB-Video labels hold class ids.
+        assert_eq!(a.id as usize, k + 1);
+        assert_eq!(a.class_id, b.class_id);
+        assert!((a.cad_to_cam.translation.vector - b.cad_to_cam.translation.vector).norm() < 1e-9);
+        let rot =
+            |p: &morefusion_data::geometry::Pose| p.rotation.to_rotation_matrix().into_inner();
+        let d = (rot(&a.cad_to_cam) - rot(&b.cad_to_cam)).abs().max();
+        assert!(d < 1e-12, "instance {k}: rotations differ by {d:e}");
+        assert_eq!(a.visibility, b.visibility);
+        // The masks are the label image's pixels of that object.
+        let mine = f.label.iter().filter(|&&l| l == a.id).count();
+        let theirs = ycb.label.iter().filter(|&&l| l == b.id).count();
+        assert_eq!(mine, theirs, "instance {k}: mask pixels");
+        assert!(
+            f.label
+                .iter()
+                .zip(&ycb.label)
+                .all(|(&l, &y)| (l == a.id) == (y == b.id))
+        );
+        // Model points at the BOP pose land on the BOP mask, as on the YCB-Video label.
+        let m = models.get(a.class_id).unwrap();
+        let on = |label: &[u16], id: u16, pose: &morefusion_data::geometry::Pose| {
+            let (mut inside, mut total) = (0, 0);
+            for p in &m.points {
+                let q = pose * p.cast::<f64>();
+                let Some((u, v)) = f.intrinsics.project(&q) else {
+                    continue;
+                };
+                let (u, v) = (u.round() as i64, v.round() as i64);
+                if u < 0 || v < 0 || u >= f.width() as i64 || v >= f.height() as i64 {
+                    continue;
+                }
+                total += 1;
+                inside += usize::from(label[(v as u32 * f.width() + u as u32) as usize] == id);
+            }
+            inside as f64 / total.max(1) as f64
+        };
+        let (bop_frac, ycb_frac) = (
+            on(&f.label, a.id, &a.cad_to_cam),
+            on(&ycb.label, b.id, &b.cad_to_cam),
+        );
+        eprintln!(
+            "instance {k}, class {}: {bop_frac:.3} of the points on the BOP mask, {ycb_frac:.3} on the label",
+            a.class_id
+        );
+        assert!((bop_frac - ycb_frac).abs() < 1e-12);
+        if a.visibility.unwrap_or(0.0) > 0.8 {
+            assert!(bop_frac > 0.75, "class {}: {bop_frac}", a.class_id);
+        }
+    }
+}
+
+/// `summary.json` of a `refine-eval` run: mean ADD (mm) per method.
+fn mean_add(out: &Path) -> Vec<(String, f64)> {
+    let text = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["methods"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| {
+            (
+                m["method"].as_str().unwrap().to_string(),
+                m["mean_add_mm"].as_f64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn refine_eval_on_both_real_layouts_brings_perturbed_true_poses_within_5_mm() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let models_dir = shared.join("ycb/models");
+    let models = ModelSet::load_folder(&models_dir).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let (ycbv, bop_root, _) = both_layouts(tmp.path(), &shared, &models);
+    for (format, root, split) in [("ycb_video", &ycbv, "sample"), ("bop", &bop_root, "test")] {
+        let out = tmp.path().join(format!("refine-{format}"));
+        let o = common::morefusion(&[
+            "refine-eval",
+            "--dataset",
+            root.to_str().unwrap(),
+            "--format",
+            format,
+            "--split",
+            split,
+            "--models",
+            models_dir.to_str().unwrap(),
+            "--perturb-translation",
+            "0.01",
+            "--perturb-rotation",
+            "10",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{format}: {}", common::stderr(&o));
+        let add = mean_add(&out);
+        eprintln!("{format}: {add:?}");
+        let of = |name: &str| add.iter().find(|(m, _)| m == name).unwrap().1;
+        assert!(
+            of("none") > 5.0,
+            "{format}: the perturbation is too small to test"
+        );
+        assert!(of("icp") < 5.0, "{format}: ICP mean ADD {} mm", of("icp"));
+        assert!(
+            of("icc+icp") < 5.0,
+            "{format}: ICC+ICP mean ADD {} mm",
+            of("icc+icp")
+        );
+    }
+}
+
+#[test]
+fn train_and_eval_run_on_both_real_layouts() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let models_dir = shared.join("ycb/models");
+    let models = ModelSet::load_folder(&models_dir).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let (ycbv, bop_root, frame) = both_layouts(tmp.path(), &shared, &models);
+    // Two iterations of the tiny network on the BOP copy, the format detected from the folder.
+    // The frame has 3 objects: batch 2 instead of the tiny config's 4.
+    let config = tmp.path().join("tiny.toml");
+    let text = std::fs::read_to_string(common::TINY_CONFIG).unwrap();
+    assert!(text.contains("batch = 4"));
+    std::fs::write(&config, text.replace("batch = 4", "batch = 2")).unwrap();
+    let run = tmp.path().join("run");
+    let o = common::morefusion(&[
+        "train",
+        "--config",
+        config.to_str().unwrap(),
+        "--dataset",
+        bop_root.to_str().unwrap(),
+        "--train-split",
+        "test",
+        "--val-split",
+        "test",
+        "--models",
+        models_dir.to_str().unwrap(),
+        "--iterations",
+        "2",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "train: {}", common::stderr(&o));
+    let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    assert!(config.contains("format = \"bop\""), "{config}");
+    let checkpoint = run.join("latest.mfpose");
+    let mut instances = Vec::new();
+    for (format, root, split) in [("ycb_video", &ycbv, "sample"), ("bop", &bop_root, "test")] {
+        let out = tmp.path().join(format!("eval-{format}"));
+        let o = common::morefusion(&[
+            "eval",
+            "--checkpoint",
+            checkpoint.to_str().unwrap(),
+            "--dataset",
+            root.to_str().unwrap(),
+            "--format",
+            format,
+            "--split",
+            split,
+            "--models",
+            models_dir.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "eval {format}: {}", common::stderr(&o));
+        let results: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap())
+                .unwrap();
+        let mut rows: Vec<(u64, u64)> = results
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| {
+                assert_eq!(r["scene_id"].as_u64(), Some(SEQ as u64), "{r}");
+                assert_eq!(r["image_id"].as_u64(), Some(IMAGE as u64), "{r}");
+                (
+                    r["class_id"].as_u64().unwrap(),
+                    r["instance_id"].as_u64().unwrap(),
+                )
+            })
+            .collect();
+        rows.sort_unstable();
+        instances.push(rows);
+    }
+    // The same objects in both layouts, under their own instance ids (class ids in YCB-Video's
+    // labels, ground-truth indices + 1 in BOP).
+    let classes = |rows: &[(u64, u64)]| rows.iter().map(|r| r.0).collect::<Vec<_>>();
+    assert_eq!(classes(&instances[0]), classes(&instances[1]));
+    assert!(instances[0].iter().all(|&(c, i)| c == i));
+    let expected: Vec<u64> = {
+        let mut c: Vec<u64> = frame
+            .instances
+            .iter()
+            .filter(|i| i.visibility.unwrap_or(1.0) > 0.0)
+            .map(|i| i.class_id as u64)
+            .collect();
+        c.sort_unstable();
+        c
+    };
+    assert_eq!(classes(&instances[1]), expected);
+}
