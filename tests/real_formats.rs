@@ -256,6 +256,38 @@ fn train_and_eval_run_on_both_real_layouts() {
             .collect();
         rows.sort_unstable();
         instances.push(rows);
+        // `predict` on the same frame of that layout: a pose with its errors per object.
+        let out = tmp.path().join(format!("predict-{format}"));
+        let o = common::morefusion(&[
+            "predict",
+            "--model",
+            checkpoint.to_str().unwrap(),
+            "--dataset",
+            root.to_str().unwrap(),
+            "--split",
+            split,
+            "--frame",
+            &format!("{SEQ}/{IMAGE}"),
+            "--models",
+            models_dir.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(
+            o.status.success(),
+            "predict {format}: {}",
+            common::stderr(&o)
+        );
+        let doc: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("poses.json")).unwrap())
+                .unwrap();
+        let poses = doc["poses"].as_array().unwrap();
+        assert_eq!(poses.len(), instances.last().unwrap().len(), "{doc}");
+        assert!(
+            poses.iter().all(|p| p["errors"]["add"].as_f64().is_some()),
+            "{doc}"
+        );
+        assert!(out.join("overlay.png").is_file());
     }
     // The same objects in both layouts, under their own instance ids (class ids in YCB-Video's
     // labels, ground-truth indices + 1 in BOP).

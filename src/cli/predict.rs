@@ -6,12 +6,15 @@ use std::sync::Arc;
 
 use anyhow::{Context, anyhow};
 use morefusion_data::format::FrameMeta;
-use morefusion_data::frame::{Instance, read_loose_frame};
+use morefusion_data::frame::{Frame, Instance, read_loose_frame};
 use morefusion_data::geometry::{Intrinsics, pose_to_rows, quat_to_wxyz};
 use morefusion_data::grids::OccupancyCase;
+use morefusion_data::metrics::PoseErrors;
+use morefusion_data::models::ModelSet;
 use morefusion_data::visualize::{label_color, pose_overlay};
 use morefusion_train::checkpoint::NetworkFile;
 use morefusion_train::predict::{Outcome, Predictor};
+use morefusion_train::source::open_split;
 use serde_json::json;
 
 #[derive(Debug, clap::Args)]
@@ -20,17 +23,32 @@ pub struct Args {
     #[arg(long)]
     model: PathBuf,
     /// RGB PNG.
-    #[arg(long)]
-    color: PathBuf,
+    #[arg(long, required_unless_present = "dataset")]
+    color: Option<PathBuf>,
     /// 16-bit depth PNG.
-    #[arg(long)]
-    depth: PathBuf,
+    #[arg(long, required_unless_present = "dataset")]
+    depth: Option<PathBuf>,
     /// Label PNG: instance ids (with a meta.json camera) or class ids (YCB-Video style).
-    #[arg(long)]
-    labels: PathBuf,
+    #[arg(long, required_unless_present = "dataset")]
+    labels: Option<PathBuf>,
     /// A generated `<frame>-meta.json` (intrinsics, depth scale, label -> class) or `fx,fy,cx,cy`.
-    #[arg(long)]
-    camera: String,
+    #[arg(long, required_unless_present = "dataset")]
+    camera: Option<String>,
+    /// Instead of the four files above: a dataset (generated, YCB-Video or BOP) and --frame.
+    /// Its ground truth then gives each pose's ADD / ADD-S in poses.json.
+    #[arg(long, conflicts_with_all = ["color", "depth", "labels", "camera"], requires = "frame")]
+    dataset: Option<PathBuf>,
+    /// With --dataset: cluttered_ycb, ycb_video or bop (default: detected from the folder).
+    #[arg(long, requires = "dataset")]
+    format: Option<String>,
+    /// With --dataset: the split holding the frame (generated: all; YCB-Video: an image set;
+    /// BOP: a split folder such as test).
+    #[arg(long, default_value = "all", requires = "dataset")]
+    split: String,
+    /// With --dataset: the frame as `SCENE/IMAGE` (the scene_id / image_id of eval's
+    /// results.json; YCB-Video: sequence / frame numbers).
+    #[arg(long, requires = "dataset")]
+    frame: Option<String>,
     /// Depth units per metre when --camera gives numbers (YCB-Video: 10000).
     #[arg(long, default_value_t = 10000.0)]
     depth_scale: f64,
@@ -83,6 +101,46 @@ fn camera(
     Ok((intr, depth_scale, None))
 }
 
+/// The frame to predict on, from the loose files or from `--dataset` / `--frame`, and where
+/// it came from (for poses.json).
+fn read_frame(a: &Args, models: &ModelSet) -> anyhow::Result<(Frame, String)> {
+    let (Some(dataset), Some(id)) = (&a.dataset, &a.frame) else {
+        let (color, depth, labels, cam) = match (&a.color, &a.depth, &a.labels, &a.camera) {
+            (Some(c), Some(d), Some(l), Some(k)) => (c, d, l, k),
+            _ => anyhow::bail!(
+                "--color, --depth, --labels and --camera (or --dataset and --frame) are needed"
+            ),
+        };
+        let (intr, scale, instances) = camera(cam, color, a.depth_scale)?;
+        let frame = read_loose_frame(color, depth, labels, intr, scale, instances)
+            .map_err(|e| anyhow!(e))?;
+        return Ok((frame, color.display().to_string()));
+    };
+    let parse = || -> Option<(u32, u32)> {
+        let (s, i) = id.split_once('/')?;
+        Some((s.trim().parse().ok()?, i.trim().parse().ok()?))
+    };
+    let key = parse()
+        .ok_or_else(|| anyhow!("--frame {id}: expected SCENE/IMAGE, two numbers such as 48/1"))?;
+    let format = super::dataset_format(a.format.as_deref(), dataset, None)?;
+    let list = open_split(format, dataset, &a.split).map_err(|e| anyhow!(e))?;
+    let k = list.ids.iter().position(|&x| x == key).ok_or_else(|| {
+        anyhow!(
+            "--frame {id}: no such frame in the `{}` split of {} ({} frames{})",
+            a.split,
+            dataset.display(),
+            list.len(),
+            list.ids
+                .first()
+                .map(|(s, i)| format!(", the first {s}/{i}"))
+                .unwrap_or_default()
+        )
+    })?;
+    let frame = list.read(k, models).map_err(|e| anyhow!(e))?;
+    let source = format!("{} {}", dataset.display(), frame.id);
+    Ok((frame, source))
+}
+
 pub fn run(a: Args) -> anyhow::Result<()> {
     let file = NetworkFile::read(&a.model).map_err(|e| anyhow!(e))?;
     let device = super::device(&a.device)?;
@@ -99,9 +157,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             a.occupancy
         );
     }
-    let (intr, scale, instances) = camera(&a.camera, &a.color, a.depth_scale)?;
-    let frame = read_loose_frame(&a.color, &a.depth, &a.labels, intr, scale, instances)
-        .map_err(|e| anyhow!(e))?;
+    let (frame, source) = read_frame(&a, &models)?;
+    let has_truth = a.dataset.is_some();
     let predictor = Predictor::new(&net, device, file.sample_config(), case, models.clone());
     let t = std::time::Instant::now();
     let outcomes = predictor.predict_frame(&frame);
@@ -118,6 +175,21 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                     .map(|m| m.class.name.clone())
                     .unwrap_or_default();
                 let t = p.pose.translation.vector;
+                let errors = frame
+                    .instances
+                    .iter()
+                    .find(|i| i.id == p.instance_id)
+                    .zip(models.get(p.class_id))
+                    .filter(|_| has_truth)
+                    .map(|(inst, m)| {
+                        let e = PoseErrors::compute(
+                            &m.points,
+                            &inst.cad_to_cam,
+                            &p.pose,
+                            m.class.symmetric,
+                        );
+                        json!({"add": e.add, "add_s": e.add_s, "add_or_add_s": e.add_or_add_s})
+                    });
                 poses.push(json!({
                     "instance_id": p.instance_id,
                     "class_id": p.class_id,
@@ -126,6 +198,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                     "quaternion_wxyz": quat_to_wxyz(&p.pose.rotation),
                     "translation": [t.x, t.y, t.z],
                     "T_cad2cam": pose_to_rows(&p.pose),
+                    "errors": errors,
                 }));
                 if let Some(m) = models.get(p.class_id) {
                     drawn.push((&m.mesh, p.pose));
@@ -148,7 +221,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
     let doc = json!({
         "model": a.model.display().to_string(),
-        "color": a.color.display().to_string(),
+        "frame": source,
         "seconds": secs,
         "poses": poses,
         "skipped": skipped,
