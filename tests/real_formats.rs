@@ -46,7 +46,43 @@ fn both_layouts(tmp: &Path, shared: &Path, models: &ModelSet) -> (PathBuf, PathB
         .unwrap();
     let bop_root = tmp.join("bop");
     bop::write_scene(&bop_root.join("test"), SEQ, &[(IMAGE, &frame)]).unwrap();
+    write_bop_models(&bop_root.join("models"), &frame, models);
     (ycbv, bop_root, frame)
+}
+
+/// BOP's models folder for the frame's objects, from the YCB meshes: ASCII PLY in millimetres
+/// and `models_info.json` (the symmetric classes with a continuous symmetry about z).
+fn write_bop_models(dir: &Path, frame: &Frame, models: &ModelSet) {
+    use std::fmt::Write;
+    std::fs::create_dir_all(dir).unwrap();
+    let mut info = serde_json::Map::new();
+    for inst in &frame.instances {
+        let m = models.get(inst.class_id).unwrap();
+        let mut ply = format!(
+            "ply\nformat ascii 1.0\nelement vertex {}\nproperty float x\nproperty float y\n\
+             property float z\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
+            m.mesh.positions.len(),
+            m.mesh.triangles.len()
+        );
+        for p in &m.mesh.positions {
+            writeln!(ply, "{} {} {}", p.x * 1e3, p.y * 1e3, p.z * 1e3).unwrap();
+        }
+        for t in &m.mesh.triangles {
+            writeln!(ply, "3 {} {} {}", t[0], t[1], t[2]).unwrap();
+        }
+        std::fs::write(dir.join(format!("obj_{:06}.ply", inst.class_id)), ply).unwrap();
+        let mut e = serde_json::json!({"diameter": m.diagonal() * 1e3});
+        if m.class.symmetric {
+            e["symmetries_continuous"] =
+                serde_json::json!([{"axis": [0, 0, 1], "offset": [0, 0, 0]}]);
+        }
+        info.insert(inst.class_id.to_string(), e);
+    }
+    std::fs::write(
+        dir.join("models_info.json"),
+        serde_json::Value::Object(info).to_string(),
+    )
+    .unwrap();
 }
 
 #[test]
@@ -146,7 +182,12 @@ fn refine_eval_on_both_real_layouts_brings_perturbed_true_poses_within_5_mm() {
     let models = ModelSet::load_folder(&models_dir).unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let (ycbv, bop_root, _) = both_layouts(tmp.path(), &shared, &models);
-    for (format, root, split) in [("ycb_video", &ycbv, "sample"), ("bop", &bop_root, "test")] {
+    // The BOP copy is refined with its own PLY models (surface-sampled evaluation points).
+    let bop_models = bop_root.join("models");
+    for (format, root, split, models) in [
+        ("ycb_video", &ycbv, "sample", &models_dir),
+        ("bop", &bop_root, "test", &bop_models),
+    ] {
         let out = tmp.path().join(format!("refine-{format}"));
         let o = common::morefusion(&[
             "refine-eval",
@@ -157,7 +198,7 @@ fn refine_eval_on_both_real_layouts_brings_perturbed_true_poses_within_5_mm() {
             "--split",
             split,
             "--models",
-            models_dir.to_str().unwrap(),
+            models.to_str().unwrap(),
             "--perturb-translation",
             "0.01",
             "--perturb-rotation",

@@ -18,6 +18,7 @@ pub mod mesh;
 pub mod metrics;
 pub mod models;
 pub mod plot;
+pub mod ply;
 pub mod primitives;
 pub mod procedural;
 pub mod render;

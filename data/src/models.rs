@@ -266,13 +266,17 @@ impl ModelSet {
     /// Loads a YCB-Video style models folder: `<dir>/<name>/textured.obj` (+ texture),
     /// optional `points.xyz` and `collision_*.stl`; the class table from `<dir>/objects.json`
     /// when present, else the built-in YCB-Video table. Classes without a folder are skipped;
-    /// a folder with none of them is an error.
+    /// a folder with none of them is an error. A folder with `models_info.json` is a BOP
+    /// models folder ([`Self::load_bop`]).
     pub fn load_folder(dir: &Path) -> Result<Self> {
         if !dir.is_dir() {
             return Err(DataError::format(
                 dir,
                 "models folder does not exist or is not a directory",
             ));
+        }
+        if dir.join(BOP_MODELS_INFO).is_file() {
+            return Self::load_bop(dir);
         }
         let table = dir.join("objects.json");
         let classes = if table.exists() {
@@ -308,6 +312,59 @@ impl ModelSet {
                 path: dir.to_path_buf(),
             },
             classes,
+            models,
+        )
+    }
+
+    /// Loads a BOP models folder: `models_info.json` (object ids, symmetries) and
+    /// `obj_<id:06>.ply` in millimetres. Class `id` is the object id, named `obj_<id:06>`;
+    /// an object with discrete or continuous symmetries is evaluated with ADD-S. The
+    /// evaluation points are surface samples; the collision shape is the mesh's hull.
+    pub fn load_bop(dir: &Path) -> Result<Self> {
+        let info_path = dir.join(BOP_MODELS_INFO);
+        let text = std::fs::read_to_string(&info_path).map_err(|e| DataError::io(&info_path, e))?;
+        let info: std::collections::BTreeMap<String, BopModelInfo> = serde_json::from_str(&text)
+            .map_err(|e| {
+                DataError::format(
+                    &info_path,
+                    format!("expected {{\"<obj_id>\": {{\"diameter\", ...}}}}: {e}"),
+                )
+            })?;
+        let mut classes = Vec::new();
+        for (k, v) in &info {
+            let id: u32 = k.parse().ok().filter(|&i| i > 0).ok_or_else(|| {
+                DataError::format(&info_path, format!("key `{k}`: expected an object id >= 1"))
+            })?;
+            let symmetric = v
+                .symmetries_discrete
+                .as_ref()
+                .is_some_and(|s| !s.is_empty())
+                || v.symmetries_continuous
+                    .as_ref()
+                    .is_some_and(|s| !s.is_empty());
+            classes.push((
+                ClassInfo {
+                    id,
+                    name: format!("obj_{id:06}"),
+                    symmetric,
+                    mass_kg: default_mass(),
+                },
+                v.diameter,
+            ));
+        }
+        if classes.is_empty() {
+            return Err(DataError::format(&info_path, "lists no objects"));
+        }
+        use rayon::prelude::*;
+        let models = classes
+            .par_iter()
+            .map(|(c, diameter_mm)| load_bop_model(dir, c.clone(), *diameter_mm))
+            .collect::<Result<Vec<_>>>()?;
+        Self::new(
+            ModelSource::Folder {
+                path: dir.to_path_buf(),
+            },
+            classes.into_iter().map(|(c, _)| c).collect(),
             models,
         )
     }
@@ -369,6 +426,50 @@ pub fn read_class_table(path: &Path) -> Result<Vec<ClassInfo>> {
             mass_kg: e.mass_kg,
         })
         .collect())
+}
+
+/// The BOP models folder's object table.
+const BOP_MODELS_INFO: &str = "models_info.json";
+
+/// Metres per millimetre: BOP models are in millimetres.
+const BOP_MODEL_SCALE: f64 = 1e-3;
+
+/// Diagonals (metres) a BOP model may have once read as millimetres: outside, the file is
+/// taken for one in other units (a model in metres read as millimetres is 1000x too small).
+const BOP_DIAGONAL_RANGE_M: (f64, f64) = (0.005, 5.0);
+
+#[derive(Deserialize)]
+struct BopModelInfo {
+    /// Millimetres.
+    diameter: f64,
+    #[serde(default)]
+    symmetries_discrete: Option<Vec<serde_json::Value>>,
+    #[serde(default)]
+    symmetries_continuous: Option<Vec<serde_json::Value>>,
+}
+
+/// `obj_<id:06>.ply` of a BOP models folder, checked for millimetre units.
+fn load_bop_model(dir: &Path, class: ClassInfo, diameter_mm: f64) -> Result<ObjectModel> {
+    let path = dir.join(format!("obj_{:06}.ply", class.id));
+    let mesh = crate::ply::read_ply_mesh(&path, BOP_MODEL_SCALE)?;
+    let d = mesh.aabb().diagonal();
+    let (lo, hi) = BOP_DIAGONAL_RANGE_M;
+    if !(lo..=hi).contains(&d) {
+        return Err(DataError::format(
+            &path,
+            format!(
+                "read in millimetres (BOP) the model is {d:.4} m across: expected {lo}-{hi} m;                  is it in {} (models_info.json gives a diameter of {diameter_mm} mm)?",
+                if d > hi {
+                    "micrometres or a scaled export"
+                } else {
+                    "metres"
+                }
+            ),
+        ));
+    }
+    let collision = vec![mesh.positions.clone()];
+    ObjectModel::new(class, mesh, collision, Vec::new())
+        .map_err(|e| DataError::format(&path, e.to_string()))
 }
 
 /// Loads one class folder.
