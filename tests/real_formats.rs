@@ -347,3 +347,70 @@ fn train_and_eval_run_on_both_real_layouts() {
     };
     assert_eq!(classes(&instances[1]), expected);
 }
+
+/// `refine --poses results.csv`: a BOP results CSV of perturbed true poses (class-level rows,
+/// no instance ids) on the BOP copy, refined by ICP into a BOP CSV whose poses are the
+/// true ones within a few millimetres.
+#[test]
+fn refine_reads_and_writes_bop_results_csv() {
+    use morefusion_data::bop::{BopResult, read_results_csv, results_csv};
+    use morefusion_data::metrics::PoseErrors;
+    use rand::SeedableRng;
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let models_dir = shared.join("ycb/models");
+    let models = ModelSet::load_folder(&models_dir).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let (_, bop_root, frame) = both_layouts(tmp.path(), &shared, &models);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let rows: Vec<BopResult> = frame
+        .instances
+        .iter()
+        .map(|i| BopResult {
+            scene_id: SEQ,
+            im_id: IMAGE,
+            obj_id: i.class_id,
+            score: 0.5,
+            pose: morefusion_infer::refine::perturb(&i.cad_to_cam, 0.01, 10.0, &mut rng),
+            time: 0.25,
+        })
+        .collect();
+    let input = tmp.path().join("method.csv");
+    std::fs::write(&input, results_csv(&rows)).unwrap();
+    let out = tmp.path().join("refined.csv");
+    let o = common::morefusion(&[
+        "refine",
+        "--dataset",
+        bop_root.to_str().unwrap(),
+        "--split",
+        "test",
+        "--poses",
+        input.to_str().unwrap(),
+        "--method",
+        "icp",
+        "--models",
+        models_dir.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "refine: {}", common::stderr(&o));
+    let refined = read_results_csv(&out).unwrap();
+    assert_eq!(refined.len(), rows.len());
+    let mean_add = |rs: &[BopResult]| {
+        rs.iter()
+            .zip(&frame.instances)
+            .map(|(r, i)| {
+                assert_eq!(r.obj_id, i.class_id);
+                let m = models.get(i.class_id).unwrap();
+                PoseErrors::compute(&m.points, &i.cad_to_cam, &r.pose, m.class.symmetric).add
+            })
+            .sum::<f64>()
+            / rs.len() as f64
+    };
+    let (before, after) = (mean_add(&rows), mean_add(&refined));
+    eprintln!("mean ADD {:.1} -> {:.1} mm", before * 1e3, after * 1e3);
+    assert!(before > 5e-3 && after < 5e-3, "{before} -> {after}");
+    // The image's time grows by the refinement's.
+    assert!(refined.iter().all(|r| r.time > 0.25 && r.score == 0.5));
+}

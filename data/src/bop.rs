@@ -514,6 +514,134 @@ fn to_json<T: Serialize>(v: &T) -> Vec<u8> {
     serde_json::to_vec(v).expect("maps of finite numbers serialise")
 }
 
+/// One row of a BOP results CSV (`scene_id,im_id,obj_id,score,R,t,time`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BopResult {
+    pub scene_id: u32,
+    pub im_id: u32,
+    pub obj_id: u32,
+    pub score: f64,
+    /// `T_cad2cam`, metres.
+    pub pose: Pose,
+    /// Seconds for the whole image (the same for every row of an image; -1 = unknown).
+    pub time: f64,
+}
+
+/// The BOP results CSV header.
+const RESULTS_HEADER: &str = "scene_id,im_id,obj_id,score,R,t,time";
+
+/// Reads a BOP results CSV (R row-major, 9 numbers; t in millimetres, 3 numbers, each
+/// space-separated). Errors name the file and line.
+pub fn read_results_csv(path: &Path) -> Result<Vec<BopResult>> {
+    let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
+    let mut lines = text.lines().enumerate();
+    match lines.next() {
+        Some((_, h)) if h.trim().replace(' ', "") == RESULTS_HEADER => {}
+        other => {
+            return Err(DataError::format(
+                path,
+                format!(
+                    "line 1 is {:?}: expected the BOP results header `{RESULTS_HEADER}`",
+                    other.map(|(_, h)| h).unwrap_or("")
+                ),
+            ));
+        }
+    }
+    let mut out = Vec::new();
+    for (i, line) in lines {
+        let line = line.trim();
+        if line.is_empty() {
+            continue;
+        }
+        let at = |m: String| DataError::format(path, format!("line {}: {m}", i + 1));
+        let cols: Vec<&str> = line.split(',').collect();
+        if cols.len() != 7 {
+            return Err(at(format!(
+                "{} comma-separated fields: expected 7 ({RESULTS_HEADER})",
+                cols.len()
+            )));
+        }
+        let id = |k: usize, name: &str| {
+            cols[k]
+                .trim()
+                .parse::<u32>()
+                .map_err(|_| at(format!("`{name}` = {:?}: expected a whole number", cols[k])))
+        };
+        let real = |k: usize, name: &str| {
+            cols[k]
+                .trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| {
+                    at(format!(
+                        "`{name}` = {:?}: expected a finite number",
+                        cols[k]
+                    ))
+                })
+        };
+        let list = |k: usize, name: &str, n: usize| -> Result<Vec<f64>> {
+            let v: Vec<f64> = cols[k]
+                .split_whitespace()
+                .map(|x| x.parse::<f64>().ok().filter(|v| v.is_finite()))
+                .collect::<Option<_>>()
+                .ok_or_else(|| at(format!("`{name}` has a value that is not a finite number")))?;
+            if v.len() != n {
+                return Err(at(format!(
+                    "`{name}` has {} numbers: expected {n}{}",
+                    v.len(),
+                    if n == 9 {
+                        " (row-major 3x3)"
+                    } else {
+                        " (millimetres)"
+                    }
+                )));
+            }
+            Ok(v)
+        };
+        let r = rotation(&list(4, "R", 9)?);
+        let t = Vector3::from_column_slice(&list(5, "t", 3)?) / MM_PER_M;
+        let pose = pose_from_rt(&r, &t).map_err(|e| at(e.to_string()))?;
+        out.push(BopResult {
+            scene_id: id(0, "scene_id")?,
+            im_id: id(1, "im_id")?,
+            obj_id: id(2, "obj_id")?,
+            score: real(3, "score")?,
+            pose,
+            time: real(6, "time")?,
+        });
+    }
+    Ok(out)
+}
+
+/// Writes rows as a BOP results CSV (R to 6 decimals, t in millimetres to 3).
+pub fn results_csv(rows: &[BopResult]) -> String {
+    let mut s = format!("{RESULTS_HEADER}\n");
+    for r in rows {
+        let m = r.pose.rotation.to_rotation_matrix();
+        let rot: Vec<String> = m
+            .matrix()
+            .transpose()
+            .iter()
+            .map(|v| format!("{v:.6}"))
+            .collect();
+        let t = r.pose.translation.vector * MM_PER_M;
+        s.push_str(&format!(
+            "{},{},{},{:.6},{},{:.3} {:.3} {:.3},{:.4}\n",
+            r.scene_id,
+            r.im_id,
+            r.obj_id,
+            r.score,
+            rot.join(" "),
+            t.x,
+            t.y,
+            t.z,
+            r.time
+        ));
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -757,6 +885,75 @@ mod tests {
             .to_string();
         assert!(
             e.contains("000000.jpg: JPEG colour images are not read"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn results_csv_round_trips_and_bad_rows_are_named() {
+        let f = frame();
+        let rows: Vec<BopResult> = f
+            .instances
+            .iter()
+            .enumerate()
+            .map(|(k, i)| BopResult {
+                scene_id: 3,
+                im_id: 7,
+                obj_id: i.class_id,
+                score: 0.5 + k as f64 * 0.1,
+                pose: i.cad_to_cam,
+                time: 1.25,
+            })
+            .collect();
+        let tmp = tempfile::tempdir().unwrap();
+        let p = tmp.path().join("r.csv");
+        std::fs::write(&p, results_csv(&rows)).unwrap();
+        let back = read_results_csv(&p).unwrap();
+        assert_eq!(back.len(), 3);
+        for (a, b) in back.iter().zip(&rows) {
+            assert_eq!(
+                (a.scene_id, a.im_id, a.obj_id),
+                (b.scene_id, b.im_id, b.obj_id)
+            );
+            assert!((a.score - b.score).abs() < 1e-6 && (a.time - 1.25).abs() < 1e-9);
+            // t to 1 um, R to 1e-6 (six decimals).
+            assert!((a.pose.translation.vector - b.pose.translation.vector).norm() < 1e-6);
+            assert!(a.pose.rotation.angle_to(&b.pose.rotation) < 1e-5);
+        }
+        let bad = |text: &str| {
+            std::fs::write(&p, text).unwrap();
+            read_results_csv(&p).unwrap_err().to_string()
+        };
+        let good = results_csv(&rows);
+        let row = good.lines().nth(1).unwrap();
+        let e = bad("scene,im\n");
+        assert!(e.contains("expected the BOP results header"), "{e}");
+        let e = bad(&format!(
+            "{RESULTS_HEADER}\n{}\n",
+            row.replacen(",", ";", 1)
+        ));
+        assert!(e.contains("line 2: 6 comma-separated fields"), "{e}");
+        let fields: Vec<&str> = row.split(',').collect();
+        let with = |k: usize, v: &str| {
+            let mut f = fields.clone();
+            f[k] = v;
+            format!("{RESULTS_HEADER}\n{row}\n{}\n", f.join(","))
+        };
+        let e = bad(&with(4, "1 0 0 0 1 0 0 0"));
+        assert!(e.contains("line 3: `R` has 8 numbers: expected 9"), "{e}");
+        let e = bad(&with(4, "2 0 0 0 1 0 0 0 1"));
+        assert!(
+            e.contains("line 3") && e.contains("not a rigid rotation"),
+            "{e}"
+        );
+        let e = bad(&with(5, "1 2 NaN"));
+        assert!(
+            e.contains("`t` has a value that is not a finite number"),
+            "{e}"
+        );
+        let e = bad(&with(2, "-1"));
+        assert!(
+            e.contains("`obj_id` = \"-1\": expected a whole number"),
             "{e}"
         );
     }

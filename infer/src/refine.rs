@@ -120,6 +120,55 @@ fn observed_points(
         .collect()
 }
 
+/// Largest distance (metres) from a hypothesis' translation to the centroid of an instance's
+/// observed points for [`assign_instances`] to give it that instance: an object's origin lies
+/// within its extent of its visible surface, and YCB objects are under 0.3 m across.
+pub const MAX_ASSIGN_DISTANCE_M: f64 = 0.15;
+
+/// Which instance of the frame each class-level hypothesis `(class_id, pose, score)` is of,
+/// for results that name no instance (a BOP results CSV names only the object id): among the
+/// frame's labelled instances of that class, the one whose observed points' centroid is
+/// nearest the hypothesis' translation, within [`MAX_ASSIGN_DISTANCE_M`]; hypotheses are taken
+/// by descending score and an instance is given once. Uses the label image and depth only,
+/// not the ground-truth poses.
+pub fn assign_instances(frame: &Frame, hyps: &[(u32, Pose, f64)]) -> Vec<Option<u16>> {
+    let cloud = frame.cloud();
+    let centroids: Vec<(u16, u32, nalgebra::Vector3<f64>)> = frame
+        .instances
+        .iter()
+        .filter(|i| i.class_id > 0)
+        .filter_map(|i| {
+            let pts = observed_points(frame, &cloud, i.id);
+            if pts.is_empty() {
+                return None;
+            }
+            let sum = pts.iter().fold(nalgebra::Vector3::zeros(), |s, p| {
+                s + nalgebra::Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64)
+            });
+            Some((i.id, i.class_id, sum / pts.len() as f64))
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..hyps.len()).collect();
+    order.sort_by(|&a, &b| hyps[b].2.total_cmp(&hyps[a].2));
+    let mut taken = vec![false; centroids.len()];
+    let mut out = vec![None; hyps.len()];
+    for k in order {
+        let (class, pose, _) = &hyps[k];
+        let best = centroids
+            .iter()
+            .enumerate()
+            .filter(|(j, c)| !taken[*j] && c.1 == *class)
+            .map(|(j, c)| (j, (c.2 - pose.translation.vector).norm()))
+            .filter(|&(_, d)| d <= MAX_ASSIGN_DISTANCE_M)
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((j, _)) = best {
+            taken[j] = true;
+            out[k] = Some(centroids[j].0);
+        }
+    }
+    out
+}
+
 /// Gives an object's ICC grid frame and observed grids (e.g. from a fused map) instead of the
 /// single view's.
 pub type GridSource<'a> = &'a dyn Fn(&Hypothesis) -> Option<(GridFrame, ObservedGrids)>;

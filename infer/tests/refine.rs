@@ -1,5 +1,7 @@
 //! Refinement of a generated frame's perturbed poses: ICC, ICP and ICC+ICP all lower the error.
 
+mod common;
+
 use burn::tensor::Device;
 use morefusion_data::frame::ClutteredYcb;
 use morefusion_data::generate::{GenerateOptions, GeneratorConfig, generate};
@@ -92,4 +94,46 @@ fn refinement_lowers_the_error_of_perturbed_poses() {
     assert!(mean[3] < 0.6 * mean[0], "ICC+ICP did not help: {mean:?}");
     assert!("icc+icp".parse::<Method>().is_ok());
     assert!("icx".parse::<Method>().unwrap_err().contains("icx"));
+}
+
+/// Class-level hypotheses (a BOP results CSV has no instance ids) go to the instance of their
+/// class whose observed points are nearest: two objects of one class and one of another.
+#[test]
+fn class_level_hypotheses_are_given_the_nearest_instance_of_their_class() {
+    use morefusion_infer::refine::assign_instances;
+    let models = ModelSet::procedural();
+    let (a, b) = (models.get(5).unwrap(), models.get(13).unwrap());
+    let at =
+        |x: f64, y: f64| Pose::from_parts(Translation3::new(x, y, 0.1), UnitQuaternion::identity());
+    let (frame, _) = common::view_from(
+        &[(a, at(-0.12, 0.0)), (a, at(0.12, 0.0)), (b, at(0.0, 0.12))],
+        nalgebra::Point3::new(0.0, -0.3, 0.8),
+    );
+    let truth = |id: u16| {
+        frame
+            .instances
+            .iter()
+            .find(|i| i.id == id)
+            .unwrap()
+            .cad_to_cam
+    };
+    let nudge = |p: Pose, dx: f64| {
+        Pose::from_parts(
+            Translation3::from(p.translation.vector + Vector3::new(dx, 0.01, -0.01)),
+            p.rotation,
+        )
+    };
+    let hyps = vec![
+        (5, nudge(truth(2), 0.02), 0.9),
+        (13, nudge(truth(3), -0.01), 0.5),
+        (5, nudge(truth(1), -0.02), 0.7),
+        // A third object of class 5 where none is: no instance left within reach.
+        (5, nudge(truth(2), 0.5), 0.1),
+        // A class the frame does not have.
+        (7, truth(1), 0.8),
+    ];
+    assert_eq!(
+        assign_instances(&frame, &hyps),
+        vec![Some(2), Some(3), Some(1), None, None]
+    );
 }

@@ -7,13 +7,15 @@ use std::sync::Arc;
 
 use anyhow::{Context, anyhow};
 use indicatif::{ProgressBar, ProgressStyle};
+use morefusion_data::bop::{BopResult, read_results_csv, results_csv};
+use morefusion_data::geometry::Pose;
 use morefusion_data::geometry::{pose_from_rows, pose_to_rows};
 use morefusion_data::grids::OccupancyCase;
 use morefusion_data::metrics::{AUC_MAX_THRESHOLD, PoseErrors, vocap_auc};
 use morefusion_data::models::ModelSet;
 use morefusion_data::plot::{LinePlot, PALETTE, Series};
 use morefusion_infer::refine::{
-    Hypothesis, IccModels, Method, RefineConfig, perturb, refine_frame,
+    Hypothesis, IccModels, Method, RefineConfig, assign_instances, perturb, refine_frame,
 };
 use morefusion_train::checkpoint::{NetworkFile, write_atomic};
 use morefusion_train::predict::Outcome;
@@ -36,7 +38,9 @@ pub struct RefineArgs {
     #[arg(long, default_value = "all")]
     split: String,
     /// Poses: `results.json` of `morefusion eval` (scene_id, image_id, instance_id, class_id,
-    /// prediction as 4x4 rows).
+    /// prediction as 4x4 rows), or a BOP results CSV of any method (`.csv`: scene_id, im_id,
+    /// obj_id, score, R, t, time; each row is given the labelled instance of its class whose
+    /// observed points are nearest its translation).
     #[arg(long)]
     poses: PathBuf,
     /// none, icp, icc or icc+icp.
@@ -45,7 +49,8 @@ pub struct RefineArgs {
     /// Models folder (default: the embedded procedural objects).
     #[arg(long)]
     models: Option<PathBuf>,
-    /// Output JSON (the input rows with refined poses and their errors).
+    /// Output: `.csv` writes a BOP results CSV (the refinement's seconds added to each image's
+    /// time); otherwise JSON (the input rows with refined poses and their errors).
     #[arg(long)]
     out: PathBuf,
     /// cpu (flex), wgpu or cuda: ICC runs there.
@@ -105,36 +110,13 @@ pub fn run_refine(a: RefineArgs) -> anyhow::Result<()> {
     let format = super::dataset_format(a.format.as_deref(), &a.dataset, None)?;
     let list = open_split(format, &a.dataset, &a.split).map_err(|e| anyhow!(e))?;
     super::writable_file("--out", &a.out)?;
-    let text = std::fs::read_to_string(&a.poses).with_context(|| a.poses.display().to_string())?;
-    let rows: Vec<serde_json::Value> = serde_json::from_str(&text)
-        .map_err(|e| anyhow!("{}: expected a JSON list of poses: {e}", a.poses.display()))?;
+    let rows = read_pose_rows(&a.poses)?;
     // Group by frame.
-    let mut frames: BTreeMap<(u32, u32), Vec<(usize, Hypothesis)>> = BTreeMap::new();
-    for (i, r) in rows.iter().enumerate() {
-        let field = |k: &str| {
-            r[k].as_u64().ok_or_else(|| {
-                anyhow!(
-                    "{} row {i}: `{k}` missing or not a number",
-                    a.poses.display()
-                )
-            })
-        };
-        let (scene, image) = (field("scene_id")? as u32, field("image_id")? as u32);
-        let Some(pred) = r.get("prediction").filter(|p| !p.is_null()) else {
-            continue;
-        };
-        let rows4: [[f64; 4]; 4] = serde_json::from_value(pred.clone())
-            .map_err(|e| anyhow!("{} row {i}: prediction: {e}", a.poses.display()))?;
-        let pose =
-            pose_from_rows(&rows4).map_err(|e| anyhow!("{} row {i}: {e}", a.poses.display()))?;
-        frames.entry((scene, image)).or_default().push((
-            i,
-            Hypothesis {
-                instance_id: field("instance_id")? as u16,
-                class_id: field("class_id")? as u32,
-                pose,
-            },
-        ));
+    let mut frames: BTreeMap<(u32, u32), Vec<usize>> = BTreeMap::new();
+    for (k, r) in rows.iter().enumerate() {
+        if r.pose.is_some() {
+            frames.entry((r.scene, r.image)).or_default().push(k);
+        }
     }
     let index: BTreeMap<(u32, u32), usize> = list
         .ids
@@ -145,48 +127,227 @@ pub fn run_refine(a: RefineArgs) -> anyhow::Result<()> {
     let device = super::device(&a.device)?.autodiff();
     let mut icc_models = IccModels::default();
     let cfg = RefineConfig::default();
-    let mut out = rows.clone();
+    // Per input row: the refined pose, its instance and its errors against the ground truth.
+    let mut refined: Vec<Option<Refined>> = vec![None; rows.len()];
+    let mut unassigned = 0;
+    let mut image_seconds: BTreeMap<usize, f64> = BTreeMap::new();
     let bar = ProgressBar::new(frames.len() as u64);
-    for ((scene, image), hyps) in &frames {
+    for ((scene, image), members) in &frames {
         let k = *index.get(&(*scene, *image)).ok_or_else(|| {
             anyhow!(
-                "scene {scene} image {image}: not in {}",
+                "scene {scene} image {image}: not in the `{}` split of {}",
+                a.split,
                 a.dataset.display()
             )
         })?;
         let frame = list.read(k, &models).map_err(|e| anyhow!(e))?;
-        let h: Vec<Hypothesis> = hyps.iter().map(|(_, h)| *h).collect();
-        let (poses, warnings) =
-            refine_frame(&frame, &h, &models, &mut icc_models, method, &cfg, &device);
+        // Rows without an instance id (BOP CSV) get the nearest instance of their class.
+        let class_level: Vec<(u32, Pose, f64)> = members
+            .iter()
+            .map(|&m| {
+                (
+                    rows[m].class_id,
+                    rows[m].pose.expect("grouped rows have poses"),
+                    rows[m].score,
+                )
+            })
+            .collect();
+        let assigned = assign_instances(&frame, &class_level);
+        let mut hyps = Vec::new();
+        let mut which = Vec::new();
+        for (&m, guess) in members.iter().zip(assigned) {
+            let Some(instance_id) = rows[m].instance_id.or(guess) else {
+                unassigned += 1;
+                continue;
+            };
+            hyps.push(Hypothesis {
+                instance_id,
+                class_id: rows[m].class_id,
+                pose: rows[m].pose.expect("grouped rows have poses"),
+            });
+            which.push(m);
+        }
+        let t = std::time::Instant::now();
+        let (poses, warnings) = refine_frame(
+            &frame,
+            &hyps,
+            &models,
+            &mut icc_models,
+            method,
+            &cfg,
+            &device,
+        );
+        let seconds = t.elapsed().as_secs_f64();
         for w in warnings {
             println_above(&bar, format!("scene {scene} image {image}: {w}"));
         }
-        for ((row, hyp), pose) in hyps.iter().zip(poses) {
-            let mut v = rows[*row].clone();
-            v["prediction"] = json!(pose_to_rows(&pose));
-            v["method"] = json!(method.name());
-            if let (Some(inst), Some(m)) = (
-                frame.instances.iter().find(|x| x.id == hyp.instance_id),
-                models.get(hyp.class_id),
-            ) {
-                let e = PoseErrors::compute(&m.points, &inst.cad_to_cam, &pose, m.class.symmetric);
-                v["errors"] =
-                    json!({"add": e.add, "add_s": e.add_s, "add_or_add_s": e.add_or_add_s});
-            }
-            out[*row] = v;
+        for ((&m, hyp), pose) in which.iter().zip(&hyps).zip(poses) {
+            let errors = frame
+                .instances
+                .iter()
+                .find(|x| x.id == hyp.instance_id)
+                .zip(models.get(hyp.class_id))
+                .map(|(inst, model)| {
+                    let e = PoseErrors::compute(
+                        &model.points,
+                        &inst.cad_to_cam,
+                        &pose,
+                        model.class.symmetric,
+                    );
+                    json!({"add": e.add, "add_s": e.add_s, "add_or_add_s": e.add_or_add_s})
+                });
+            refined[m] = Some((pose, Some(hyp.instance_id), errors));
+        }
+        for &m in members {
+            image_seconds.insert(m, seconds);
         }
         bar.inc(1);
     }
     bar.finish_and_clear();
-    write_atomic(&a.out, serde_json::to_string_pretty(&out)?.as_bytes()).map_err(|e| anyhow!(e))?;
+    let csv_out = a
+        .out
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
+    let text = if csv_out {
+        // BOP: refined rows (input rows that could not be refined keep their pose), the
+        // refinement's seconds added to the image's time.
+        let out: Vec<BopResult> = rows
+            .iter()
+            .enumerate()
+            .filter_map(|(m, r)| {
+                let pose = refined[m].as_ref().map(|x| x.0).or(r.pose)?;
+                Some(BopResult {
+                    scene_id: r.scene,
+                    im_id: r.image,
+                    obj_id: r.class_id,
+                    score: r.score,
+                    pose,
+                    time: r.time.max(0.0) + image_seconds.get(&m).copied().unwrap_or(0.0),
+                })
+            })
+            .collect();
+        results_csv(&out)
+    } else {
+        let out: Vec<serde_json::Value> = rows
+            .iter()
+            .enumerate()
+            .map(|(m, r)| {
+                let mut v = r.json.clone();
+                v["scene_id"] = json!(r.scene);
+                v["image_id"] = json!(r.image);
+                v["class_id"] = json!(r.class_id);
+                if let Some((pose, id, errors)) = &refined[m] {
+                    v["prediction"] = json!(pose_to_rows(pose));
+                    v["instance_id"] = json!(id);
+                    v["method"] = json!(method.name());
+                    if let Some(e) = errors {
+                        v["errors"] = e.clone();
+                    }
+                }
+                v
+            })
+            .collect();
+        serde_json::to_string_pretty(&out)?
+    };
+    write_atomic(&a.out, text.as_bytes()).map_err(|e| anyhow!(e))?;
     println!(
-        "refined {} poses in {} frames with {}; wrote {}",
+        "refined {} of {} poses in {} frames with {}{}; wrote {}",
+        refined.iter().flatten().count(),
         rows.len(),
         frames.len(),
         method.name(),
+        if unassigned > 0 {
+            format!(
+                " ({unassigned} class-level rows matched no labelled instance of their class \
+                 within {} m, left as they were)",
+                morefusion_infer::refine::MAX_ASSIGN_DISTANCE_M
+            )
+        } else {
+            String::new()
+        },
         a.out.display()
     );
     Ok(())
+}
+
+/// A refined row: pose, instance id, ADD / ADD-S against the ground truth.
+type Refined = (Pose, Option<u16>, Option<serde_json::Value>);
+
+/// One input pose of `refine`: a row of eval's `results.json` or of a BOP results CSV.
+struct PoseRow {
+    scene: u32,
+    image: u32,
+    /// Absent in BOP results: found by [`assign_instances`].
+    instance_id: Option<u16>,
+    class_id: u32,
+    /// Absent for a missed detection of `results.json`.
+    pose: Option<Pose>,
+    score: f64,
+    /// Seconds for the image (BOP), -1 when unknown.
+    time: f64,
+    /// The JSON row as read (kept in the JSON output); `{}` for CSV rows.
+    json: serde_json::Value,
+}
+
+/// Reads `--poses`: a BOP results CSV (by its `.csv` extension) or eval's `results.json`.
+fn read_pose_rows(path: &std::path::Path) -> anyhow::Result<Vec<PoseRow>> {
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("csv"))
+    {
+        return Ok(read_results_csv(path)
+            .map_err(|e| anyhow!(e))?
+            .into_iter()
+            .map(|r| PoseRow {
+                scene: r.scene_id,
+                image: r.im_id,
+                instance_id: None,
+                class_id: r.obj_id,
+                pose: Some(r.pose),
+                score: r.score,
+                time: r.time,
+                json: json!({}),
+            })
+            .collect());
+    }
+    let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
+    let rows: Vec<serde_json::Value> = serde_json::from_str(&text).map_err(|e| {
+        anyhow!(
+            "{}: expected a JSON list of poses (eval's results.json) or a BOP results .csv: {e}",
+            path.display()
+        )
+    })?;
+    rows.into_iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let field = |k: &str| {
+                r[k].as_u64().ok_or_else(|| {
+                    anyhow!("{} row {i}: `{k}` missing or not a number", path.display())
+                })
+            };
+            let pose = match r.get("prediction").filter(|p| !p.is_null()) {
+                None => None,
+                Some(pred) => {
+                    let rows4: [[f64; 4]; 4] = serde_json::from_value(pred.clone())
+                        .map_err(|e| anyhow!("{} row {i}: prediction: {e}", path.display()))?;
+                    Some(
+                        pose_from_rows(&rows4)
+                            .map_err(|e| anyhow!("{} row {i}: {e}", path.display()))?,
+                    )
+                }
+            };
+            Ok(PoseRow {
+                scene: field("scene_id")? as u32,
+                image: field("image_id")? as u32,
+                instance_id: Some(field("instance_id")? as u16),
+                class_id: field("class_id")? as u32,
+                pose,
+                score: r["confidence"].as_f64().unwrap_or(1.0),
+                time: r["image_seconds"].as_f64().unwrap_or(-1.0),
+                json: r,
+            })
+        })
+        .collect()
 }
 
 /// Visibility bins of paper Figure 9.

@@ -386,30 +386,20 @@ pub fn rotation_histogram_plot(results: &[InstanceResult], models: &ModelSet) ->
 
 /// BOP results CSV (`scene_id,im_id,obj_id,score,R,t,time`; R row-major, t in millimetres).
 pub fn bop_csv(results: &[InstanceResult]) -> String {
-    let mut s = String::from("scene_id,im_id,obj_id,score,R,t,time\n");
-    for r in results {
-        let Some(p) = &r.prediction else { continue };
-        let m = p.rotation.to_rotation_matrix();
-        let m = m.matrix();
-        let rot: Vec<String> = (0..3)
-            .flat_map(|i| (0..3).map(move |j| (i, j)))
-            .map(|(i, j)| format!("{:.6}", m[(i, j)]))
-            .collect();
-        let t = p.translation.vector * 1000.0;
-        s.push_str(&format!(
-            "{},{},{},{:.6},{},{:.3} {:.3} {:.3},{:.4}\n",
-            r.scene_id,
-            r.image_id,
-            r.class_id,
-            r.confidence,
-            rot.join(" "),
-            t.x,
-            t.y,
-            t.z,
-            r.image_seconds
-        ));
-    }
-    s
+    let rows: Vec<morefusion_data::bop::BopResult> = results
+        .iter()
+        .filter_map(|r| {
+            r.prediction.map(|pose| morefusion_data::bop::BopResult {
+                scene_id: r.scene_id,
+                im_id: r.image_id,
+                obj_id: r.class_id,
+                score: f64::from(r.confidence),
+                pose,
+                time: r.image_seconds,
+            })
+        })
+        .collect();
+    morefusion_data::bop::results_csv(&rows)
 }
 
 /// Accuracy-threshold curves of ADD(-S) (all instances, and visibility < 0.3) as a chart.
