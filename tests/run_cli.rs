@@ -171,3 +171,104 @@ fn run_tracks_a_sequence_without_camera_poses_by_odometry() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("expected dataset, odometry or auto"));
 }
+
+/// A real-format sequence: a generated scene written in the BOP layout with sensor-like
+/// depth (noise growing with range, holes, flying pixels at depth edges). `run` fuses it,
+/// with the dataset's camera poses and with RGB-D odometry, and spawns its objects within 2 cm.
+#[test]
+fn run_spawns_the_objects_of_a_noisy_bop_sequence_with_and_without_odometry() {
+    use morefusion_data::bop;
+    use morefusion_data::frame::ClutteredYcb;
+    use rand::{RngExt, SeedableRng};
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
+    let frames = 8;
+    common::generate(&tmp.path().join("cy"), 1, frames, 5);
+    let ds = ClutteredYcb::open(&tmp.path().join("cy")).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let mut sensor = Vec::new();
+    let (mut holes, mut flying) = (0usize, 0usize);
+    for f in 0..frames {
+        let mut frame = ds.read_frame(0, f).unwrap();
+        let (w, h) = (frame.width() as usize, frame.height() as usize);
+        let clean = frame.depth.clone();
+        for v in 0..h {
+            for u in 0..w {
+                let i = v * w + u;
+                let z = clean[i];
+                if z <= 0.0 {
+                    continue;
+                }
+                // A pixel at a depth edge (5 cm to its right or lower neighbour) gets a depth
+                // between the two surfaces half the time: a flying pixel.
+                let next = [
+                    (u + 1 < w).then(|| clean[i + 1]),
+                    (v + 1 < h).then(|| clean[i + w]),
+                ];
+                if let Some(n) = next
+                    .into_iter()
+                    .flatten()
+                    .find(|n| *n > 0.0 && (n - z).abs() > 0.05)
+                    && rng.random_range(0.0..1.0) < 0.5
+                {
+                    frame.depth[i] = 0.5 * (z + n);
+                    flying += 1;
+                } else if rng.random_range(0.0..1.0) < 0.03 {
+                    frame.depth[i] = 0.0;
+                    holes += 1;
+                } else {
+                    // About 1.5 mm at 1 m, growing with the square of the range.
+                    frame.depth[i] = z + rng.random_range(-2.5e-3..2.5e-3f32) * z * z;
+                }
+            }
+        }
+        sensor.push(frame);
+    }
+    assert!(
+        holes > 10_000 && flying > 500,
+        "{holes} holes, {flying} flying pixels"
+    );
+    let rows: Vec<(u32, &morefusion_data::frame::Frame)> = sensor
+        .iter()
+        .enumerate()
+        .map(|(f, fr)| (f as u32, fr))
+        .collect();
+    bop::write_scene(&tmp.path().join("bop/test"), 0, &rows).unwrap();
+    for poses in ["dataset", "odometry"] {
+        let out = p(&format!("out-{poses}"));
+        let o = morefusion(&[
+            "run",
+            "--sequence",
+            &p("bop/test/000000"),
+            "--models",
+            "procedural",
+            "--poses",
+            poses,
+            "--out",
+            &out,
+        ]);
+        assert!(o.status.success(), "{poses}: {}", stderr(&o));
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(format!("{out}/summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(summary["frames"], frames as u64);
+        let objects = summary["objects_in_view"].as_u64().unwrap();
+        let spawned: Vec<f64> = summary["spawned_add_or_add_s"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e.as_f64().unwrap())
+            .collect();
+        eprintln!(
+            "{poses}: {} of {objects} objects spawned, ADD(-S) {spawned:?}",
+            spawned.len()
+        );
+        assert!(objects >= 5, "{objects} objects in view");
+        assert!(
+            spawned.len() as u64 + 1 >= objects,
+            "{poses}: {} of {objects} spawned",
+            spawned.len()
+        );
+        assert!(spawned.iter().all(|&e| e < 0.02), "{poses}: {spawned:?}");
+    }
+}

@@ -1,5 +1,6 @@
-//! `morefusion run`: the multi-view system over a sequence (a generated scene folder): fused
-//! map, per-frame poses, spawned CAD models, a reconstruction PLY, overlays and timings.
+//! `morefusion run`: the multi-view system over a sequence (a scene folder of a generated or a
+//! BOP dataset): fused map, per-frame poses, spawned CAD models, a reconstruction PLY, overlays
+//! and timings.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -7,7 +8,8 @@ use std::sync::Arc;
 
 use anyhow::{Context, anyhow};
 use indicatif::{ProgressBar, ProgressStyle};
-use morefusion_data::frame::ClutteredYcb;
+use morefusion_data::bop::Bop;
+use morefusion_data::frame::{ClutteredYcb, Frame};
 use morefusion_data::geometry::{Pose, pose_to_rows};
 use morefusion_data::grids::OccupancyCase;
 use morefusion_data::metrics::{AUC_MAX_THRESHOLD, PoseErrors, vocap_auc};
@@ -22,7 +24,9 @@ use serde_json::json;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// A scene folder of a generated dataset (`<dataset>/<scene>`, frames with camera poses).
+    /// A scene folder of a generated dataset (`<dataset>/<scene>`) or of a BOP split
+    /// (`<root>/<split>/<scene>`, images in id order); camera poses from the dataset where it
+    /// has them, else by RGB-D odometry.
     #[arg(long)]
     sequence: PathBuf,
     /// Exported model (or checkpoint) for the single-view estimates ...
@@ -38,7 +42,8 @@ pub struct Args {
     /// none, icp, icc or icc+icp.
     #[arg(long, default_value = "icc+icp")]
     refine: String,
-    /// Models folder ("procedural"; default: the model's, else the dataset's, else procedural).
+    /// Models folder ("procedural"; default: the model's, else the dataset's (BOP:
+    /// `<root>/models`), else procedural).
     #[arg(long)]
     models: Option<PathBuf>,
     #[arg(long, default_value = "run-out")]
@@ -55,6 +60,90 @@ pub struct Args {
     /// cpu (flex), wgpu or cuda: the network and ICC run there.
     #[arg(long, default_value = "cpu")]
     device: String,
+}
+
+/// The frames of one scene, of a generated dataset or of a BOP split.
+enum Sequence {
+    Cluttered(Box<ClutteredYcb>, u32),
+    /// The dataset, the scene, its image ids in order.
+    Bop(Box<Bop>, u32, Vec<u32>),
+}
+
+impl Sequence {
+    /// Opens the scene folder `seq`: BOP when it holds `scene_gt.json`, else generated.
+    fn open(seq: &Path) -> anyhow::Result<Self> {
+        let scene: u32 = seq
+            .file_name()
+            .and_then(|s| s.to_str())
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(|| {
+                anyhow!(
+                    "{}: expected a scene folder named by its number (e.g. 000005)",
+                    seq.display()
+                )
+            })?;
+        let parent = seq
+            .parent()
+            .ok_or_else(|| anyhow!("{}: not a scene folder", seq.display()))?;
+        if seq.join("scene_gt.json").is_file() {
+            let split = parent
+                .file_name()
+                .and_then(|s| s.to_str())
+                .ok_or_else(|| anyhow!("{}: not in a BOP split folder", seq.display()))?;
+            let root = parent
+                .parent()
+                .ok_or_else(|| anyhow!("{}: not in a BOP dataset", seq.display()))?;
+            let ds = Bop::open(root, split).map_err(|e| anyhow!(e))?;
+            let images: Vec<u32> = ds
+                .frames()
+                .iter()
+                .filter(|(s, _)| *s == scene)
+                .map(|(_, i)| *i)
+                .collect();
+            return Ok(Self::Bop(Box::new(ds), scene, images));
+        }
+        Ok(Self::Cluttered(
+            Box::new(ClutteredYcb::open(parent).map_err(|e| anyhow!(e))?),
+            scene,
+        ))
+    }
+
+    fn len(&self) -> usize {
+        match self {
+            Self::Cluttered(ds, _) => ds.info.frames_per_scene as usize,
+            Self::Bop(_, _, images) => images.len(),
+        }
+    }
+
+    fn read(&self, k: usize) -> Result<Frame, morefusion_data::DataError> {
+        match self {
+            Self::Cluttered(ds, scene) => ds.read_frame(*scene, k as u32),
+            Self::Bop(ds, scene, images) => ds.read_frame(*scene, images[k]),
+        }
+    }
+
+    /// The models the dataset names: a generated dataset's `dataset.json`, a BOP dataset's
+    /// `models/` folder.
+    fn models(&self) -> anyhow::Result<ModelSet> {
+        match self {
+            Self::Cluttered(ds, _) => Ok(match &ds.info.models {
+                morefusion_data::models::ModelSource::Folder { path } => {
+                    ModelSet::load_folder(path)?
+                }
+                morefusion_data::models::ModelSource::Procedural => ModelSet::procedural(),
+            }),
+            Self::Bop(ds, _, _) => {
+                let dir = ds.root.join("models");
+                if !dir.join("models_info.json").is_file() {
+                    anyhow::bail!(
+                        "{}: no BOP models folder (models_info.json); pass --models",
+                        dir.display()
+                    );
+                }
+                Ok(ModelSet::load_folder(&dir)?)
+            }
+        }
+    }
 }
 
 fn write_ply(
@@ -136,20 +225,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .sequence
         .canonicalize()
         .with_context(|| a.sequence.display().to_string())?;
-    let root = seq
-        .parent()
-        .ok_or_else(|| anyhow!("{}: not a scene folder", seq.display()))?;
-    let scene: u32 = seq
-        .file_name()
-        .and_then(|s| s.to_str())
-        .and_then(|s| s.parse().ok())
-        .ok_or_else(|| {
-            anyhow!(
-                "{}: expected a scene folder named by its number (e.g. 000005)",
-                seq.display()
-            )
-        })?;
-    let ds = ClutteredYcb::open(root).map_err(|e| anyhow!(e))?;
+    let ds = Sequence::open(&seq)?;
     super::writable_dir("--out", &a.out)?;
     let file = a
         .model
@@ -160,10 +236,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         (Some(f), m) => f.models(m.as_deref()).map_err(|e| anyhow!(e))?,
         (None, Some(m)) if m.as_os_str() != "procedural" => ModelSet::load_folder(m)?,
         (None, Some(_)) => ModelSet::procedural(),
-        (None, None) => match &ds.info.models {
-            morefusion_data::models::ModelSource::Folder { path } => ModelSet::load_folder(path)?,
-            morefusion_data::models::ModelSource::Procedural => ModelSet::procedural(),
-        },
+        (None, None) => ds.models()?,
     });
     let device = super::device(&a.device)?;
     let predictor = file
@@ -192,7 +265,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let poses_path = a.out.join("poses.jsonl");
     let mut poses_file =
         std::fs::File::create(&poses_path).with_context(|| poses_path.display().to_string())?;
-    let frames = ds.info.frames_per_scene as usize;
+    let frames = ds.len();
     let n = a.max_frames.unwrap_or(frames).min(frames);
     let bar = ProgressBar::new(n as u64);
     bar.set_style(
@@ -211,7 +284,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let mut last_truth: std::collections::HashMap<u16, (u32, Pose, f64)> = Default::default();
     let t0 = std::time::Instant::now();
     for f in 0..n {
-        let frame = match ds.read_frame(scene, f as u32) {
+        let frame = match ds.read(f) {
             Ok(fr) => fr,
             Err(e) => {
                 println_above(&bar, format!("frame {f}: skipped ({e})"));
