@@ -1,4 +1,5 @@
-//! Property test of every reader: random truncations and byte flips of valid files never panic,
+//! Property test of every reader (generated format, BOP JSON / results CSV / PLY, configs, logs,
+//! network files): random truncations and byte flips of valid files never panic,
 //! and, where an integrity check exists (network files), never load as valid.
 
 mod common;
@@ -8,6 +9,7 @@ use std::path::Path;
 
 use burn::tensor::Device;
 use common::{morefusion, stderr};
+use morefusion_data::bop;
 use morefusion_data::format::{DatasetInfo, FrameMeta};
 use morefusion_data::generate::{GenerateOptions, GeneratorConfig, generate};
 use morefusion_data::imageio;
@@ -122,6 +124,73 @@ fn damaged_files_never_panic_and_checked_files_never_load() {
     )
     .unwrap();
     survives("metrics.jsonl", &log, 100, &|p| read_log(p).is_ok());
+
+    // The BOP layout: the generated frame written as a BOP scene; its JSON files, the results
+    // CSV and a PLY model.
+    let frame = morefusion_data::frame::ClutteredYcb::open(&data)
+        .unwrap()
+        .read_frame(0, 0)
+        .unwrap();
+    let bop_root = tmp.path().join("bop");
+    bop::write_scene(&bop_root.join("test"), 0, &[(0, &frame)]).unwrap();
+    let bop_scene = bop_root.join("test/000000");
+    let read_bop = |_: &Path| {
+        bop::Bop::open(&bop_root, "test")
+            .and_then(|b| b.read_frame(0, 0))
+            .is_ok()
+    };
+    for name in ["scene_gt.json", "scene_camera.json", "scene_gt_info.json"] {
+        let file = bop_scene.join(name);
+        let original = std::fs::read(&file).unwrap();
+        // `survives` writes the damaged copy beside the file; the reader reads the real name,
+        // so the damaged bytes are moved into place for each read.
+        survives(name, &file, 80, &|p| {
+            if p != file {
+                std::fs::copy(p, &file).unwrap();
+            }
+            let ok = read_bop(p);
+            std::fs::write(&file, &original).unwrap();
+            ok
+        });
+        let _ = std::fs::remove_file(file.with_file_name(format!("damaged-{name}")));
+    }
+    let csv = tmp.path().join("results.csv");
+    let rows: Vec<bop::BopResult> = frame
+        .instances
+        .iter()
+        .filter(|i| i.class_id > 0)
+        .map(|i| bop::BopResult {
+            scene_id: 0,
+            im_id: 0,
+            obj_id: i.class_id,
+            score: 0.5,
+            pose: i.cad_to_cam,
+            time: 1.0,
+        })
+        .collect();
+    std::fs::write(&csv, bop::results_csv(&rows)).unwrap();
+    survives("results.csv", &csv, 150, &|p| {
+        bop::read_results_csv(p).is_ok()
+    });
+    let ply_dir = tmp.path().join("ply");
+    std::fs::create_dir_all(&ply_dir).unwrap();
+    let ply = ply_dir.join("obj_000001.ply");
+    let cube = ModelSet::procedural().get(1).unwrap().mesh.clone();
+    let mut text = format!(
+        "ply\nformat ascii 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        cube.positions.len(),
+        cube.triangles.len()
+    );
+    for p in &cube.positions {
+        text.push_str(&format!("{} {} {}\n", p.x * 1e3, p.y * 1e3, p.z * 1e3));
+    }
+    for t in &cube.triangles {
+        text.push_str(&format!("3 {} {} {}\n", t[0], t[1], t[2]));
+    }
+    std::fs::write(&ply, text).unwrap();
+    survives("obj_000001.ply", &ply, 80, &|p| {
+        morefusion_data::ply::read_ply_mesh(p, 1e-3).is_ok()
+    });
 
     // Network files: every damaged copy is refused (checksum), none panics.
     let device = Device::flex();
