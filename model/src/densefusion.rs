@@ -13,6 +13,13 @@ use crate::mlp::Mlp;
 use crate::pixel_features::{PixelFeatures, PixelFeaturesConfig};
 use crate::quaternion::RotationRepr;
 
+/// With the coordinate head, DenseFusion\*'s asymmetric poses take the rigid fit's
+/// translation: measured on all 1,176 val instances of the cpu_small runs, ADD(-S) AUC 35.1
+/// against 33.2 with the best point's translation at 1,200 iterations and 44.7 against 42.3 at
+/// 2,400 (its per-point offsets, from a median-centred cloud without the 3D CNN, locate the
+/// centre less well than MoreFusion's).
+pub const TRANSLATION_FROM_FIT: bool = true;
+
 #[derive(Config, Debug)]
 pub struct DenseFusionConfig {
     #[config(default = "PixelFeaturesConfig::new()")]
@@ -115,6 +122,7 @@ impl DenseFusion {
             rotation: out.rotation,
             translation,
             confidence: out.confidence,
+            translation_from_fit: TRANSLATION_FROM_FIT,
             // In units of the grid's half extent (pitch * D / 2, about the object's radius),
             // as MoreFusion's.
             coordinates: out.coordinates.map(|c| {

@@ -22,6 +22,10 @@ pub struct PoseOutput {
     /// With the coordinate head only: each point's predicted position on the CAD model
     /// (object frame, metres), for the rigid fit of [`crate::rigid_fit`]: `[batch, points, 3]`.
     pub coordinates: Option<Tensor<3>>,
+    /// With the coordinate head: whether an asymmetric sample's translation is the rigid
+    /// fit's (DenseFusion\*) or the most confident point's (MoreFusion); each network sets
+    /// the one that measured better for it (see [`PoseOutput::estimates`]).
+    pub translation_from_fit: bool,
 }
 
 impl PoseOutput {
@@ -77,8 +81,9 @@ impl PoseOutput {
     /// Each sample's pose: with the coordinate head, for a sample with `symmetric = 0`, the
     /// rotation of the robust rigid fit of its `points` `[b, p, 3]` to their predicted
     /// coordinates ([`crate::rigid_fit::robust_rigid_fit`]) and the most confident point's
-    /// translation; otherwise (and where the fit is degenerate) the most confident point's
-    /// rotation and translation (paper §3.2.3). `symmetric`: `[b]`.
+    /// translation, or the fit's with [`Self::translation_from_fit`]; otherwise (and where the
+    /// fit is degenerate) the most confident point's rotation and translation (paper §3.2.3).
+    /// `symmetric`: `[b]`.
     pub fn estimates(&self, points: &Tensor<3>, symmetric: &Tensor<1>) -> Vec<PoseEstimate> {
         let host = |x: Tensor<3>| host_f32(x.detach().into_data());
         let (r, t, c) = self.best();
@@ -109,13 +114,15 @@ impl PoseOutput {
                         crate::rigid_fit::robust_rigid_fit(&rows(q), &rows(p))
                     });
                 match fit {
-                    // The fit's rotation with the most confident point's translation: on the
-                    // 1,200-iteration cpu_small checkpoint (every 4th val frame) the fit's own
-                    // translation had a median error of 37 mm against 23 mm for the point's,
-                    // and ADD(-S) AUC 37.7 against 41.1 (README "Training within a CPU budget").
+                    // The fit's rotation; the translation of the most confident point or of
+                    // the fit, as the network chose (README "Training within a CPU budget").
                     Some(fit) => PoseEstimate {
                         rotation: fit.rotation,
-                        translation: vec3(&t, i),
+                        translation: if self.translation_from_fit {
+                            fit.translation
+                        } else {
+                            vec3(&t, i)
+                        },
                         confidence: c[i],
                         fitted: true,
                     },
@@ -288,6 +295,7 @@ mod tests {
                 TensorData::new(coords, [b, p, 3]),
                 &device,
             )),
+            translation_from_fit: false,
         };
         let points = Tensor::<3>::from_data(TensorData::new(points, [b, p, 3]), &device);
         let symmetric = Tensor::<1>::from_data(TensorData::new(vec![0.0f32, 1.0], [2]), &device);
@@ -305,6 +313,15 @@ mod tests {
         assert!((est[1].translation - own_t(19)).norm() < 1e-6);
         // The best point's confidence is reported.
         assert!((est[0].confidence - 0.509).abs() < 1e-6);
+        // With `translation_from_fit` the asymmetric sample takes the fit's translation.
+        let fit_t = PoseOutput {
+            translation_from_fit: true,
+            ..out.clone()
+        }
+        .estimates(&points, &symmetric);
+        assert!((fit_t[0].translation - t).norm() < 1e-5);
+        assert_eq!(fit_t[0].rotation, est[0].rotation);
+        assert!((fit_t[1].translation - own_t(19)).norm() < 1e-6);
         // Without the coordinate head every sample takes the best point's pose.
         let plain = PoseOutput {
             coordinates: None,

@@ -22,6 +22,12 @@ use crate::trilinear::trilinear_sample;
 use crate::voxelize::average_voxelize;
 use burn::tensor::ops::ConvOptions;
 
+/// With the coordinate head, MoreFusion's asymmetric poses take the most confident point's
+/// translation, not the rigid fit's: measured on all 1,176 val instances of the 1,200-iteration
+/// cpu_small run, ADD(-S) AUC 40.1 against 36.7 and a median translation error of 24 against
+/// 38 mm (the fit's translation follows its rotation's errors).
+pub const TRANSLATION_FROM_FIT: bool = false;
+
 /// What the network sees of the target's surroundings.
 #[derive(Config, Debug, Copy, PartialEq)]
 pub enum OccupancyMode {
@@ -216,6 +222,7 @@ impl MoreFusion {
             rotation: out.rotation,
             translation,
             confidence: out.confidence,
+            translation_from_fit: TRANSLATION_FROM_FIT,
             // In units of the grid's half extent (pitch * D / 2, about the object's radius).
             coordinates: out
                 .coordinates

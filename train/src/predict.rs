@@ -232,8 +232,8 @@ pub fn pose_from_rotation(m: &nalgebra::Matrix3<f64>, t: [f64; 3]) -> Pose {
 
 /// The pose of every sample of a network output ([`PoseOutput::estimates`]: the rotation of
 /// the rigid fit of the coordinates where the network has the coordinate head and the class is
-/// asymmetric, else the most confident point's; the translation always the most confident
-/// point's) with its confidence.
+/// asymmetric, else the most confident point's; the translation the most confident point's,
+/// or the fit's where the network sets `translation_from_fit`) with its confidence.
 pub fn output_poses(out: &PoseOutput, batch: &PoseBatch) -> Vec<(Pose, f32)> {
     out.estimates(&batch.points, &batch.symmetric)
         .into_iter()
