@@ -152,7 +152,12 @@ pub fn run_refine(a: RefineArgs) -> anyhow::Result<()> {
                 )
             })
             .collect();
-        let assigned = assign_instances(&frame, &class_level);
+        // Only BOP rows need it: the centroids back-project every labelled instance.
+        let assigned = if members.iter().all(|&m| rows[m].instance_id.is_some()) {
+            vec![None; members.len()]
+        } else {
+            assign_instances(&frame, &class_level)
+        };
         let mut hyps = Vec::new();
         let mut which = Vec::new();
         for (&m, guess) in members.iter().zip(assigned) {
