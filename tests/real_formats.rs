@@ -414,3 +414,95 @@ fn refine_reads_and_writes_bop_results_csv() {
     // The image's time grows by the refinement's.
     assert!(refined.iter().all(|r| r.time > 0.25 && r.score == 0.5));
 }
+
+/// The paper's combined training set (§4.2) through `train`: the BOP copy as the main split,
+/// YCB-Video `train` at every 8th frame (nine copies of the sample as frames 1..=9: frames 1
+/// and 9 kept) and YCB-Video `syn` (`data_syn/`, three copies) drawn with replacement as often
+/// as the part before it has instances.
+#[test]
+fn train_draws_the_combined_set_of_bop_real_and_synthetic_ycb_video_frames() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let models_dir = shared.join("ycb/models");
+    let models = ModelSet::load_folder(&models_dir).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let (ycbv, bop_root, frame) = both_layouts(tmp.path(), &shared, &models);
+    let seq = ycbv.join(format!("data/{SEQ:04}"));
+    let syn = ycbv.join("data_syn");
+    std::fs::create_dir_all(&syn).unwrap();
+    let mut list = String::new();
+    for kind in ["color.png", "depth.png", "label.png", "meta.mat"] {
+        let src = seq.join(format!("{IMAGE:06}-{kind}"));
+        for f in 2..=9 {
+            std::fs::copy(&src, seq.join(format!("{f:06}-{kind}"))).unwrap();
+        }
+        for f in 0..3 {
+            std::fs::copy(&src, syn.join(format!("{f:06}-{kind}"))).unwrap();
+        }
+    }
+    for f in 1..=9 {
+        list.push_str(&format!("{SEQ:04}/{f:06}\n"));
+    }
+    std::fs::write(ycbv.join("image_sets/train.txt"), list).unwrap();
+    let frames = YcbVideo::open(&ycbv).unwrap().image_set("syn").unwrap();
+    assert_eq!(
+        frames,
+        ["data_syn/000000", "data_syn/000001", "data_syn/000002"]
+    );
+    let text = std::fs::read_to_string(common::TINY_CONFIG)
+        .unwrap()
+        .replace("batch = 4", "batch = 2");
+    let y = ycbv.to_str().unwrap();
+    let config = tmp.path().join("combined.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "{text}\n[[data.extra]]\ndataset = \"{y}\"\nsplit = \"train\"\nframe_stride = 8\n\n\
+             [[data.extra]]\ndataset = \"{y}\"\nsplit = \"syn\"\ndraw = \"with_replacement\"\n"
+        ),
+    )
+    .unwrap();
+    let run = tmp.path().join("run");
+    let o = common::morefusion(&[
+        "train",
+        "--config",
+        config.to_str().unwrap(),
+        "--dataset",
+        bop_root.to_str().unwrap(),
+        "--train-split",
+        "test",
+        "--val-split",
+        "test",
+        "--models",
+        models_dir.to_str().unwrap(),
+        "--iterations",
+        "2",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    let err = common::stderr(&o);
+    assert!(o.status.success(), "train: {err}");
+    let n = frame
+        .instances
+        .iter()
+        .filter(|i| i.visibility.unwrap_or(1.0) > 0.0)
+        .count();
+    for line in [
+        format!("combined training set, {} items per epoch:", 5 * n),
+        format!("(test): {n} instances"),
+        format!("(train, every 8th image): {} instances", 2 * n),
+        format!(
+            "(syn): {} draws with replacement from {} instances",
+            2 * n,
+            3 * n
+        ),
+    ] {
+        assert!(err.contains(&line), "missing `{line}` in:\n{err}");
+    }
+    let saved = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    assert!(
+        saved.contains("[[data.extra]]") && saved.contains("frame_stride = 8"),
+        "{saved}"
+    );
+}

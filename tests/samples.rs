@@ -246,6 +246,92 @@ fn bad_frames_give_clear_errors_or_skips() {
     }
 }
 
+/// The authors' YCB-Video "bounded rate" filter: a training instance whose mask is mostly far
+/// from it (here: relabelled pixels in two opposite image corners) has under half its points in
+/// its grid's box and is skipped with `min_in_box = 0.5`, kept without the filter; the clean
+/// instance is kept with it.
+#[test]
+fn the_in_box_filter_skips_instances_whose_points_mostly_lie_outside_their_box() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = small_dataset(tmp.path());
+    let models = ModelSet::procedural();
+    let frame = ds.read_frame(0, 0).unwrap();
+    let cloud = frame.cloud();
+    let (w, h) = (
+        frame.intrinsics.width as usize,
+        frame.intrinsics.height as usize,
+    );
+    let count = |id: u16| {
+        (0..w * h)
+            .filter(|&i| frame.label[i] == id && cloud.points[i].is_some())
+            .count()
+    };
+    // The smallest instance with some 200 points.
+    let k = (0..frame.instances.len())
+        .filter(|&k| count(frame.instances[k].id) >= 200)
+        .min_by_key(|&k| count(frame.instances[k].id))
+        .expect("an instance with 200 points");
+    let id = frame.instances[k].id;
+    let n = count(id);
+    let corner = |u0: usize, v0: usize| -> Vec<usize> {
+        (v0..v0 + 120)
+            .flat_map(|v| (u0..u0 + 160).map(move |u| v * w + u))
+            .filter(|&i| frame.label[i] != id && cloud.points[i].is_some())
+            .take(n)
+            .collect()
+    };
+    let mut bad = frame.clone();
+    for i in corner(0, 0).into_iter().chain(corner(w - 160, h - 120)) {
+        bad.label[i] = id;
+    }
+    let bad_cloud = bad.cloud();
+    let aug = Augmentation {
+        enabled: false,
+        ..Augmentation::default()
+    };
+    let run = |f: &morefusion_data::frame::Frame, c, min_in_box: f64| {
+        let cfg = SampleConfig {
+            min_in_box,
+            min_points: 1,
+            full_grids: false,
+            ..SampleConfig::default()
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let mode = Mode::Train {
+            rng: &mut rng,
+            augmentation: &aug,
+        };
+        extract_sample(f, c, k, &models, &cfg, mode).unwrap()
+    };
+    // The fraction as defined: valid points of the mask in the box around their median.
+    let fraction = |f: &morefusion_data::frame::Frame,
+                    c: &morefusion_data::geometry::OrganizedCloud| {
+        let pts: Vec<[f32; 3]> = (0..w * h)
+            .filter(|&i| f.label[i] == id)
+            .filter_map(|i| c.points[i])
+            .map(|p| [p.x, p.y, p.z])
+            .collect();
+        let grid = morefusion_data::grids::GridFrame::centred(
+            &morefusion_data::sample::median(&pts).unwrap(),
+            models.require(f.instances[k].class_id).unwrap().pitch(),
+            32,
+        );
+        morefusion_data::sample::in_box_fraction(&pts, &grid)
+    };
+    let (clean, dirty) = (fraction(&frame, &cloud), fraction(&bad, &bad_cloud));
+    assert!(clean > 0.95, "clean instance: {clean} in its box");
+    assert!(
+        dirty < 0.45,
+        "relabelled instance: {dirty} in its box ({n} points each)"
+    );
+    match run(&bad, &bad_cloud, 0.5) {
+        Extracted::Skipped(why) => assert!(why.contains("inside its box"), "{why}"),
+        Extracted::Sample(_) => panic!("{dirty} of the points in the box, kept"),
+    }
+    assert!(matches!(run(&bad, &bad_cloud, 0.0), Extracted::Sample(_)));
+    assert!(matches!(run(&frame, &cloud, 0.5), Extracted::Sample(_)));
+}
+
 /// A MATLAB v5 file holding one double array.
 fn mat_with(name: &str, dims: &[i32], data: &[f64]) -> Vec<u8> {
     let mut out = vec![b' '; 116];

@@ -286,9 +286,24 @@ impl YcbVideo {
         })
     }
 
-    /// Frame ids (`<seq>/<frame>`) listed in `image_sets/<name>.txt`.
+    /// Frame ids (`<seq>/<frame>`) listed in `image_sets/<name>.txt`; `syn` (without such a
+    /// file) is every frame of the synthetic `data_syn/` folder, ids `data_syn/<frame>`.
     pub fn image_set(&self, name: &str) -> Result<Vec<String>> {
         let path = self.root.join("image_sets").join(format!("{name}.txt"));
+        if name == SYN_SPLIT && !path.exists() {
+            let dir = self.root.join(SYN_FOLDER);
+            let entries = std::fs::read_dir(&dir).map_err(|e| DataError::io(&dir, e))?;
+            let mut ids: Vec<String> = entries
+                .filter_map(|e| e.ok())
+                .filter_map(|e| {
+                    let name = e.file_name().to_string_lossy().into_owned();
+                    name.strip_suffix("-meta.mat")
+                        .map(|f| format!("{SYN_FOLDER}/{f}"))
+                })
+                .collect();
+            ids.sort();
+            return Ok(ids);
+        }
         let text = std::fs::read_to_string(&path).map_err(|e| DataError::io(&path, e))?;
         Ok(text
             .lines()
@@ -298,11 +313,25 @@ impl YcbVideo {
             .collect())
     }
 
+    /// Path prefix of frame `id`: `data/<seq>/<frame>`, or `data_syn/<frame>` for synthetic ids.
+    pub fn prefix(&self, id: &str) -> PathBuf {
+        if id.starts_with(&format!("{SYN_FOLDER}/")) {
+            self.root.join(id)
+        } else {
+            self.root.join("data").join(id)
+        }
+    }
+
     /// Reads frame `<seq>/<frame>`; see [`read_ycb_video_frame`].
     pub fn read_frame(&self, id: &str, models: Option<&ModelSet>) -> Result<Frame> {
-        read_ycb_video_frame(&self.root.join("data").join(id), models)
+        read_ycb_video_frame(&self.prefix(id), models)
     }
 }
+
+/// The split name of YCB-Video's synthetic frames (the authors' `data_syn`, 80k frames).
+pub const SYN_SPLIT: &str = "syn";
+/// Folder of YCB-Video's synthetic frames.
+pub const SYN_FOLDER: &str = "data_syn";
 
 /// Reads a YCB-Video frame from its path prefix (`.../000001` for `000001-color.png` etc.).
 /// The label image holds class ids, so instance id = class id. With `models`, visibility is

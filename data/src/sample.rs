@@ -25,6 +25,9 @@ pub struct SampleConfig {
     pub points: usize,
     /// Instances with fewer valid points are skipped in training.
     pub min_points: usize,
+    /// Instances with less than this fraction of their valid points inside their grid's box
+    /// are skipped in training (the authors' "bounded rate" filter of YCB-Video, 0.5; 0: off).
+    pub min_in_box: f64,
     /// Voxels per grid side.
     pub grid_dim: usize,
     /// Build the full ground-truth grids (needed by the oracle and `*_full` cases).
@@ -37,10 +40,26 @@ impl Default for SampleConfig {
             crop: 256,
             points: 1000,
             min_points: 50,
+            min_in_box: 0.0,
             grid_dim: 32,
             full_grids: true,
         }
     }
+}
+
+/// Fraction of `points` (camera frame, metres) that fall in a voxel of `grid` (0 for none).
+pub fn in_box_fraction(points: &[[f32; 3]], grid: &GridFrame) -> f64 {
+    if points.is_empty() {
+        return 0.0;
+    }
+    let inside = points
+        .iter()
+        .filter(|p| {
+            grid.voxel_of(&Point3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+                .is_some()
+        })
+        .count();
+    inside as f64 / points.len() as f64
 }
 
 /// The masked crop of one instance.
@@ -310,6 +329,18 @@ pub fn extract_sample(
     }
     let centre = median(&valid).expect("non-empty");
     let grid = GridFrame::centred(&centre, model.pitch(), cfg.grid_dim);
+    if matches!(mode, Mode::Train { .. }) && cfg.min_in_box > 0.0 {
+        let inside = in_box_fraction(&valid, &grid);
+        if inside < cfg.min_in_box {
+            return Ok(Extracted::Skipped(format!(
+                "frame {}: instance {} has {:.0}% of its points inside its box (fewer than {:.0}%)",
+                frame.id,
+                inst.id,
+                100.0 * inside,
+                100.0 * cfg.min_in_box
+            )));
+        }
+    }
     let mut eval_rng = ChaCha8Rng::seed_from_u64(match mode {
         Mode::Train { .. } => 0,
         Mode::Eval => eval_seed(inst.id, &valid),
@@ -386,6 +417,21 @@ mod tests {
         assert_eq!(crop.valid(), 72);
         // Nearest: crop pixel (0, 3) is source (4, 2).
         assert_eq!(crop.pcd[3 * 12].unwrap()[0], (2 * w + 4) as f32);
+    }
+
+    #[test]
+    fn in_box_fraction_counts_points_in_the_grid_cube() {
+        // 4 voxels of 1 cm around the origin: the box is -2..2 cm on each axis.
+        let grid = GridFrame::centred(&Point3::origin(), 0.01, 4);
+        let pts = [
+            [0.0, 0.0, 0.0],
+            [0.019, -0.019, 0.0],
+            [0.021, 0.0, 0.0],
+            [0.0, 0.0, -0.5],
+        ];
+        assert_eq!(in_box_fraction(&pts, &grid), 0.5);
+        assert_eq!(in_box_fraction(&pts[..2], &grid), 1.0);
+        assert_eq!(in_box_fraction(&[], &grid), 0.0);
     }
 
     #[test]

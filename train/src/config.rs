@@ -85,16 +85,98 @@ pub struct DataConfig {
     /// Points sampled per instance (paper 1000).
     #[serde(default = "default_points")]
     pub points: usize,
-    /// Training skips instances with fewer valid points than this. 50 is the authors' filter for
-    /// YCB-Video; for Cluttered YCB they keep every instance with at least one (`1`).
-    #[serde(default = "default_min_points")]
-    pub min_points: usize,
+    /// Training skips instances with fewer valid points than this. Unset: the authors' filter
+    /// for the format (notes §2.1): 1 for Cluttered YCB (every instance with a point), 50 for
+    /// YCB-Video and BOP.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_points: Option<usize>,
+    /// Training skips instances with less than this fraction of their valid points inside their
+    /// voxel grid's box (the authors' "bounded rate", notes §2.1). Unset: 0.5 for YCB-Video and
+    /// BOP, none (0) for Cluttered YCB, as the authors.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_in_box: Option<f64>,
     /// Model points per sample in the loss (notes §2.4: 500).
     #[serde(default = "default_model_points")]
     pub model_points: usize,
     /// Colour and mask augmentation in training.
     #[serde(default = "default_true")]
     pub augment: bool,
+    /// Further training sources, drawn after the main dataset's train split: the paper's
+    /// combined training set (§4.2) as `[[data.extra]]` tables. Validation stays on the main
+    /// dataset.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub extra: Vec<ExtraSource>,
+}
+
+/// How the items of a training source are drawn in each epoch.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DrawPolicy {
+    /// Every instance once per epoch.
+    #[default]
+    All,
+    /// `items` instances drawn uniformly with replacement each epoch (the authors' synthetic
+    /// YCB-Video frames: as many draws as the real training instances, notes §2.1).
+    WithReplacement,
+}
+
+/// One further source of the combined training set (`[[data.extra]]`), e.g. the authors'
+/// YCB-Video `trainreal` (`split = "train"`, `frame_stride = 8`) and synthetic frames
+/// (`split = "trainsyn"`, `draw = "with_replacement"`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExtraSource {
+    /// Dataset root (relative paths are taken from the working directory).
+    pub dataset: PathBuf,
+    /// Layout; unset: detected from the folder.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub format: Option<DatasetFormat>,
+    /// Split (image set for YCB-Video, split folder for BOP).
+    #[serde(default = "default_train_split")]
+    pub split: String,
+    /// Keeps every n-th image of each scene, counting from its first (`(frame_id - 1) % 8 == 0`
+    /// for YCB-Video's 1-based frame ids with 8, the authors' `trainreal`).
+    #[serde(default = "default_stride")]
+    pub frame_stride: usize,
+    /// As `[data] min_points`; unset: the format's default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_points: Option<usize>,
+    /// As `[data] min_in_box`; unset: the format's default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_in_box: Option<f64>,
+    #[serde(default)]
+    pub draw: DrawPolicy,
+    /// `with_replacement`: draws per epoch; unset: as many as the source before it has items.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub items: Option<usize>,
+}
+
+impl DatasetFormat {
+    /// The authors' minimum of valid points per training instance for this format.
+    pub fn default_min_points(self) -> usize {
+        match self {
+            Self::ClutteredYcb => 1,
+            Self::YcbVideo | Self::Bop => 50,
+        }
+    }
+
+    /// The authors' minimum fraction of an instance's points inside its grid box.
+    pub fn default_min_in_box(self) -> f64 {
+        match self {
+            Self::ClutteredYcb => 0.0,
+            Self::YcbVideo | Self::Bop => 0.5,
+        }
+    }
+}
+
+/// Checks a `min_in_box` value of `what`.
+fn check_fraction(what: &str, v: Option<f64>) -> Result<(), String> {
+    match v {
+        Some(f) if !(0.0..=1.0).contains(&f) => Err(format!(
+            "{what} min_in_box = {f}: expected a fraction in 0..=1"
+        )),
+        _ => Ok(()),
+    }
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -186,8 +268,8 @@ fn default_crop() -> usize {
 fn default_points() -> usize {
     1000
 }
-fn default_min_points() -> usize {
-    50
+fn default_stride() -> usize {
+    1
 }
 fn default_model_points() -> usize {
     500
@@ -396,6 +478,25 @@ impl TrainConfig {
                 keys.join(" and ")
             ));
         }
+        check_fraction("[data]", d.min_in_box)?;
+        for (i, x) in d.extra.iter().enumerate() {
+            let what = format!("[[data.extra]] {} ({})", i + 1, x.dataset.display());
+            check_fraction(&what, x.min_in_box)?;
+            if x.frame_stride == 0 {
+                return Err(format!("{what}: frame_stride = 0: expected 1 or more"));
+            }
+            if x.items == Some(0) {
+                return Err(format!(
+                    "{what}: items = 0: expected a positive number of draws"
+                ));
+            }
+            if x.items.is_some() && x.draw == DrawPolicy::All {
+                return Err(format!(
+                    "{what}: items is for draw = \"with_replacement\" (draw = \"all\" takes \
+                     every instance once)"
+                ));
+            }
+        }
         if t.checkpoint_every == 0 {
             return Err("[train] checkpoint_every must be positive".into());
         }
@@ -418,12 +519,24 @@ impl TrainConfig {
         }
     }
 
-    /// Sample extraction settings of this experiment.
+    /// Sample extraction settings of this experiment (the main dataset's training filters).
     pub fn sample_config(&self) -> SampleConfig {
+        self.sample_config_for(self.data.format, self.data.min_points, self.data.min_in_box)
+    }
+
+    /// Sample extraction settings for a training source of `format` with these filters (unset:
+    /// the format's defaults).
+    pub fn sample_config_for(
+        &self,
+        format: DatasetFormat,
+        min_points: Option<usize>,
+        min_in_box: Option<f64>,
+    ) -> SampleConfig {
         SampleConfig {
             crop: self.data.crop,
             points: self.data.points,
-            min_points: self.data.min_points.max(1),
+            min_points: min_points.unwrap_or(format.default_min_points()).max(1),
+            min_in_box: min_in_box.unwrap_or(format.default_min_in_box()),
             ..SampleConfig::default()
         }
     }
@@ -472,6 +585,48 @@ iterations = 3
         assert_eq!(cfg.train.lr, 1e-4);
         let again = TrainConfig::from_toml(&cfg.to_toml(), "again").unwrap();
         assert_eq!(again.to_toml(), cfg.to_toml());
+    }
+
+    #[test]
+    fn combined_sources_parse_with_the_authors_filters_per_format() {
+        let text = format!(
+            "{BASE}\n[[data.extra]]\ndataset = \"ycb\"\nformat = \"ycb_video\"\nframe_stride = 8\n\n\
+             [[data.extra]]\ndataset = \"ycb\"\nformat = \"ycb_video\"\nsplit = \"trainsyn\"\n\
+             draw = \"with_replacement\"\n"
+        );
+        let cfg = TrainConfig::from_toml(&text, "x").unwrap();
+        assert_eq!(cfg.data.extra.len(), 2);
+        assert_eq!(cfg.data.extra[0].frame_stride, 8);
+        assert_eq!(cfg.data.extra[0].split, "train");
+        assert_eq!(cfg.data.extra[1].draw, DrawPolicy::WithReplacement);
+        // Cluttered YCB keeps every instance with a point and has no box filter; YCB-Video
+        // and BOP keep 50 points and half of them in the box (notes §2.1).
+        let main = cfg.sample_config();
+        assert_eq!((main.min_points, main.min_in_box), (1, 0.0));
+        let x = &cfg.data.extra[0];
+        let ycb = cfg.sample_config_for(DatasetFormat::YcbVideo, x.min_points, x.min_in_box);
+        assert_eq!((ycb.min_points, ycb.min_in_box), (50, 0.5));
+        let own = cfg.sample_config_for(DatasetFormat::Bop, Some(10), Some(0.25));
+        assert_eq!((own.min_points, own.min_in_box), (10, 0.25));
+        let again = TrainConfig::from_toml(&cfg.to_toml(), "again").unwrap();
+        assert_eq!(again.data.extra, cfg.data.extra);
+        // An old run's explicit 50 stays 50.
+        let old = TrainConfig::from_toml(
+            &BASE.replace("points = 100", "points = 100\nmin_points = 50"),
+            "x",
+        )
+        .unwrap();
+        assert_eq!(old.sample_config().min_points, 50);
+        for (bad, key) in [
+            ("frame_stride = 8", "frame_stride = 0"),
+            ("frame_stride = 8", "frame_stride = 8\nmin_in_box = 1.5"),
+            ("frame_stride = 8", "frame_stride = 8\nitems = 5"),
+            ("frame_stride = 8", "frame_stride = 8\nstride = 2"),
+        ] {
+            let e = TrainConfig::from_toml(&text.replacen(bad, key, 1), "x").unwrap_err();
+            let name = key.lines().last().unwrap().split(' ').next().unwrap();
+            assert!(e.contains(name), "{key}: {e}");
+        }
     }
 
     #[test]

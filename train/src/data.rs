@@ -98,6 +98,29 @@ impl SampleDataset {
         cfg: DatasetConfig,
         mode: DrawMode,
     ) -> Result<Self, DataError> {
+        Self::build(source, split, None, models, cfg, mode)
+    }
+
+    /// As [`Self::new`] over the frames of `list` only (a generated dataset's split thinned by
+    /// [`crate::source::FrameList::every`] or [`crate::source::FrameList::image_stride`]).
+    pub fn from_list(
+        list: crate::source::FrameList,
+        models: Arc<ModelSet>,
+        cfg: DatasetConfig,
+        mode: DrawMode,
+    ) -> Result<Self, DataError> {
+        let allowed = list.ids.iter().copied().collect();
+        Self::build(list.source, list.split, Some(allowed), models, cfg, mode)
+    }
+
+    fn build(
+        source: FrameSource,
+        split: SplitName,
+        allowed: Option<std::collections::HashSet<(u32, u32)>>,
+        models: Arc<ModelSet>,
+        cfg: DatasetConfig,
+        mode: DrawMode,
+    ) -> Result<Self, DataError> {
         let keep = |class_id: u32| {
             class_id > 0
                 && models.get(class_id).is_some()
@@ -126,6 +149,9 @@ impl SampleDataset {
                     ));
                 }
                 for (s, f) in ds.frames(split)? {
+                    if allowed.as_ref().is_some_and(|a| !a.contains(&(s, f))) {
+                        continue;
+                    }
                     let dir = morefusion_data::format::scene_dir(&ds.root, s);
                     let meta_path = morefusion_data::format::frame_file(&dir, f, "meta.json");
                     let meta = FrameMeta::read(&meta_path)?;
@@ -141,7 +167,10 @@ impl SampleDataset {
             FrameSource::YcbVideo(ds, ids) => {
                 for (i, id) in ids.iter().enumerate() {
                     let meta = morefusion_data::ycb_video::YcbVideoMeta::read(
-                        &ds.root.join("data").join(format!("{id}-meta.mat")),
+                        &ds.prefix(id).with_file_name(format!(
+                            "{}-meta.mat",
+                            id.rsplit('/').next().unwrap_or(id)
+                        )),
                     )?;
                     for (k, &c) in meta.class_ids.iter().enumerate() {
                         if keep(c) {
@@ -201,15 +230,27 @@ impl SampleDataset {
         }
     }
 
+    /// Number of candidate targets.
+    pub fn targets(&self) -> usize {
+        self.index.len()
+    }
+
     /// The flattened item `index`, or why it could not be made.
     pub fn item(&self, index: usize) -> Result<FlatSample, DataError> {
+        self.item_with_stream(index, index as u64)
+    }
+
+    /// Item `index` with the random stream `stream` (augmentation, points, occupancy case):
+    /// [`Self::item`] uses the index itself; draws with replacement give each draw its own.
+    pub fn item_with_stream(&self, index: usize, stream: u64) -> Result<FlatSample, DataError> {
         let seed = scene_seed(
             self.cfg.seed
                 ^ self
                     .epoch
                     .load(Ordering::Relaxed)
-                    .wrapping_mul(0xA24B_AED4_963E_E407),
-            index as u32,
+                    .wrapping_mul(0xA24B_AED4_963E_E407)
+                ^ (stream >> 32).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+            stream as u32,
         );
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let tries = match self.mode {

@@ -128,6 +128,39 @@ impl FrameList {
         self
     }
 
+    /// Keeps every `stride`-th image of each scene, counting from the scene's first image
+    /// id: with YCB-Video's 1-based frame ids and 8, the authors' `trainreal` frames
+    /// `(frame_id - 1) % 8 == 0` (notes §2.1). `stride` 0 is 1.
+    pub fn image_stride(mut self, stride: usize) -> Self {
+        let stride = stride.max(1) as u32;
+        let mut first: std::collections::HashMap<u32, u32> = Default::default();
+        for &(scene, image) in &self.ids {
+            first
+                .entry(scene)
+                .and_modify(|f| *f = (*f).min(image))
+                .or_insert(image);
+        }
+        let keep: Vec<bool> = self
+            .ids
+            .iter()
+            .map(|(scene, image)| (image - first[scene]).is_multiple_of(stride))
+            .collect();
+        fn filter<T>(v: Vec<T>, keep: &[bool]) -> Vec<T> {
+            v.into_iter()
+                .zip(keep)
+                .filter(|(_, k)| **k)
+                .map(|(x, _)| x)
+                .collect()
+        }
+        self.ids = filter(std::mem::take(&mut self.ids), &keep);
+        match &mut self.source {
+            FrameSource::YcbVideo(_, frames) => *frames = filter(std::mem::take(frames), &keep),
+            FrameSource::Bop(_, ids) => ids.clone_from(&self.ids),
+            FrameSource::Cluttered(_) => {}
+        }
+        self
+    }
+
     /// Reads frame `i` of the list.
     pub fn read(&self, i: usize, models: &ModelSet) -> Result<Frame, String> {
         match &self.source {

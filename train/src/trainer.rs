@@ -36,6 +36,7 @@ use crate::data::{DatasetConfig, DrawMode, SampleDataset};
 use crate::data_parallel::{ShardRun, step_gradients};
 use crate::predict::{best_poses, output_poses, pose_from_wxyz};
 use crate::source::open_split;
+use crate::training_set::TrainingSet;
 use burn::data::dataset::Dataset;
 
 /// File names inside a run folder.
@@ -417,7 +418,6 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
     cfg.validate()?;
     let models =
         Arc::new(ModelSet::from_option(cfg.data.models.as_deref()).map_err(|e| e.to_string())?);
-    let train_list = open_split(cfg.data.format, &cfg.data.dataset, &cfg.data.train_split)?;
     let val_list = open_split(cfg.data.format, &cfg.data.dataset, &cfg.data.val_split)?;
     let sample = cfg.sample_config();
     let ds_cfg = DatasetConfig {
@@ -426,24 +426,19 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
         classes: cfg.data.classes.clone(),
         seed: cfg.train.seed,
     };
-    let train_ds = Arc::new(
-        SampleDataset::new(
-            train_list.source,
-            train_list.split,
-            models.clone(),
-            ds_cfg.clone(),
-            DrawMode::Train {
-                augmentation: cfg.augmentation(),
-            },
-        )
-        .map_err(|e| {
-            format!(
-                "{} ({}): {e}",
-                cfg.data.dataset.display(),
-                cfg.data.train_split
-            )
-        })?,
-    );
+    let train_ds = Arc::new(TrainingSet::open(
+        cfg,
+        &models,
+        &DrawMode::Train {
+            augmentation: cfg.augmentation(),
+        },
+    )?);
+    if train_ds.parts().len() > 1 {
+        eprintln!("combined training set, {} items per epoch:", train_ds.len());
+        for line in train_ds.describe() {
+            eprintln!("  {line}");
+        }
+    }
     let case =
         OccupancyCase::from_eval_name(&cfg.train.val_occupancy).map_err(|e| e.to_string())?;
     let val_ds = SampleDataset::new(
