@@ -51,12 +51,22 @@ pub fn detections_from_labels(
         .collect()
 }
 
+/// A map voxel is rendered at a pixel only up to this factor of the pixel's measured depth: the
+/// authors' node ray-casts each object to 1.1 x the measured depth (notes §6.3), so an object
+/// hidden behind a nearer measured surface is not in the view's rendered masks and counts for
+/// neither IoU nor coverage there.
+pub const OCCLUSION_DEPTH_FACTOR: f64 = 1.1;
+
 /// Renders the map's instances into the view: per pixel the nearest instance id (0 = none).
-/// Each occupied voxel is splatted as a square of its projected size with a z-buffer.
+/// Each occupied voxel is splatted as a square of its projected size with a z-buffer. With
+/// `measured` (the view's organized cloud), a voxel is not drawn where it lies beyond
+/// [`OCCLUSION_DEPTH_FACTOR`] x the measured depth; pixels without depth do not cut (the
+/// authors cap them at z = 1 m, a range of their 0.5 m robot camera, not of these views).
 pub fn render_instances(
     map: &MultiInstanceMap,
     intr: &Intrinsics,
     cam_to_world: &Pose,
+    measured: Option<&OrganizedCloud>,
 ) -> Vec<u32> {
     let (w, h) = (intr.width as i64, intr.height as i64);
     let mut depth = vec![f64::INFINITY; (w * h) as usize];
@@ -77,7 +87,10 @@ pub fn render_instances(
             for y in (v - half).max(0)..=(v + half).min(h - 1) {
                 for x in (u - half).max(0)..=(u + half).min(w - 1) {
                     let i = (y * w + x) as usize;
-                    if p.z < depth[i] {
+                    let hidden = measured
+                        .and_then(|m| m.points.get(i).copied().flatten())
+                        .is_some_and(|q| p.z > OCCLUSION_DEPTH_FACTOR * q.z as f64);
+                    if !hidden && p.z < depth[i] {
                         depth[i] = p.z;
                         label[i] = inst.id;
                     }
@@ -137,7 +150,7 @@ pub fn associate(
     pitch_of: impl Fn(u32) -> Option<f64>,
 ) -> Association {
     let (w, h) = (intr.width, intr.height);
-    let rendered = render_instances(map, intr, cam_to_world);
+    let rendered = render_instances(map, intr, cam_to_world, Some(cloud));
     let mut rendered_count: std::collections::HashMap<u32, usize> = Default::default();
     for &l in &rendered {
         if l > 0 {

@@ -101,6 +101,48 @@ fn a_box_view_marks_its_surface_occupied_and_the_space_in_front_free() {
     assert!((0..gf.len()).all(|i| !(g.target[i] && g.free[i])));
 }
 
+/// Association renders the map against the measured depth (notes §6.3): an instance hidden
+/// behind a nearer measured surface is not in the view's rendered masks, so a second object of
+/// its class in front of it, covering its silhouette, is a new instance instead of matching the
+/// hidden one (coverage 1 against the rendering without the depth test).
+#[test]
+fn an_instance_hidden_behind_a_nearer_surface_does_not_take_the_detection_in_front() {
+    use morefusion_infer::association::render_instances;
+    let models = ModelSet::procedural();
+    let a = models.require(3).unwrap();
+    let eye = Point3::new(0.0, -0.3, 0.5);
+    let mut map = MultiInstanceMap::new();
+    let (f1, c1) = view(&[(a, Pose::identity())], eye);
+    assert_eq!(step(&mut map, &f1, &c1, &models), vec![Some(1)]);
+    // A second object of the class, 40% of the way to the camera on the line of sight.
+    let front = Pose::from_parts(
+        Translation3::from(eye.coords * 0.4),
+        UnitQuaternion::identity(),
+    );
+    let (f2, c2) = view(&[(a, Pose::identity()), (a, front)], eye);
+    let hidden = f2.label.iter().filter(|&&l| l == 1).count();
+    assert!(hidden < 50, "the first object shows {hidden} pixels");
+    let cloud = f2.cloud();
+    let count = |r: &[u32]| r.iter().filter(|&&l| l == 1).count();
+    let without = count(&render_instances(&map, &f2.intrinsics, &c2, None));
+    let with = count(&render_instances(&map, &f2.intrinsics, &c2, Some(&cloud)));
+    assert!(
+        without > 1000,
+        "rendered without the depth test: {without} pixels"
+    );
+    assert_eq!(with, 0, "rendered behind the nearer surface");
+    let front_pixels: Vec<usize> = (0..f2.label.len()).filter(|&i| f2.label[i] == 2).collect();
+    let rendered = render_instances(&map, &f2.intrinsics, &c2, None);
+    let covered = front_pixels.iter().filter(|&&i| rendered[i] == 1).count();
+    assert!(
+        covered as f64 > 0.9 * without as f64,
+        "the front object covers {covered} of the {without} pixels of the hidden one"
+    );
+    let ids = step(&mut map, &f2, &c2, &models);
+    assert_eq!(*ids.last().unwrap(), Some(2), "{ids:?}");
+    assert_eq!(map.instances.len(), 2);
+}
+
 #[test]
 fn an_object_keeps_its_id_across_frames_and_a_new_one_gets_a_new_id() {
     let models = ModelSet::procedural();
