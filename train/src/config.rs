@@ -699,11 +699,18 @@ iterations = 3
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
         for name in [
             "cluttered_ycb.toml",
+            "cluttered_ycb_combined.toml",
             "cpu_small.toml",
             "cpu_small_densefusion.toml",
             "test_tiny.toml",
         ] {
-            TrainConfig::read(&dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+            let cfg =
+                TrainConfig::read(&dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+            if name == "cluttered_ycb_combined.toml" {
+                let strides: Vec<usize> = cfg.data.extra.iter().map(|x| x.frame_stride).collect();
+                assert_eq!(strides, [8, 1]);
+                assert_eq!(cfg.data.extra[1].draw, DrawPolicy::WithReplacement);
+            }
         }
     }
 }
