@@ -506,3 +506,85 @@ fn train_draws_the_combined_set_of_bop_real_and_synthetic_ycb_video_frames() {
         "{saved}"
     );
 }
+
+/// `inspect` on both real layouts: the contact sheet of the one frame (colour with axes, depth,
+/// labels at half size), identical for the two layouts; a scene that is not there is an error
+/// naming the scenes that are.
+#[test]
+fn inspect_draws_the_real_frame_in_both_layouts() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let models_dir = shared.join("ycb/models");
+    let models = ModelSet::load_folder(&models_dir).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let (ycbv, bop_root, frame) = both_layouts(tmp.path(), &shared, &models);
+    let mut sheets = Vec::new();
+    for (root, split) in [(&ycbv, "sample"), (&bop_root, "test")] {
+        let out = tmp.path().join(format!("sheet-{split}.png"));
+        let o = common::morefusion(&[
+            "inspect",
+            root.to_str().unwrap(),
+            "--split",
+            split,
+            "--models",
+            models_dir.to_str().unwrap(),
+            "--scene",
+            &SEQ.to_string(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(
+            o.status.success(),
+            "inspect {split}: {}",
+            common::stderr(&o)
+        );
+        let img = image::open(&out).unwrap().to_rgb8();
+        let (w, h) = (frame.width() / 2, frame.height() / 2);
+        assert_eq!(img.dimensions(), (3 * w + 16, h + 8));
+        // The colour tile is the frame's image, 2x2 averaged (axes drawn over part of it).
+        let fw = frame.width();
+        let same = (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .filter(|&(x, y)| {
+                let p = img.get_pixel(4 + x, 4 + y).0;
+                (0..3).all(|c| {
+                    let sum: u32 = [(0, 0), (1, 0), (0, 1), (1, 1)]
+                        .iter()
+                        .map(|(dx, dy)| {
+                            frame.rgb[(((2 * y + dy) * fw + 2 * x + dx) * 3) as usize + c] as u32
+                        })
+                        .sum();
+                    (sum / 4).abs_diff(p[c] as u32) <= 1
+                })
+            })
+            .count();
+        assert!(same as f64 > 0.9 * (w * h) as f64, "{same} of {}", w * h);
+        sheets.push(img);
+    }
+    // The colour tiles with their axes agree (labels differ: class ids in YCB-Video, instance
+    // indices in BOP; depth is quantised differently).
+    let tile = |img: &image::RgbImage| -> Vec<u8> {
+        let (w, h) = (frame.width() / 2, frame.height() / 2);
+        (0..h)
+            .flat_map(|y| (0..w).flat_map(move |x| img.get_pixel(4 + x, 4 + y).0))
+            .collect()
+    };
+    assert!(
+        tile(&sheets[0]) == tile(&sheets[1]),
+        "the colour tiles differ"
+    );
+    let o = common::morefusion(&[
+        "inspect",
+        bop_root.to_str().unwrap(),
+        "--split",
+        "test",
+        "--scene",
+        "7",
+    ]);
+    let err = common::stderr(&o);
+    assert!(
+        !o.status.success() && err.contains("no scene 7") && err.contains("48"),
+        "{err}"
+    );
+}

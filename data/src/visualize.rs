@@ -207,6 +207,44 @@ pub fn scene_contact_sheet(
             label_image(label.width, label.height, &label.data),
         ]);
     }
+    Ok(sheet_of_rows(&rows))
+}
+
+/// The contact sheet of frames of any dataset layout: as [`scene_contact_sheet`], one row per
+/// frame (colour with the ground-truth axes of the instances in view, depth, labels).
+pub fn frames_contact_sheet(
+    frames: &[crate::frame::Frame],
+    axis_length: impl Fn(u32) -> f64,
+) -> Canvas {
+    let rows: Vec<[Canvas; 3]> = frames
+        .iter()
+        .map(|f| {
+            let (w, h) = (f.width(), f.height());
+            let mut c = Canvas {
+                width: w,
+                height: h,
+                rgb: f.rgb.clone(),
+            };
+            for inst in f
+                .instances
+                .iter()
+                .filter(|i| i.class_id > 0 && i.visibility.is_none_or(|v| v > 0.0))
+            {
+                draw_axes(
+                    &mut c,
+                    &f.intrinsics,
+                    &inst.cad_to_cam,
+                    axis_length(inst.class_id),
+                );
+            }
+            [c, depth_image(w, h, &f.depth), label_image(w, h, &f.label)]
+        })
+        .collect();
+    sheet_of_rows(&rows)
+}
+
+/// Rows of (colour, depth, label) images at half size on a white sheet.
+fn sheet_of_rows(rows: &[[Canvas; 3]]) -> Canvas {
     let (tw, th) = rows
         .first()
         .map(|r| (r[0].width / 2, r[0].height / 2))
@@ -227,7 +265,7 @@ pub fn scene_contact_sheet(
             );
         }
     }
-    Ok(sheet)
+    sheet
 }
 
 /// Renders every model of a set alone from two viewpoints (front and back), in a grid with one

@@ -1,20 +1,33 @@
-//! `morefusion inspect`: a contact sheet of a generated scene.
+//! `morefusion inspect`: a contact sheet of a scene of a generated, YCB-Video or BOP dataset.
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
+use anyhow::{Context, anyhow};
 use morefusion_data::format::{DatasetInfo, scene_dir};
 use morefusion_data::models::{ModelSet, ModelSource};
-use morefusion_data::visualize::scene_contact_sheet;
+use morefusion_data::visualize::{frames_contact_sheet, scene_contact_sheet};
+use morefusion_train::config::DatasetFormat;
+use morefusion_train::data::FrameSource;
+use morefusion_train::source::open_split;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Dataset folder (holding dataset.json).
+    /// Dataset folder: a generated dataset (dataset.json), a YCB-Video root or a BOP root.
     dir: PathBuf,
-    /// Scene index.
+    /// cluttered_ycb, ycb_video or bop (default: detected from the folder).
+    #[arg(long)]
+    format: Option<String>,
+    /// YCB-Video image set or BOP split folder (required for those layouts).
+    #[arg(long)]
+    split: Option<String>,
+    /// Object models (YCB-Video: visibility and axis lengths; default: <dir>/models when it
+    /// holds models, else fixed 5 cm axes).
+    #[arg(long)]
+    models: Option<PathBuf>,
+    /// Scene index (YCB-Video: the sequence number; BOP: the scene id).
     #[arg(long, default_value_t = 0)]
     scene: u32,
-    /// Frames to show (default: the first, middle and last).
+    /// Frames to show (image ids; default: the first, middle and last).
     #[arg(long, value_delimiter = ',')]
     frames: Vec<u32>,
     /// Output PNG (default: <dir>/inspect-<scene>.png).
@@ -23,18 +36,110 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let info = DatasetInfo::read(&a.dir.join("dataset.json"))?;
-    // Axis length: 0.4 x the class's bounding-box diagonal when its models can be loaded.
-    let models = match &info.models {
-        ModelSource::Procedural => Some(ModelSet::procedural()),
-        ModelSource::Folder { path } => ModelSet::load_folder(path).ok(),
-    };
+    let format = super::dataset_format(a.format.as_deref(), &a.dir, None)?;
     let out = a
         .out
         .clone()
         .unwrap_or_else(|| a.dir.join(format!("inspect-{:06}.png", a.scene)));
-    let n = write_contact_sheet(&a.dir, &info, a.scene, &a.frames, models.as_ref(), &out)?;
-    println!("wrote {} ({n} frames of scene {})", out.display(), a.scene);
+    super::writable_file("--out", &out)?;
+    if format == DatasetFormat::ClutteredYcb {
+        let info = DatasetInfo::read(&a.dir.join("dataset.json"))?;
+        // Axis length: 0.4 x the class's bounding-box diagonal when its models can be loaded.
+        let models = match (&a.models, &info.models) {
+            (Some(m), _) => Some(ModelSet::load_folder(m)?),
+            (None, ModelSource::Procedural) => Some(ModelSet::procedural()),
+            (None, ModelSource::Folder { path }) => ModelSet::load_folder(path).ok(),
+        };
+        let n = write_contact_sheet(&a.dir, &info, a.scene, &a.frames, models.as_ref(), &out)?;
+        println!("wrote {} ({n} frames of scene {})", out.display(), a.scene);
+        return Ok(());
+    }
+    let split = a.split.as_deref().ok_or_else(|| {
+        anyhow!(
+            "--split is needed for a {} dataset (a YCB-Video image set such as keyframe, or a \
+             BOP split folder such as test)",
+            if format == DatasetFormat::Bop {
+                "BOP"
+            } else {
+                "YCB-Video"
+            }
+        )
+    })?;
+    let models = match &a.models {
+        Some(m) => Some(ModelSet::load_folder(m)?),
+        None => ModelSet::load_folder(&a.dir.join("models")).ok(),
+    };
+    let list = open_split(format, &a.dir, split).map_err(|e| anyhow!(e))?;
+    let in_scene: Vec<usize> = (0..list.len())
+        .filter(|&i| list.ids[i].0 == a.scene)
+        .collect();
+    if in_scene.is_empty() {
+        let mut scenes: Vec<u32> = list.ids.iter().map(|x| x.0).collect();
+        scenes.dedup();
+        anyhow::bail!(
+            "{} ({split}): no scene {} (scenes: {})",
+            a.dir.display(),
+            a.scene,
+            scenes
+                .iter()
+                .map(u32::to_string)
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    let images: Vec<u32> = in_scene.iter().map(|&i| list.ids[i].1).collect();
+    let chosen: Vec<usize> = if a.frames.is_empty() {
+        let mut c = vec![0, in_scene.len() / 2, in_scene.len() - 1];
+        c.dedup();
+        c.into_iter().map(|k| in_scene[k]).collect()
+    } else {
+        a.frames
+            .iter()
+            .map(|f| {
+                images
+                    .iter()
+                    .position(|im| im == f)
+                    .map(|k| in_scene[k])
+                    .ok_or_else(|| {
+                        anyhow!(
+                            "--frames {f}: scene {} of {split} has images {}..={}",
+                            a.scene,
+                            images.first().copied().unwrap_or(0),
+                            images.last().copied().unwrap_or(0)
+                        )
+                    })
+            })
+            .collect::<anyhow::Result<_>>()?
+    };
+    let frames = chosen
+        .iter()
+        .map(|&i| match &list.source {
+            // YCB-Video's visibility needs the models; without them it is unknown.
+            FrameSource::YcbVideo(ds, ids) => ds
+                .read_frame(&ids[i], models.as_ref())
+                .map_err(|e| anyhow!("{e}")),
+            _ => list
+                .read(i, models.as_ref().unwrap_or(&ModelSet::procedural()))
+                .map_err(|e| anyhow!(e)),
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let axis = |class_id: u32| {
+        models
+            .as_ref()
+            .and_then(|m| m.get(class_id))
+            .map(|m| m.diagonal() * 0.4)
+            .unwrap_or(0.05)
+    };
+    let sheet = frames_contact_sheet(&frames, axis);
+    sheet
+        .save_png(&out)
+        .with_context(|| format!("{}: cannot write the contact sheet", out.display()))?;
+    println!(
+        "wrote {} ({} frames of scene {} of {split})",
+        out.display(),
+        frames.len(),
+        a.scene
+    );
     Ok(())
 }
 

@@ -704,8 +704,7 @@ iterations = 3
             "cpu_small_densefusion.toml",
             "test_tiny.toml",
         ] {
-            let cfg =
-                TrainConfig::read(&dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+            let cfg = TrainConfig::read(&dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
             if name == "cluttered_ycb_combined.toml" {
                 let strides: Vec<usize> = cfg.data.extra.iter().map(|x| x.frame_stride).collect();
                 assert_eq!(strides, [8, 1]);
