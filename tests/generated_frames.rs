@@ -67,3 +67,43 @@ fn ycb_mesh_frames_are_consistent() {
     };
     check_scene(&ModelSet::load_folder(&dir).unwrap(), 1);
 }
+
+/// `[trajectory] look_at`: the authors' box of all bodies (bin walls included) moves the
+/// cameras' view directions (the eyes and the pile stay); every optical axis still passes through that box.
+#[test]
+fn the_all_bodies_look_at_box_moves_only_the_cameras() {
+    use morefusion_data::trajectory::LookAtBox;
+    let models = ModelSet::procedural();
+    let mut cfg = GeneratorConfig {
+        frames: 5,
+        ..GeneratorConfig::default()
+    };
+    let (ours, ours_frames) = make_scene(&models, &cfg, 5, 0).unwrap();
+    cfg.trajectory.look_at = LookAtBox::AllBodies;
+    let (theirs, theirs_frames) = make_scene(&models, &cfg, 5, 0).unwrap();
+    let poses = |l: &morefusion_data::scene::SceneLayout| -> Vec<_> {
+        l.objects.iter().map(|o| o.pose).collect()
+    };
+    assert_eq!(poses(&ours), poses(&theirs));
+    let cam = |f: &morefusion_data::generate::Frame| f.meta.cam_to_world.unwrap();
+    assert!(
+        ours_frames
+            .iter()
+            .zip(&theirs_frames)
+            .any(|(a, b)| cam(a).rotation.angle_to(&cam(b).rotation) > 1e-3)
+    );
+    // The bin's outer box: x, y within half its extents, z from 0 to its height.
+    let e = theirs.bin.extents;
+    for f in &theirs_frames {
+        let c = cam(f);
+        let (o, d) = (c.translation.vector, c.rotation * nalgebra::Vector3::z());
+        // Closest approach of the axis to the bin centre lies inside the (slightly grown) box.
+        let centre = nalgebra::Vector3::new(0.0, 0.0, e[2] / 2.0);
+        let t = (centre - o).dot(&d);
+        let p = o + d * t;
+        assert!(
+            p.x.abs() <= e[0] / 2.0 + 0.05 && p.y.abs() <= e[1] / 2.0 + 0.05,
+            "axis passes at {p:?}, bin {e:?}"
+        );
+    }
+}

@@ -25,7 +25,7 @@ use crate::mesh::Aabb;
 use crate::models::ModelSet;
 use crate::render::{Ground, Light, RenderObject, render};
 use crate::scene::{SceneConfig, SceneLayout, generate_scene};
-use crate::trajectory::{TrajectoryConfig, camera_trajectory};
+use crate::trajectory::{LookAtBox, TrajectoryConfig, camera_trajectory};
 
 /// Instance id of the bin in label images; objects are numbered from 2.
 pub const BIN_INSTANCE_ID: u16 = 1;
@@ -103,11 +103,29 @@ pub fn make_scene(
     let bin_mesh = layout.bin.mesh();
     let interior = layout.bin.interior();
     let mut pile: Option<Aabb> = None;
+    let mut grow = |c: Point3<f64>| match &mut pile {
+        Some(b) => b.grow(&c),
+        None => pile = Some(Aabb { min: c, max: c }),
+    };
     for o in &layout.objects {
-        let c = o.pose * models.require(o.class_id)?.aabb().center();
-        match &mut pile {
-            Some(b) => b.grow(&c),
-            None => pile = Some(Aabb { min: c, max: c }),
+        let b = models.require(o.class_id)?.aabb();
+        match cfg.trajectory.look_at {
+            LookAtBox::ObjectCentres => grow(o.pose * b.center()),
+            LookAtBox::AllBodies => {
+                for k in 0..8 {
+                    let corner = Point3::new(
+                        if k & 1 == 0 { b.min.x } else { b.max.x },
+                        if k & 2 == 0 { b.min.y } else { b.max.y },
+                        if k & 4 == 0 { b.min.z } else { b.max.z },
+                    );
+                    grow(o.pose * corner);
+                }
+            }
+        }
+    }
+    if cfg.trajectory.look_at == LookAtBox::AllBodies {
+        for p in &bin_mesh.positions {
+            grow(p.cast());
         }
     }
     let pile = pile.unwrap_or(interior);

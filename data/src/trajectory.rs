@@ -22,6 +22,27 @@ pub struct TrajectoryConfig {
     pub keyframes: usize,
     /// Largest azimuth change between consecutive keyframes, degrees.
     pub max_azimuth_step_deg: f64,
+    /// The box the keyframe look-at points are drawn in.
+    #[serde(skip_serializing_if = "LookAtBox::is_default")]
+    pub look_at: LookAtBox,
+}
+
+/// Where keyframe look-at points are drawn (uniformly in a box).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LookAtBox {
+    /// The box of the objects' centres (ours): every view is aimed into the pile. README
+    /// "Generator: look-at box" has the measured difference.
+    #[default]
+    ObjectCentres,
+    /// The box of all bodies, bin walls and objects' full extents (the authors', notes §4).
+    AllBodies,
+}
+
+impl LookAtBox {
+    fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
 }
 
 impl Default for TrajectoryConfig {
@@ -31,6 +52,7 @@ impl Default for TrajectoryConfig {
             elevation_deg: [45.0, 90.0],
             keyframes: 5,
             max_azimuth_step_deg: 90.0,
+            look_at: LookAtBox::ObjectCentres,
         }
     }
 }
