@@ -293,3 +293,44 @@ fn tiny_densefusion_on_the_gpu_equals_flex() {
         check_network(&name, NetworkConfig::tiny_densefusion(), &gpu);
     }
 }
+
+/// The 2D convolutions of the tiny ResNet stem and blocks through `conv::forward2d`'s path,
+/// run 12 times each on the GPU against flex: a backend whose weight gradient is wrong only
+/// some of the time (seen once in CI: one entry of the stem's `conv1.weight` gradient 0.0503
+/// against 0.0473 in the DenseFusion* test, right in every rerun) fails here on some round.
+#[test]
+fn conv2d_weight_gradients_on_the_gpu_equal_flex_every_time() {
+    use burn::tensor::ops::ConvOptions;
+    use morefusion_model::conv::conv2d;
+    for (choice, gpu) in test_gpu_devices() {
+        // (batch, c_in, c_out, size, kernel, stride, padding): the stem 7x7/2 on the 32-pixel
+        // crop, a 3x3 block conv, a 1x1 projection.
+        for (b, ci, co, n, k, s, p) in [
+            (3, 3, 8, 32, 7, 2, 3),
+            (3, 8, 8, 8, 3, 1, 1),
+            (3, 8, 16, 8, 1, 2, 0),
+        ] {
+            let x = same_random([b, ci, n, n], -1.0, 1.0, 11);
+            let w = same_random([co, ci, k, k], -0.5, 0.5, 12);
+            for round in 0..12 {
+                check_op(
+                    &format!(
+                        "conv2d {ci}->{co} {k}x{k}/{s} at {n} on {}, round {round}",
+                        choice.name()
+                    ),
+                    [x.clone(), w.clone()],
+                    |[x, w]| {
+                        conv2d(
+                            x.clone(),
+                            w.clone(),
+                            None,
+                            ConvOptions::new([s, s], [p, p], [1, 1], 1),
+                        )
+                    },
+                    [true, true],
+                    &gpu,
+                );
+            }
+        }
+    }
+}
