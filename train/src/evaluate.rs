@@ -292,6 +292,10 @@ pub fn table(
 impl Table {
     /// A markdown table (also readable as plain text).
     pub fn markdown(&self) -> String {
+        if self.rows.is_empty() {
+            // No means of nothing (they would print as -0.0 and NaN).
+            return format!("{}\n\nno instances\n", self.title);
+        }
         let mut s = format!(
             "{}\n\n| class | instances | missed | ADD(-S) AUC | ADD-S AUC | ADD AUC | ADD(-S) < 2 cm | rot. err. median (deg) | rot. err. < 15 deg (%) | trans. err. median (mm) | symmetry flips (%) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
             self.title
@@ -586,6 +590,8 @@ mod tests {
         write_outputs(tmp.path(), &results, &models, &t, &occluded).unwrap();
         let md = std::fs::read_to_string(tmp.path().join("table.md")).unwrap();
         assert!(md.contains("| **mean** | 4 | 1 | 83.3 |"), "{md}");
+        assert!(md.contains("occluded\n\nno instances\n"), "{md}");
+        assert!(!md.contains("NaN") && !md.contains("-0.0"), "{md}");
         // (NaN metrics of the empty occluded table are JSON nulls: read as values.)
         let summary: serde_json::Value =
             serde_json::from_slice(&std::fs::read(tmp.path().join("summary.json")).unwrap())
