@@ -50,6 +50,33 @@ fn both_layouts(tmp: &Path, shared: &Path, models: &ModelSet) -> (PathBuf, PathB
     (ycbv, bop_root, frame)
 }
 
+/// `morefusion train` for two iterations of `config` on the BOP copy's `test` split (train =
+/// val), into `run`.
+fn train_two_iterations(
+    config: &Path,
+    bop_root: &Path,
+    models_dir: &Path,
+    run: &Path,
+) -> std::process::Output {
+    common::morefusion(&[
+        "train",
+        "--config",
+        config.to_str().unwrap(),
+        "--dataset",
+        bop_root.to_str().unwrap(),
+        "--train-split",
+        "test",
+        "--val-split",
+        "test",
+        "--models",
+        models_dir.to_str().unwrap(),
+        "--iterations",
+        "2",
+        "--out",
+        run.to_str().unwrap(),
+    ])
+}
+
 /// BOP's models folder for the frame's objects, from the YCB meshes: ASCII PLY in millimetres
 /// and `models_info.json` (the symmetric classes with a continuous symmetry about z).
 fn write_bop_models(dir: &Path, frame: &Frame, models: &ModelSet) {
@@ -239,23 +266,7 @@ fn train_and_eval_run_on_both_real_layouts() {
     assert!(text.contains("batch = 4"));
     std::fs::write(&config, text.replace("batch = 4", "batch = 2")).unwrap();
     let run = tmp.path().join("run");
-    let o = common::morefusion(&[
-        "train",
-        "--config",
-        config.to_str().unwrap(),
-        "--dataset",
-        bop_root.to_str().unwrap(),
-        "--train-split",
-        "test",
-        "--val-split",
-        "test",
-        "--models",
-        models_dir.to_str().unwrap(),
-        "--iterations",
-        "2",
-        "--out",
-        run.to_str().unwrap(),
-    ]);
+    let o = train_two_iterations(&config, &bop_root, &models_dir, &run);
     assert!(o.status.success(), "train: {}", common::stderr(&o));
     let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
     assert!(config.contains("format = \"bop\""), "{config}");
@@ -464,23 +475,7 @@ fn train_draws_the_combined_set_of_bop_real_and_synthetic_ycb_video_frames() {
     )
     .unwrap();
     let run = tmp.path().join("run");
-    let o = common::morefusion(&[
-        "train",
-        "--config",
-        config.to_str().unwrap(),
-        "--dataset",
-        bop_root.to_str().unwrap(),
-        "--train-split",
-        "test",
-        "--val-split",
-        "test",
-        "--models",
-        models_dir.to_str().unwrap(),
-        "--iterations",
-        "2",
-        "--out",
-        run.to_str().unwrap(),
-    ]);
+    let o = train_two_iterations(&config, &bop_root, &models_dir, &run);
     let err = common::stderr(&o);
     assert!(o.status.success(), "train: {err}");
     let n = frame

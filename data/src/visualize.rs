@@ -6,7 +6,7 @@ use std::path::Path;
 use nalgebra::Point3;
 
 use crate::error::Result;
-use crate::format::{self, FrameMeta};
+use crate::format;
 use crate::geometry::{Intrinsics, Pose};
 use crate::imageio;
 
@@ -161,57 +161,8 @@ pub fn draw_axes(canvas: &mut Canvas, intr: &Intrinsics, pose: &Pose, length: f6
     }
 }
 
-/// A contact sheet of frames of one scene: per row colour with pose axes, depth, labels, each
-/// at half resolution.
-pub fn scene_contact_sheet(
-    scene_dir: &Path,
-    frames: &[u32],
-    axis_length: impl Fn(u32) -> f64,
-) -> Result<Canvas> {
-    let mut rows = Vec::new();
-    for &f in frames {
-        let meta_path = format::frame_file(scene_dir, f, "meta.json");
-        let meta = FrameMeta::read(&meta_path)?;
-        let intr = meta
-            .intrinsics()
-            .map_err(|e| crate::error::DataError::format(&meta_path, e.to_string()))?;
-        // Every image at the camera size of the meta: a sheet of mismatched images is an error.
-        let file = |kind: &str| format::frame_file(scene_dir, f, kind);
-        let (w, h) = (intr.width, intr.height);
-        let color = imageio::read_rgb(&file("color.png"))?;
-        crate::frame::same_size(&file("color.png"), &color, w, h, &meta_path)?;
-        let depth = imageio::read_u16(&file("depth.png"))?;
-        crate::frame::same_size(&file("depth.png"), &depth, w, h, &meta_path)?;
-        let label = imageio::read_label(&file("label.png"))?;
-        crate::frame::same_size(&file("label.png"), &label, w, h, &meta_path)?;
-        let mut c = Canvas {
-            width: color.width,
-            height: color.height,
-            rgb: color.data,
-        };
-        for inst in meta
-            .instances
-            .iter()
-            .filter(|i| i.class_id > 0 && i.visibility > 0.0)
-        {
-            draw_axes(&mut c, &intr, &inst.cad_to_cam, axis_length(inst.class_id));
-        }
-        let d: Vec<f32> = depth
-            .data
-            .iter()
-            .map(|&v| (v as f64 / meta.depth_scale) as f32)
-            .collect();
-        rows.push([
-            c,
-            depth_image(depth.width, depth.height, &d),
-            label_image(label.width, label.height, &label.data),
-        ]);
-    }
-    Ok(sheet_of_rows(&rows))
-}
-
-/// The contact sheet of frames of any dataset layout: as [`scene_contact_sheet`], one row per
-/// frame (colour with the ground-truth axes of the instances in view, depth, labels).
+/// A contact sheet of frames (of any dataset layout): one row per frame, colour with the
+/// ground-truth pose axes of the instances in view, depth, labels, each at half resolution.
 pub fn frames_contact_sheet(
     frames: &[crate::frame::Frame],
     axis_length: impl Fn(u32) -> f64,

@@ -4,8 +4,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow};
 use morefusion_data::format::{DatasetInfo, scene_dir};
+use morefusion_data::frame::ClutteredYcb;
 use morefusion_data::models::{ModelSet, ModelSource};
-use morefusion_data::visualize::{frames_contact_sheet, scene_contact_sheet};
+use morefusion_data::visualize::frames_contact_sheet;
 use morefusion_train::config::DatasetFormat;
 use morefusion_train::data::FrameSource;
 use morefusion_train::source::open_split;
@@ -111,6 +112,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             })
             .collect::<anyhow::Result<_>>()?
     };
+    // Only YCB-Video's reader uses the models (visibility); the others take any set.
+    let procedural = models.is_none().then(ModelSet::procedural);
     let frames = chosen
         .iter()
         .map(|&i| match &list.source {
@@ -119,21 +122,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 .read_frame(&ids[i], models.as_ref())
                 .map_err(|e| anyhow!("{e}")),
             _ => list
-                .read(i, models.as_ref().unwrap_or(&ModelSet::procedural()))
+                .read(
+                    i,
+                    models.as_ref().or(procedural.as_ref()).expect("one is set"),
+                )
                 .map_err(|e| anyhow!(e)),
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let axis = |class_id: u32| {
-        models
-            .as_ref()
-            .and_then(|m| m.get(class_id))
-            .map(|m| m.diagonal() * 0.4)
-            .unwrap_or(0.05)
-    };
-    let sheet = frames_contact_sheet(&frames, axis);
-    sheet
-        .save_png(&out)
-        .with_context(|| format!("{}: cannot write the contact sheet", out.display()))?;
+    save_sheet(&frames, models.as_ref(), &out)?;
     println!(
         "wrote {} ({} frames of scene {} of {split})",
         out.display(),
@@ -141,6 +137,24 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         a.scene
     );
     Ok(())
+}
+
+/// Writes the contact sheet of `frames` to `out`; pose axes 0.4 x the class's bounding-box
+/// diagonal when its model is in `models`, else 5 cm.
+fn save_sheet(
+    frames: &[morefusion_data::frame::Frame],
+    models: Option<&ModelSet>,
+    out: &Path,
+) -> anyhow::Result<()> {
+    let axis = |class_id: u32| {
+        models
+            .and_then(|m| m.get(class_id))
+            .map(|m| m.diagonal() * 0.4)
+            .unwrap_or(0.05)
+    };
+    frames_contact_sheet(frames, axis)
+        .save_png(out)
+        .with_context(|| format!("{}: cannot write the contact sheet", out.display()))
 }
 
 /// Writes the contact sheet of `scene` (default frames: first, middle, last); returns the
@@ -172,15 +186,11 @@ pub fn write_contact_sheet(
     if let Some(bad) = frames.iter().find(|&&f| f > last) {
         anyhow::bail!("--frames {bad}: scenes have frames 0..={last}");
     }
-    let axis = |class_id: u32| {
-        models
-            .and_then(|m| m.get(class_id))
-            .map(|m| m.diagonal() * 0.4)
-            .unwrap_or(0.05)
-    };
-    let sheet = scene_contact_sheet(&sdir, &frames, axis)?;
-    sheet
-        .save_png(out)
-        .with_context(|| format!("{}: cannot write the contact sheet", out.display()))?;
+    let ds = ClutteredYcb::open(dir)?;
+    let frames = frames
+        .iter()
+        .map(|&f| ds.read_frame(scene, f))
+        .collect::<Result<Vec<_>, _>>()?;
+    save_sheet(&frames, models, out)?;
     Ok(frames.len())
 }

@@ -103,35 +103,16 @@ impl FrameList {
 
     /// Keeps every `k`-th frame (the first, then `k` further on ...): an evenly spread subset,
     /// e.g. of the training split to tell under-fitting from over-fitting. `k` = 0 is 1.
-    pub fn every(mut self, k: usize) -> Self {
+    pub fn every(self, k: usize) -> Self {
         let k = k.max(1);
-        let keep = |i: usize| i.is_multiple_of(k);
-        self.ids = self
-            .ids
-            .iter()
-            .enumerate()
-            .filter(|(i, _)| keep(*i))
-            .map(|(_, x)| *x)
-            .collect();
-        match &mut self.source {
-            FrameSource::YcbVideo(_, frames) => {
-                *frames = std::mem::take(frames)
-                    .into_iter()
-                    .enumerate()
-                    .filter(|(i, _)| keep(*i))
-                    .map(|(_, x)| x)
-                    .collect();
-            }
-            FrameSource::Bop(_, ids) => ids.clone_from(&self.ids),
-            FrameSource::Cluttered(_) => {}
-        }
-        self
+        let keep: Vec<bool> = (0..self.ids.len()).map(|i| i.is_multiple_of(k)).collect();
+        self.retain(&keep)
     }
 
     /// Keeps every `stride`-th image of each scene, counting from the scene's first image
     /// id: with YCB-Video's 1-based frame ids and 8, the authors' `trainreal` frames
     /// `(frame_id - 1) % 8 == 0` (notes §2.1). `stride` 0 is 1.
-    pub fn image_stride(mut self, stride: usize) -> Self {
+    pub fn image_stride(self, stride: usize) -> Self {
         let stride = stride.max(1) as u32;
         let mut first: std::collections::HashMap<u32, u32> = Default::default();
         for &(scene, image) in &self.ids {
@@ -145,6 +126,11 @@ impl FrameList {
             .iter()
             .map(|(scene, image)| (image - first[scene]).is_multiple_of(stride))
             .collect();
+        self.retain(&keep)
+    }
+
+    /// Keeps the frames whose entry of `keep` is true, in the ids and the source's own list.
+    fn retain(mut self, keep: &[bool]) -> Self {
         fn filter<T>(v: Vec<T>, keep: &[bool]) -> Vec<T> {
             v.into_iter()
                 .zip(keep)
@@ -152,9 +138,9 @@ impl FrameList {
                 .map(|(x, _)| x)
                 .collect()
         }
-        self.ids = filter(std::mem::take(&mut self.ids), &keep);
+        self.ids = filter(std::mem::take(&mut self.ids), keep);
         match &mut self.source {
-            FrameSource::YcbVideo(_, frames) => *frames = filter(std::mem::take(frames), &keep),
+            FrameSource::YcbVideo(_, frames) => *frames = filter(std::mem::take(frames), keep),
             FrameSource::Bop(_, ids) => ids.clone_from(&self.ids),
             FrameSource::Cluttered(_) => {}
         }
