@@ -2,8 +2,8 @@
 
 mod common;
 
-use morefusion_data::generate::{BIN_INSTANCE_ID, GeneratorConfig, make_scene};
 use morefusion_data::models::ModelSet;
+use morefusion_generate::{BIN_INSTANCE_ID, GeneratorConfig, make_scene};
 
 fn check_scene(models: &ModelSet, frames: u32) {
     let cfg = GeneratorConfig {
@@ -85,7 +85,7 @@ fn the_all_bodies_look_at_box_moves_only_the_cameras() {
         l.objects.iter().map(|o| o.pose).collect()
     };
     assert_eq!(poses(&ours), poses(&theirs));
-    let cam = |f: &morefusion_data::generate::Frame| f.meta.cam_to_world.unwrap();
+    let cam = |f: &morefusion_generate::RenderedFrame| f.meta.cam_to_world.unwrap();
     assert!(
         ours_frames
             .iter()

@@ -6,10 +6,10 @@ use std::path::Path;
 
 use morefusion_data::augment::Augmentation;
 use morefusion_data::frame::{ClutteredYcb, SplitName, read_ycb_video_frame};
-use morefusion_data::generate::{GenerateOptions, GeneratorConfig, generate};
 use morefusion_data::grids::{OccupancyCase, occupancy_input};
 use morefusion_data::models::ModelSet;
 use morefusion_data::sample::{Extracted, Mode, SampleConfig, extract_sample};
+use morefusion_generate::{GenerateOptions, GeneratorConfig, generate};
 use rand::SeedableRng;
 
 fn small_dataset(dir: &Path) -> ClutteredYcb {

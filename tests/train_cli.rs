@@ -11,8 +11,8 @@ use morefusion_data::format::FrameMeta;
 use morefusion_data::frame::{Instance, read_loose_frame};
 use morefusion_data::grids::OccupancyCase;
 use morefusion_data::models::ModelSet;
+use morefusion_predict::{Outcome, Predictor};
 use morefusion_train::checkpoint::NetworkFile;
-use morefusion_train::predict::{Outcome, Predictor};
 
 #[test]
 fn train_eval_export_predict_round_trip() {

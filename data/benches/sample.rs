@@ -4,9 +4,9 @@
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use morefusion_data::augment::Augmentation;
 use morefusion_data::frame::ClutteredYcb;
-use morefusion_data::generate::{GenerateOptions, GeneratorConfig, generate};
 use morefusion_data::models::ModelSet;
 use morefusion_data::sample::{Extracted, Mode, SampleConfig, extract_sample};
+use morefusion_generate::{GenerateOptions, GeneratorConfig, generate};
 use rand::SeedableRng;
 use rayon::prelude::*;
 

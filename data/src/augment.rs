@@ -5,7 +5,7 @@
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
-use crate::sample::{Crop, centerize, mask_bbox};
+use crate::crop::{Crop, centerize, mask_bbox};
 
 /// Augmentation settings; defaults are the authors'.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -168,7 +168,7 @@ fn rgb_to_hsv(r: f64, g: f64, b: f64) -> (f64, f64, f64) {
 }
 
 /// HSV (each in [0, 1]) to RGB in [0, 1].
-pub(crate) fn hsv_to_rgb(h: f64, s: f64, v: f64) -> (f64, f64, f64) {
+pub fn hsv_to_rgb(h: f64, s: f64, v: f64) -> (f64, f64, f64) {
     let h6 = h.rem_euclid(1.0) * 6.0;
     let i = h6 as i32 as f64; // h6 in [0, 6)
     let f = h6 - i;

@@ -24,51 +24,7 @@ pub const FORMAT_VERSION: u32 = 1;
 /// Depth PNG units per metre (0.1 mm steps, as YCB-Video's `factor_depth`).
 pub const DEPTH_SCALE: f64 = 10_000.0;
 
-/// Serde helper: a [`Pose`] as a 4x4 row-major matrix, checked to be rigid when read.
-pub mod pose_rows {
-    use super::*;
-    use crate::geometry::{pose_from_rows, pose_to_rows};
-
-    pub fn serialize<S: serde::Serializer>(
-        pose: &Pose,
-        s: S,
-    ) -> std::result::Result<S::Ok, S::Error> {
-        pose_to_rows(pose).serialize(s)
-    }
-
-    pub fn deserialize<'de, D: serde::Deserializer<'de>>(
-        d: D,
-    ) -> std::result::Result<Pose, D::Error> {
-        let rows = <[[f64; 4]; 4]>::deserialize(d)?;
-        pose_from_rows(&rows).map_err(serde::de::Error::custom)
-    }
-}
-
-/// [`pose_rows`] for an optional pose (absent = `None`).
-pub mod optional_pose_rows {
-    use super::*;
-
-    pub fn serialize<S: serde::Serializer>(
-        pose: &Option<Pose>,
-        s: S,
-    ) -> std::result::Result<S::Ok, S::Error> {
-        match pose {
-            Some(p) => pose_rows::serialize(p, s),
-            None => s.serialize_none(),
-        }
-    }
-
-    pub fn deserialize<'de, D: serde::Deserializer<'de>>(
-        d: D,
-    ) -> std::result::Result<Option<Pose>, D::Error> {
-        match Option::<[[f64; 4]; 4]>::deserialize(d)? {
-            Some(rows) => crate::geometry::pose_from_rows(&rows)
-                .map(Some)
-                .map_err(serde::de::Error::custom),
-            None => Ok(None),
-        }
-    }
-}
+pub use crate::geometry::{optional_pose_rows, pose_rows};
 
 /// Train / val scene ids.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -98,7 +54,7 @@ pub struct DatasetInfo {
     pub scenes: u32,
     pub frames_per_scene: u32,
     pub seed: u64,
-    pub generator: crate::generate::GeneratorConfig,
+    pub generator: GeneratorConfig,
     pub split: Split,
 }
 
@@ -308,6 +264,57 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     ));
     std::fs::write(&tmp, bytes).map_err(|e| DataError::io(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
+}
+
+/// Instance id of the bin in label images; objects are numbered from 2.
+pub const BIN_INSTANCE_ID: u16 = 1;
+
+/// Everything that determines the content of a dataset besides the seed and the models.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GeneratorConfig {
+    pub frames: u32,
+    pub camera: Intrinsics,
+    pub scene: crate::scene::SceneConfig,
+    pub trajectory: crate::trajectory::TrajectoryConfig,
+    /// Randomise the light direction and strength per frame.
+    pub random_light: bool,
+    /// Classes to draw from; empty = every class the model set has.
+    pub classes: Vec<u32>,
+}
+
+impl Default for GeneratorConfig {
+    fn default() -> Self {
+        Self {
+            frames: 15,
+            camera: Intrinsics::default(),
+            scene: crate::scene::SceneConfig::default(),
+            trajectory: crate::trajectory::TrajectoryConfig::default(),
+            random_light: true,
+            classes: Vec::new(),
+        }
+    }
+}
+
+impl GeneratorConfig {
+    pub fn validate(&self) -> Result<()> {
+        if self.frames == 0 {
+            return Err(DataError::invalid(
+                "frames = 0: expected at least one frame per scene".to_string(),
+            ));
+        }
+        self.camera.validate()?;
+        self.scene.validate()?;
+        self.trajectory.validate()
+    }
+}
+
+/// Seed of scene `scene` of a dataset with seed `seed` (SplitMix64 of both).
+pub fn scene_seed(seed: u64, scene: u32) -> u64 {
+    let mut z = seed ^ (scene as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
 }
 
 #[cfg(test)]

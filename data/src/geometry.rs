@@ -286,6 +286,51 @@ pub fn look_at(
     pose_from_rt(&r, &eye.coords)
 }
 
+/// Serde helper: a [`Pose`] as a 4x4 row-major matrix, checked to be rigid when read.
+pub mod pose_rows {
+    use super::*;
+
+    pub fn serialize<S: serde::Serializer>(
+        pose: &Pose,
+        s: S,
+    ) -> std::result::Result<S::Ok, S::Error> {
+        pose_to_rows(pose).serialize(s)
+    }
+
+    pub fn deserialize<'de, D: serde::Deserializer<'de>>(
+        d: D,
+    ) -> std::result::Result<Pose, D::Error> {
+        let rows = <[[f64; 4]; 4]>::deserialize(d)?;
+        pose_from_rows(&rows).map_err(serde::de::Error::custom)
+    }
+}
+
+/// [`pose_rows`] for an optional pose (absent = `None`).
+pub mod optional_pose_rows {
+    use super::*;
+
+    pub fn serialize<S: serde::Serializer>(
+        pose: &Option<Pose>,
+        s: S,
+    ) -> std::result::Result<S::Ok, S::Error> {
+        match pose {
+            Some(p) => pose_rows::serialize(p, s),
+            None => s.serialize_none(),
+        }
+    }
+
+    pub fn deserialize<'de, D: serde::Deserializer<'de>>(
+        d: D,
+    ) -> std::result::Result<Option<Pose>, D::Error> {
+        match Option::<[[f64; 4]; 4]>::deserialize(d)? {
+            Some(rows) => pose_from_rows(&rows)
+                .map(Some)
+                .map_err(serde::de::Error::custom),
+            None => Ok(None),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

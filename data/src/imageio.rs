@@ -94,6 +94,18 @@ pub fn read_label(path: &Path) -> Result<Image<u16>> {
     }
 }
 
+/// Reads an image file as an RGB8 texture.
+pub fn load_texture(path: &Path) -> Result<crate::mesh::Texture> {
+    let img = image::open(path)
+        .map_err(|e| DataError::format(path, format!("cannot read texture image: {e}")))?;
+    let rgb = img.to_rgb8();
+    Ok(crate::mesh::Texture {
+        width: rgb.width(),
+        height: rgb.height(),
+        data: rgb.into_raw(),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,23 +1,24 @@
 //! `morefusion-data`: everything of MoreFusion that needs no deep-learning framework.
 //!
 //! Geometry and cameras, object models (YCB-Video folders and the embedded procedural set),
-//! the CPU renderer, physics scenes (rapier3d), camera trajectories, the Cluttered-YCB
-//! generator and its on-disk format, the YCB-Video `meta.mat` reader and the BOP layout.
+//! the CPU renderer, the Cluttered-YCB on-disk format (scene layouts, generator settings) and
+//! readers for it, YCB-Video and BOP, the network's inputs (crops, samples, occupancy grids,
+//! augmentation), the metrics and the error table. The generator itself (physics, camera
+//! paths, rendering scenes to disk) is `morefusion-generate`.
 
 pub mod augment;
 pub mod bop;
+pub mod crop;
 pub mod error;
-pub mod font;
+pub mod error_table;
 pub mod format;
 pub mod frame;
-pub mod generate;
 pub mod geometry;
 pub mod grids;
 pub mod imageio;
 pub mod mesh;
 pub mod metrics;
 pub mod models;
-pub mod plot;
 pub mod ply;
 pub mod primitives;
 pub mod procedural;
@@ -25,8 +26,8 @@ pub mod render;
 pub mod sample;
 pub mod scene;
 pub mod sdf;
+pub mod solid;
 pub mod trajectory;
-pub mod visualize;
 pub mod ycb_video;
 
 pub use error::{DataError, Result};

@@ -87,7 +87,7 @@ pub struct ObjectModel {
     pub points: Vec<Point3<f32>>,
     aabb: Aabb,
     sdf: OnceLock<Option<SignedDistance>>,
-    solid: OnceLock<crate::grids::SolidGrid>,
+    solid: OnceLock<crate::solid::SolidGrid>,
 }
 
 impl ObjectModel {
@@ -152,9 +152,9 @@ impl ObjectModel {
 
     /// The solid as a fine voxel grid in the CAD frame (64 cells along the longest axis), built on
     /// first use: fast inside queries for the "full" occupancy grids.
-    pub fn solid_occupancy(&self) -> &crate::grids::SolidGrid {
+    pub fn solid_occupancy(&self) -> &crate::solid::SolidGrid {
         self.solid
-            .get_or_init(|| crate::grids::SolidGrid::build(self.sdf()))
+            .get_or_init(|| crate::solid::SolidGrid::build(self.sdf()))
     }
 
     /// Signed distance to the surface, metres, positive inside.
@@ -178,7 +178,7 @@ impl ObjectModel {
     }
 
     /// The ICC point set of notes §3.2, as the authors build it: the 64-voxel solid averaged
-    /// per pitch cell ([`crate::grids::SolidGrid::cell_points`]), one point in every cell the
+    /// per pitch cell ([`crate::solid::SolidGrid::cell_points`]), one point in every cell the
     /// solid touches.
     pub fn icc_points(&self) -> Vec<Point3<f32>> {
         self.solid_occupancy().cell_points(self.pitch())
@@ -369,11 +369,6 @@ impl ModelSet {
         )
     }
 
-    /// The embedded default: the 21 procedural classes (see [`crate::procedural`]).
-    pub fn procedural() -> Self {
-        crate::procedural::model_set()
-    }
-
     /// `load_folder(dir)` when a folder is given, else the procedural set.
     pub fn from_option(dir: Option<&Path>) -> Result<Self> {
         match dir {
@@ -559,7 +554,7 @@ pub fn load_obj(path: &Path) -> Result<Mesh> {
         (Ok(mats), Some(id)) => match mats.get(id).and_then(|m| m.diffuse_texture.clone()) {
             Some(tex) => {
                 let tex_path = path.parent().unwrap_or(Path::new(".")).join(tex.trim());
-                load_texture(&tex_path)?
+                crate::imageio::load_texture(&tex_path)?
             }
             None => Texture::solid([180, 180, 180]),
         },
@@ -572,18 +567,6 @@ pub fn load_obj(path: &Path) -> Result<Mesh> {
         _ => Texture::solid([180, 180, 180]),
     };
     Ok(Mesh::new(positions, uvs, triangles, Arc::new(texture)))
-}
-
-/// Reads an image file as an RGB8 texture.
-pub fn load_texture(path: &Path) -> Result<Texture> {
-    let img = image::open(path)
-        .map_err(|e| DataError::format(path, format!("cannot read texture image: {e}")))?;
-    let rgb = img.to_rgb8();
-    Ok(Texture {
-        width: rgb.width(),
-        height: rgb.height(),
-        data: rgb.into_raw(),
-    })
 }
 
 /// Reads a whitespace-separated `x y z` per line point file.

@@ -13,8 +13,8 @@ use ply_rs_bw::parser::Parser;
 use ply_rs_bw::ply::{DefaultElement, Property};
 
 use crate::error::{DataError, Result};
+use crate::imageio::load_texture;
 use crate::mesh::{Mesh, Texture};
-use crate::models::load_texture;
 
 /// Grey of a model without texture or vertex colours.
 const UNTEXTURED_GREY: [u8; 3] = [180, 180, 180];

@@ -548,6 +548,13 @@ pub fn model(id: u32) -> ObjectModel {
 }
 
 /// All 21 procedural classes.
+impl ModelSet {
+    /// The embedded default: the 21 procedural classes of this module.
+    pub fn procedural() -> Self {
+        model_set()
+    }
+}
+
 pub fn model_set() -> ModelSet {
     use rayon::prelude::*;
     let models: Vec<ObjectModel> = (1..=21).into_par_iter().map(model).collect();

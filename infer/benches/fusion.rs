@@ -2,9 +2,9 @@
 //! 30 ms on one core, faster than OctoMap's insertPointCloud), and the four-state grid query.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use morefusion_data::generate::{GeneratorConfig, make_scene};
 use morefusion_data::geometry::{Intrinsics, OrganizedCloud};
 use morefusion_data::models::{GRID_DIM, ModelSet};
+use morefusion_generate::{GeneratorConfig, make_scene};
 use morefusion_infer::fusion::MultiInstanceMap;
 
 fn bench(c: &mut Criterion) {

@@ -246,8 +246,8 @@ pub fn icp(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use morefusion_data::generate::{GeneratorConfig, make_scene};
     use morefusion_data::models::ModelSet;
+    use morefusion_generate::{GeneratorConfig, make_scene};
 
     /// ADD of a pose against the truth on the model's evaluation points, metres.
     fn add(model: &[Point3<f64>], a: &Pose, b: &Pose) -> f64 {

@@ -12,7 +12,7 @@ use morefusion_data::frame::Frame;
 use morefusion_data::geometry::Pose;
 use morefusion_data::grids::{GridFrame, ObservedGrids};
 use morefusion_data::models::{GRID_DIM, ModelSet};
-use morefusion_train::predict::Predictor;
+use morefusion_predict::Predictor;
 use nalgebra::Point3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -139,7 +139,7 @@ impl<'a> Pipeline<'a> {
     /// voxels inside spawned objects other than `id` count as other objects' space.
     fn map_grids(&self, id: u32, gf: &GridFrame, cam_to_world: &Pose) -> ObservedGrids {
         // World -> CAD of every spawned object, once per query rather than once per voxel.
-        let spawned: Vec<(u32, &morefusion_data::grids::SolidGrid, Pose)> = self
+        let spawned: Vec<(u32, &morefusion_data::solid::SolidGrid, Pose)> = self
             .map
             .instances
             .iter()

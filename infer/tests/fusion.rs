@@ -3,10 +3,10 @@
 mod common;
 
 use morefusion_data::frame::{ClutteredYcb, Frame};
-use morefusion_data::generate::{GenerateOptions, GeneratorConfig, generate};
 use morefusion_data::geometry::Pose;
 use morefusion_data::metrics::PoseErrors;
 use morefusion_data::models::{GRID_DIM, ModelSet};
+use morefusion_generate::{GenerateOptions, GeneratorConfig, generate};
 use morefusion_infer::association::{associate, detections_from_labels};
 use morefusion_infer::fusion::MultiInstanceMap;
 use morefusion_infer::pipeline::{Pipeline, PipelineConfig, PoseSource};

@@ -1,8 +1,8 @@
 //! RGB-D odometry on generated sequences: drift against the true camera path.
 
-use morefusion_data::generate::{GeneratorConfig, make_scene};
 use morefusion_data::geometry::{OrganizedCloud, Pose};
 use morefusion_data::models::ModelSet;
+use morefusion_generate::{GeneratorConfig, make_scene};
 use morefusion_infer::odometry::{Odometry, OdometryConfig, TrajectoryErrors};
 use rand::{RngExt, SeedableRng};
 

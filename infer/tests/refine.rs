@@ -4,10 +4,10 @@ mod common;
 
 use burn::tensor::Device;
 use morefusion_data::frame::ClutteredYcb;
-use morefusion_data::generate::{GenerateOptions, GeneratorConfig, generate};
 use morefusion_data::geometry::Pose;
 use morefusion_data::metrics::add;
 use morefusion_data::models::ModelSet;
+use morefusion_generate::{GenerateOptions, GeneratorConfig, generate};
 use morefusion_infer::refine::{Hypothesis, IccModels, Method, RefineConfig, refine_frame};
 use nalgebra::{Translation3, Unit, UnitQuaternion, Vector3};
 

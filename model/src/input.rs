@@ -1,7 +1,6 @@
 //! The network's batched input and ground truth, as Burn tensors.
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
-use morefusion_data::sample::Sample;
 
 /// ImageNet normalisation of the RGB crop (notes §1.2), in RGB order.
 pub const RGB_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
@@ -36,7 +35,8 @@ pub struct PoseBatch {
     pub symmetric: Tensor<1>,
 }
 
-/// One sample turned into flat arrays, before stacking.
+/// One sample turned into flat arrays, before stacking (made from a dataset sample by
+/// `morefusion_predict::flat_sample`).
 #[derive(Debug, Clone)]
 pub struct FlatSample {
     pub rgb: Vec<f32>,
@@ -50,49 +50,6 @@ pub struct FlatSample {
     pub translation: [f32; 3],
     pub model_points: Vec<f32>,
     pub symmetric: f32,
-}
-
-impl FlatSample {
-    /// Flattens a sample; `occupancy` is `[self, other, free]` grids (unknown is derived) and
-    /// `model_points` the CAD points for the loss.
-    pub fn new(
-        s: &Sample,
-        occupancy: [&[bool]; 3],
-        model_points: &[[f32; 3]],
-        symmetric: bool,
-    ) -> Self {
-        let n = s.crop.size * s.crop.size;
-        let mut rgb = vec![0f32; 3 * n];
-        for c in 0..3 {
-            for i in 0..n {
-                rgb[c * n + i] = (s.crop.rgb[i * 3 + c] as f32 / 255.0 - RGB_MEAN[c]) / RGB_STD[c];
-            }
-        }
-        let g = occupancy[0].len();
-        let mut occ = vec![0f32; OCCUPANCY_CHANNELS * g];
-        for i in 0..g {
-            let (a, b, c) = (occupancy[0][i], occupancy[1][i], occupancy[2][i]);
-            occ[i] = a as u8 as f32;
-            occ[g + i] = b as u8 as f32;
-            occ[2 * g + i] = c as u8 as f32;
-            occ[3 * g + i] = (!(a || b || c)) as u8 as f32;
-        }
-        let q = morefusion_data::geometry::quat_to_wxyz(&s.pose.rotation);
-        let t = s.pose.translation.vector;
-        Self {
-            rgb,
-            pixels: s.pixels.iter().map(|&p| p as i64).collect(),
-            points: s.points.iter().flatten().copied().collect(),
-            origin: s.grid.origin.map(|v| v as f32),
-            pitch: s.grid.pitch as f32,
-            class_id: s.class_id as i64,
-            occupancy: occ,
-            quaternion: q.map(|v| v as f32),
-            translation: [t.x as f32, t.y as f32, t.z as f32],
-            model_points: model_points.iter().flatten().copied().collect(),
-            symmetric: symmetric as u8 as f32,
-        }
-    }
 }
 
 impl PoseBatch {

@@ -100,7 +100,9 @@ mod tests {
         let device = Device::flex();
         let q = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.7)
             * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -1.2);
-        let w = morefusion_data::geometry::quat_to_wxyz(&q);
+        let c = q.quaternion().coords; // (i, j, k, w), written w-first with w >= 0
+        let sign = if c.w < 0.0 { -1.0 } else { 1.0 };
+        let w = [sign * c.w, sign * c.x, sign * c.y, sign * c.z];
         let t = Tensor::<2>::from_data(
             TensorData::new(
                 vec![

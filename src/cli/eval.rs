@@ -5,9 +5,9 @@ use std::sync::Arc;
 
 use anyhow::anyhow;
 use morefusion_data::grids::OccupancyCase;
+use morefusion_predict::Predictor;
 use morefusion_train::checkpoint::NetworkFile;
 use morefusion_train::evaluate::{OCCLUDED_VISIBILITY, evaluate, table, write_outputs};
-use morefusion_train::predict::Predictor;
 use morefusion_train::source::open_split;
 
 #[derive(Debug, clap::Args)]

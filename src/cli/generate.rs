@@ -5,8 +5,8 @@ use std::time::Duration;
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
-use morefusion_data::generate::{GenerateOptions, GeneratorConfig, generate};
 use morefusion_data::models::ModelSet;
+use morefusion_generate::{GenerateOptions, GeneratorConfig, generate};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -124,7 +124,7 @@ mod tests {
         ))
         .unwrap();
         let cfg = super::toml_config(&text).unwrap();
-        assert_eq!(cfg, morefusion_data::generate::GeneratorConfig::default());
+        assert_eq!(cfg, morefusion_generate::GeneratorConfig::default());
         assert!(
             super::toml_config("frames = 3\nbogus = 1\n")
                 .unwrap_err()

@@ -6,10 +6,10 @@ use anyhow::{Context, anyhow};
 use morefusion_data::format::{DatasetInfo, scene_dir};
 use morefusion_data::frame::ClutteredYcb;
 use morefusion_data::models::{ModelSet, ModelSource};
-use morefusion_data::visualize::frames_contact_sheet;
 use morefusion_train::config::DatasetFormat;
 use morefusion_train::data::FrameSource;
 use morefusion_train::source::open_split;
+use morefusion_viz::visualize::frames_contact_sheet;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use morefusion_data::frame::ClutteredYcb;
 use morefusion_data::models::{ModelSet, ModelSource};
 use morefusion_data::sample::{Extracted, Mode, SampleConfig, extract_sample};
-use morefusion_data::visualize::sample_sheet;
+use morefusion_viz::visualize::sample_sheet;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

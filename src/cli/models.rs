@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use morefusion_data::models::ModelSet;
-use morefusion_data::visualize::models_sheet;
+use morefusion_viz::visualize::models_sheet;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

@@ -3,8 +3,8 @@
 use std::path::PathBuf;
 
 use anyhow::anyhow;
-use morefusion_data::plot::{LinePlot, PALETTE, Series};
 use morefusion_train::trainer::{LogRow, METRICS, read_log};
+use morefusion_viz::plot::{LinePlot, PALETTE, Series};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

@@ -11,10 +11,10 @@ use morefusion_data::geometry::{Intrinsics, pose_to_rows, quat_to_wxyz};
 use morefusion_data::grids::OccupancyCase;
 use morefusion_data::metrics::PoseErrors;
 use morefusion_data::models::ModelSet;
-use morefusion_data::visualize::{label_color, pose_overlay};
+use morefusion_predict::{Outcome, Predictor};
 use morefusion_train::checkpoint::NetworkFile;
-use morefusion_train::predict::{Outcome, Predictor};
 use morefusion_train::source::open_split;
+use morefusion_viz::visualize::{label_color, pose_overlay};
 use serde_json::json;
 
 #[derive(Debug, clap::Args)]

@@ -8,19 +8,20 @@ use std::sync::Arc;
 use anyhow::{Context, anyhow};
 use indicatif::{ProgressBar, ProgressStyle};
 use morefusion_data::bop::{BopResult, read_results_csv, results_csv};
+use morefusion_data::error_table::ErrorTable;
 use morefusion_data::geometry::Pose;
 use morefusion_data::geometry::{pose_from_rows, pose_to_rows};
 use morefusion_data::grids::OccupancyCase;
-use morefusion_data::metrics::{AUC_MAX_THRESHOLD, PoseErrors, vocap_auc};
+use morefusion_data::metrics::PoseErrors;
 use morefusion_data::models::ModelSet;
-use morefusion_data::plot::{LinePlot, PALETTE, Series};
 use morefusion_infer::refine::{
     Hypothesis, IccModels, Method, RefineConfig, assign_instances, perturb, refine_frame,
 };
+use morefusion_predict::Outcome;
 use morefusion_train::checkpoint::{NetworkFile, write_atomic};
-use morefusion_train::predict::Outcome;
 use morefusion_train::source::open_split;
 use morefusion_train::trainer::println_above;
+use morefusion_viz::plot::{LinePlot, PALETTE, Series};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
@@ -391,10 +392,8 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
     };
     let mut rng = ChaCha8Rng::seed_from_u64(a.seed);
     let n = a.max_frames.unwrap_or(usize::MAX).min(list.len());
-    // errors[method][bin] (and the last bin index BINS = all).
-    let mut errors = vec![vec![Vec::<f64>::new(); BINS + 1]; Method::ALL.len()];
-    // Plain ADD (metres) of every instance, per method.
-    let mut adds = vec![Vec::<f64>::new(); Method::ALL.len()];
+    // The errors of every instance, per method (visibility unknown: 1).
+    let mut errors = vec![ErrorTable::new(); Method::ALL.len()];
     let mut seconds = vec![0.0; Method::ALL.len()];
     let bar = ProgressBar::new(n as u64);
     bar.set_style(
@@ -463,12 +462,7 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
                     .expect("a target");
                 let m = models.require(h.class_id)?;
                 let pe = PoseErrors::compute(&m.points, &inst.cad_to_cam, pose, m.class.symmetric);
-                adds[mi].push(pe.add);
-                let e = pe.add_or_add_s;
-                let vis = inst.visibility.unwrap_or(1.0);
-                let bin = ((vis * BINS as f64) as usize).min(BINS - 1);
-                errors[mi][bin].push(e);
-                errors[mi][BINS].push(e);
+                errors[mi].push(h.class_id, inst.visibility.unwrap_or(1.0), Some(pe));
             }
         }
         bar.inc(1);
@@ -515,7 +509,15 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
         } else {
             (b as f64 / BINS as f64, (b + 1) as f64 / BINS as f64)
         };
-        let count = errors[0][b].len();
+        // Pooled over the instances of the bin (all of them for the last row).
+        let group = |t: &ErrorTable| {
+            if b == BINS {
+                t.clone()
+            } else {
+                t.visibility_bin(b, BINS)
+            }
+        };
+        let count = group(&errors[0]).len();
         let label = if b == BINS {
             "all".to_string()
         } else {
@@ -524,7 +526,7 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
         md.push_str(&format!("| {label} | {count} |"));
         csv.push_str(&format!("{lo},{hi},{count}"));
         for (mi, s) in series.iter_mut().enumerate() {
-            let auc = 100.0 * vocap_auc(&errors[mi][b], AUC_MAX_THRESHOLD);
+            let auc = group(&errors[mi]).summary().auc_add_or_add_s;
             md.push_str(&format!(" {auc:.1} |"));
             csv.push_str(&format!(",{auc:.3}"));
             if b < BINS && count > 0 {
@@ -544,13 +546,18 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
     }
     md.push('\n');
     let mean_mm = |v: &[f64]| 1e3 * v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let adds: Vec<Vec<f64>> = errors.iter().map(|t| t.distances(|e| e.add)).collect();
+    let add_or_add_s: Vec<Vec<f64>> = errors
+        .iter()
+        .map(|t| t.distances(|e| e.add_or_add_s))
+        .collect();
     md.push_str("Mean ADD / ADD(-S), mm:");
     for (mi, m) in Method::ALL.iter().enumerate() {
         md.push_str(&format!(
             " {} {:.1} / {:.1};",
             m.name(),
             mean_mm(&adds[mi]),
-            mean_mm(&errors[mi][BINS])
+            mean_mm(&add_or_add_s[mi])
         ));
     }
     md.push('\n');
@@ -561,10 +568,10 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
         "hypotheses": source,
         "methods": Method::ALL.iter().enumerate().map(|(mi, m)| json!({
             "method": m.name(),
-            "instances": errors[mi][BINS].len(),
-            "auc": 100.0 * vocap_auc(&errors[mi][BINS], AUC_MAX_THRESHOLD),
+            "instances": errors[mi].len(),
+            "auc": errors[mi].summary().auc_add_or_add_s,
             "mean_add_mm": mean_mm(&adds[mi]),
-            "mean_add_or_add_s_mm": mean_mm(&errors[mi][BINS]),
+            "mean_add_or_add_s_mm": mean_mm(&add_or_add_s[mi]),
             "seconds_per_frame": seconds[mi] / n.max(1) as f64,
         })).collect::<Vec<_>>(),
     });

@@ -9,17 +9,18 @@ use std::sync::Arc;
 use anyhow::{Context, anyhow};
 use indicatif::{ProgressBar, ProgressStyle};
 use morefusion_data::bop::Bop;
+use morefusion_data::error_table::ErrorTable;
 use morefusion_data::frame::{ClutteredYcb, Frame};
 use morefusion_data::geometry::{Pose, pose_to_rows};
 use morefusion_data::grids::OccupancyCase;
-use morefusion_data::metrics::{AUC_MAX_THRESHOLD, PoseErrors, vocap_auc};
+use morefusion_data::metrics::PoseErrors;
 use morefusion_data::models::ModelSet;
-use morefusion_data::visualize::{label_color, pose_overlay};
 use morefusion_infer::odometry::{Odometry, OdometryConfig, TrajectoryErrors, tum_trajectory};
 use morefusion_infer::pipeline::{Pipeline, PipelineConfig, PoseSource, STAGES};
 use morefusion_infer::refine::Method;
 use morefusion_train::checkpoint::{NetworkFile, write_atomic};
 use morefusion_train::trainer::println_above;
+use morefusion_viz::visualize::{label_color, pose_overlay};
 use serde_json::json;
 
 #[derive(Debug, clap::Args)]
@@ -280,7 +281,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     // (frame, estimated T_cam2world, the dataset's when it has one).
     let mut trajectory: Vec<(usize, Pose, Option<Pose>)> = Vec::new();
     let mut done = 0usize;
-    let mut single_view: Vec<(u32, f64)> = Vec::new(); // (class, ADD(-S)) of every hypothesis
+    // The errors of every single-view hypothesis.
+    let mut single_view = ErrorTable::new();
     let mut last_truth: std::collections::HashMap<u16, (u32, Pose, f64)> = Default::default();
     let t0 = std::time::Instant::now();
     for f in 0..n {
@@ -365,7 +367,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                     &o.world_pose,
                     m.class.symmetric,
                 );
-                single_view.push((o.class_id, e.add_or_add_s));
+                single_view.push(o.class_id, inst.visibility.unwrap_or(f64::NAN), Some(e));
             }
         }
         let line = serde_json::to_string(&json!({
@@ -452,13 +454,13 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         &background,
     )?;
     // Evaluation: final spawned poses against the truth, and every single-view hypothesis.
-    let mut multi = Vec::new();
+    let mut multi = ErrorTable::new();
     let mut rows = Vec::new();
     for (id, class_id, pose) in &spawned {
         let label = pipe.last_label.get(id).copied().unwrap_or(0);
         if let (Some((_, truth, vis)), Some(m)) = (last_truth.get(&label), models.get(*class_id)) {
             let e = PoseErrors::compute(&m.points, truth, pose, m.class.symmetric);
-            multi.push(e.add_or_add_s);
+            multi.push(*class_id, *vis, Some(e));
             rows.push(format!(
                 "| {id} | {:02} {} | {vis:.2} | {:.1} |",
                 class_id,
@@ -468,7 +470,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
     }
     let objects = last_truth.values().filter(|(_, _, v)| *v > 0.0).count();
-    let sv: Vec<f64> = single_view.iter().map(|(_, e)| *e).collect();
     println!("\n| map id | class | visibility (last frame) | ADD(-S) mm |\n|---:|---|---:|---:|");
     for r in &rows {
         println!("{r}");
@@ -479,12 +480,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         pipe.map.instances.len(),
         spawned.len()
     );
+    let (spawned_summary, single_summary) = (multi.summary(), single_view.summary());
     println!(
-        "ADD(-S) AUC: spawned (multi-view) {:.1} over {} objects; single-view hypotheses {:.1} over {}",
-        100.0 * vocap_auc(&multi, AUC_MAX_THRESHOLD),
-        multi.len(),
-        100.0 * vocap_auc(&sv, AUC_MAX_THRESHOLD),
-        sv.len()
+        "ADD(-S) AUC: spawned (multi-view) {:.1} over {} objects, {} within 2 cm; single-view hypotheses {:.1} over {}, {} within 2 cm",
+        spawned_summary.auc_add_or_add_s,
+        spawned_summary.instances,
+        spawned_summary.below_2cm_count,
+        single_summary.auc_add_or_add_s,
+        single_summary.instances,
+        single_summary.below_2cm_count
     );
     let odometry_per_frame = odometry_seconds / (trajectory.len() + odometry_lost).max(1) as f64;
     if pose_mode == PoseMode::Odometry {
@@ -515,8 +519,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "seconds": secs,
         "instances": pipe.map.instances.len(),
         "objects_in_view": objects,
-        "spawned_add_or_add_s": multi,
-        "single_view_add_or_add_s": sv,
+        "spawned_add_or_add_s": multi.distances(|e| e.add_or_add_s),
+        "single_view_add_or_add_s": single_view.distances(|e| e.add_or_add_s),
         "stage_seconds_per_frame": STAGES
             .iter()
             .zip(totals)

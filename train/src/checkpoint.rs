@@ -491,16 +491,16 @@ impl NetworkFile {
 }
 
 impl NetworkFile {
-    /// A [`crate::predict::Predictor`] of this network on the CPU (flex) with occupancy case
+    /// A [`morefusion_predict::Predictor`] of this network on the CPU (flex) with occupancy case
     /// `case`.
     pub fn predictor(
         &self,
         models: std::sync::Arc<ModelSet>,
         case: morefusion_data::grids::OccupancyCase,
         device: &Device,
-    ) -> Result<crate::predict::Predictor, String> {
+    ) -> Result<morefusion_predict::Predictor, String> {
         let net = self.network(device)?;
-        Ok(crate::predict::Predictor::new(
+        Ok(morefusion_predict::Predictor::new(
             &net,
             device.clone(),
             self.sample_config(),

@@ -9,28 +9,18 @@ use burn::data::dataloader::batcher::Batcher;
 use burn::data::dataset::{Dataset, DatasetError};
 use burn::tensor::Device;
 use morefusion_data::augment::Augmentation;
-use morefusion_data::bop::Bop;
 use morefusion_data::error::DataError;
 use morefusion_data::format::FrameMeta;
-use morefusion_data::frame::{ClutteredYcb, Frame, SplitName, YcbVideo};
-use morefusion_data::generate::scene_seed;
+use morefusion_data::format::scene_seed;
+use morefusion_data::frame::{Frame, SplitName};
 use morefusion_data::grids::{OccupancyCase, occupancy_input};
 use morefusion_data::models::ModelSet;
 use morefusion_data::sample::{Extracted, Mode, SampleConfig, extract_sample};
 use morefusion_model::input::{FlatSample, PoseBatch};
+
+pub use crate::source::FrameSource;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-
-/// Where frames come from.
-#[derive(Debug, Clone)]
-pub enum FrameSource {
-    /// A generated Cluttered-YCB dataset.
-    Cluttered(Box<ClutteredYcb>),
-    /// Real YCB-Video with the frame ids of an image set.
-    YcbVideo(YcbVideo, Vec<String>),
-    /// One split of a BOP dataset with its `(scene, image)` ids.
-    Bop(Box<Bop>, Vec<(u32, u32)>),
-}
 
 /// A frame of a source: `(scene, frame)` or an index into the YCB-Video id list.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -301,7 +291,7 @@ impl SampleDataset {
                     [pts[j].x, pts[j].y, pts[j].z]
                 })
                 .collect();
-            return Ok(FlatSample::new(
+            return Ok(morefusion_predict::flat_sample(
                 &sample,
                 [&occ.self_, &occ.other, &occ.free],
                 &chosen,
@@ -343,7 +333,7 @@ impl Batcher<FlatSample, PoseBatch> for PoseBatcher {
 mod tests {
     use super::*;
     use burn::data::dataloader::DataLoaderBuilder;
-    use morefusion_data::generate::{GenerateOptions, GeneratorConfig, generate};
+    use morefusion_generate::{GenerateOptions, GeneratorConfig, generate};
 
     #[test]
     fn worker_threads_deliver_batches_of_the_right_shapes() {

@@ -23,7 +23,7 @@ use morefusion_model::input::{FlatSample, PoseBatch};
 use morefusion_model::loss::{CONFIDENCE_LAMBDA, pose_loss};
 use morefusion_model::network::PoseNet;
 
-use crate::trainer::batch_add;
+use crate::validation::batch_add;
 
 /// Loss and gradients of one training step.
 pub struct StepGradients {

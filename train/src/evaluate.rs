@@ -7,17 +7,16 @@ use std::path::Path;
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
+use morefusion_data::error_table::{ErrorTable, GroupSummary, class_mean, median};
 use morefusion_data::geometry::Pose;
-use morefusion_data::metrics::{
-    AUC_MAX_THRESHOLD, PoseErrors, SUCCESS_THRESHOLD, accuracy_curve, success_rate, vocap_auc,
-};
+use morefusion_data::metrics::{AUC_MAX_THRESHOLD, PoseErrors, accuracy_curve, vocap_auc};
 use morefusion_data::models::ModelSet;
-use morefusion_data::plot::{LinePlot, PALETTE, Series};
+use morefusion_viz::plot::{LinePlot, PALETTE, Series};
 use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::write_atomic;
-use crate::predict::{Outcome, Predictor};
 use crate::source::FrameList;
+use morefusion_predict::{Outcome, Predictor};
 
 /// Visibility below which an instance counts as heavily occluded (paper Table 2).
 pub const OCCLUDED_VISIBILITY: f64 = 0.3;
@@ -170,6 +169,24 @@ fn nan() -> f64 {
 }
 
 impl ClassRow {
+    /// The row of class `class_id` (0: the mean) from its summary.
+    pub fn new(class_id: u32, name: String, s: &GroupSummary) -> Self {
+        Self {
+            class_id,
+            name,
+            instances: s.instances,
+            missed: s.missed,
+            auc_add_or_add_s: s.auc_add_or_add_s,
+            auc_add_s: s.auc_add_s,
+            auc_add: s.auc_add,
+            below_2cm: s.below_2cm,
+            rotation_deg_median: s.rotation_deg_median,
+            rotation_below_15deg: s.rotation_below_15deg,
+            translation_mm_median: s.translation_mm_median,
+            flips: s.flips,
+        }
+    }
+
     /// The metric columns of the tables, in their order (`table.md`, `table.csv`).
     fn metrics(&self) -> [f64; 8] {
         [
@@ -185,29 +202,6 @@ impl ClassRow {
     }
 }
 
-/// Median of the finite values (NaN when there are none).
-fn median(mut v: Vec<f64>) -> f64 {
-    v.retain(|x| x.is_finite());
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
-/// Mean of the finite values (NaN when there are none).
-fn finite_mean(v: impl Iterator<Item = f64>) -> f64 {
-    let (s, n) = v
-        .filter(|x| x.is_finite())
-        .fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
-    if n == 0 { f64::NAN } else { s / n as f64 }
-}
-
 /// Per-class rows and their mean.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Table {
@@ -217,6 +211,19 @@ pub struct Table {
     pub mean: ClassRow,
 }
 
+/// The shared error table of `results` (a missed detection: no prediction).
+pub fn error_table<'a>(results: impl IntoIterator<Item = &'a InstanceResult>) -> ErrorTable {
+    let mut t = ErrorTable::new();
+    for r in results {
+        t.push(
+            r.class_id,
+            r.visibility,
+            r.prediction.is_some().then_some(r.errors),
+        );
+    }
+    t
+}
+
 /// Builds the per-class table of the results accepted by `keep`.
 pub fn table(
     title: &str,
@@ -224,64 +231,19 @@ pub fn table(
     models: &ModelSet,
     keep: impl Fn(&InstanceResult) -> bool,
 ) -> Table {
-    let mut by_class: BTreeMap<u32, Vec<&InstanceResult>> = BTreeMap::new();
-    for r in results.iter().filter(|r| keep(r)) {
-        by_class.entry(r.class_id).or_default().push(r);
-    }
-    let rows: Vec<ClassRow> = by_class
+    let errors = error_table(results.iter().filter(|r| keep(r)));
+    let per_class = errors.per_class();
+    let rows: Vec<ClassRow> = per_class
         .iter()
-        .map(|(&c, rs)| {
-            let get =
-                |f: fn(&PoseErrors) -> f64| rs.iter().map(|r| f(&r.errors)).collect::<Vec<f64>>();
-            let a = get(|e| e.add_or_add_s);
-            let made: Vec<&PoseErrors> = rs
-                .iter()
-                .filter(|r| r.prediction.is_some())
-                .map(|r| &r.errors)
-                .collect();
-            let share = |f: &dyn Fn(&PoseErrors) -> bool| {
-                if made.is_empty() {
-                    f64::NAN
-                } else {
-                    100.0 * made.iter().filter(|e| f(e)).count() as f64 / made.len() as f64
-                }
-            };
-            ClassRow {
-                class_id: c,
-                name: models
-                    .get(c)
-                    .map(|m| m.class.name.clone())
-                    .unwrap_or_else(|| format!("class {c}")),
-                instances: rs.len(),
-                missed: rs.iter().filter(|r| r.prediction.is_none()).count(),
-                auc_add_or_add_s: 100.0 * vocap_auc(&a, AUC_MAX_THRESHOLD),
-                auc_add_s: 100.0 * vocap_auc(&get(|e| e.add_s), AUC_MAX_THRESHOLD),
-                auc_add: 100.0 * vocap_auc(&get(|e| e.add), AUC_MAX_THRESHOLD),
-                below_2cm: 100.0 * success_rate(&a, SUCCESS_THRESHOLD),
-                rotation_deg_median: median(made.iter().map(|e| e.rotation_deg).collect()),
-                rotation_below_15deg: share(&|e| e.rotation_deg < 15.0),
-                translation_mm_median: median(
-                    made.iter().map(|e| 1000.0 * e.translation).collect(),
-                ),
-                flips: share(&|e| e.is_near_symmetry_flip()),
-            }
+        .map(|(c, summary)| {
+            let name = models
+                .get(*c)
+                .map(|m| m.class.name.clone())
+                .unwrap_or_else(|| format!("class {c}"));
+            ClassRow::new(*c, name, summary)
         })
         .collect();
-    let k = rows.len().max(1) as f64;
-    let mean = ClassRow {
-        class_id: 0,
-        name: "mean".into(),
-        instances: rows.iter().map(|r| r.instances).sum(),
-        missed: rows.iter().map(|r| r.missed).sum(),
-        auc_add_or_add_s: rows.iter().map(|r| r.auc_add_or_add_s).sum::<f64>() / k,
-        auc_add_s: rows.iter().map(|r| r.auc_add_s).sum::<f64>() / k,
-        auc_add: rows.iter().map(|r| r.auc_add).sum::<f64>() / k,
-        below_2cm: rows.iter().map(|r| r.below_2cm).sum::<f64>() / k,
-        rotation_deg_median: finite_mean(rows.iter().map(|r| r.rotation_deg_median)),
-        rotation_below_15deg: finite_mean(rows.iter().map(|r| r.rotation_below_15deg)),
-        translation_mm_median: finite_mean(rows.iter().map(|r| r.translation_mm_median)),
-        flips: finite_mean(rows.iter().map(|r| r.flips)),
-    };
+    let mean = ClassRow::new(0, "mean".into(), &class_mean(&per_class));
     Table {
         title: title.into(),
         rows,

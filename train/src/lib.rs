@@ -1,4 +1,4 @@
-//! `morefusion-train`: training, validation, evaluation and network files.
+//! `morefusion-train`: training, validation, evaluation and network files (single-view inference: `morefusion-predict`).
 //!
 //! - [`config`]: the experiment TOML (strict parsing).
 //! - [`data`]: Burn datasets of pose samples and their batcher.
@@ -6,9 +6,10 @@
 //! - [`data_parallel`]: one step's gradients with the batch split over several devices.
 //! - [`lr_schedule`]: learning-rate warm-up and decay.
 //! - [`training_set`]: the training split combined with further sources (paper §4.2).
-//! - [`trainer`]: the training loop, validation and resumable checkpoints.
+//! - [`trainer`]: the training loop and resumable checkpoints.
+//! - [`validation`]: the validation AUC during training (the error table of `eval`).
+//! - [`run_folder`], [`run_log`]: the run folder's checks and its `metrics.jsonl`.
 //! - [`checkpoint`]: checkpoint / exported-model files.
-//! - [`predict`]: single-view inference over a frame.
 
 pub mod checkpoint;
 pub mod config;
@@ -16,7 +17,9 @@ pub mod data;
 pub mod data_parallel;
 pub mod evaluate;
 pub mod lr_schedule;
-pub mod predict;
+pub mod run_folder;
+pub mod run_log;
 pub mod source;
 pub mod trainer;
 pub mod training_set;
+pub mod validation;

@@ -7,7 +7,17 @@ use morefusion_data::frame::{ClutteredYcb, Frame, SplitName, YcbVideo};
 use morefusion_data::models::ModelSet;
 
 use crate::config::DatasetFormat;
-use crate::data::FrameSource;
+
+/// Where frames come from.
+#[derive(Debug, Clone)]
+pub enum FrameSource {
+    /// A generated Cluttered-YCB dataset.
+    Cluttered(Box<ClutteredYcb>),
+    /// Real YCB-Video with the frame ids of an image set.
+    YcbVideo(YcbVideo, Vec<String>),
+    /// One split of a BOP dataset with its `(scene, image)` ids.
+    Bop(Box<Bop>, Vec<(u32, u32)>),
+}
 
 /// The frames of one split, readable one by one.
 #[derive(Debug, Clone)]

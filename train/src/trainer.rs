@@ -7,43 +7,37 @@
 //! The data order is a pure function of (seed, epoch, position), and each item's random draws
 //! of (seed, epoch, index), so a resumed run sees exactly the batches it would have seen.
 
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::sync_channel;
 use std::time::Instant;
 
-use burn::module::Module;
 use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::tensor::Device;
 use indicatif::{ProgressBar, ProgressStyle};
 use morefusion_data::grids::OccupancyCase;
-use morefusion_data::metrics::{AUC_MAX_THRESHOLD, PoseErrors, vocap_auc};
 use morefusion_data::models::ModelSet;
-use morefusion_model::input::{FlatSample, PoseBatch};
+use morefusion_model::input::FlatSample;
 use morefusion_model::loss::Warmup;
 use morefusion_model::network::PoseNet;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
 use crate::checkpoint::{Header, NetworkFile};
 use crate::config::TrainConfig;
 use crate::data::{DatasetConfig, DrawMode, SampleDataset};
 use crate::data_parallel::{ShardRun, step_gradients};
-use crate::predict::{best_poses, output_poses, pose_from_wxyz};
+pub use crate::run_folder::{BEST, CONFIG, LATEST, METRICS, changed_settings};
+use crate::run_folder::{check_run_folder, remove_stale_temporaries};
+pub use crate::run_log::{LogRow, read_log};
+use crate::run_log::{append_rows, truncate_log};
 use crate::source::open_split;
 use crate::training_set::TrainingSet;
+pub use crate::validation::{ValResult, val_subset, validate};
 use burn::data::dataset::Dataset;
-
-/// File names inside a run folder.
-pub const LATEST: &str = "latest.mfpose";
-pub const BEST: &str = "best.mfpose";
-pub const METRICS: &str = "metrics.jsonl";
-pub const CONFIG: &str = "config.toml";
 
 /// Mixed into the seed of the per-iteration dropout stream.
 const DROPOUT_STREAM: u64 = 0xD50F_0A7E_11C3_5EED;
@@ -70,42 +64,6 @@ pub struct TrainOptions {
 
 /// Start of the error [`train`] returns after a requested stop (the checkpoint is written).
 pub const INTERRUPTED: &str = "interrupted";
-
-/// One line of `metrics.jsonl`.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-#[serde(tag = "kind", rename_all = "snake_case")]
-pub enum LogRow {
-    Train {
-        iteration: usize,
-        epoch: f64,
-        loss: f64,
-        /// Mean ADD(-S) of the most confident point over the batch, metres.
-        add_or_add_s: f64,
-        samples_per_s: f64,
-        symmetric_loss: bool,
-        /// The learning rate of this step (absent in logs written before it was recorded).
-        #[serde(default)]
-        lr: f64,
-    },
-    Val {
-        iteration: usize,
-        epoch: f64,
-        /// Class-mean ADD(-S) AUC in [0, 1].
-        auc: f64,
-        /// Class-mean ADD-S AUC.
-        auc_add_s: f64,
-        instances: usize,
-        missed: usize,
-    },
-}
-
-impl LogRow {
-    pub fn iteration(&self) -> usize {
-        match self {
-            Self::Train { iteration, .. } | Self::Val { iteration, .. } => *iteration,
-        }
-    }
-}
 
 /// What a training run did.
 #[derive(Debug, Clone)]
@@ -160,252 +118,6 @@ pub fn batch_indices(seed: u64, len: usize, batch: usize, ipe: usize, it: usize)
         ChaCha8Rng::seed_from_u64(seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
     perm.shuffle(&mut rng);
     (0..batch).map(|j| perm[(pos * batch + j) % len]).collect()
-}
-
-/// Evenly spaced fixed validation subset of `n` of `len` items (all when `n` is 0 or larger).
-pub fn val_subset(len: usize, n: usize) -> Vec<usize> {
-    if n == 0 || n >= len {
-        return (0..len).collect();
-    }
-    (0..n).map(|i| i * len / n).collect()
-}
-
-/// Validation result: class-mean AUCs of ADD(-S) and ADD-S.
-#[derive(Debug, Clone, Copy)]
-pub struct ValResult {
-    pub auc: f64,
-    pub auc_add_s: f64,
-    pub instances: usize,
-    pub missed: usize,
-}
-
-/// Runs the network (validation snapshot) on `indices` of an evaluation dataset and returns the
-/// class-mean AUCs; instances that yield no sample count as missed (infinite error).
-pub fn validate(
-    net: &PoseNet,
-    ds: &SampleDataset,
-    indices: &[usize],
-    models: &ModelSet,
-    crop: usize,
-    grid: usize,
-    device: &Device,
-) -> Result<ValResult, String> {
-    let net = net.valid();
-    let mut per_class: std::collections::BTreeMap<u32, (Vec<f64>, Vec<f64>)> = Default::default();
-    let mut missed = 0;
-    for chunk in indices.chunks(16) {
-        let items: Vec<(usize, Result<FlatSample, String>)> = chunk
-            .par_iter()
-            .map(|&i| (i, ds.item(i).map_err(|e| e.to_string())))
-            .collect();
-        let mut ok = Vec::new();
-        for (i, r) in items {
-            match r {
-                Ok(s) => ok.push(s),
-                Err(_) => {
-                    missed += 1;
-                    let class = ds.target_class(i);
-                    let e = per_class.entry(class).or_default();
-                    e.0.push(f64::INFINITY);
-                    e.1.push(f64::INFINITY);
-                }
-            }
-        }
-        if ok.is_empty() {
-            continue;
-        }
-        let batch = PoseBatch::stack(&ok, crop, grid, device)?;
-        let poses = best_poses(&net, &batch);
-        for (s, (pose, _)) in ok.iter().zip(poses) {
-            let class = s.class_id as u32;
-            let model = models.require(class).map_err(|e| e.to_string())?;
-            let truth = pose_from_wxyz(s.quaternion.map(f64::from), s.translation.map(f64::from));
-            let err = PoseErrors::compute(&model.points, &truth, &pose, model.class.symmetric);
-            let e = per_class.entry(class).or_default();
-            e.0.push(err.add_or_add_s);
-            e.1.push(err.add_s);
-        }
-    }
-    let n = per_class.len().max(1) as f64;
-    let auc = per_class
-        .values()
-        .map(|(a, _)| vocap_auc(a, AUC_MAX_THRESHOLD))
-        .sum::<f64>()
-        / n;
-    let auc_add_s = per_class
-        .values()
-        .map(|(_, s)| vocap_auc(s, AUC_MAX_THRESHOLD))
-        .sum::<f64>()
-        / n;
-    Ok(ValResult {
-        auc,
-        auc_add_s,
-        instances: indices.len(),
-        missed,
-    })
-}
-
-/// Mean ADD(-S) of the poses of a training batch (host side, no gradient; the rigid fit
-/// where the network has the coordinate head, else the most confident points).
-pub(crate) fn batch_add(
-    out: &morefusion_model::heads::PoseOutput,
-    batch: &PoseBatch,
-    items: &[FlatSample],
-) -> f64 {
-    let poses = output_poses(out, batch);
-    let mut sum = 0.0;
-    for (s, (pred, _)) in items.iter().zip(&poses) {
-        let truth = pose_from_wxyz(s.quaternion.map(f64::from), s.translation.map(f64::from));
-        let pts: Vec<nalgebra::Point3<f32>> = s
-            .model_points
-            .chunks_exact(3)
-            .map(|c| nalgebra::Point3::new(c[0], c[1], c[2]))
-            .collect();
-        let e = PoseErrors::compute(&pts, &truth, pred, s.symmetric > 0.5);
-        sum += e.add_or_add_s;
-    }
-    sum / items.len().max(1) as f64
-}
-
-fn append_rows(path: &Path, rows: &[LogRow]) -> Result<(), String> {
-    let mut f = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(path)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    for r in rows {
-        let line = serde_json::to_string(r).map_err(|e| e.to_string())?;
-        writeln!(f, "{line}").map_err(|e| format!("{}: {e}", path.display()))?;
-    }
-    Ok(())
-}
-
-/// Reads a metrics log (lines that do not parse are reported).
-pub fn read_log(path: &Path) -> Result<Vec<LogRow>, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    text.lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, l)| {
-            serde_json::from_str(l).map_err(|e| format!("{}:{}: {e}", path.display(), i + 1))
-        })
-        .collect()
-}
-
-/// Refuses to start over an existing run (without `resume`) or to resume what is not a
-/// resumable run, saying what the folder holds.
-fn check_run_folder(out: &Path, resume: bool) -> Result<(), String> {
-    let present: Vec<&str> = [LATEST, BEST, METRICS]
-        .into_iter()
-        .filter(|f| out.join(f).exists())
-        .collect();
-    if !resume {
-        if !present.is_empty() {
-            return Err(format!(
-                "{}: a run is already there ({}); pass --resume to continue it or choose another \
-                 --out",
-                out.display(),
-                present.join(", ")
-            ));
-        }
-        return Ok(());
-    }
-    if present.contains(&LATEST) {
-        return Ok(());
-    }
-    if present.is_empty() {
-        return Err(format!(
-            "--resume: {} holds no run to resume (no {LATEST}); drop --resume to start one",
-            out.display()
-        ));
-    }
-    let log = out.join(METRICS);
-    let rows = if log.exists() {
-        read_log(&log)
-            .map(|rows| {
-                let last = rows.iter().map(LogRow::iteration).max().unwrap_or(0);
-                format!(" ({} log rows, up to iteration {last})", rows.len())
-            })
-            .unwrap_or_default()
-    } else {
-        String::new()
-    };
-    Err(format!(
-        "--resume: {} has {}{rows} but no {LATEST}, which holds the optimiser state and where \
-         training stood; nothing was changed. Restore {LATEST}, or start a new run in another \
-         --out",
-        out.display(),
-        present.join(" and ")
-    ))
-}
-
-/// Removes temporary files that a killed or failed write left in the run folder
-/// (`.<name>.tmp<pid>`, see [`crate::checkpoint::write_atomic`]).
-fn remove_stale_temporaries(out: &Path) {
-    let Ok(entries) = std::fs::read_dir(out) else {
-        return;
-    };
-    for e in entries.flatten() {
-        let name = e.file_name().to_string_lossy().into_owned();
-        if crate::checkpoint::is_temporary_name(&name) {
-            let _ = std::fs::remove_file(e.path());
-        }
-    }
-}
-
-/// Dotted keys whose values differ between the config a run was started with and `now`.
-pub fn changed_settings(old: &TrainConfig, now: &TrainConfig) -> Result<Vec<String>, String> {
-    let parse = |c: &TrainConfig| -> Result<toml::Table, String> {
-        c.to_toml()
-            .parse::<toml::Table>()
-            .map_err(|e| e.to_string())
-    };
-    let mut out = Vec::new();
-    diff_tables("", &parse(old)?, &parse(now)?, &mut out);
-    Ok(out)
-}
-
-fn diff_tables(prefix: &str, a: &toml::Table, b: &toml::Table, out: &mut Vec<String>) {
-    let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
-    keys.sort();
-    keys.dedup();
-    for k in keys {
-        let name = if prefix.is_empty() {
-            k.clone()
-        } else {
-            format!("{prefix}.{k}")
-        };
-        match (a.get(k), b.get(k)) {
-            (Some(toml::Value::Table(x)), Some(toml::Value::Table(y))) => {
-                diff_tables(&name, x, y, out)
-            }
-            (x, y) if x == y => {}
-            (x, y) => {
-                let show =
-                    |v: Option<&toml::Value>| v.map_or("unset".to_string(), |v| v.to_string());
-                out.push(format!("{name} ({} -> {})", show(x), show(y)));
-            }
-        }
-    }
-}
-
-/// Keeps only the log rows up to `iteration` (used on resume: later rows were not checkpointed).
-fn truncate_log(path: &Path, iteration: usize) -> Result<(), String> {
-    if !path.exists() {
-        return Ok(());
-    }
-    // A partly written last line (a kill mid-write) is dropped with the later rows.
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut keep = String::new();
-    for line in text.lines() {
-        if let Ok(row) = serde_json::from_str::<LogRow>(line)
-            && row.iteration() <= iteration
-        {
-            keep.push_str(line);
-            keep.push('\n');
-        }
-    }
-    crate::checkpoint::write_atomic(path, keep.as_bytes())
 }
 
 fn adam() -> ModuleOptimizer {
@@ -625,7 +337,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
         // The dropout masks of the PSP decoder come from the backend's generator: seeding it per
         // iteration (and device) makes a resumed run draw the masks an uninterrupted one would.
         let dropout_seed =
-            morefusion_data::generate::scene_seed(cfg.train.seed ^ DROPOUT_STREAM, it as u32);
+            morefusion_data::format::scene_seed(cfg.train.seed ^ DROPOUT_STREAM, it as u32);
         let step = step_gradients(
             &net,
             &items,

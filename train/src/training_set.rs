@@ -13,7 +13,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use morefusion_data::error::DataError;
-use morefusion_data::generate::scene_seed;
+use morefusion_data::format::scene_seed;
 use morefusion_data::models::ModelSet;
 use morefusion_model::input::FlatSample;
 
@@ -213,8 +213,8 @@ mod tests {
     use super::*;
     use crate::source::open_split;
     use morefusion_data::augment::Augmentation;
-    use morefusion_data::generate::{GenerateOptions, GeneratorConfig, generate};
     use morefusion_data::sample::SampleConfig;
+    use morefusion_generate::{GenerateOptions, GeneratorConfig, generate};
 
     fn dataset(dir: &std::path::Path, scenes: u32, frames: u32, seed: u64) {
         let cfg = GeneratorConfig {

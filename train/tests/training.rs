@@ -4,13 +4,13 @@ use std::path::Path;
 use std::sync::Arc;
 
 use burn::tensor::Device;
-use morefusion_data::generate::{GenerateOptions, GeneratorConfig, generate};
 use morefusion_data::grids::OccupancyCase;
 use morefusion_data::models::ModelSet;
+use morefusion_generate::{GenerateOptions, GeneratorConfig, generate};
+use morefusion_predict::Predictor;
 use morefusion_train::checkpoint::NetworkFile;
 use morefusion_train::config::TrainConfig;
 use morefusion_train::evaluate::{evaluate, table};
-use morefusion_train::predict::Predictor;
 use morefusion_train::source::open_split;
 use morefusion_train::trainer::{LATEST, LogRow, METRICS, TrainOptions, read_log, train};
 
@@ -194,7 +194,7 @@ fn tiny_training_lowers_the_loss_and_resume_continues_exactly() {
         p.predict_frame(&frame)
             .into_iter()
             .filter_map(|o| match o {
-                morefusion_train::predict::Outcome::Predicted(p) => Some(p.pose),
+                morefusion_predict::Outcome::Predicted(p) => Some(p.pose),
                 _ => None,
             })
             .collect::<Vec<_>>()

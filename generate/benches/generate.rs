@@ -2,8 +2,8 @@
 //! writing), on the machine's threads; YCB meshes when `../shared` is present.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use morefusion_data::generate::{GeneratorConfig, make_scene, write_scene};
 use morefusion_data::models::ModelSet;
+use morefusion_generate::{GeneratorConfig, make_scene, write_scene};
 
 fn bench(c: &mut Criterion) {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/ycb/models");
@@ -28,7 +28,8 @@ fn bench(c: &mut Criterion) {
             use rand::SeedableRng;
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(s);
             s += 1;
-            morefusion_data::scene::generate_scene(&models, &ids, &cfg.scene, &mut rng).unwrap()
+            morefusion_generate::physics::generate_scene(&models, &ids, &cfg.scene, &mut rng)
+                .unwrap()
         })
     });
 }

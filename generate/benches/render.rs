@@ -2,11 +2,12 @@
 //! when present, else the procedural set), single-threaded. Target: >= 20 frames/s with YCB meshes.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use morefusion_data::generate::BIN_INSTANCE_ID;
 use morefusion_data::geometry::{Intrinsics, look_at};
 use morefusion_data::models::ModelSet;
 use morefusion_data::render::{Ground, Light, RenderObject, render};
-use morefusion_data::scene::{SceneConfig, generate_scene};
+use morefusion_data::scene::SceneConfig;
+use morefusion_generate::BIN_INSTANCE_ID;
+use morefusion_generate::physics::generate_scene;
 use nalgebra::{Point3, Vector3};
 use rand::SeedableRng;
 

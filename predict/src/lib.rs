@@ -7,11 +7,13 @@ use burn::module::Module;
 use burn::tensor::Device;
 use morefusion_data::frame::Frame;
 use morefusion_data::geometry::Pose;
+use morefusion_data::geometry::quat_to_wxyz;
 use morefusion_data::grids::{GridFrame, ObservedGrids, OccupancyCase, occupancy_input};
 use morefusion_data::models::ModelSet;
+use morefusion_data::sample::Sample;
 use morefusion_data::sample::{Extracted, Mode, SampleConfig, extract_sample};
 use morefusion_model::heads::PoseOutput;
-use morefusion_model::input::{FlatSample, PoseBatch};
+use morefusion_model::input::{FlatSample, OCCUPANCY_CHANNELS, PoseBatch, RGB_MEAN, RGB_STD};
 use morefusion_model::network::PoseNet;
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use rand::SeedableRng;
@@ -112,7 +114,7 @@ impl Predictor {
             .models
             .get(sample.class_id)
             .is_some_and(|m| m.class.symmetric);
-        Ok(FlatSample::new(
+        Ok(flat_sample(
             &sample,
             [&occ.self_, &occ.other, &occ.free],
             &[[0.0; 3]],
@@ -205,6 +207,48 @@ impl Predictor {
     pub fn run(&self, items: &[FlatSample]) -> Result<Vec<(Pose, f32)>, String> {
         let batch = PoseBatch::stack(items, self.sample.crop, self.sample.grid_dim, &self.device)?;
         Ok(best_poses(&self.net, &batch))
+    }
+}
+
+/// Flattens a dataset sample into the network's input arrays: the crop normalised with
+/// [`RGB_MEAN`] / [`RGB_STD`] in channel-major order, `occupancy` the `[self, other, free]` grids
+/// (the unknown channel derived: none of the three), `model_points` the CAD points for the loss.
+pub fn flat_sample(
+    s: &Sample,
+    occupancy: [&[bool]; 3],
+    model_points: &[[f32; 3]],
+    symmetric: bool,
+) -> FlatSample {
+    let n = s.crop.size * s.crop.size;
+    let mut rgb = vec![0f32; 3 * n];
+    for c in 0..3 {
+        for i in 0..n {
+            rgb[c * n + i] = (s.crop.rgb[i * 3 + c] as f32 / 255.0 - RGB_MEAN[c]) / RGB_STD[c];
+        }
+    }
+    let g = occupancy[0].len();
+    let mut occ = vec![0f32; OCCUPANCY_CHANNELS * g];
+    for i in 0..g {
+        let (a, b, c) = (occupancy[0][i], occupancy[1][i], occupancy[2][i]);
+        occ[i] = a as u8 as f32;
+        occ[g + i] = b as u8 as f32;
+        occ[2 * g + i] = c as u8 as f32;
+        occ[3 * g + i] = (!(a || b || c)) as u8 as f32;
+    }
+    let q = quat_to_wxyz(&s.pose.rotation);
+    let t = s.pose.translation.vector;
+    FlatSample {
+        rgb,
+        pixels: s.pixels.iter().map(|&p| p as i64).collect(),
+        points: s.points.iter().flatten().copied().collect(),
+        origin: s.grid.origin.map(|v| v as f32),
+        pitch: s.grid.pitch as f32,
+        class_id: s.class_id as i64,
+        occupancy: occ,
+        quaternion: q.map(|v| v as f32),
+        translation: [t.x as f32, t.y as f32, t.z as f32],
+        model_points: model_points.iter().flatten().copied().collect(),
+        symmetric: symmetric as u8 as f32,
     }
 }
 

@@ -1,5 +1,7 @@
-//! The Cluttered-YCB generator (paper §4): settled piles, camera trajectories, rendered RGB-D
-//! frames with labels, poses and visibility, written in the format of [`crate::format`].
+//! `morefusion-generate`: the Cluttered-YCB generator (paper §4): settled piles ([`physics`],
+//! the only code that links rapier3d), camera trajectories ([`camera_path`]), rendered RGB-D
+//! frames with labels, poses and visibility, written in the format of
+//! [`morefusion_data::format`].
 //!
 //! Every scene draws from its own random stream (seeded by the dataset seed and the scene
 //! index), so a dataset is byte-identical for a seed whatever the number of jobs, and an
@@ -15,75 +17,32 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{DataError, Result};
-use crate::format::{
+use morefusion_data::error::{DataError, Result};
+use morefusion_data::format::{
     self, DEPTH_SCALE, DatasetInfo, FORMAT_NAME, FORMAT_VERSION, FrameMeta, InstanceMeta, Split,
 };
-use crate::geometry::Intrinsics;
-use crate::imageio;
-use crate::mesh::Aabb;
-use crate::models::ModelSet;
-use crate::render::{Ground, Light, RenderObject, render};
-use crate::scene::{SceneConfig, SceneLayout, generate_scene};
-use crate::trajectory::{LookAtBox, TrajectoryConfig, camera_trajectory};
+use morefusion_data::imageio;
+use morefusion_data::mesh::Aabb;
+use morefusion_data::models::ModelSet;
+use morefusion_data::render::{Ground, Light, RenderObject, render};
+use morefusion_data::scene::SceneLayout;
 
-/// Instance id of the bin in label images; objects are numbered from 2.
-pub const BIN_INSTANCE_ID: u16 = 1;
+pub mod camera_path;
+pub mod physics;
 
-/// Everything that determines the content of a dataset besides the seed and the models.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct GeneratorConfig {
-    pub frames: u32,
-    pub camera: Intrinsics,
-    pub scene: SceneConfig,
-    pub trajectory: TrajectoryConfig,
-    /// Randomise the light direction and strength per frame.
-    pub random_light: bool,
-    /// Classes to draw from; empty = every class the model set has.
-    pub classes: Vec<u32>,
-}
+use camera_path::camera_trajectory;
+use physics::generate_scene;
 
-impl Default for GeneratorConfig {
-    fn default() -> Self {
-        Self {
-            frames: 15,
-            camera: Intrinsics::default(),
-            scene: SceneConfig::default(),
-            trajectory: TrajectoryConfig::default(),
-            random_light: true,
-            classes: Vec::new(),
-        }
-    }
-}
+/// The settings, seed and label conventions of a generated dataset (part of `dataset.json`).
+pub use morefusion_data::format::{BIN_INSTANCE_ID, GeneratorConfig, scene_seed};
+use morefusion_data::trajectory::LookAtBox;
 
-impl GeneratorConfig {
-    pub fn validate(&self) -> Result<()> {
-        if self.frames == 0 {
-            return Err(DataError::invalid(
-                "frames = 0: expected at least one frame per scene".to_string(),
-            ));
-        }
-        self.camera.validate()?;
-        self.scene.validate()?;
-        self.trajectory.validate()
-    }
-}
-
-/// One rendered frame, ready to write.
-pub struct Frame {
+/// One rendered frame, ready to write (the readers' frame is `morefusion_data::frame::Frame`).
+pub struct RenderedFrame {
     pub rgb: Vec<u8>,
     pub depth: Vec<u16>,
     pub label: Vec<u16>,
     pub meta: FrameMeta,
-}
-
-/// Seed of scene `scene` of a dataset with seed `seed` (SplitMix64 of both).
-pub fn scene_seed(seed: u64, scene: u32) -> u64 {
-    let mut z = seed ^ (scene as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
 }
 
 /// Lays out one scene and renders all its frames.
@@ -92,7 +51,7 @@ pub fn make_scene(
     cfg: &GeneratorConfig,
     seed: u64,
     scene: u32,
-) -> Result<(SceneLayout, Vec<Frame>)> {
+) -> Result<(SceneLayout, Vec<RenderedFrame>)> {
     let mut rng = ChaCha8Rng::seed_from_u64(scene_seed(seed, scene));
     let classes = if cfg.classes.is_empty() {
         models.class_ids()
@@ -193,7 +152,7 @@ pub fn make_scene(
                 cam_to_world: Some(*cam_to_world),
                 instances,
             };
-            Ok(Frame {
+            Ok(RenderedFrame {
                 rgb: out.rgb,
                 depth,
                 label: out.label,
@@ -215,7 +174,12 @@ fn depth_to_u16(d: f32) -> u16 {
 }
 
 /// Writes a scene atomically: into `<root>/.tmp-<scene>` first, renamed when complete.
-pub fn write_scene(root: &Path, scene: u32, layout: &SceneLayout, frames: &[Frame]) -> Result<()> {
+pub fn write_scene(
+    root: &Path,
+    scene: u32,
+    layout: &SceneLayout,
+    frames: &[RenderedFrame],
+) -> Result<()> {
     let final_dir = format::scene_dir(root, scene);
     let tmp = root.join(format!(".tmp-{scene:06}"));
     if tmp.exists() {
@@ -273,7 +237,7 @@ pub fn write_scene(root: &Path, scene: u32, layout: &SceneLayout, frames: &[Fram
 pub const SCENE_FILES: &str = "files.json";
 
 /// Size and XXH3-64 checksum of a written file.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct FileEntry {
     pub bytes: u64,
     pub xxh3: String,

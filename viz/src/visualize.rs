@@ -5,10 +5,10 @@ use std::path::Path;
 
 use nalgebra::Point3;
 
-use crate::error::Result;
-use crate::format;
-use crate::geometry::{Intrinsics, Pose};
-use crate::imageio;
+use morefusion_data::error::Result;
+use morefusion_data::format;
+use morefusion_data::geometry::{Intrinsics, Pose};
+use morefusion_data::imageio;
 
 /// An RGB8 canvas.
 #[derive(Debug, Clone)]
@@ -116,7 +116,7 @@ pub fn label_color(label: u16) -> [u8; 3] {
 }
 
 fn hsv(h: f64, s: f64, v: f64) -> [u8; 3] {
-    let (r, g, b) = crate::augment::hsv_to_rgb(h, s, v);
+    let (r, g, b) = morefusion_data::augment::hsv_to_rgb(h, s, v);
     [(r * 255.0) as u8, (g * 255.0) as u8, (b * 255.0) as u8]
 }
 
@@ -164,7 +164,7 @@ pub fn draw_axes(canvas: &mut Canvas, intr: &Intrinsics, pose: &Pose, length: f6
 /// A contact sheet of frames (of any dataset layout): one row per frame, colour with the
 /// ground-truth pose axes of the instances in view, depth, labels, each at half resolution.
 pub fn frames_contact_sheet(
-    frames: &[crate::frame::Frame],
+    frames: &[morefusion_data::frame::Frame],
     axis_length: impl Fn(u32) -> f64,
 ) -> Canvas {
     let rows: Vec<[Canvas; 3]> = frames
@@ -221,8 +221,8 @@ fn sheet_of_rows(rows: &[[Canvas; 3]]) -> Canvas {
 
 /// Renders every model of a set alone from two viewpoints (front and back), in a grid with one
 /// column pair per class: for checking shapes, textures and asymmetry by eye.
-pub fn models_sheet(models: &crate::models::ModelSet) -> Canvas {
-    use crate::render::{Light, RenderObject, render};
+pub fn models_sheet(models: &morefusion_data::models::ModelSet) -> Canvas {
+    use morefusion_data::render::{Light, RenderObject, render};
     use nalgebra::{Translation3, UnitQuaternion, Vector3};
     let tile = 160u32;
     let cols = 6u32;
@@ -283,7 +283,7 @@ pub fn models_sheet(models: &crate::models::ModelSet) -> Canvas {
 /// (green dots), the four-state middle slice across z (self red, other blue, free light green,
 /// unknown grey), and projections along the camera z axis of self, other and free. Bottom row
 /// (when built): projections of the full target, other-targets and background solids.
-pub fn sample_sheet(s: &crate::sample::Sample) -> Canvas {
+pub fn sample_sheet(s: &morefusion_data::sample::Sample) -> Canvas {
     let tile = 256u32;
     let d = s.grid.dim;
     let rows = if s.full.is_some() { 2 } else { 1 };
@@ -376,7 +376,7 @@ pub fn sample_sheet(s: &crate::sample::Sample) -> Canvas {
 pub fn pose_overlay(
     intr: &Intrinsics,
     rgb: &[u8],
-    objects: &[(&crate::mesh::Mesh, Pose)],
+    objects: &[(&morefusion_data::mesh::Mesh, Pose)],
     colors: &[[u8; 3]],
 ) -> Canvas {
     let (w, h) = (intr.width, intr.height);
@@ -385,20 +385,20 @@ pub fn pose_overlay(
         height: h,
         rgb: rgb.to_vec(),
     };
-    let render_objects: Vec<crate::render::RenderObject> = objects
+    let render_objects: Vec<morefusion_data::render::RenderObject> = objects
         .iter()
         .enumerate()
-        .map(|(i, (mesh, pose))| crate::render::RenderObject {
+        .map(|(i, (mesh, pose))| morefusion_data::render::RenderObject {
             mesh,
             pose: *pose,
             instance_id: i as u16 + 1,
         })
         .collect();
-    let out = crate::render::render(
+    let out = morefusion_data::render::render(
         intr,
         &render_objects,
         None,
-        &crate::render::Light::default(),
+        &morefusion_data::render::Light::default(),
     );
     for i in 0..(w * h) as usize {
         if out.label[i] > 0 {

@@ -1,0 +1,111 @@
+//! The run folder of a training job: its file names, the checks before a run starts or resumes
+//! (no silent restart, no resume without `latest.mfpose` or with other settings) and the
+//! clean-up of temporary files a kill left behind.
+
+use std::path::Path;
+
+use crate::config::TrainConfig;
+use crate::run_log::{LogRow, read_log};
+
+/// File names inside a run folder.
+pub const LATEST: &str = "latest.mfpose";
+pub const BEST: &str = "best.mfpose";
+pub const METRICS: &str = "metrics.jsonl";
+pub const CONFIG: &str = "config.toml";
+
+/// Refuses to start over an existing run (without `resume`) or to resume what is not a
+/// resumable run, saying what the folder holds.
+pub(crate) fn check_run_folder(out: &Path, resume: bool) -> Result<(), String> {
+    let present: Vec<&str> = [LATEST, BEST, METRICS]
+        .into_iter()
+        .filter(|f| out.join(f).exists())
+        .collect();
+    if !resume {
+        if !present.is_empty() {
+            return Err(format!(
+                "{}: a run is already there ({}); pass --resume to continue it or choose another \
+                 --out",
+                out.display(),
+                present.join(", ")
+            ));
+        }
+        return Ok(());
+    }
+    if present.contains(&LATEST) {
+        return Ok(());
+    }
+    if present.is_empty() {
+        return Err(format!(
+            "--resume: {} holds no run to resume (no {LATEST}); drop --resume to start one",
+            out.display()
+        ));
+    }
+    let log = out.join(METRICS);
+    let rows = if log.exists() {
+        read_log(&log)
+            .map(|rows| {
+                let last = rows.iter().map(LogRow::iteration).max().unwrap_or(0);
+                format!(" ({} log rows, up to iteration {last})", rows.len())
+            })
+            .unwrap_or_default()
+    } else {
+        String::new()
+    };
+    Err(format!(
+        "--resume: {} has {}{rows} but no {LATEST}, which holds the optimiser state and where \
+         training stood; nothing was changed. Restore {LATEST}, or start a new run in another \
+         --out",
+        out.display(),
+        present.join(" and ")
+    ))
+}
+
+/// Removes temporary files that a killed or failed write left in the run folder
+/// (`.<name>.tmp<pid>`, see [`crate::checkpoint::write_atomic`]).
+pub(crate) fn remove_stale_temporaries(out: &Path) {
+    let Ok(entries) = std::fs::read_dir(out) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if crate::checkpoint::is_temporary_name(&name) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
+/// Dotted keys whose values differ between the config a run was started with and `now`.
+pub fn changed_settings(old: &TrainConfig, now: &TrainConfig) -> Result<Vec<String>, String> {
+    let parse = |c: &TrainConfig| -> Result<toml::Table, String> {
+        c.to_toml()
+            .parse::<toml::Table>()
+            .map_err(|e| e.to_string())
+    };
+    let mut out = Vec::new();
+    diff_tables("", &parse(old)?, &parse(now)?, &mut out);
+    Ok(out)
+}
+
+fn diff_tables(prefix: &str, a: &toml::Table, b: &toml::Table, out: &mut Vec<String>) {
+    let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    for k in keys {
+        let name = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        match (a.get(k), b.get(k)) {
+            (Some(toml::Value::Table(x)), Some(toml::Value::Table(y))) => {
+                diff_tables(&name, x, y, out)
+            }
+            (x, y) if x == y => {}
+            (x, y) => {
+                let show =
+                    |v: Option<&toml::Value>| v.map_or("unset".to_string(), |v| v.to_string());
+                out.push(format!("{name} ({} -> {})", show(x), show(y)));
+            }
+        }
+    }
+}

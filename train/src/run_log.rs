@@ -1,0 +1,87 @@
+//! `metrics.jsonl`, the training log of a run folder: one JSON row per step and per validation,
+//! appended as training goes, cut back to the checkpoint's iteration on resume.
+
+use std::io::Write;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+/// One line of `metrics.jsonl`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum LogRow {
+    Train {
+        iteration: usize,
+        epoch: f64,
+        loss: f64,
+        /// Mean ADD(-S) of the most confident point over the batch, metres.
+        add_or_add_s: f64,
+        samples_per_s: f64,
+        symmetric_loss: bool,
+        /// The learning rate of this step (absent in logs written before it was recorded).
+        #[serde(default)]
+        lr: f64,
+    },
+    Val {
+        iteration: usize,
+        epoch: f64,
+        /// Class-mean ADD(-S) AUC in [0, 1].
+        auc: f64,
+        /// Class-mean ADD-S AUC.
+        auc_add_s: f64,
+        instances: usize,
+        missed: usize,
+    },
+}
+
+impl LogRow {
+    pub fn iteration(&self) -> usize {
+        match self {
+            Self::Train { iteration, .. } | Self::Val { iteration, .. } => *iteration,
+        }
+    }
+}
+
+pub(crate) fn append_rows(path: &Path, rows: &[LogRow]) -> Result<(), String> {
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    for r in rows {
+        let line = serde_json::to_string(r).map_err(|e| e.to_string())?;
+        writeln!(f, "{line}").map_err(|e| format!("{}: {e}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// Reads a metrics log (lines that do not parse are reported).
+pub fn read_log(path: &Path) -> Result<Vec<LogRow>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            serde_json::from_str(l).map_err(|e| format!("{}:{}: {e}", path.display(), i + 1))
+        })
+        .collect()
+}
+
+/// Keeps only the log rows up to `iteration` (used on resume: later rows were not checkpointed).
+pub(crate) fn truncate_log(path: &Path, iteration: usize) -> Result<(), String> {
+    if !path.exists() {
+        return Ok(());
+    }
+    // A partly written last line (a kill mid-write) is dropped with the later rows.
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut keep = String::new();
+    for line in text.lines() {
+        if let Ok(row) = serde_json::from_str::<LogRow>(line)
+            && row.iteration() <= iteration
+        {
+            keep.push_str(line);
+            keep.push('\n');
+        }
+    }
+    crate::checkpoint::write_atomic(path, keep.as_bytes())
+}
