@@ -256,15 +256,7 @@ pub fn scene_dir(root: &Path, scene: u32) -> std::path::PathBuf {
     root.join(format!("{scene:06}"))
 }
 
-/// Writes `bytes` to `path` atomically (temporary file in the same folder, then rename).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("")
-    ));
-    std::fs::write(&tmp, bytes).map_err(|e| DataError::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| DataError::io(path, e))
-}
+pub use crate::atomic::write_atomic;
 
 /// Instance id of the bin in label images; objects are numbered from 2.
 pub const BIN_INSTANCE_ID: u16 = 1;

@@ -6,6 +6,7 @@
 //! augmentation), the metrics and the error table. The generator itself (physics, camera
 //! paths, rendering scenes to disk) is `morefusion-generate`.
 
+pub mod atomic;
 pub mod augment;
 pub mod bop;
 pub mod crop;

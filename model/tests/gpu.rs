@@ -16,6 +16,17 @@ use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Distribution, Tensor, TensorData};
 use morefusion_model::device::test_gpu_devices;
+
+/// The tests of this file take turns on the GPU. Run side by side on one wgpu device of wgpu's
+/// GL fallback (llvmpipe through EGL, where no Vulkan driver is installed), the 7x7/2
+/// convolution's input gradient once came back wrong in one of 36 rounds (an entry -4.06
+/// against flex's 4.91) while every rerun alone was right: a fault of concurrent submission,
+/// which these kernel checks do not set out to test and which must not make them flaky.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn gpu_turn() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
 use morefusion_model::input::{PoseBatch, synthetic_samples};
 use morefusion_model::loss::{CONFIDENCE_LAMBDA, pose_distance, pose_loss};
 use morefusion_model::network::NetworkConfig;
@@ -103,6 +114,7 @@ fn check_op<const D: usize, const N: usize>(
 
 #[test]
 fn custom_ops_on_the_gpu_equal_flex_with_gradients() {
+    let _turn = gpu_turn();
     for (choice, gpu) in test_gpu_devices() {
         eprintln!("custom ops on {}", choice.name());
         custom_ops(&gpu);
@@ -277,6 +289,7 @@ fn check_network(name: &str, cfg: NetworkConfig, gpu: &Device) {
 
 #[test]
 fn tiny_morefusion_on_the_gpu_equals_flex() {
+    let _turn = gpu_turn();
     for (choice, gpu) in test_gpu_devices() {
         check_network(
             &format!("MoreFusion tiny on {}", choice.name()),
@@ -288,6 +301,7 @@ fn tiny_morefusion_on_the_gpu_equals_flex() {
 
 #[test]
 fn tiny_densefusion_on_the_gpu_equals_flex() {
+    let _turn = gpu_turn();
     for (choice, gpu) in test_gpu_devices() {
         let name = format!("DenseFusion* tiny on {}", choice.name());
         check_network(&name, NetworkConfig::tiny_densefusion(), &gpu);
@@ -300,6 +314,7 @@ fn tiny_densefusion_on_the_gpu_equals_flex() {
 /// against 0.0473 in the DenseFusion* test, right in every rerun) fails here on some round.
 #[test]
 fn conv2d_weight_gradients_on_the_gpu_equal_flex_every_time() {
+    let _turn = gpu_turn();
     use burn::tensor::ops::ConvOptions;
     use morefusion_model::conv::conv2d;
     for (choice, gpu) in test_gpu_devices() {

@@ -1,6 +1,7 @@
 //! `morefusion bench-network`: forward and training-step timings of a network preset on a
 //! synthetic batch, with peak memory.
 
+use super::choices::DeviceArg;
 use std::time::Instant;
 
 use burn::module::Module;
@@ -34,8 +35,8 @@ pub struct Args {
     #[arg(long, default_value_t = 3)]
     iters: usize,
     /// cpu (flex), wgpu or cuda.
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
+    device: DeviceArg,
     /// Skip the training step.
     #[arg(long)]
     forward_only: bool,
@@ -96,7 +97,7 @@ pub fn run(mut a: Args) -> anyhow::Result<()> {
     if points == 0 {
         anyhow::bail!("--points 0: expected 1 or more points");
     }
-    let device = super::device(&a.device)?;
+    let device = super::device(a.device)?;
     let iters = a.iters.max(1);
     let net = cfg.init(&device);
     println!(

@@ -3,6 +3,7 @@
 //! AUC reached (and when), with the seconds per step. Deterministic for a config, dataset and
 //! seed, so a change that slows learning shows as a lower AUC at the same N.
 
+use super::choices::DeviceArg;
 use std::path::PathBuf;
 
 use anyhow::anyhow;
@@ -33,8 +34,8 @@ pub struct Args {
     #[arg(long)]
     out: Option<PathBuf>,
     /// cpu (burn-flex), wgpu or cuda.
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
+    device: DeviceArg,
     /// Write the result as JSON here too.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -71,7 +72,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         &TrainOptions {
             out: out.clone(),
             resume: false,
-            devices: super::devices(&a.device, 1)?,
+            devices: super::devices(a.device, 1)?,
             progress: true,
             stop_after: None,
             allow_changed_settings: false,

@@ -1,10 +1,10 @@
 //! `morefusion eval`: ADD / ADD-S / ADD(-S) AUC of a checkpoint or exported model on a split.
 
+use super::choices::{DeviceArg, FormatArg, OccupancyArg};
 use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::anyhow;
-use morefusion_data::grids::OccupancyCase;
 use morefusion_predict::Predictor;
 use morefusion_train::checkpoint::NetworkFile;
 use morefusion_train::evaluate::{OCCLUDED_VISIBILITY, evaluate, table, write_outputs};
@@ -19,15 +19,15 @@ pub struct Args {
     #[arg(long)]
     dataset: Option<PathBuf>,
     /// cluttered_ycb, ycb_video or bop (default: detected from the folder, else as in training).
-    #[arg(long)]
-    format: Option<String>,
+    #[arg(long, value_enum)]
+    format: Option<FormatArg>,
     /// Split (train / val / all, a YCB-Video image set such as keyframe, or a BOP split folder
     /// such as test).
     #[arg(long, default_value = "val")]
     split: String,
     /// Occupancy input: none, observed, target (oracle of the target's free space), target+bg.
-    #[arg(long, default_value = "observed")]
-    occupancy: String,
+    #[arg(long, value_enum, default_value_t = OccupancyArg::Observed)]
+    occupancy: OccupancyArg,
     /// Models folder ("procedural" for the embedded objects; default: as in training).
     #[arg(long)]
     models: Option<PathBuf>,
@@ -45,8 +45,8 @@ pub struct Args {
     #[arg(long)]
     out: Option<PathBuf>,
     /// cpu (burn-flex), wgpu or cuda.
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
+    device: DeviceArg,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -57,11 +57,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .join(format!(
                 "eval-{}-{}",
                 a.split,
-                a.occupancy.replace('+', "_")
+                a.occupancy.name().replace('+', "_")
             ))
     });
     let file = NetworkFile::read(&a.checkpoint).map_err(|e| anyhow!(e))?;
-    let device = super::device(&a.device)?;
+    let device = super::device(a.device)?;
     let net = file
         .network(&device)
         .map_err(|e| anyhow!("{}: {e}", a.checkpoint.display()))?;
@@ -72,13 +72,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .clone()
         .or_else(|| trained.map(|c| c.data.dataset.clone()))
         .ok_or_else(|| anyhow!("--dataset: this model file names no dataset; pass one"))?;
-    let format = super::dataset_format(
-        a.format.as_deref(),
-        &dataset,
-        trained.map(|c| c.data.format),
-    )?;
-    let case =
-        OccupancyCase::from_eval_name(&a.occupancy).map_err(|e| anyhow!("--occupancy: {e}"))?;
+    let format = super::dataset_format(a.format, &dataset, trained.map(|c| c.data.format))?;
+    let case = a.occupancy.case();
     if a.every == 0 {
         anyhow::bail!("--every 0: expected a frame stride of 1 or more");
     }
@@ -98,7 +93,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         a.checkpoint.display(),
         dataset.display(),
         a.split,
-        a.occupancy
+        a.occupancy.name()
     );
     let t = std::time::Instant::now();
     let results =
@@ -113,7 +108,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let all = table(
         &format!(
             "All instances ({} split, occupancy {})",
-            a.split, a.occupancy
+            a.split,
+            a.occupancy.name()
         ),
         &results,
         &models,

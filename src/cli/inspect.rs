@@ -1,5 +1,6 @@
 //! `morefusion inspect`: a contact sheet of a scene of a generated, YCB-Video or BOP dataset.
 
+use super::choices::FormatArg;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow};
@@ -16,8 +17,8 @@ pub struct Args {
     /// Dataset folder: a generated dataset (dataset.json), a YCB-Video root or a BOP root.
     dir: PathBuf,
     /// cluttered_ycb, ycb_video or bop (default: detected from the folder).
-    #[arg(long)]
-    format: Option<String>,
+    #[arg(long, value_enum)]
+    format: Option<FormatArg>,
     /// YCB-Video image set or BOP split folder (required for those layouts).
     #[arg(long)]
     split: Option<String>,
@@ -37,7 +38,7 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let format = super::dataset_format(a.format.as_deref(), &a.dir, None)?;
+    let format = super::dataset_format(a.format, &a.dir, None)?;
     let out = a
         .out
         .clone()

@@ -2,6 +2,7 @@
 
 mod bench;
 mod bench_learning;
+mod choices;
 mod demo;
 mod eval;
 mod export;
@@ -110,34 +111,32 @@ fn writable_file(flag: &str, path: &std::path::Path) -> anyhow::Result<()> {
     writable_dir(flag, dir)
 }
 
-/// The Burn device of a `--device cpu|wgpu` option.
 /// The layout of `dataset`: `--format` when given, else what the folder is (see
 /// `DatasetFormat::detect`), else `fallback` (the training config's), else generated.
 fn dataset_format(
-    arg: Option<&str>,
+    arg: Option<choices::FormatArg>,
     dataset: &std::path::Path,
     fallback: Option<morefusion_train::config::DatasetFormat>,
 ) -> anyhow::Result<morefusion_train::config::DatasetFormat> {
     use morefusion_train::config::DatasetFormat;
     match arg {
-        Some(s) => s.parse().map_err(|e| anyhow::anyhow!("--format: {e}")),
+        Some(f) => Ok(f.into()),
         None => Ok(DatasetFormat::detect(dataset)
             .or(fallback)
             .unwrap_or(DatasetFormat::ClutteredYcb)),
     }
 }
 
-fn device(name: &str) -> anyhow::Result<burn::tensor::Device> {
-    name.parse::<morefusion_model::device::DeviceChoice>()
-        .map_err(anyhow::Error::msg)?
+/// The Burn device of a `--device` option, checked to run.
+fn device(d: choices::DeviceArg) -> anyhow::Result<burn::tensor::Device> {
+    morefusion_model::device::DeviceChoice::from(d)
         .device()
         .map_err(anyhow::Error::msg)
 }
 
 /// The Burn devices of `--device cpu|wgpu --devices N`.
-fn devices(name: &str, count: usize) -> anyhow::Result<Vec<burn::tensor::Device>> {
-    name.parse::<morefusion_model::device::DeviceChoice>()
-        .map_err(anyhow::Error::msg)?
+fn devices(d: choices::DeviceArg, count: usize) -> anyhow::Result<Vec<burn::tensor::Device>> {
+    morefusion_model::device::DeviceChoice::from(d)
         .devices(count)
         .map_err(anyhow::Error::msg)
 }

@@ -1,6 +1,7 @@
 //! `morefusion predict`: single-view poses of the labelled objects of one RGB-D frame, as JSON
 //! and as an overlay PNG with each predicted model drawn on the image.
 
+use super::choices::{DeviceArg, FormatArg, OccupancyArg};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -8,7 +9,6 @@ use anyhow::{Context, anyhow};
 use morefusion_data::format::FrameMeta;
 use morefusion_data::frame::{Frame, Instance, read_loose_frame};
 use morefusion_data::geometry::{Intrinsics, pose_to_rows, quat_to_wxyz};
-use morefusion_data::grids::OccupancyCase;
 use morefusion_data::metrics::PoseErrors;
 use morefusion_data::models::ModelSet;
 use morefusion_predict::{Outcome, Predictor};
@@ -39,8 +39,8 @@ pub struct Args {
     #[arg(long, conflicts_with_all = ["color", "depth", "labels", "camera"], requires = "frame")]
     dataset: Option<PathBuf>,
     /// With --dataset: cluttered_ycb, ycb_video or bop (default: detected from the folder).
-    #[arg(long, requires = "dataset")]
-    format: Option<String>,
+    #[arg(long, value_enum, requires = "dataset")]
+    format: Option<FormatArg>,
     /// With --dataset: the split holding the frame (generated: all; YCB-Video: an image set;
     /// BOP: a split folder such as test).
     #[arg(long, default_value = "all", requires = "dataset")]
@@ -56,14 +56,14 @@ pub struct Args {
     #[arg(long)]
     models: Option<PathBuf>,
     /// Occupancy input: none or observed.
-    #[arg(long, default_value = "observed")]
-    occupancy: String,
+    #[arg(long, value_enum, default_value_t = OccupancyArg::Observed)]
+    occupancy: OccupancyArg,
     /// Output folder for poses.json and overlay.png.
     #[arg(long, default_value = "predict-out")]
     out: PathBuf,
     /// cpu (burn-flex), wgpu or cuda.
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
+    device: DeviceArg,
 }
 
 fn camera(
@@ -122,7 +122,7 @@ fn read_frame(a: &Args, models: &ModelSet) -> anyhow::Result<(Frame, String)> {
     };
     let key = parse()
         .ok_or_else(|| anyhow!("--frame {id}: expected SCENE/IMAGE, two numbers such as 48/1"))?;
-    let format = super::dataset_format(a.format.as_deref(), dataset, None)?;
+    let format = super::dataset_format(a.format, dataset, None)?;
     let list = open_split(format, dataset, &a.split).map_err(|e| anyhow!(e))?;
     let k = list.ids.iter().position(|&x| x == key).ok_or_else(|| {
         anyhow!(
@@ -143,18 +143,17 @@ fn read_frame(a: &Args, models: &ModelSet) -> anyhow::Result<(Frame, String)> {
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let file = NetworkFile::read(&a.model).map_err(|e| anyhow!(e))?;
-    let device = super::device(&a.device)?;
+    let device = super::device(a.device)?;
     let net = file
         .network(&device)
         .map_err(|e| anyhow!("{}: {e}", a.model.display()))?;
     let models = Arc::new(file.models(a.models.as_deref()).map_err(|e| anyhow!(e))?);
     super::writable_dir("--out", &a.out)?;
-    let case =
-        OccupancyCase::from_eval_name(&a.occupancy).map_err(|e| anyhow!("--occupancy: {e}"))?;
+    let case = a.occupancy.case();
     if case.needs_full() {
         anyhow::bail!(
             "--occupancy {}: oracle cases need ground truth; use none or observed",
-            a.occupancy
+            a.occupancy.name()
         );
     }
     let (frame, source) = read_frame(&a, &models)?;

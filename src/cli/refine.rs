@@ -1,6 +1,7 @@
 //! `morefusion refine` (refine a poses file) and `morefusion refine-eval` (the comparison of
 //! paper Figure 9: ADD(-S) AUC of none / ICP / ICC / ICC+ICP by visibility).
 
+use super::choices::{DeviceArg, FormatArg, MethodArg};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -32,8 +33,8 @@ pub struct RefineArgs {
     #[arg(long)]
     dataset: PathBuf,
     /// cluttered_ycb, ycb_video or bop (default: detected from the folder).
-    #[arg(long)]
-    format: Option<String>,
+    #[arg(long, value_enum)]
+    format: Option<FormatArg>,
     /// Split of the dataset the poses' frames are in (generated data: all; YCB-Video: an image
     /// set; BOP: a split folder such as test).
     #[arg(long, default_value = "all")]
@@ -45,8 +46,8 @@ pub struct RefineArgs {
     #[arg(long)]
     poses: PathBuf,
     /// none, icp, icc or icc+icp.
-    #[arg(long, default_value = "icc+icp")]
-    method: String,
+    #[arg(long, value_enum, default_value_t = MethodArg::IccIcp)]
+    method: MethodArg,
     /// Models folder (default: the embedded procedural objects).
     #[arg(long)]
     models: Option<PathBuf>,
@@ -55,8 +56,8 @@ pub struct RefineArgs {
     #[arg(long)]
     out: PathBuf,
     /// cpu (flex), wgpu or cuda: ICC runs there.
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
+    device: DeviceArg,
 }
 
 #[derive(Debug, clap::Args)]
@@ -65,8 +66,8 @@ pub struct RefineEvalArgs {
     #[arg(long)]
     dataset: PathBuf,
     /// cluttered_ycb, ycb_video or bop (default: detected from the folder).
-    #[arg(long)]
-    format: Option<String>,
+    #[arg(long, value_enum)]
+    format: Option<FormatArg>,
     /// Split: train / val / all, a YCB-Video image set, or a BOP split folder.
     #[arg(long, default_value = "val")]
     split: String,
@@ -91,8 +92,8 @@ pub struct RefineEvalArgs {
     #[arg(long, default_value = "refine-eval")]
     out: PathBuf,
     /// cpu (flex), wgpu or cuda: the network and ICC run there.
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
+    device: DeviceArg,
 }
 
 fn models_from(path: Option<&std::path::Path>) -> anyhow::Result<ModelSet> {
@@ -103,12 +104,9 @@ fn models_from(path: Option<&std::path::Path>) -> anyhow::Result<ModelSet> {
 }
 
 pub fn run_refine(a: RefineArgs) -> anyhow::Result<()> {
-    let method: Method = a
-        .method
-        .parse()
-        .map_err(|e: String| anyhow!("--method: {e}"))?;
+    let method = Method::from(a.method);
     let models = models_from(a.models.as_deref())?;
-    let format = super::dataset_format(a.format.as_deref(), &a.dataset, None)?;
+    let format = super::dataset_format(a.format, &a.dataset, None)?;
     let list = open_split(format, &a.dataset, &a.split).map_err(|e| anyhow!(e))?;
     super::writable_file("--out", &a.out)?;
     let rows = read_pose_rows(&a.poses)?;
@@ -125,7 +123,7 @@ pub fn run_refine(a: RefineArgs) -> anyhow::Result<()> {
         .enumerate()
         .map(|(k, &id)| (id, k))
         .collect();
-    let device = super::device(&a.device)?.autodiff();
+    let device = super::device(a.device)?.autodiff();
     let mut icc_models = IccModels::default();
     let cfg = RefineConfig::default();
     // Per input row: the refined pose, its instance and its errors against the ground truth.
@@ -371,10 +369,10 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
         (Some(f), m) => f.models(m.as_deref()).map_err(|e| anyhow!(e))?,
         (None, m) => models_from(m.as_deref())?,
     });
-    let format = super::dataset_format(a.format.as_deref(), &a.dataset, None)?;
+    let format = super::dataset_format(a.format, &a.dataset, None)?;
     let list = open_split(format, &a.dataset, &a.split).map_err(|e| anyhow!(e))?;
     super::writable_dir("--out", &a.out)?;
-    let base_device = super::device(&a.device)?;
+    let base_device = super::device(a.device)?;
     let predictor = network
         .as_ref()
         .map(|f| f.predictor(models.clone(), OccupancyCase::EmptyNontarget, &base_device))

@@ -2,6 +2,7 @@
 //! BOP dataset): fused map, per-frame poses, spawned CAD models, a reconstruction PLY, overlays
 //! and timings.
 
+use super::choices::DeviceArg;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -54,13 +55,13 @@ pub struct Args {
     /// Camera poses: "dataset" (the frames' T_cam2world, the robot-arm case), "odometry"
     /// (RGB-D odometry from the depth; the dataset's poses, when present, only anchor the first
     /// frame and measure the drift), or "auto" (the dataset's when the first frame has one).
-    #[arg(long, default_value = "auto")]
-    poses: String,
+    #[arg(long, value_enum, default_value_t = PoseMode::Auto)]
+    poses: PoseMode,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// cpu (flex), wgpu or cuda: the network and ICC run there.
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
+    device: DeviceArg,
 }
 
 /// The frames of one scene, of a generated dataset or of a BOP split.
@@ -195,29 +196,20 @@ fn write_ply(
 }
 
 /// Where the camera poses come from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum PoseMode {
+    /// The frames' camera poses (the robot-arm case).
     Dataset,
+    /// Track the camera by RGB-D odometry.
     Odometry,
+    /// The dataset's when the first frame has one, else odometry.
     Auto,
-}
-
-impl std::str::FromStr for PoseMode {
-    type Err = anyhow::Error;
-    fn from_str(s: &str) -> anyhow::Result<Self> {
-        match s {
-            "dataset" => Ok(Self::Dataset),
-            "odometry" => Ok(Self::Odometry),
-            "auto" => Ok(Self::Auto),
-            _ => Err(anyhow!("--poses {s:?}: expected dataset, odometry or auto")),
-        }
-    }
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     super::non_negative("--simulate-translation", a.simulate_translation)?;
     super::non_negative("--simulate-rotation", a.simulate_rotation)?;
-    let mut pose_mode: PoseMode = a.poses.parse()?;
+    let mut pose_mode = a.poses;
     let method: Method = a
         .refine
         .parse()
@@ -239,7 +231,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         (None, Some(_)) => ModelSet::procedural(),
         (None, None) => ds.models()?,
     });
-    let device = super::device(&a.device)?;
+    let device = super::device(a.device)?;
     let predictor = file
         .as_ref()
         .map(|f| f.predictor(models.clone(), OccupancyCase::EmptyNontarget, &device))

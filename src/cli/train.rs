@@ -1,5 +1,6 @@
 //! `morefusion train`: trains MoreFusion or DenseFusion* as an experiment config says.
 
+use super::choices::{DeviceArg, FormatArg};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -24,15 +25,15 @@ pub struct Args {
     #[arg(long, requires = "resume")]
     allow_changed_settings: bool,
     /// cpu (burn-flex), wgpu or cuda.
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
+    device: DeviceArg,
     /// Override the config's dataset folder.
     #[arg(long)]
     dataset: Option<PathBuf>,
     /// Override the config's dataset format: cluttered_ycb, ycb_video or bop (default: the
     /// config's, or detected from the folder given by --dataset).
-    #[arg(long)]
-    format: Option<String>,
+    #[arg(long, value_enum)]
+    format: Option<FormatArg>,
     /// Override the config's training split (YCB-Video: an image set; BOP: a split folder).
     #[arg(long)]
     train_split: Option<String>,
@@ -73,8 +74,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
         cfg.data.dataset = d;
     }
-    if let Some(f) = &a.format {
-        cfg.data.format = f.parse().map_err(|e| anyhow!("--format: {e}"))?;
+    if let Some(f) = a.format {
+        cfg.data.format = f.into();
     }
     if let Some(s) = a.train_split {
         cfg.data.train_split = s;
@@ -98,7 +99,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 .unwrap_or_else(|| "run".into()),
         )
     });
-    let devices = super::devices(&a.device, a.devices)?;
+    let devices = super::devices(a.device, a.devices)?;
     let kind = match cfg.network {
         morefusion_model::network::NetworkConfig::MoreFusion(_) => "MoreFusion",
         morefusion_model::network::NetworkConfig::DenseFusion(_) => "DenseFusion*",

@@ -333,6 +333,7 @@ impl Batcher<FlatSample, PoseBatch> for PoseBatcher {
 mod tests {
     use super::*;
     use burn::data::dataloader::DataLoaderBuilder;
+    use morefusion_data::frame::ClutteredYcb;
     use morefusion_generate::{GenerateOptions, GeneratorConfig, generate};
 
     #[test]

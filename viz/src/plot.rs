@@ -244,7 +244,8 @@ mod tests {
             .collect();
         assert_eq!(labels, ["0.055", "0.060", "0.065"]);
         assert_eq!(tick_label(10.0, tick_step(40.0, 7)), "10");
-        assert_eq!(tick_label(-0.0001, 0.5), "0");
+        assert_eq!(tick_label(-0.0001, 0.5), "0.0");
+        assert_eq!(tick_label(-0.2, 1.0), "0");
         assert_eq!(tick_label(-0.0001, 0.05), "0.00");
     }
 
