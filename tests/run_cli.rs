@@ -169,7 +169,13 @@ fn run_tracks_a_sequence_without_camera_poses_by_odometry() {
     assert!(stderr(&o).contains("no camera pose; use --poses odometry"));
     let o = morefusion(&["run", "--sequence", &p("cy/000000"), "--poses", "gps"]);
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("expected dataset, odometry or auto"));
+    // clap refuses it, naming the values (`--poses` is a `clap::ValueEnum`).
+    assert!(
+        stderr(&o).contains("invalid value 'gps'")
+            && stderr(&o).contains("[possible values: dataset, odometry, auto]"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 /// A real-format sequence: a generated scene written in the BOP layout with sensor-like
