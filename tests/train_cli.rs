@@ -187,6 +187,53 @@ fn train_eval_export_predict_round_trip() {
         stderr(&o)
     );
     assert!(!String::from_utf8_lossy(&o.stdout).contains("| **mean**"));
+    // The same check before the work for the other commands that write a folder or a file.
+    for (args, expected) in [
+        (
+            vec![
+                "refine-eval",
+                "--dataset",
+                &p("cy"),
+                "--max-frames",
+                "1",
+                "--out",
+                &p("a-file"),
+            ],
+            "is a file",
+        ),
+        (
+            vec![
+                "run",
+                "--sequence",
+                &p("cy/000005"),
+                "--max-frames",
+                "1",
+                "--out",
+                &p("a-file"),
+            ],
+            "is a file",
+        ),
+        (
+            vec![
+                "refine",
+                "--poses",
+                &p("a-file"),
+                "--dataset",
+                &p("cy"),
+                "--out",
+                &p("cy"),
+            ],
+            "is a folder",
+        ),
+    ] {
+        let o = morefusion(&args);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains("--out") && stderr(&o).contains(expected),
+            "{args:?}: {}",
+            stderr(&o)
+        );
+    }
 
     let o = morefusion(&["plot", &p("run")]);
     assert!(o.status.success(), "{}", stderr(&o));

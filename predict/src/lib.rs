@@ -1,5 +1,8 @@
 //! Single-view inference: every target instance of a frame through the network, the pose of
-//! the most confident point (paper §3.2.2) per instance.
+//! the most confident point (paper §3.2.2) per instance; [`network_file`]: the checkpoint and
+//! model file format.
+
+pub mod network_file;
 
 use std::sync::Arc;
 

@@ -117,11 +117,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 "iteration": it, "auc_add_or_add_s": a, "auc_add_s": b
             })).collect::<Vec<_>>(),
         });
-        morefusion_train::checkpoint::write_atomic(
-            path,
-            serde_json::to_string_pretty(&j)?.as_bytes(),
-        )
-        .map_err(|e| anyhow!(e))?;
+        morefusion_data::atomic::write_atomic(path, serde_json::to_string_pretty(&j)?.as_bytes())
+            .map_err(|e| anyhow!(e))?;
     }
     Ok(())
 }

@@ -13,6 +13,7 @@ mod models;
 mod plot;
 mod predict;
 mod refine;
+mod refine_eval;
 mod run;
 mod train;
 
@@ -51,7 +52,7 @@ pub enum Command {
     /// Refine poses (a results.json of eval) with ICC, ICP or both.
     Refine(refine::RefineArgs),
     /// Compare none / ICP / ICC / ICC+ICP by visibility (paper Figure 9) on a generated split.
-    RefineEval(refine::RefineEvalArgs),
+    RefineEval(refine_eval::RefineEvalArgs),
     /// The multi-view system over a sequence: fusion, estimates, ICC, CAD alignment.
     Run(run::Args),
     /// Draw the loss and validation curves of training runs as PNG.
@@ -157,7 +158,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Plot(a) => plot::run(a),
         Command::Run(a) => run::run(a),
         Command::Refine(a) => refine::run_refine(a),
-        Command::RefineEval(a) => refine::run_refine_eval(a),
+        Command::RefineEval(a) => refine_eval::run_refine_eval(a),
     }
 }
 

@@ -11,8 +11,8 @@ use morefusion_data::frame::{Frame, Instance, read_loose_frame};
 use morefusion_data::geometry::{Intrinsics, pose_to_rows, quat_to_wxyz};
 use morefusion_data::metrics::PoseErrors;
 use morefusion_data::models::ModelSet;
+use morefusion_predict::network_file::ModelFile as NetworkFile;
 use morefusion_predict::{Outcome, Predictor};
-use morefusion_train::checkpoint::NetworkFile;
 use morefusion_train::source::open_split;
 use morefusion_viz::visualize::{label_color, pose_overlay};
 use serde_json::json;
@@ -226,7 +226,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "skipped": skipped,
     });
     let json_path = a.out.join("poses.json");
-    morefusion_train::checkpoint::write_atomic(
+    morefusion_data::atomic::write_atomic(
         &json_path,
         serde_json::to_string_pretty(&doc)?.as_bytes(),
     )

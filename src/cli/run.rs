@@ -9,18 +9,19 @@ use std::sync::Arc;
 
 use anyhow::{Context, anyhow};
 use indicatif::{ProgressBar, ProgressStyle};
-use morefusion_data::bop::Bop;
-use morefusion_data::error_table::ErrorTable;
-use morefusion_data::frame::{ClutteredYcb, Frame};
+use morefusion_data::atomic::write_atomic;
+use morefusion_data::frame::Frame;
 use morefusion_data::geometry::{Pose, pose_to_rows};
 use morefusion_data::grids::OccupancyCase;
-use morefusion_data::metrics::PoseErrors;
 use morefusion_data::models::ModelSet;
-use morefusion_infer::odometry::{Odometry, OdometryConfig, TrajectoryErrors, tum_trajectory};
-use morefusion_infer::pipeline::{Pipeline, PipelineConfig, PoseSource, STAGES};
+use morefusion_data::sequence::Sequence;
+use morefusion_infer::odometry::tum_trajectory;
+use morefusion_infer::pipeline::{Pipeline, PipelineConfig, PoseSource};
 use morefusion_infer::refine::Method;
-use morefusion_train::checkpoint::{NetworkFile, write_atomic};
+use morefusion_infer::sequence::{CameraPoses, Processed, SequenceRun, SequenceSummary};
+use morefusion_predict::network_file::ModelFile as NetworkFile;
 use morefusion_train::trainer::println_above;
+use morefusion_viz::reconstruction::reconstruction_ply;
 use morefusion_viz::visualize::{label_color, pose_overlay};
 use serde_json::json;
 
@@ -64,137 +65,6 @@ pub struct Args {
     device: DeviceArg,
 }
 
-/// The frames of one scene, of a generated dataset or of a BOP split.
-enum Sequence {
-    Cluttered(Box<ClutteredYcb>, u32),
-    /// The dataset, the scene, its image ids in order.
-    Bop(Box<Bop>, u32, Vec<u32>),
-}
-
-impl Sequence {
-    /// Opens the scene folder `seq`: BOP when it holds `scene_gt.json`, else generated.
-    fn open(seq: &Path) -> anyhow::Result<Self> {
-        let scene: u32 = seq
-            .file_name()
-            .and_then(|s| s.to_str())
-            .and_then(|s| s.parse().ok())
-            .ok_or_else(|| {
-                anyhow!(
-                    "{}: expected a scene folder named by its number (e.g. 000005)",
-                    seq.display()
-                )
-            })?;
-        let parent = seq
-            .parent()
-            .ok_or_else(|| anyhow!("{}: not a scene folder", seq.display()))?;
-        if seq.join("scene_gt.json").is_file() {
-            let split = parent
-                .file_name()
-                .and_then(|s| s.to_str())
-                .ok_or_else(|| anyhow!("{}: not in a BOP split folder", seq.display()))?;
-            let root = parent
-                .parent()
-                .ok_or_else(|| anyhow!("{}: not in a BOP dataset", seq.display()))?;
-            let ds = Bop::open(root, split).map_err(|e| anyhow!(e))?;
-            let images: Vec<u32> = ds
-                .frames()
-                .iter()
-                .filter(|(s, _)| *s == scene)
-                .map(|(_, i)| *i)
-                .collect();
-            return Ok(Self::Bop(Box::new(ds), scene, images));
-        }
-        Ok(Self::Cluttered(
-            Box::new(ClutteredYcb::open(parent).map_err(|e| anyhow!(e))?),
-            scene,
-        ))
-    }
-
-    fn len(&self) -> usize {
-        match self {
-            Self::Cluttered(ds, _) => ds.info.frames_per_scene as usize,
-            Self::Bop(_, _, images) => images.len(),
-        }
-    }
-
-    fn read(&self, k: usize) -> Result<Frame, morefusion_data::DataError> {
-        match self {
-            Self::Cluttered(ds, scene) => ds.read_frame(*scene, k as u32),
-            Self::Bop(ds, scene, images) => ds.read_frame(*scene, images[k]),
-        }
-    }
-
-    /// The models the dataset names: a generated dataset's `dataset.json`, a BOP dataset's
-    /// `models/` folder.
-    fn models(&self) -> anyhow::Result<ModelSet> {
-        match self {
-            Self::Cluttered(ds, _) => Ok(match &ds.info.models {
-                morefusion_data::models::ModelSource::Folder { path } => {
-                    ModelSet::load_folder(path)?
-                }
-                morefusion_data::models::ModelSource::Procedural => ModelSet::procedural(),
-            }),
-            Self::Bop(ds, _, _) => {
-                let dir = ds.root.join("models");
-                if !dir.join("models_info.json").is_file() {
-                    anyhow::bail!(
-                        "{}: no BOP models folder (models_info.json); pass --models",
-                        dir.display()
-                    );
-                }
-                Ok(ModelSet::load_folder(&dir)?)
-            }
-        }
-    }
-}
-
-fn write_ply(
-    path: &Path,
-    models: &ModelSet,
-    spawned: &[(u32, Pose)],
-    background: &[nalgebra::Point3<f64>],
-) -> anyhow::Result<()> {
-    let mut verts: Vec<([f32; 3], [u8; 3])> = Vec::new();
-    let mut faces: Vec<[usize; 3]> = Vec::new();
-    for (k, (class_id, pose)) in spawned.iter().enumerate() {
-        let Some(m) = models.get(*class_id) else {
-            continue;
-        };
-        let base = verts.len();
-        let c = label_color(k as u16 + 1);
-        for p in &m.mesh.positions {
-            let q = pose * p.cast::<f64>();
-            verts.push(([q.x as f32, q.y as f32, q.z as f32], c));
-        }
-        for t in &m.mesh.triangles {
-            faces.push([
-                base + t[0] as usize,
-                base + t[1] as usize,
-                base + t[2] as usize,
-            ]);
-        }
-    }
-    for p in background {
-        verts.push(([p.x as f32, p.y as f32, p.z as f32], [160, 160, 160]));
-    }
-    let mut s = String::new();
-    s.push_str(&format!(
-        "ply\nformat ascii 1.0\ncomment morefusion-rs: spawned CAD models and background occupied voxels (world frame, metres)\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
-        verts.len(),
-        faces.len()
-    ));
-    for (p, c) in &verts {
-        s.push_str(&format!(
-            "{:.5} {:.5} {:.5} {} {} {}\n",
-            p[0], p[1], p[2], c[0], c[1], c[2]
-        ));
-    }
-    for f in &faces {
-        s.push_str(&format!("3 {} {} {}\n", f[0], f[1], f[2]));
-    }
-    write_atomic(path, s.as_bytes()).map_err(|e| anyhow!(e))
-}
-
 /// Where the camera poses come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum PoseMode {
@@ -206,10 +76,19 @@ enum PoseMode {
     Auto,
 }
 
+impl From<PoseMode> for CameraPoses {
+    fn from(m: PoseMode) -> Self {
+        match m {
+            PoseMode::Dataset => Self::Dataset,
+            PoseMode::Odometry => Self::Odometry,
+            PoseMode::Auto => Self::Auto,
+        }
+    }
+}
+
 pub fn run(a: Args) -> anyhow::Result<()> {
     super::non_negative("--simulate-translation", a.simulate_translation)?;
     super::non_negative("--simulate-rotation", a.simulate_rotation)?;
-    let mut pose_mode = a.poses;
     let method: Method = a
         .refine
         .parse()
@@ -253,13 +132,13 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .unwrap_or_default(),
         ..PipelineConfig::default()
     };
-    let mut pipe = Pipeline::new(&models, source, cfg).with_device(&device);
+    let pipe = Pipeline::new(&models, source, cfg).with_device(&device);
+    let mut runner = SequenceRun::new(pipe, &models, a.poses.into());
     std::fs::create_dir_all(a.out.join("overlays")).with_context(|| a.out.display().to_string())?;
     let poses_path = a.out.join("poses.jsonl");
     let mut poses_file =
         std::fs::File::create(&poses_path).with_context(|| poses_path.display().to_string())?;
-    let frames = ds.len();
-    let n = a.max_frames.unwrap_or(frames).min(frames);
+    let n = a.max_frames.unwrap_or(ds.len()).min(ds.len());
     let bar = ProgressBar::new(n as u64);
     bar.set_style(
         ProgressStyle::with_template(
@@ -267,267 +146,39 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         )
         .expect("template"),
     );
-    let mut totals = [0.0; 5];
-    let mut odometry = Odometry::new(OdometryConfig::default()).map_err(|e| anyhow!(e))?;
-    let (mut odometry_seconds, mut odometry_lost) = (0.0, 0usize);
-    // (frame, estimated T_cam2world, the dataset's when it has one).
-    let mut trajectory: Vec<(usize, Pose, Option<Pose>)> = Vec::new();
-    let mut done = 0usize;
-    // The errors of every single-view hypothesis.
-    let mut single_view = ErrorTable::new();
-    let mut last_truth: std::collections::HashMap<u16, (u32, Pose, f64)> = Default::default();
     let t0 = std::time::Instant::now();
     for f in 0..n {
+        bar.inc(1);
         let frame = match ds.read(f) {
             Ok(fr) => fr,
             Err(e) => {
                 println_above(&bar, format!("frame {f}: skipped ({e})"));
-                bar.inc(1);
                 continue;
             }
         };
-        if pose_mode == PoseMode::Auto {
-            pose_mode = if frame.cam_to_world.is_some() {
-                PoseMode::Dataset
-            } else {
-                println_above(
-                    &bar,
-                    format!("frame {f} has no camera pose: tracking the camera by RGB-D odometry"),
-                );
-                PoseMode::Odometry
-            };
+        let step = runner.process(f, &frame);
+        for note in &step.notes {
+            println_above(&bar, note.clone());
         }
-        let cam_to_world = match pose_mode {
-            PoseMode::Odometry => {
-                let t = std::time::Instant::now();
-                let tracked = odometry.track(&frame.cloud(), frame.cam_to_world);
-                odometry_seconds += t.elapsed().as_secs_f64();
-                match tracked {
-                    Ok(tr) => tr.cam_to_world,
-                    Err(e) => {
-                        odometry_lost += 1;
-                        println_above(&bar, format!("frame {f}: skipped ({e})"));
-                        bar.inc(1);
-                        continue;
-                    }
-                }
+        let done = match step.outcome {
+            Ok(done) => done,
+            Err(why) => {
+                println_above(&bar, format!("frame {f}: skipped ({why})"));
+                continue;
             }
-            _ => match frame.cam_to_world {
-                Some(p) => p,
-                None => {
-                    println_above(
-                        &bar,
-                        format!("frame {f}: skipped (no camera pose; use --poses odometry)"),
-                    );
-                    bar.inc(1);
-                    continue;
-                }
-            },
         };
-        trajectory.push((f, cam_to_world, frame.cam_to_world));
-        // The truth in the world frame: the dataset's camera pose where known (so odometry drift
-        // counts against the estimates), else the estimated one.
-        let truth_cam_to_world = frame.cam_to_world.unwrap_or(cam_to_world);
-        let report = pipe.process(&frame, &cam_to_world);
-        for w in &report.warnings {
-            println_above(&bar, format!("frame {f}: {w}"));
-        }
-        for (i, s) in report.seconds.iter().enumerate() {
-            totals[i] += s;
-        }
-        // Ground truth in the world frame, for the evaluation at the end.
-        for inst in &frame.instances {
-            if inst.class_id > 0 {
-                last_truth.insert(
-                    inst.id,
-                    (
-                        inst.class_id,
-                        truth_cam_to_world * inst.cad_to_cam,
-                        inst.visibility.unwrap_or(1.0),
-                    ),
-                );
-            }
-        }
-        for o in report.objects.iter().filter(|o| o.updated) {
-            if let (Some(inst), Some(m)) = (
-                frame.instances.iter().find(|i| i.id == o.label),
-                models.get(o.class_id),
-            ) {
-                let e = PoseErrors::compute(
-                    &m.points,
-                    &(truth_cam_to_world * inst.cad_to_cam),
-                    &o.world_pose,
-                    m.class.symmetric,
-                );
-                single_view.push(o.class_id, inst.visibility.unwrap_or(f64::NAN), Some(e));
-            }
-        }
-        let line = serde_json::to_string(&json!({
-            "frame": f,
-            "T_cam2world": pose_to_rows(&cam_to_world),
-            "objects": report.objects,
-            "created": report.created,
-            "spawned_now": report.spawned_now,
-            "seconds": report.seconds,
-        }))?;
-        writeln!(poses_file, "{line}")?;
-        poses_file.flush()?;
-        // Overlay: spawned models solid, hypotheses too, each in its instance colour.
-        let world_to_cam = cam_to_world.inverse();
-        let drawn: Vec<(&morefusion_data::mesh::Mesh, Pose)> = report
-            .objects
-            .iter()
-            .filter_map(|o| {
-                models
-                    .get(o.class_id)
-                    .map(|m| (&m.mesh, world_to_cam * o.world_pose))
-            })
-            .collect();
-        let colors: Vec<[u8; 3]> = report
-            .objects
-            .iter()
-            .map(|o| label_color(o.map_id as u16))
-            .collect();
-        pose_overlay(&frame.intrinsics, &frame.rgb, &drawn, &colors)
-            .save_png(&a.out.join("overlays").join(format!("{f:06}.png")))
-            .map_err(|e| anyhow!(e))?;
-        let spawned: Vec<serde_json::Value> = report
-            .objects
-            .iter()
-            .filter(|o| o.spawned)
-            .map(|o| json!({"map_id": o.map_id, "class_id": o.class_id, "T_cad2world": pose_to_rows(&o.world_pose)}))
-            .collect();
-        write_atomic(
-            &a.out.join("spawned.json"),
-            serde_json::to_string_pretty(&spawned)?.as_bytes(),
-        )
-        .map_err(|e| anyhow!(e))?;
-        done += 1;
-        bar.inc(1);
+        write_frame(&a.out, &mut poses_file, f, &frame, &done, &models)?;
+        let spawned = done.report.objects.iter().filter(|o| o.spawned).count();
         bar.set_message(format!(
-            "{} instances, {} spawned",
-            pipe.map.instances.len(),
-            spawned.len()
+            "{} instances, {spawned} spawned",
+            runner.instances()
         ));
     }
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
-    write_atomic(
-        &a.out.join("trajectory.txt"),
-        tum_trajectory(
-            &trajectory
-                .iter()
-                .map(|(f, p, _)| (*f, *p))
-                .collect::<Vec<_>>(),
-        )
-        .as_bytes(),
-    )
-    .map_err(|e| anyhow!(e))?;
-    let drift = if pose_mode == PoseMode::Odometry {
-        let pairs: Vec<(Pose, Pose)> = trajectory
-            .iter()
-            .filter_map(|(_, e, t)| t.map(|t| (*e, t)))
-            .collect();
-        TrajectoryErrors::compute(&pairs)
-    } else {
-        None
-    };
-    let spawned: Vec<(u32, u32, Pose)> = pipe
-        .map
-        .instances
-        .iter()
-        .filter_map(|i| i.spawned.map(|p| (i.id, i.class_id, p)))
-        .collect();
-    let background = pipe.map.background.occupied_centres(0.5);
-    write_ply(
-        &a.out.join("reconstruction.ply"),
-        &models,
-        &spawned.iter().map(|(_, c, p)| (*c, *p)).collect::<Vec<_>>(),
-        &background,
-    )?;
-    // Evaluation: final spawned poses against the truth, and every single-view hypothesis.
-    let mut multi = ErrorTable::new();
-    let mut rows = Vec::new();
-    for (id, class_id, pose) in &spawned {
-        let label = pipe.last_label.get(id).copied().unwrap_or(0);
-        if let (Some((_, truth, vis)), Some(m)) = (last_truth.get(&label), models.get(*class_id)) {
-            let e = PoseErrors::compute(&m.points, truth, pose, m.class.symmetric);
-            multi.push(*class_id, *vis, Some(e));
-            rows.push(format!(
-                "| {id} | {:02} {} | {vis:.2} | {:.1} |",
-                class_id,
-                m.class.name,
-                e.add_or_add_s * 1000.0
-            ));
-        }
-    }
-    let objects = last_truth.values().filter(|(_, _, v)| *v > 0.0).count();
-    println!("\n| map id | class | visibility (last frame) | ADD(-S) mm |\n|---:|---|---:|---:|");
-    for r in &rows {
-        println!("{r}");
-    }
-    println!(
-        "\n{done} frames in {secs:.1} s ({:.2} frames/s); {} instances, {} spawned of {objects} objects in view",
-        done as f64 / secs,
-        pipe.map.instances.len(),
-        spawned.len()
-    );
-    let (spawned_summary, single_summary) = (multi.summary(), single_view.summary());
-    println!(
-        "ADD(-S) AUC: spawned (multi-view) {:.1} over {} objects, {} within 2 cm; single-view hypotheses {:.1} over {}, {} within 2 cm",
-        spawned_summary.auc_add_or_add_s,
-        spawned_summary.instances,
-        spawned_summary.below_2cm_count,
-        single_summary.auc_add_or_add_s,
-        single_summary.instances,
-        single_summary.below_2cm_count
-    );
-    let odometry_per_frame = odometry_seconds / (trajectory.len() + odometry_lost).max(1) as f64;
-    if pose_mode == PoseMode::Odometry {
-        println!(
-            "odometry: {} frames tracked, {odometry_lost} lost, {odometry_per_frame:.3} s per frame",
-            trajectory.len(),
-        );
-        if let Some(d) = &drift {
-            println!(
-                "odometry drift against the dataset's poses over a {:.2} m path: ATE {:.1} mm, final {:.1} mm / {:.2} deg, per frame {:.2} mm / {:.3} deg",
-                d.path_length,
-                d.ate_rmse * 1e3,
-                d.final_translation * 1e3,
-                d.final_rotation_deg,
-                d.rpe_translation * 1e3,
-                d.rpe_rotation_deg
-            );
-        }
-    }
-    let summary = json!({
-        "camera_poses": if pose_mode == PoseMode::Odometry { "odometry" } else { "dataset" },
-        "odometry": (pose_mode == PoseMode::Odometry).then(|| json!({
-            "lost_frames": odometry_lost,
-            "seconds_per_frame": odometry_per_frame,
-            "drift": drift,
-        })),
-        "frames": done,
-        "seconds": secs,
-        "instances": pipe.map.instances.len(),
-        "objects_in_view": objects,
-        "spawned_add_or_add_s": multi.distances(|e| e.add_or_add_s),
-        "single_view_add_or_add_s": single_view.distances(|e| e.add_or_add_s),
-        "stage_seconds_per_frame": STAGES
-            .iter()
-            .zip(totals)
-            .map(|(s, t)| (s.to_string(), json!(t / done.max(1) as f64)))
-            .collect::<serde_json::Map<String, serde_json::Value>>(),
-    });
-    write_atomic(
-        &a.out.join("summary.json"),
-        serde_json::to_string_pretty(&summary)?.as_bytes(),
-    )
-    .map_err(|e| anyhow!(e))?;
-    print!("seconds per frame:");
-    for (i, s) in STAGES.iter().enumerate() {
-        print!(" {s} {:.3};", totals[i] / done.max(1) as f64);
-    }
+    let summary = runner.finish();
+    write_summary(&a.out, &summary, &models, secs)?;
+    print!("{}", summary.report(&models, secs));
     println!(
         "\nwrote {} (per frame), {}, {}, {}, {}/overlays/",
         poses_path.display(),
@@ -537,4 +188,74 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         a.out.display()
     );
     Ok(())
+}
+
+/// One frame's outputs: its line of `poses.jsonl`, its overlay (every object of the map drawn in
+/// its instance colour at its current pose) and `spawned.json` as it stands.
+fn write_frame(
+    out: &Path,
+    poses_file: &mut std::fs::File,
+    f: usize,
+    frame: &Frame,
+    done: &Processed,
+    models: &ModelSet,
+) -> anyhow::Result<()> {
+    let report = &done.report;
+    writeln!(poses_file, "{}", serde_json::to_string(&done.to_json(f))?)?;
+    poses_file.flush()?;
+    let world_to_cam = done.cam_to_world.inverse();
+    let (drawn, colors): (Vec<_>, Vec<_>) = report
+        .objects
+        .iter()
+        .filter_map(|o| {
+            let m = models.get(o.class_id)?;
+            Some((
+                (&m.mesh, world_to_cam * o.world_pose),
+                label_color(o.map_id as u16),
+            ))
+        })
+        .unzip();
+    pose_overlay(&frame.intrinsics, &frame.rgb, &drawn, &colors)
+        .save_png(&out.join("overlays").join(format!("{f:06}.png")))
+        .map_err(|e| anyhow!(e))?;
+    let spawned: Vec<serde_json::Value> = report
+        .objects
+        .iter()
+        .filter(|o| o.spawned)
+        .map(|o| json!({"map_id": o.map_id, "class_id": o.class_id, "T_cad2world": pose_to_rows(&o.world_pose)}))
+        .collect();
+    write_atomic(
+        &out.join("spawned.json"),
+        serde_json::to_string_pretty(&spawned)?.as_bytes(),
+    )
+    .map_err(|e| anyhow!(e))
+}
+
+/// `trajectory.txt` (TUM format), `reconstruction.ply` and `summary.json`.
+fn write_summary(
+    out: &Path,
+    s: &SequenceSummary,
+    models: &ModelSet,
+    secs: f64,
+) -> anyhow::Result<()> {
+    write_atomic(
+        &out.join("trajectory.txt"),
+        tum_trajectory(&s.trajectory).as_bytes(),
+    )
+    .map_err(|e| anyhow!(e))?;
+    let spawned: Vec<(u32, Pose)> = s
+        .spawned
+        .iter()
+        .map(|o| (o.class_id, o.world_pose))
+        .collect();
+    write_atomic(
+        &out.join("reconstruction.ply"),
+        reconstruction_ply(models, &spawned, &s.background).as_bytes(),
+    )
+    .map_err(|e| anyhow!(e))?;
+    write_atomic(
+        &out.join("summary.json"),
+        serde_json::to_string_pretty(&s.to_json(secs))?.as_bytes(),
+    )
+    .map_err(|e| anyhow!(e))
 }

@@ -1,222 +1,30 @@
-//! Checkpoints and exported models: one file holding a JSON header (what network, which
-//! classes, which sample settings, where training stood) and the `burn::store` burnpack bytes of
-//! the weights and, for training checkpoints, of the Adam state.
-//!
-//! Layout (format 2): `MFPOSE02`, then three sections, each a little-endian `u64` length and its
-//! bytes: header JSON, model burnpack, optimiser burnpack (empty in an exported model); then the
-//! XXH3-64 checksum of everything before it (little-endian `u64`). Files are written to a
-//! temporary name, synced and renamed, so a killed process never leaves half a file.
-//!
-//! On load, in this order: magic and format version (format 1 files, which had no checksum, are
-//! refused with the command that converts them), section lengths, no trailing bytes, the
-//! checksum, the header's values (kind, classes, sizes), and, once loaded into the network,
-//! that every weight is finite.
+//! Training checkpoints: the network file format of [`morefusion_predict::network_file`]
+//! (`MFPOSE02`: header, weights, Adam state, checksum) with the header recording the whole
+//! [`TrainConfig`], so that a run resumes with its settings and an exported model knows its
+//! classes and models folder.
 
 use std::path::Path;
 
-use burn::module::Module;
-use burn::optim::OptimizerRecord;
-use burn::store::ModuleRecord;
-use burn::tensor::{Bytes, Device};
-use morefusion_data::models::ModelSet;
-use morefusion_model::network::{NetworkConfig, PoseNet};
-use serde::{Deserialize, Serialize};
+use morefusion_predict::network_file::{self, TrainingRecord};
 
 use crate::config::TrainConfig;
 
-/// Magic bytes of the current format (2: with a checksum).
-const MAGIC: &[u8; 8] = b"MFPOSE02";
-/// Magic bytes of format 1 (no checksum), readable only by [`NetworkFile::read_legacy`].
-const MAGIC_V1: &[u8; 8] = b"MFPOSE01";
-/// Header `kind` of a resumable training checkpoint.
-pub const KIND_CHECKPOINT: &str = "checkpoint";
-/// Header `kind` of an exported inference model.
-pub const KIND_MODEL: &str = "model";
-
-/// Per class what inference needs without the model folder.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ClassEntry {
-    pub id: u32,
-    pub name: String,
-    pub symmetric: bool,
-    /// Grid pitch the network was trained with, metres (class diagonal / 32).
-    pub pitch: f64,
-}
-
-/// Everything about a network file but its weights.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct Header {
-    /// `checkpoint` (resumable) or `model` (exported for inference).
-    pub kind: String,
-    pub network: NetworkConfig,
-    /// Crop side and points per instance the network expects.
-    pub crop: usize,
-    pub points: usize,
-    pub grid: usize,
-    pub classes: Vec<ClassEntry>,
-    /// The experiment (checkpoints only).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub config: Option<TrainConfig>,
-    /// Iterations done.
-    pub iteration: usize,
-    /// Best validation class-mean ADD(-S) AUC so far, and the iteration it came at.
-    #[serde(default)]
-    pub best_auc: Option<(f64, usize)>,
-    /// Ids of the float parameters in visiting order, which key the optimiser state; restored on
-    /// load so that the Adam moments find their parameters again.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub param_ids: Vec<(String, u64)>,
-}
-
-/// Float parameter ids by module path.
-#[derive(Default)]
-struct CollectIds {
-    path: Vec<String>,
-    ids: Vec<(String, u64)>,
-}
-
-impl burn::module::ModuleVisitor for CollectIds {
-    fn enter_module(&mut self, name: &str, _: &str) {
-        self.path.push(name.to_string());
-    }
-    fn exit_module(&mut self, _: &str, _: &str) {
-        self.path.pop();
-    }
-    fn visit_float<const D: usize>(&mut self, p: &burn::module::Param<burn::tensor::Tensor<D>>) {
-        self.ids.push((self.path.join("."), p.id.val()));
-    }
-}
-
-/// Sets float parameter ids by module path.
-struct AssignIds<'a> {
-    path: Vec<String>,
-    ids: &'a std::collections::HashMap<String, u64>,
-}
-
-impl burn::module::ModuleMapper for AssignIds<'_> {
-    fn enter_module(&mut self, name: &str, _: &str) {
-        self.path.push(name.to_string());
-    }
-    fn exit_module(&mut self, _: &str, _: &str) {
-        self.path.pop();
-    }
-    fn map_float<const D: usize>(
-        &mut self,
-        mut p: burn::module::Param<burn::tensor::Tensor<D>>,
-    ) -> burn::module::Param<burn::tensor::Tensor<D>> {
-        if let Some(&id) = self.ids.get(&self.path.join(".")) {
-            p.id = burn::module::ParamId::from(id);
-        }
-        p
-    }
-}
-
-/// `(module path, id)` of the float parameters of `net`.
-pub fn param_ids(net: &PoseNet) -> Vec<(String, u64)> {
-    let mut v = CollectIds::default();
-    net.visit(&mut v);
-    v.ids
-}
-
-/// Finds the first float parameter (by module path) with a NaN or infinite value.
-#[derive(Default)]
-struct FiniteCheck {
-    path: Vec<String>,
-    first_bad: Option<String>,
-}
-
-impl burn::module::ModuleVisitor for FiniteCheck {
-    fn enter_module(&mut self, name: &str, _: &str) {
-        self.path.push(name.to_string());
-    }
-    fn exit_module(&mut self, _: &str, _: &str) {
-        self.path.pop();
-    }
-    fn visit_float<const D: usize>(&mut self, p: &burn::module::Param<burn::tensor::Tensor<D>>) {
-        if self.first_bad.is_some() {
-            return;
-        }
-        let all_finite = p
-            .val()
-            .is_finite()
-            .all()
-            .into_data()
-            .iter::<bool>()
-            .next()
-            .unwrap_or(false);
-        if !all_finite {
-            self.first_bad = Some(self.path.join("."));
-        }
-    }
-}
-
-impl Header {
-    /// Checks the values a loader relies on: a known kind, a non-empty class table with unique
-    /// ids and positive finite pitches, positive sizes.
-    pub fn validate(&self) -> Result<(), String> {
-        if self.kind != KIND_CHECKPOINT && self.kind != KIND_MODEL {
-            return Err(format!(
-                "header: unknown kind {:?} (expected \"{KIND_CHECKPOINT}\" or \"{KIND_MODEL}\")",
-                self.kind
-            ));
-        }
-        if self.classes.is_empty() {
-            return Err("header: the class table is empty".into());
-        }
-        let mut seen = std::collections::HashSet::new();
-        for c in &self.classes {
-            if !seen.insert(c.id) {
-                return Err(format!("header: class {} appears twice", c.id));
-            }
-            if !(c.pitch.is_finite() && c.pitch > 0.0) {
-                return Err(format!(
-                    "header: class {} ({}) has grid pitch {} (expected a positive length in metres)",
-                    c.id, c.name, c.pitch
-                ));
-            }
-        }
-        for (name, v) in [
-            ("crop", self.crop),
-            ("points", self.points),
-            ("grid", self.grid),
-        ] {
-            if v == 0 {
-                return Err(format!("header: {name} is 0 (expected a positive size)"));
-            }
-        }
-        if self.kind == KIND_CHECKPOINT && self.config.is_none() {
-            return Err("header: a training checkpoint without its training config".into());
-        }
-        Ok(())
-    }
-
-    /// The class table of a model set at the pitches the samples use.
-    pub fn class_table(models: &ModelSet) -> Vec<ClassEntry> {
-        models
-            .iter()
-            .map(|m| ClassEntry {
-                id: m.class.id,
-                name: m.class.name.clone(),
-                symmetric: m.class.symmetric,
-                pitch: m.pitch(),
-            })
-            .collect()
-    }
-}
-
-/// A loaded network file.
-pub struct NetworkFile {
-    pub header: Header,
-    pub model: Vec<u8>,
-    pub optimizer: Vec<u8>,
-}
-
-fn section(out: &mut Vec<u8>, bytes: &[u8]) {
-    out.extend_from_slice(&(bytes.len() as u64).to_le_bytes());
-    out.extend_from_slice(bytes);
-}
-
 pub use morefusion_data::atomic::is_temporary_name;
+pub use morefusion_predict::network_file::{ClassEntry, KIND_CHECKPOINT, KIND_MODEL, param_ids};
+
+/// The header of a checkpoint or of a model exported from one.
+pub type Header = network_file::Header<TrainConfig>;
+/// A checkpoint or a model exported from one, with its training config.
+pub type NetworkFile = network_file::NetworkFile<TrainConfig>;
+
+impl TrainingRecord for TrainConfig {
+    fn models_dir(&self) -> Option<&Path> {
+        self.data.models.as_deref()
+    }
+    fn classes(&self) -> &[u32] {
+        &self.data.classes
+    }
+}
 
 /// Writes `bytes` to `path` atomically ([`morefusion_data::atomic::write_atomic`]); the error
 /// names the file.
@@ -224,261 +32,25 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), String> {
     morefusion_data::atomic::write_atomic(path, bytes).map_err(|e| e.to_string())
 }
 
-impl NetworkFile {
-    /// Packs a network (and optionally the optimiser state) under `header`.
-    pub fn pack(
-        mut header: Header,
-        net: &PoseNet,
-        optimizer: Option<OptimizerRecord>,
-    ) -> Result<Self, String> {
-        header.param_ids = if optimizer.is_some() {
-            param_ids(net)
-        } else {
-            Vec::new()
-        };
-        let model = net
-            .clone()
-            .into_record()
-            .into_bytes()
-            .map_err(|e| format!("cannot serialise the weights: {e}"))?
-            .to_vec();
-        let optimizer = match optimizer {
-            Some(r) => r
-                .into_bytes()
-                .map_err(|e| format!("cannot serialise the optimiser state: {e}"))?
-                .to_vec(),
-            None => Vec::new(),
-        };
-        Ok(Self {
-            header,
-            model,
-            optimizer,
-        })
-    }
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use morefusion_predict::network_file::ModelFile;
 
-    pub fn write(&self, path: &Path) -> Result<(), String> {
-        let header = serde_json::to_vec_pretty(&self.header).map_err(|e| e.to_string())?;
-        let mut out =
-            Vec::with_capacity(header.len() + self.model.len() + self.optimizer.len() + 32);
-        out.extend_from_slice(MAGIC);
-        section(&mut out, &header);
-        section(&mut out, &self.model);
-        section(&mut out, &self.optimizer);
-        let sum = xxhash_rust::xxh3::xxh3_64(&out);
-        out.extend_from_slice(&sum.to_le_bytes());
-        write_atomic(path, &out)
-    }
-
-    /// Reads a file written by [`Self::write`]; a missing, foreign, old (format 1), truncated,
-    /// extended or damaged file, or one whose header makes no sense, is an error saying so.
-    pub fn read(path: &Path) -> Result<Self, String> {
-        Self::read_versions(path, false)
-    }
-
-    /// As [`Self::read`], but also accepts format 1 files (no checksum; the header and, on
-    /// load, the weights are still checked). Only for converting them (`morefusion export`).
-    pub fn read_legacy(path: &Path) -> Result<Self, String> {
-        Self::read_versions(path, true)
-    }
-
-    fn read_versions(path: &Path, legacy: bool) -> Result<Self, String> {
-        let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        Self::parse(&bytes, legacy).map_err(|e| format!("{}: {e}", path.display()))
-    }
-
-    /// Parses the bytes of a network file (see the module documentation for what is checked).
-    pub fn parse(bytes: &[u8], legacy: bool) -> Result<Self, String> {
-        let v1 = bytes.len() >= 8 && &bytes[..8] == MAGIC_V1;
-        if v1 && !legacy {
-            return Err(
-                "written by an older morefusion (format 1, without a checksum); convert it once \
-                 with `morefusion export --checkpoint OLD --out NEW` (this checks its header and \
-                 that its weights are finite; the optimiser state is not kept, so training cannot \
-                 be resumed from the result)"
-                    .into(),
-            );
-        }
-        if bytes.len() < 8 || (!v1 && &bytes[..8] != MAGIC) {
-            return Err("not a morefusion checkpoint or model file (wrong magic bytes)".into());
-        }
-        let mut at = 8usize;
-        let mut take = |name: &str| -> Result<Vec<u8>, String> {
-            let len_end = at.checked_add(8).filter(|&e| e <= bytes.len());
-            let Some(len_end) = len_end else {
-                return Err(format!("truncated before the {name} section"));
-            };
-            let len = u64::from_le_bytes(bytes[at..len_end].try_into().expect("8 bytes"));
-            let end = usize::try_from(len)
-                .ok()
-                .and_then(|len| len_end.checked_add(len))
-                .filter(|&e| e <= bytes.len())
-                .ok_or_else(|| {
-                    format!(
-                        "truncated: the {name} section needs {len} bytes, {} are left",
-                        bytes.len() - len_end
-                    )
-                })?;
-            at = end;
-            Ok(bytes[len_end..end].to_vec())
-        };
-        let header = take("header")?;
-        let model = take("weights")?;
-        let optimizer = take("optimiser")?;
-        let body_end = at;
-        if !v1 {
-            let left = bytes.len() - body_end;
-            if left < 8 {
-                return Err(format!(
-                    "truncated: the checksum needs 8 bytes after the sections, {left} are left"
-                ));
-            }
-            if left > 8 {
-                return Err(format!(
-                    "{} unexpected bytes after the end of the file's content (appended to or \
-                     damaged)",
-                    left - 8
-                ));
-            }
-            let stored = u64::from_le_bytes(bytes[body_end..].try_into().expect("8 bytes"));
-            let sum = xxhash_rust::xxh3::xxh3_64(&bytes[..body_end]);
-            if stored != sum {
-                return Err(format!(
-                    "damaged: the checksum does not match the content (stored {stored:016x}, \
-                     computed {sum:016x}); the file changed after it was written"
-                ));
-            }
-        } else if body_end != bytes.len() {
-            return Err(format!(
-                "{} unexpected bytes after the end of the file's content",
-                bytes.len() - body_end
-            ));
-        }
-        let header: Header =
-            serde_json::from_slice(&header).map_err(|e| format!("damaged header: {e}"))?;
-        header.validate()?;
-        if header.kind == KIND_MODEL && !optimizer.is_empty() {
-            return Err("damaged: an exported model that carries an optimiser state".into());
-        }
-        Ok(Self {
-            header,
-            model,
-            optimizer,
-        })
-    }
-
-    /// Builds the network of the header on `device` and loads the weights; weights of another
-    /// configuration are an error.
-    pub fn network(&self, device: &Device) -> Result<PoseNet, String> {
-        self.load_into(self.header.network.init(device))
-    }
-
-    /// Loads the weights into `net`, which must have the header's configuration.
-    pub fn load_into(&self, net: PoseNet) -> Result<PoseNet, String> {
-        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(self.model.clone()))
-            .map_err(|e| format!("damaged weights: {e}"))?;
-        let net = net
-            .try_load_record(record)
-            .map_err(|e| format!("weights do not fit the network configuration: {e}"))?;
-        let mut finite = FiniteCheck::default();
-        net.visit(&mut finite);
-        if let Some(name) = finite.first_bad {
-            return Err(format!(
-                "damaged weights: {name} holds NaN or infinite values (a diverged training run \
-                 or a damaged file); use an earlier checkpoint"
-            ));
-        }
-        if self.header.param_ids.is_empty() {
-            return Ok(net);
-        }
-        let ids: std::collections::HashMap<String, u64> =
-            self.header.param_ids.iter().cloned().collect();
-        Ok(net.map(&mut AssignIds {
-            path: Vec::new(),
-            ids: &ids,
-        }))
-    }
-
-    /// The optimiser state, when the file has one.
-    pub fn optimizer_record(&self) -> Result<Option<OptimizerRecord>, String> {
-        if self.optimizer.is_empty() {
-            return Ok(None);
-        }
-        OptimizerRecord::from_bytes(Bytes::from_bytes_vec(self.optimizer.clone()))
-            .map(Some)
-            .map_err(|e| format!("damaged optimiser state: {e}"))
-    }
-}
-
-impl NetworkFile {
-    /// The object models to use with this network: `override_dir` (`"procedural"` for the
-    /// embedded set), else the models folder of the training config, else the embedded set.
-    /// Models whose grid pitch differs from the training one by more than 1% are an error (the
-    /// network would see grids at another scale).
-    pub fn models(&self, override_dir: Option<&Path>) -> Result<ModelSet, String> {
-        let dir = match override_dir {
-            Some(d) if d.as_os_str() == "procedural" => None,
-            Some(d) => Some(d.to_path_buf()),
-            None => self
-                .header
-                .config
-                .as_ref()
-                .and_then(|c| c.data.models.clone()),
-        };
-        let models = ModelSet::from_option(dir.as_deref()).map_err(|e| e.to_string())?;
-        for entry in &self.header.classes {
-            if let Some(m) = models.get(entry.id) {
-                let p = m.pitch();
-                if (p - entry.pitch).abs() > 0.01 * entry.pitch {
-                    return Err(format!(
-                        "class {} ({}): the models give a grid pitch of {:.2} mm but the network \
-                         was trained at {:.2} mm; pass the models it was trained with (--models)",
-                        entry.id,
-                        entry.name,
-                        p * 1000.0,
-                        entry.pitch * 1000.0
-                    ));
-                }
-            }
-        }
-        Ok(models)
-    }
-
-    /// Classes the network was trained on (empty = all).
-    pub fn trained_classes(&self) -> Vec<u32> {
-        self.header
-            .config
-            .as_ref()
-            .map(|c| c.data.classes.clone())
-            .unwrap_or_default()
-    }
-
-    /// Sample settings of the network.
-    pub fn sample_config(&self) -> morefusion_data::sample::SampleConfig {
-        morefusion_data::sample::SampleConfig {
-            crop: self.header.crop,
-            points: self.header.points,
-            grid_dim: self.header.grid,
-            ..Default::default()
-        }
-    }
-}
-
-impl NetworkFile {
-    /// A [`morefusion_predict::Predictor`] of this network on the CPU (flex) with occupancy case
-    /// `case`.
-    pub fn predictor(
-        &self,
-        models: std::sync::Arc<ModelSet>,
-        case: morefusion_data::grids::OccupancyCase,
-        device: &Device,
-    ) -> Result<morefusion_predict::Predictor, String> {
-        let net = self.network(device)?;
-        Ok(morefusion_predict::Predictor::new(
-            &net,
-            device.clone(),
-            self.sample_config(),
-            case,
-            models,
-        ))
+    /// A checkpoint's header read for inference only keeps what inference needs.
+    #[test]
+    fn an_inference_reader_sees_the_trained_classes_and_models_folder() {
+        let mut cfg = TrainConfig::from_toml(
+            include_str!("../../configs/test_tiny.toml"),
+            "test_tiny.toml",
+        )
+        .expect("the shipped test config");
+        cfg.data.models = Some("some/models".into());
+        cfg.data.classes = vec![2, 5];
+        let json = serde_json::to_string(&cfg).unwrap();
+        let seen: network_file::TrainedOn = serde_json::from_str(&json).unwrap();
+        assert_eq!(seen.classes(), &[2, 5]);
+        assert_eq!(seen.models_dir(), Some(Path::new("some/models")));
+        let _: Option<ModelFile> = None;
     }
 }

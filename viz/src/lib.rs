@@ -3,4 +3,5 @@
 //! embedded typeface).
 
 pub mod plot;
+pub mod reconstruction;
 pub mod visualize;

@@ -1,0 +1,287 @@
+//! The refinement comparison of paper Figure 9 (`morefusion refine-eval`): every method of
+//! [`Method::ALL`] refines the same hypotheses of each frame, and the ADD(-S) AUC, pooled over
+//! instances, is reported per visibility bin, with the mean errors and the seconds per frame.
+
+use burn::tensor::Device;
+use morefusion_data::error_table::ErrorTable;
+use morefusion_data::frame::Frame;
+use morefusion_data::metrics::PoseErrors;
+use morefusion_data::models::ModelSet;
+use morefusion_predict::{Outcome, Predictor};
+use serde_json::json;
+
+use crate::refine::{Hypothesis, IccModels, Method, RefineConfig, perturb, refine_frame};
+
+/// Visibility bins of paper Figure 9 (0-0.2, ..., 0.8-1).
+pub const VISIBILITY_BINS: usize = 5;
+
+/// Where the hypotheses to refine come from.
+pub enum HypothesisSource<'a> {
+    /// A trained network's single-view poses.
+    Network(&'a Predictor),
+    /// The true poses, each translation axis disturbed by up to `translation` metres and
+    /// rotated by `rotation_deg` degrees ([`perturb`]).
+    PerturbedTruth {
+        translation: f64,
+        rotation_deg: f64,
+        rng: rand_chacha::ChaCha8Rng,
+    },
+}
+
+impl HypothesisSource<'_> {
+    /// The hypotheses of the target instances of `frame`: labelled, of a class in `models` (and
+    /// in `classes` unless empty), with some visibility.
+    pub fn hypotheses(
+        &mut self,
+        frame: &Frame,
+        models: &ModelSet,
+        classes: &[u32],
+    ) -> Vec<Hypothesis> {
+        let targets: Vec<_> = frame
+            .instances
+            .iter()
+            .filter(|x| {
+                x.class_id > 0
+                    && models.get(x.class_id).is_some()
+                    && x.visibility.unwrap_or(1.0) > 0.0
+                    && (classes.is_empty() || classes.contains(&x.class_id))
+            })
+            .collect();
+        match self {
+            Self::Network(p) => p
+                .predict_frame(frame)
+                .into_iter()
+                .filter_map(|o| match o {
+                    Outcome::Predicted(p) => Some(Hypothesis {
+                        instance_id: p.instance_id,
+                        class_id: p.class_id,
+                        pose: p.pose,
+                    }),
+                    Outcome::Skipped { .. } => None,
+                })
+                .filter(|h| targets.iter().any(|t| t.id == h.instance_id))
+                .collect(),
+            Self::PerturbedTruth {
+                translation,
+                rotation_deg,
+                rng,
+            } => targets
+                .iter()
+                .map(|t| Hypothesis {
+                    instance_id: t.id,
+                    class_id: t.class_id,
+                    pose: perturb(&t.cad_to_cam, *translation, *rotation_deg, rng),
+                })
+                .collect(),
+        }
+    }
+}
+
+/// The errors and times of every method over the frames seen so far.
+pub struct MethodComparison {
+    /// Per method of [`Method::ALL`].
+    errors: Vec<ErrorTable>,
+    seconds: Vec<f64>,
+    frames: usize,
+}
+
+/// One row of the comparison: a visibility bin, or all instances.
+pub struct BinRow {
+    /// Visibility range; `(0, 1)` with `all` for the row of every instance.
+    pub lo: f64,
+    pub hi: f64,
+    pub all: bool,
+    pub instances: usize,
+    /// ADD(-S) AUC per method of [`Method::ALL`], pooled over the bin's instances.
+    pub auc: Vec<f64>,
+}
+
+impl Default for MethodComparison {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl MethodComparison {
+    pub fn new() -> Self {
+        Self {
+            errors: vec![ErrorTable::new(); Method::ALL.len()],
+            seconds: vec![0.0; Method::ALL.len()],
+            frames: 0,
+        }
+    }
+
+    /// Refines `hyps` of `frame` with every method and records the errors against the truth.
+    /// Hypotheses of instances or classes the frame or `models` lack are an error.
+    pub fn add_frame(
+        &mut self,
+        frame: &Frame,
+        hyps: &[Hypothesis],
+        models: &ModelSet,
+        icc_models: &mut IccModels,
+        cfg: &RefineConfig,
+        device: &Device,
+    ) -> morefusion_data::Result<()> {
+        for (mi, method) in Method::ALL.iter().enumerate() {
+            let t = std::time::Instant::now();
+            let (poses, _) = refine_frame(frame, hyps, models, icc_models, *method, cfg, device);
+            self.seconds[mi] += t.elapsed().as_secs_f64();
+            for (h, pose) in hyps.iter().zip(&poses) {
+                let inst = frame
+                    .instances
+                    .iter()
+                    .find(|x| x.id == h.instance_id)
+                    .ok_or_else(|| {
+                        morefusion_data::DataError::invalid(format!(
+                            "{}: no instance {} to compare hypothesis with",
+                            frame.id, h.instance_id
+                        ))
+                    })?;
+                let m = models.require(h.class_id)?;
+                let pe = PoseErrors::compute(&m.points, &inst.cad_to_cam, pose, m.class.symmetric);
+                self.errors[mi].push(h.class_id, inst.visibility.unwrap_or(1.0), Some(pe));
+            }
+        }
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// Frames compared.
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
+
+    /// The [`VISIBILITY_BINS`] bins, then the row of all instances.
+    pub fn rows(&self) -> Vec<BinRow> {
+        (0..=VISIBILITY_BINS)
+            .map(|b| {
+                let all = b == VISIBILITY_BINS;
+                let group = |t: &ErrorTable| {
+                    if all {
+                        t.clone()
+                    } else {
+                        t.visibility_bin(b, VISIBILITY_BINS)
+                    }
+                };
+                let (lo, hi) = if all {
+                    (0.0, 1.0)
+                } else {
+                    let n = VISIBILITY_BINS as f64;
+                    (b as f64 / n, (b + 1) as f64 / n)
+                };
+                BinRow {
+                    lo,
+                    hi,
+                    all,
+                    instances: group(&self.errors[0]).len(),
+                    auc: self
+                        .errors
+                        .iter()
+                        .map(|t| group(t).summary().auc_add_or_add_s)
+                        .collect(),
+                }
+            })
+            .collect()
+    }
+
+    fn seconds_per_frame(&self, mi: usize) -> f64 {
+        self.seconds[mi] / self.frames.max(1) as f64
+    }
+
+    /// Mean ADD and ADD(-S) of method `mi`, millimetres.
+    fn mean_mm(&self, mi: usize) -> (f64, f64) {
+        let mean = |v: Vec<f64>| 1e3 * v.iter().sum::<f64>() / v.len().max(1) as f64;
+        (
+            mean(self.errors[mi].distances(|e| e.add)),
+            mean(self.errors[mi].distances(|e| e.add_or_add_s)),
+        )
+    }
+
+    /// `refine.md`: the table by visibility, seconds per frame and mean errors; `title` is its
+    /// first line.
+    pub fn markdown(&self, title: &str) -> String {
+        let mut md = format!("{title}\n\n| visibility | instances |");
+        for m in Method::ALL {
+            md.push_str(&format!(" {} |", m.name()));
+        }
+        md.push_str("\n|---|---:|");
+        md.push_str(&"---:|".repeat(Method::ALL.len()));
+        md.push('\n');
+        for r in self.rows() {
+            let label = if r.all {
+                "all".to_string()
+            } else {
+                format!("{:.1}-{:.1}", r.lo, r.hi)
+            };
+            md.push_str(&format!("| {label} | {} |", r.instances));
+            for auc in &r.auc {
+                md.push_str(&format!(" {auc:.1} |"));
+            }
+            md.push('\n');
+        }
+        md.push_str("\nSeconds per frame:");
+        for (mi, m) in Method::ALL.iter().enumerate() {
+            md.push_str(&format!(" {} {:.2};", m.name(), self.seconds_per_frame(mi)));
+        }
+        md.push_str("\nMean ADD / ADD(-S), mm:");
+        for (mi, m) in Method::ALL.iter().enumerate() {
+            let (add, add_or_add_s) = self.mean_mm(mi);
+            md.push_str(&format!(" {} {add:.1} / {add_or_add_s:.1};", m.name()));
+        }
+        md.push('\n');
+        md
+    }
+
+    /// `refine.csv`: one line per row of [`Self::rows`].
+    pub fn csv(&self) -> String {
+        let mut csv = String::from("visibility_lo,visibility_hi,instances");
+        for m in Method::ALL {
+            csv.push_str(&format!(",{}", m.name()));
+        }
+        csv.push('\n');
+        for r in self.rows() {
+            csv.push_str(&format!("{},{},{}", r.lo, r.hi, r.instances));
+            for auc in &r.auc {
+                csv.push_str(&format!(",{auc:.3}"));
+            }
+            csv.push('\n');
+        }
+        csv
+    }
+
+    /// Per method: AUC overall, mean errors, seconds per frame (`summary.json`'s `methods`).
+    pub fn methods_json(&self) -> serde_json::Value {
+        Method::ALL
+            .iter()
+            .enumerate()
+            .map(|(mi, m)| {
+                let (add, add_or_add_s) = self.mean_mm(mi);
+                json!({
+                    "method": m.name(),
+                    "instances": self.errors[mi].len(),
+                    "auc": self.errors[mi].summary().auc_add_or_add_s,
+                    "mean_add_mm": add,
+                    "mean_add_or_add_s_mm": add_or_add_s,
+                    "seconds_per_frame": self.seconds_per_frame(mi),
+                })
+            })
+            .collect()
+    }
+
+    /// Per method, `(bin centre, AUC)` of the non-empty bins: the curves of Figure 9.
+    pub fn curves(&self) -> Vec<(&'static str, Vec<(f64, f64)>)> {
+        let rows = self.rows();
+        Method::ALL
+            .iter()
+            .enumerate()
+            .map(|(mi, m)| {
+                let points = rows
+                    .iter()
+                    .filter(|r| !r.all && r.instances > 0)
+                    .map(|r| ((r.lo + r.hi) / 2.0, r.auc[mi]))
+                    .collect();
+                (m.name(), points)
+            })
+            .collect()
+    }
+}

@@ -1,0 +1,170 @@
+//! `morefusion refine-eval`: the comparison of paper Figure 9, ADD(-S) AUC of none / ICP / ICC /
+//! ICC+ICP by visibility ([`morefusion_infer::refine_eval`]).
+
+use super::choices::{DeviceArg, FormatArg};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::anyhow;
+use indicatif::{ProgressBar, ProgressStyle};
+use morefusion_data::atomic::write_atomic;
+use morefusion_data::grids::OccupancyCase;
+use morefusion_infer::refine::{IccModels, RefineConfig};
+use morefusion_infer::refine_eval::{HypothesisSource, MethodComparison};
+use morefusion_predict::network_file::ModelFile as NetworkFile;
+use morefusion_train::source::open_split;
+use morefusion_viz::plot::{LinePlot, PALETTE, Series};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+
+use super::refine::models_from;
+
+#[derive(Debug, clap::Args)]
+pub struct RefineEvalArgs {
+    /// Dataset: generated Cluttered YCB, YCB-Video or BOP (needs ground-truth poses).
+    #[arg(long)]
+    dataset: PathBuf,
+    /// cluttered_ycb, ycb_video or bop (default: detected from the folder).
+    #[arg(long, value_enum)]
+    format: Option<FormatArg>,
+    /// Split: train / val / all, a YCB-Video image set, or a BOP split folder.
+    #[arg(long, default_value = "val")]
+    split: String,
+    /// Hypotheses from this network (checkpoint or exported model) ...
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    /// ... or the true poses perturbed by this much translation (metres, each axis uniform in
+    /// +-) and rotation (degrees about a random axis).
+    #[arg(long, default_value_t = 0.015)]
+    perturb_translation: f64,
+    #[arg(long, default_value_t = 15.0)]
+    perturb_rotation: f64,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Models folder ("procedural" or a path; default: the checkpoint's, else procedural).
+    #[arg(long)]
+    models: Option<PathBuf>,
+    #[arg(long)]
+    max_frames: Option<usize>,
+    /// Output folder for refine.md, refine.csv, refine.png and summary.json (per method: AUC,
+    /// mean ADD and ADD(-S) in mm, seconds per frame).
+    #[arg(long, default_value = "refine-eval")]
+    out: PathBuf,
+    /// cpu (flex), wgpu or cuda: the network and ICC run there.
+    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
+    device: DeviceArg,
+}
+
+pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
+    super::non_negative("--perturb-translation", a.perturb_translation)?;
+    super::non_negative("--perturb-rotation", a.perturb_rotation)?;
+    let network = a
+        .checkpoint
+        .as_ref()
+        .map(|c| NetworkFile::read(c).map_err(|e| anyhow!(e)))
+        .transpose()?;
+    let models = Arc::new(match (&network, &a.models) {
+        (Some(f), m) => f.models(m.as_deref()).map_err(|e| anyhow!(e))?,
+        (None, m) => models_from(m.as_deref())?,
+    });
+    let format = super::dataset_format(a.format, &a.dataset, None)?;
+    let list = open_split(format, &a.dataset, &a.split).map_err(|e| anyhow!(e))?;
+    super::writable_dir("--out", &a.out)?;
+    let base_device = super::device(a.device)?;
+    let predictor = network
+        .as_ref()
+        .map(|f| f.predictor(models.clone(), OccupancyCase::EmptyNontarget, &base_device))
+        .transpose()
+        .map_err(|e| anyhow!(e))?;
+    let classes = network
+        .as_ref()
+        .map(|f| f.trained_classes())
+        .unwrap_or_default();
+    let mut source = match &predictor {
+        Some(p) => HypothesisSource::Network(p),
+        None => HypothesisSource::PerturbedTruth {
+            translation: a.perturb_translation,
+            rotation_deg: a.perturb_rotation,
+            rng: ChaCha8Rng::seed_from_u64(a.seed),
+        },
+    };
+    let device = base_device.clone().autodiff();
+    let mut icc_models = IccModels::default();
+    let cfg = RefineConfig {
+        icp_after_icc_iterations: Some(30),
+        ..RefineConfig::default()
+    };
+    let n = a.max_frames.unwrap_or(usize::MAX).min(list.len());
+    let mut comparison = MethodComparison::new();
+    let bar = ProgressBar::new(n as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} frames ETA {eta}",
+        )
+        .expect("template"),
+    );
+    for i in 0..n {
+        let frame = list.read(i, &models).map_err(|e| anyhow!(e))?;
+        let hyps = source.hypotheses(&frame, &models, &classes);
+        comparison.add_frame(&frame, &hyps, &models, &mut icc_models, &cfg, &device)?;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let source = match &a.checkpoint {
+        Some(c) => format!("predictions of {}", c.display()),
+        None => format!(
+            "true poses perturbed by up to {} cm per axis and {} degrees",
+            a.perturb_translation * 100.0,
+            a.perturb_rotation
+        ),
+    };
+    let md = comparison.markdown(&format!(
+        "ADD(-S) AUC (pooled over instances) by visibility, {} split of {}, {n} frames; hypotheses: {source}",
+        a.split,
+        a.dataset.display()
+    ));
+    let summary = json!({
+        "dataset": a.dataset.display().to_string(),
+        "split": a.split,
+        "frames": n,
+        "hypotheses": source,
+        "methods": comparison.methods_json(),
+    });
+    std::fs::create_dir_all(&a.out)?;
+    write_atomic(
+        &a.out.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )
+    .map_err(|e| anyhow!(e))?;
+    write_atomic(&a.out.join("refine.md"), md.as_bytes()).map_err(|e| anyhow!(e))?;
+    write_atomic(&a.out.join("refine.csv"), comparison.csv().as_bytes()).map_err(|e| anyhow!(e))?;
+    let series = comparison
+        .curves()
+        .into_iter()
+        .zip(PALETTE)
+        .map(|((name, points), color)| Series {
+            name: name.to_string(),
+            color,
+            points,
+        })
+        .collect();
+    LinePlot {
+        title: "ADD(-S) AUC by visibility".into(),
+        x_label: "visibility".into(),
+        y_label: "AUC".into(),
+        series,
+        x_range: Some((0.0, 1.0)),
+        y_range: Some((0.0, 100.0)),
+        legend_at_bottom: true,
+    }
+    .render(720, 480)
+    .save_png(&a.out.join("refine.png"))
+    .map_err(|e| anyhow!(e))?;
+    println!("{md}");
+    println!(
+        "wrote {}/refine.md, refine.csv, refine.png, summary.json",
+        a.out.display()
+    );
+    Ok(())
+}
