@@ -24,7 +24,7 @@ pub enum HypothesisSource<'a> {
     PerturbedTruth {
         translation: f64,
         rotation_deg: f64,
-        rng: rand_chacha::ChaCha8Rng,
+        rng: Box<rand_chacha::ChaCha8Rng>,
     },
 }
 
@@ -70,7 +70,7 @@ impl HypothesisSource<'_> {
                 .map(|t| Hypothesis {
                     instance_id: t.id,
                     class_id: t.class_id,
-                    pose: perturb(&t.cad_to_cam, *translation, *rotation_deg, rng),
+                    pose: perturb(&t.cad_to_cam, *translation, *rotation_deg, rng.as_mut()),
                 })
                 .collect(),
         }
@@ -283,5 +283,81 @@ impl MethodComparison {
                 (m.name(), points)
             })
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn errors(add: f64) -> PoseErrors {
+        PoseErrors {
+            add,
+            add_s: add,
+            add_or_add_s: add,
+            rotation_deg: 0.0,
+            translation: add,
+        }
+    }
+
+    /// Hand-made: "none" has an exact and a 20 cm pose below 0.2 visibility and an exact one
+    /// above 0.8; every other method is exact everywhere. VOCap AUC (10 cm): 100 for an exact
+    /// pose, 0 beyond 10 cm.
+    #[test]
+    fn tables_pool_the_instances_of_each_visibility_bin() {
+        let mut c = MethodComparison::new();
+        for (mi, t) in c.errors.iter_mut().enumerate() {
+            let far = if mi == 0 { 0.2 } else { 0.0 };
+            t.push(1, 0.1, Some(errors(0.0)));
+            t.push(2, 0.15, Some(errors(far)));
+            t.push(1, 0.9, Some(errors(0.0)));
+        }
+        c.seconds = vec![2.0, 4.0, 6.0, 8.0];
+        c.frames = 2;
+        let rows = c.rows();
+        assert_eq!(rows.len(), VISIBILITY_BINS + 1);
+        assert_eq!((rows[0].lo, rows[0].hi, rows[0].instances), (0.0, 0.2, 2));
+        assert!((rows[0].auc[0] - 50.0).abs() < 1e-9 && (rows[0].auc[1] - 100.0).abs() < 1e-9);
+        assert_eq!(rows[1].instances, 0);
+        assert_eq!(
+            (rows[4].instances, rows[5].all, rows[5].instances),
+            (1, true, 3)
+        );
+        assert!((rows[5].auc[0] - 200.0 / 3.0).abs() < 1e-9);
+
+        let csv = c.csv();
+        assert_eq!(
+            csv.lines().next(),
+            Some("visibility_lo,visibility_hi,instances,none,icp,icc,icc+icp")
+        );
+        assert_eq!(
+            csv.lines().nth(1),
+            Some("0,0.2,2,50.000,100.000,100.000,100.000")
+        );
+        assert_eq!(
+            csv.lines().last(),
+            Some("0,1,3,66.667,100.000,100.000,100.000")
+        );
+        let md = c.markdown("title");
+        assert!(
+            md.contains("| 0.0-0.2 | 2 | 50.0 | 100.0 | 100.0 | 100.0 |"),
+            "{md}"
+        );
+        assert!(md.contains("| all | 3 | 66.7 |"), "{md}");
+        assert!(
+            md.contains("Seconds per frame: none 1.00; icp 2.00; icc 3.00; icc+icp 4.00;"),
+            "{md}"
+        );
+        assert!(
+            md.contains("none 66.7 / 66.7;"),
+            "mean of 0, 200, 0 mm: {md}"
+        );
+        // Curves: only the non-empty bins, at their centres.
+        let curves = c.curves();
+        assert_eq!(curves[0].0, "none");
+        assert_eq!(curves[0].1, vec![(0.1, 50.0), (0.9, 100.0)]);
+        let methods = c.methods_json();
+        assert_eq!(methods[3]["seconds_per_frame"], 4.0);
+        assert_eq!(methods[0]["instances"], 3);
     }
 }

@@ -86,7 +86,7 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
         None => HypothesisSource::PerturbedTruth {
             translation: a.perturb_translation,
             rotation_deg: a.perturb_rotation,
-            rng: ChaCha8Rng::seed_from_u64(a.seed),
+            rng: Box::new(ChaCha8Rng::seed_from_u64(a.seed)),
         },
     };
     let device = base_device.clone().autodiff();
