@@ -27,6 +27,8 @@ use crate::icp::PlaneSystem;
 /// How far the model is searched around the frame's points seen from the last pose, beyond
 /// the coarsest gate, metres.
 const FRAME_MOTION_MARGIN: f64 = 0.2;
+/// Points per chunk of a registration pass (see [`Registration::run`]).
+const PASS_CHUNK: usize = 1024;
 
 /// A level ends when an iteration moves the camera less than this (metres, and radians).
 const STEP_TOLERANCE: f64 = 2e-5;
@@ -503,32 +505,39 @@ impl Registration<'_> {
         let (mut matches, mut squared_residuals, mut iterations) = (0, 0.0, 0);
         for _ in 0..max_iterations {
             iterations += 1;
-            // Per pass: matches, squared point-to-plane residuals, and the normal equations.
-            let (sys, count, sq) = src
-                .par_iter()
-                .zip(weights)
-                .fold(
-                    || (PlaneSystem::default(), 0usize, 0.0),
-                    |(mut sys, count, sq), ((p, np), w)| {
-                        let q = pose * p;
-                        let nn = self
-                            .tree
-                            .query(&[q.x, q.y, q.z])
-                            .nearest_one::<SquaredEuclidean<f64>>()
-                            .execute();
-                        let (sp, sn) = &self.surfels[nn.item as usize];
-                        if nn.distance < gate && (pose * np).dot(sn) > self.cos_max {
-                            sys.add(&q, sp, sn, *w);
-                            (sys, count + 1, sq + (sp - q).dot(sn).powi(2))
-                        } else {
-                            (sys, count, sq)
-                        }
-                    },
-                )
-                .reduce(
-                    || (PlaneSystem::default(), 0usize, 0.0),
-                    |a, b| (a.0.merge(b.0), a.1 + b.1, a.2 + b.2),
-                );
+            // Per pass: matches, squared point-to-plane residuals, and the normal equations,
+            // summed per fixed chunk of points and the chunks added in order: the floating-point
+            // sums do not depend on how rayon splits the work, so a run is bit-reproducible
+            // whatever the number of threads.
+            let partials: Vec<(PlaneSystem, usize, f64)> = src
+                .par_chunks(PASS_CHUNK)
+                .zip(weights.par_chunks(PASS_CHUNK))
+                .map(|(points, ws)| {
+                    points.iter().zip(ws).fold(
+                        (PlaneSystem::default(), 0usize, 0.0),
+                        |(mut sys, count, sq), ((p, np), w)| {
+                            let q = pose * p;
+                            let nn = self
+                                .tree
+                                .query(&[q.x, q.y, q.z])
+                                .nearest_one::<SquaredEuclidean<f64>>()
+                                .execute();
+                            let (sp, sn) = &self.surfels[nn.item as usize];
+                            if nn.distance < gate && (pose * np).dot(sn) > self.cos_max {
+                                sys.add(&q, sp, sn, *w);
+                                (sys, count + 1, sq + (sp - q).dot(sn).powi(2))
+                            } else {
+                                (sys, count, sq)
+                            }
+                        },
+                    )
+                })
+                .collect();
+            let (sys, count, sq) = partials
+                .into_iter()
+                .fold((PlaneSystem::default(), 0usize, 0.0), |a, b| {
+                    (a.0.merge(b.0), a.1 + b.1, a.2 + b.2)
+                });
             (matches, squared_residuals) = (count, sq);
             if count < 6 {
                 break;

@@ -13,8 +13,9 @@ fn depth_sigma(z: f64) -> f64 {
 }
 
 /// Tracks every frame of a generated scene (the first anchored at its true pose), with sensor
-/// noise added to the depth. Returns the drift and the number of frames lost.
-fn track_scene(frames: u32, scene: u32) -> (TrajectoryErrors, usize) {
+/// noise added to the depth. Returns the drift, the number of frames lost and the estimated
+/// camera poses.
+fn track_scene(frames: u32, scene: u32) -> (TrajectoryErrors, usize, Vec<Pose>) {
     let models = ModelSet::procedural();
     // The authors' trajectories: 15-30 cm between the default 15 frames, and near the zenith
     // the look-at camera spins about its optical axis by up to 90 degrees between frames.
@@ -57,14 +58,15 @@ fn track_scene(frames: u32, scene: u32) -> (TrajectoryErrors, usize) {
             }
         }
     }
-    (TrajectoryErrors::compute(&pairs).unwrap(), lost)
+    let estimates = pairs.iter().map(|(e, _)| *e).collect();
+    (TrajectoryErrors::compute(&pairs).unwrap(), lost, estimates)
 }
 
 #[test]
 fn odometry_tracks_noisy_generated_sequences_with_little_drift() {
     for scene in 0..3 {
         let t = std::time::Instant::now();
-        let (e, lost) = track_scene(15, scene);
+        let (e, lost, _) = track_scene(15, scene);
         eprintln!(
             "scene {scene}, {} frames ({:.1} s): path {:.2} m, ATE {:.1} mm, max {:.1} mm / {:.2} deg, final {:.1} mm / {:.2} deg, RPE {:.2} mm / {:.3} deg, lost {lost}",
             e.frames,
@@ -84,5 +86,23 @@ fn odometry_tracks_noisy_generated_sequences_with_little_drift() {
             e.ate_rmse < 0.01 && e.max_rotation_deg < 1.0,
             "scene {scene}: {e:?}"
         );
+    }
+}
+
+/// The same frames give the same camera poses, bit for bit, on one thread and on three: the
+/// registration's sums do not depend on how the work is split.
+#[test]
+fn odometry_is_bit_reproducible_whatever_the_thread_count() {
+    let on = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| track_scene(4, 1).2)
+    };
+    let (one, three) = (on(1), on(3));
+    assert_eq!(one.len(), 4);
+    for (k, (a, b)) in one.iter().zip(&three).enumerate() {
+        assert_eq!(a.to_homogeneous(), b.to_homogeneous(), "frame {k}");
     }
 }
