@@ -255,12 +255,6 @@ fn section(out: &mut Vec<u8>, bytes: &[u8]) {
 /// A network file read for running the network only (see [`TrainedOn`]).
 pub type ModelFile = NetworkFile<TrainedOn>;
 
-/// Writes `bytes` to `path` atomically ([`morefusion_data::atomic::write_atomic`]); the error
-/// names the file.
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), String> {
-    morefusion_data::atomic::write_atomic(path, bytes).map_err(|e| e.to_string())
-}
-
 impl<C: TrainingRecord> NetworkFile<C> {
     /// Packs a network (and optionally the optimiser state) under `header`.
     pub fn pack(
@@ -303,7 +297,8 @@ impl<C: TrainingRecord> NetworkFile<C> {
         section(&mut out, &self.optimizer);
         let sum = xxhash_rust::xxh3::xxh3_64(&out);
         out.extend_from_slice(&sum.to_le_bytes());
-        write_atomic(path, &out)
+        // Temporary name, synced, renamed: a killed process never leaves half a file.
+        morefusion_data::atomic::write_atomic(path, &out).map_err(|e| e.to_string())
     }
 
     /// Reads a file written by [`Self::write`]; a missing, foreign, old (format 1), truncated,
