@@ -1,6 +1,10 @@
 //! The commands on `--device wgpu` (Mesa's software Vulkan in CI): `train` 2 iterations of
 //! `configs/test_tiny.toml`, `eval`, `predict`, `refine-eval` with the trained network and ICC
 //! on wgpu, `run` with ICC on wgpu; and a missing adapter is a clear error, not a panic.
+//!
+//! Software Vulkan is slow (a tiny training step takes about 25 s there, ICC about 0.4 s per
+//! instance and iteration), so the chain runs on scenes of 3-4 objects, batch 2: the same code
+//! paths as the default scenes of 8-13, in about 100 s instead of 250 s.
 
 #![cfg(feature = "wgpu")]
 
@@ -15,12 +19,32 @@ fn train_eval_predict_refine_eval_and_run_on_wgpu() {
     }
     let tmp = tempfile::tempdir().unwrap();
     let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
-    common::generate(&tmp.path().join("cy"), 6, 1, 8);
-    let config = common::TINY_CONFIG;
+    std::fs::write(tmp.path().join("few.toml"), "[scene]\nobjects = [3, 4]\n").unwrap();
+    let o = morefusion(&[
+        "generate",
+        "--out",
+        &p("cy"),
+        "--scenes",
+        "6",
+        "--frames",
+        "1",
+        "--seed",
+        "8",
+        "--config",
+        &p("few.toml"),
+    ]);
+    assert!(o.status.success(), "generate: {}", stderr(&o));
+    let tiny = std::fs::read_to_string(common::TINY_CONFIG).unwrap();
+    let small = tiny
+        .replace("batch = 4", "batch = 2")
+        .replace("val_instances = 16", "val_instances = 4");
+    assert_ne!(small, tiny, "configs/test_tiny.toml no longer sets batch 4 / val_instances 16");
+    std::fs::write(tmp.path().join("tiny.toml"), small).unwrap();
+    let config = p("tiny.toml");
     let o = morefusion(&[
         "train",
         "--config",
-        config,
+        &config,
         "--dataset",
         &p("cy"),
         "--out",
