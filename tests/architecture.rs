@@ -11,8 +11,9 @@ use std::path::{Path, PathBuf};
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
 /// The workspace crates by folder (`.` is the binary), in layer order.
-const CRATES: [(&str, &str); 8] = [
+const CRATES: [(&str, &str); 9] = [
     ("data", "morefusion-data"),
+    ("inputs", "morefusion-inputs"),
     ("generate", "morefusion-generate"),
     ("viz", "morefusion-viz"),
     ("model", "morefusion-model"),
@@ -27,19 +28,27 @@ const CRATES: [(&str, &str); 8] = [
 fn allowed(name: &str) -> &'static [&'static str] {
     match name {
         "morefusion-data" => &[],
+        "morefusion-inputs" => &["morefusion-data"],
         "morefusion-generate" => &["morefusion-data"],
-        "morefusion-viz" => &["morefusion-data"],
+        "morefusion-viz" => &["morefusion-data", "morefusion-inputs"],
         "morefusion-model" => &[],
-        "morefusion-predict" => &["morefusion-data", "morefusion-model"],
+        "morefusion-predict" => &["morefusion-data", "morefusion-inputs", "morefusion-model"],
         "morefusion-train" => &[
             "morefusion-data",
+            "morefusion-inputs",
             "morefusion-model",
             "morefusion-predict",
             "morefusion-viz",
         ],
-        "morefusion-infer" => &["morefusion-data", "morefusion-model", "morefusion-predict"],
+        "morefusion-infer" => &[
+            "morefusion-data",
+            "morefusion-inputs",
+            "morefusion-model",
+            "morefusion-predict",
+        ],
         "morefusion" => &[
             "morefusion-data",
+            "morefusion-inputs",
             "morefusion-generate",
             "morefusion-model",
             "morefusion-predict",
@@ -105,7 +114,7 @@ fn crates_depend_only_downwards_and_only_the_generator_links_physics() {
         // No deep-learning framework below the network.
         if matches!(
             name.as_str(),
-            "morefusion-data" | "morefusion-generate" | "morefusion-viz"
+            "morefusion-data" | "morefusion-inputs" | "morefusion-generate" | "morefusion-viz"
         ) && deps.iter().any(|d| d.starts_with("burn"))
         {
             wrong.push(format!("{name} -> burn (data knows nothing of Burn)"));

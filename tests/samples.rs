@@ -4,12 +4,12 @@ mod common;
 
 use std::path::Path;
 
-use morefusion_data::augment::Augmentation;
 use morefusion_data::frame::{ClutteredYcb, SplitName, read_ycb_video_frame};
-use morefusion_data::grids::{OccupancyCase, occupancy_input};
 use morefusion_data::models::ModelSet;
-use morefusion_data::sample::{Extracted, Mode, SampleConfig, extract_sample};
 use morefusion_generate::{GenerateOptions, GeneratorConfig, generate};
+use morefusion_inputs::augment::Augmentation;
+use morefusion_inputs::grids::{OccupancyCase, occupancy_input};
+use morefusion_inputs::sample::{Extracted, Mode, SampleConfig, extract_sample};
 use rand::SeedableRng;
 
 fn small_dataset(dir: &Path) -> ClutteredYcb {
@@ -311,12 +311,12 @@ fn the_in_box_filter_skips_instances_whose_points_mostly_lie_outside_their_box()
             .filter_map(|i| c.points[i])
             .map(|p| [p.x, p.y, p.z])
             .collect();
-        let grid = morefusion_data::grids::GridFrame::centred(
-            &morefusion_data::sample::median(&pts).unwrap(),
+        let grid = morefusion_inputs::grids::GridFrame::centred(
+            &morefusion_inputs::sample::median(&pts).unwrap(),
             models.require(f.instances[k].class_id).unwrap().pitch(),
             32,
         );
-        morefusion_data::sample::in_box_fraction(&pts, &grid)
+        morefusion_inputs::sample::in_box_fraction(&pts, &grid)
     };
     let (clean, dirty) = (fraction(&frame, &cloud), fraction(&bad, &bad_cloud));
     assert!(clean > 0.95, "clean instance: {clean} in its box");

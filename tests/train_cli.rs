@@ -9,8 +9,8 @@ use burn::tensor::Device;
 use common::{morefusion, stderr};
 use morefusion_data::format::FrameMeta;
 use morefusion_data::frame::{Instance, read_loose_frame};
-use morefusion_data::grids::OccupancyCase;
 use morefusion_data::models::ModelSet;
+use morefusion_inputs::grids::OccupancyCase;
 use morefusion_predict::{Outcome, Predictor};
 use morefusion_train::checkpoint::NetworkFile;
 

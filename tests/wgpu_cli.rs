@@ -38,7 +38,10 @@ fn train_eval_predict_refine_eval_and_run_on_wgpu() {
     let small = tiny
         .replace("batch = 4", "batch = 2")
         .replace("val_instances = 16", "val_instances = 4");
-    assert_ne!(small, tiny, "configs/test_tiny.toml no longer sets batch 4 / val_instances 16");
+    assert_ne!(
+        small, tiny,
+        "configs/test_tiny.toml no longer sets batch 4 / val_instances 16"
+    );
     std::fs::write(tmp.path().join("tiny.toml"), small).unwrap();
     let config = p("tiny.toml");
     let o = morefusion(&[

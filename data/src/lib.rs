@@ -2,20 +2,17 @@
 //!
 //! Geometry and cameras, object models (YCB-Video folders and the embedded procedural set),
 //! the CPU renderer, the Cluttered-YCB on-disk format (scene layouts, generator settings) and
-//! readers for it, YCB-Video and BOP, the network's inputs (crops, samples, occupancy grids,
-//! augmentation), the metrics and the error table. The generator itself (physics, camera
-//! paths, rendering scenes to disk) is `morefusion-generate`.
+//! readers for it, YCB-Video and BOP, the metrics and the error table. The network's inputs
+//! (crops, samples, occupancy grids, augmentation) are `morefusion-inputs`; the generator itself
+//! (physics, camera paths, rendering scenes to disk) is `morefusion-generate`.
 
 pub mod atomic;
-pub mod augment;
 pub mod bop;
-pub mod crop;
 pub mod error;
 pub mod error_table;
 pub mod format;
 pub mod frame;
 pub mod geometry;
-pub mod grids;
 pub mod imageio;
 pub mod mesh;
 pub mod metrics;
@@ -25,7 +22,6 @@ pub mod pose_list;
 pub mod primitives;
 pub mod procedural;
 pub mod render;
-pub mod sample;
 pub mod scene;
 pub mod sdf;
 pub mod sequence;

@@ -5,9 +5,9 @@
 use burn::tensor::Device;
 use criterion::{Criterion, criterion_group, criterion_main};
 use morefusion_data::geometry::Pose;
-use morefusion_data::grids::GridFrame;
 use morefusion_data::models::{GRID_DIM, ModelSet};
 use morefusion_infer::icc::{IccConfig, IccModel, IccObject, icc};
+use morefusion_inputs::grids::GridFrame;
 use nalgebra::{Point3, Translation3, UnitQuaternion};
 
 fn bench(c: &mut Criterion) {

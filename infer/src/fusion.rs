@@ -7,7 +7,7 @@
 //! own map, the remaining points hits in the background map. Object maps never store free space.
 
 use morefusion_data::geometry::{OrganizedCloud, Pose};
-use morefusion_data::grids::{GridFrame, ObservedGrids};
+use morefusion_inputs::grids::{GridFrame, ObservedGrids};
 use nalgebra::Point3;
 
 use crate::occupancy_map::OccupancyMap;

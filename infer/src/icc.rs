@@ -15,8 +15,8 @@
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use morefusion_data::geometry::Pose;
-use morefusion_data::grids::GridFrame;
 use morefusion_data::models::ObjectModel;
+use morefusion_inputs::grids::GridFrame;
 use morefusion_model::occupancy_voxelize::{
     DEFAULT_THRESHOLD_VOXELS, NO_POINT, occupancy_voxelize, occupancy_voxelize_nearest,
 };

@@ -7,9 +7,9 @@ use std::str::FromStr;
 use burn::tensor::Device;
 use morefusion_data::frame::Frame;
 use morefusion_data::geometry::Pose;
-use morefusion_data::grids::{GridFrame, ObservedGrids, observed_grids};
 use morefusion_data::models::ModelSet;
-use morefusion_data::sample::median;
+use morefusion_inputs::grids::{GridFrame, ObservedGrids, observed_grids};
+use morefusion_inputs::sample::median;
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 

@@ -6,10 +6,10 @@ mod common;
 use burn::tensor::Device;
 use morefusion_data::frame::Frame;
 use morefusion_data::geometry::{Intrinsics, Pose};
-use morefusion_data::grids::{GridFrame, observed_grids};
 use morefusion_data::models::{GRID_DIM, ModelSet, ObjectModel};
 use morefusion_infer::icc::{IccConfig, IccModel, IccObject, icc};
 use morefusion_infer::icp::{IcpConfig, icp};
+use morefusion_inputs::grids::{GridFrame, observed_grids};
 use nalgebra::{Point3, Translation3, UnitQuaternion, Vector3};
 
 /// The sugar box: a plain cuboid 9 x 17.5 x 4.5 cm.

@@ -485,8 +485,8 @@ impl<C: TrainingRecord> NetworkFile<C> {
     }
 
     /// Sample settings of the network.
-    pub fn sample_config(&self) -> morefusion_data::sample::SampleConfig {
-        morefusion_data::sample::SampleConfig {
+    pub fn sample_config(&self) -> morefusion_inputs::sample::SampleConfig {
+        morefusion_inputs::sample::SampleConfig {
             crop: self.header.crop,
             points: self.header.points,
             grid_dim: self.header.grid,
@@ -501,7 +501,7 @@ impl<C: TrainingRecord> NetworkFile<C> {
     pub fn predictor(
         &self,
         models: std::sync::Arc<ModelSet>,
-        case: morefusion_data::grids::OccupancyCase,
+        case: morefusion_inputs::grids::OccupancyCase,
         device: &Device,
     ) -> Result<crate::Predictor, String> {
         let net = self.network(device)?;

@@ -2,8 +2,8 @@
 //! wrong value is an error naming the option and the values it takes.
 
 use clap::ValueEnum;
-use morefusion_data::grids::OccupancyCase;
 use morefusion_infer::refine::Method;
+use morefusion_inputs::grids::OccupancyCase;
 use morefusion_model::device::DeviceChoice;
 use morefusion_train::config::DatasetFormat;
 

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use morefusion_data::frame::ClutteredYcb;
 use morefusion_data::models::{ModelSet, ModelSource};
-use morefusion_data::sample::{Extracted, Mode, SampleConfig, extract_sample};
+use morefusion_inputs::sample::{Extracted, Mode, SampleConfig, extract_sample};
 use morefusion_viz::visualize::sample_sheet;
 
 #[derive(Debug, clap::Args)]

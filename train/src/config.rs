@@ -3,8 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-use morefusion_data::augment::Augmentation;
-use morefusion_data::sample::SampleConfig;
+use morefusion_inputs::augment::Augmentation;
+use morefusion_inputs::sample::SampleConfig;
 use morefusion_model::network::NetworkConfig;
 use serde::{Deserialize, Serialize};
 
@@ -500,7 +500,7 @@ impl TrainConfig {
         if t.checkpoint_every == 0 {
             return Err("[train] checkpoint_every must be positive".into());
         }
-        morefusion_data::grids::OccupancyCase::from_eval_name(&t.val_occupancy)
+        morefusion_inputs::grids::OccupancyCase::from_eval_name(&t.val_occupancy)
             .map_err(|e| format!("[train] val_occupancy: {e}"))?;
         Ok(())
     }

@@ -8,14 +8,14 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use burn::data::dataloader::batcher::Batcher;
 use burn::data::dataset::{Dataset, DatasetError};
 use burn::tensor::Device;
-use morefusion_data::augment::Augmentation;
 use morefusion_data::error::DataError;
 use morefusion_data::format::FrameMeta;
 use morefusion_data::format::scene_seed;
 use morefusion_data::frame::{Frame, SplitName};
-use morefusion_data::grids::{OccupancyCase, occupancy_input};
 use morefusion_data::models::ModelSet;
-use morefusion_data::sample::{Extracted, Mode, SampleConfig, extract_sample};
+use morefusion_inputs::augment::Augmentation;
+use morefusion_inputs::grids::{OccupancyCase, occupancy_input};
+use morefusion_inputs::sample::{Extracted, Mode, SampleConfig, extract_sample};
 use morefusion_model::input::{FlatSample, PoseBatch};
 
 pub use crate::source::FrameSource;

@@ -16,8 +16,8 @@ use std::time::Instant;
 use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::tensor::Device;
 use indicatif::{ProgressBar, ProgressStyle};
-use morefusion_data::grids::OccupancyCase;
 use morefusion_data::models::ModelSet;
+use morefusion_inputs::grids::OccupancyCase;
 use morefusion_model::input::FlatSample;
 use morefusion_model::loss::Warmup;
 use morefusion_model::network::PoseNet;
@@ -158,7 +158,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
         val_list.split,
         models.clone(),
         DatasetConfig {
-            sample: morefusion_data::sample::SampleConfig {
+            sample: morefusion_inputs::sample::SampleConfig {
                 full_grids: case.needs_full(),
                 ..sample.clone()
             },

@@ -212,9 +212,9 @@ impl TrainingSet {
 mod tests {
     use super::*;
     use crate::source::open_split;
-    use morefusion_data::augment::Augmentation;
-    use morefusion_data::sample::SampleConfig;
     use morefusion_generate::{GenerateOptions, GeneratorConfig, generate};
+    use morefusion_inputs::augment::Augmentation;
+    use morefusion_inputs::sample::SampleConfig;
 
     fn dataset(dir: &std::path::Path, scenes: u32, frames: u32, seed: u64) {
         let cfg = GeneratorConfig {

@@ -4,9 +4,9 @@ use std::path::Path;
 use std::sync::Arc;
 
 use burn::tensor::Device;
-use morefusion_data::grids::OccupancyCase;
 use morefusion_data::models::ModelSet;
 use morefusion_generate::{GenerateOptions, GeneratorConfig, generate};
+use morefusion_inputs::grids::OccupancyCase;
 use morefusion_predict::Predictor;
 use morefusion_train::checkpoint::NetworkFile;
 use morefusion_train::config::TrainConfig;

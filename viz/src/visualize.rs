@@ -116,7 +116,7 @@ pub fn label_color(label: u16) -> [u8; 3] {
 }
 
 fn hsv(h: f64, s: f64, v: f64) -> [u8; 3] {
-    let (r, g, b) = morefusion_data::augment::hsv_to_rgb(h, s, v);
+    let (r, g, b) = morefusion_inputs::augment::hsv_to_rgb(h, s, v);
     [(r * 255.0) as u8, (g * 255.0) as u8, (b * 255.0) as u8]
 }
 
@@ -283,7 +283,7 @@ pub fn models_sheet(models: &morefusion_data::models::ModelSet) -> Canvas {
 /// (green dots), the four-state middle slice across z (self red, other blue, free light green,
 /// unknown grey), and projections along the camera z axis of self, other and free. Bottom row
 /// (when built): projections of the full target, other-targets and background solids.
-pub fn sample_sheet(s: &morefusion_data::sample::Sample) -> Canvas {
+pub fn sample_sheet(s: &morefusion_inputs::sample::Sample) -> Canvas {
     let tile = 256u32;
     let d = s.grid.dim;
     let rows = if s.full.is_some() { 2 } else { 1 };

@@ -10,11 +10,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::augment::{Augmentation, augment_crop};
 pub use crate::crop::{Crop, centerize, mask_bbox};
-use crate::error::{DataError, Result};
-use crate::frame::Frame;
-use crate::geometry::{OrganizedCloud, Pose};
 use crate::grids::{FullGrids, GridFrame, ObservedGrids, full_grids, observed_grids};
-use crate::models::ModelSet;
+use morefusion_data::error::{DataError, Result};
+use morefusion_data::frame::Frame;
+use morefusion_data::geometry::{OrganizedCloud, Pose};
+use morefusion_data::models::ModelSet;
 
 /// Sample extraction settings; defaults are the paper's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

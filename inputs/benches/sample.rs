@@ -2,11 +2,11 @@
 //! generated frame; YCB meshes when `../shared` is present. Target: >= 100 samples/s on 2 cores.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use morefusion_data::augment::Augmentation;
 use morefusion_data::frame::ClutteredYcb;
 use morefusion_data::models::ModelSet;
-use morefusion_data::sample::{Extracted, Mode, SampleConfig, extract_sample};
 use morefusion_generate::{GenerateOptions, GeneratorConfig, generate};
+use morefusion_inputs::augment::Augmentation;
+use morefusion_inputs::sample::{Extracted, Mode, SampleConfig, extract_sample};
 use rand::SeedableRng;
 use rayon::prelude::*;
 

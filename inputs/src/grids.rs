@@ -8,10 +8,10 @@ use nalgebra::{Point3, Vector3};
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{DataError, Result};
-use crate::frame::Frame;
-use crate::geometry::OrganizedCloud;
-use crate::models::{GRID_DIM, ModelSet, ObjectModel};
+use morefusion_data::error::{DataError, Result};
+use morefusion_data::frame::Frame;
+use morefusion_data::geometry::OrganizedCloud;
+use morefusion_data::models::{GRID_DIM, ModelSet, ObjectModel};
 
 /// A target's voxel grid: voxel (i, j, k) has its centre at `origin + pitch * (i, j, k)`
 /// (camera frame, metres), layout [x][y][z] (x slowest).
@@ -226,7 +226,7 @@ pub struct FullGrids {
 /// binvox solid voxel centres binned into the grid with rounding).
 fn solid_into(
     model: &ObjectModel,
-    cad_to_cam: &crate::geometry::Pose,
+    cad_to_cam: &morefusion_data::geometry::Pose,
     gf: &GridFrame,
     mut mark: impl FnMut(usize),
 ) {
@@ -497,10 +497,10 @@ pub const DIM: usize = GRID_DIM;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::frame::Instance;
-    use crate::geometry::{Intrinsics, Pose};
-    use crate::primitives::cuboid;
-    use crate::render::{Light, RenderObject, render};
+    use morefusion_data::frame::Instance;
+    use morefusion_data::geometry::{Intrinsics, Pose};
+    use morefusion_data::primitives::cuboid;
+    use morefusion_data::render::{Light, RenderObject, render};
 
     fn plane_frame() -> (Frame, GridFrame) {
         // A wide box whose front face is the plane z = 0.6 facing the camera, labelled 2.
