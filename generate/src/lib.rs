@@ -39,9 +39,13 @@ use morefusion_data::trajectory::LookAtBox;
 
 /// One rendered frame, ready to write (the readers' frame is `morefusion_data::frame::Frame`).
 pub struct RenderedFrame {
+    /// Colour, RGB8 row-major, `width * height * 3` bytes.
     pub rgb: Vec<u8>,
+    /// Depth per pixel, `depth_m = value / meta.depth_scale`; 0 = no return.
     pub depth: Vec<u16>,
+    /// Instance id per pixel (0 = nothing, `BIN_INSTANCE_ID` = bin and ground).
     pub label: Vec<u16>,
+    /// Intrinsics, poses, classes and visibilities of the frame (`meta.json`).
     pub meta: FrameMeta,
 }
 
@@ -239,7 +243,9 @@ pub const SCENE_FILES: &str = "files.json";
 /// Size and XXH3-64 checksum of a written file.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct FileEntry {
+    /// File size in bytes.
     pub bytes: u64,
+    /// XXH3-64 of the file's bytes, 16 lower-case hex digits.
     pub xxh3: String,
 }
 
@@ -306,16 +312,22 @@ pub fn scene_damage(dir: &Path, frames_per_scene: u32) -> Option<String> {
 /// What a generation run did.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Summary {
+    /// Scenes generated and written in this run.
     pub scenes_written: u32,
+    /// Scenes found complete (every file verified against `files.json`) and left as they were.
     pub scenes_skipped: u32,
     /// Finished-looking scenes that were damaged and written again: what was wrong with each.
     pub scenes_repaired: Vec<String>,
+    /// Frames written in this run.
     pub frames_written: u64,
+    /// Objects placed in the scenes written.
     pub objects_placed: u64,
+    /// Wall-clock seconds of the run.
     pub seconds: f64,
 }
 
 impl Summary {
+    /// Frames written per wall-clock second (0 for an instantaneous run).
     pub fn frames_per_second(&self) -> f64 {
         if self.seconds > 0.0 {
             self.frames_written as f64 / self.seconds
@@ -328,8 +340,11 @@ impl Summary {
 /// Options of [`generate`].
 #[derive(Debug, Clone)]
 pub struct GenerateOptions {
+    /// Dataset root folder.
     pub out: PathBuf,
+    /// Scenes in the dataset (existing complete ones are kept).
     pub scenes: u32,
+    /// Dataset seed: scene `i` is drawn from `scene_seed(seed, i)`, so the same seed gives the same bytes.
     pub seed: u64,
     /// Worker threads; 0 = all cores.
     pub jobs: usize,

@@ -11,6 +11,7 @@ use crate::crop::{Crop, centerize, mask_bbox};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Augmentation {
+    /// Augment at all (`false`: every sample as rendered).
     pub enabled: bool,
     /// Largest truncation of one side, as a fraction of the mask box.
     pub truncate: f64,

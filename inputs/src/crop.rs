@@ -4,6 +4,7 @@
 /// The masked crop of one instance.
 #[derive(Debug, Clone)]
 pub struct Crop {
+    /// Side of the square crop, pixels.
     pub size: usize,
     /// RGB8, `size * size * 3`, black outside the mask and in the padding.
     pub rgb: Vec<u8>,
@@ -13,6 +14,7 @@ pub struct Crop {
 }
 
 impl Crop {
+    /// Pixels of the crop with a camera-frame point.
     pub fn valid(&self) -> usize {
         self.pcd.iter().filter(|p| p.is_some()).count()
     }

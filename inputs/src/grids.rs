@@ -17,8 +17,11 @@ use morefusion_data::models::{GRID_DIM, ModelSet, ObjectModel};
 /// (camera frame, metres), layout [x][y][z] (x slowest).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GridFrame {
+    /// Centre of voxel (0, 0, 0), camera frame, metres.
     pub origin: [f64; 3],
+    /// Voxel side, metres.
     pub pitch: f64,
+    /// Voxels per side.
     pub dim: usize,
 }
 
@@ -43,18 +46,22 @@ impl GridFrame {
         )
     }
 
+    /// Voxels in the grid (`dim^3`).
     pub fn len(&self) -> usize {
         self.dim * self.dim * self.dim
     }
 
+    /// Whether the grid has no voxels.
     pub fn is_empty(&self) -> bool {
         self.dim == 0
     }
 
+    /// Flat index of voxel (i, j, k) in the [x][y][z] layout.
     pub fn index(&self, i: usize, j: usize, k: usize) -> usize {
         (i * self.dim + j) * self.dim + k
     }
 
+    /// Centre of voxel (i, j, k), camera frame, metres.
     pub fn voxel_centre(&self, i: usize, j: usize, k: usize) -> Point3<f64> {
         Point3::new(
             self.origin[0] + self.pitch * i as f64,
@@ -323,8 +330,11 @@ pub fn full_grids(
 /// other (impenetrable, not free) and free; unknown is the rest.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OccupancyInput {
+    /// The target's own observed voxels.
     pub self_: Grid,
+    /// Voxels of other objects and the background (impenetrable, not free).
     pub other: Grid,
+    /// Observed free space.
     pub free: Grid,
 }
 
@@ -338,6 +348,7 @@ impl OccupancyInput {
             .collect()
     }
 
+    /// Voxels that are neither self, other nor free.
     pub fn unknown(&self) -> Grid {
         (0..self.self_.len())
             .map(|i| !(self.self_[i] || self.other[i] || self.free[i]))
@@ -359,9 +370,11 @@ pub enum OccupancyCase {
     EmptyNontarget,
     /// A random non-empty subset of the other instances' full solids Nf.
     NontargetFull,
+    /// E or Nf.
     EmptyNontargetFull,
     /// Everything that is none of target, Nf, E, N (notes' O).
     OtherFull,
+    /// Nf or O.
     NontargetFullOtherFull,
     /// Everything but the target's full solid.
     EmptyNontargetFullOtherFull,
@@ -373,6 +386,7 @@ pub enum OccupancyCase {
 }
 
 impl OccupancyCase {
+    /// The nine cases drawn uniformly in training (notes §2.2).
     pub const TRAINING: [OccupancyCase; 9] = [
         Self::None,
         Self::Empty,
@@ -398,6 +412,7 @@ impl OccupancyCase {
         }
     }
 
+    /// Whether the case needs the full solids of the ground truth (not only the observation).
     pub fn needs_full(&self) -> bool {
         !matches!(
             self,

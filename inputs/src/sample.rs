@@ -137,9 +137,13 @@ pub fn sample_pixels(crop: &Crop, n: usize, rng: &mut impl Rng) -> Vec<u32> {
 /// Everything the pose network gets for one instance, and its ground truth.
 #[derive(Debug, Clone)]
 pub struct Sample {
+    /// The frame's id (`scene/frame` of a generated dataset, `split/scene/image` of BOP).
     pub frame_id: String,
+    /// Instance id of the target in the label image.
     pub instance_id: u16,
+    /// Class id of the target.
     pub class_id: u32,
+    /// The masked, resized crop of the target (after augmentation in training).
     pub crop: Crop,
     /// Sampled camera-frame points, `points` of them.
     pub points: Vec<[f32; 3]>,
@@ -150,8 +154,11 @@ pub struct Sample {
     pub grid: GridFrame,
     /// `T_cad2cam`.
     pub pose: Pose,
+    /// Visible fraction of the target, where the dataset records it.
     pub visibility: Option<f64>,
+    /// Self, other and free grids from this view, in `grid`.
     pub observed: ObservedGrids,
+    /// Ground-truth full solids in `grid`, when the occupancy case needs them.
     pub full: Option<FullGrids>,
     /// Valid points of the (augmented) crop.
     pub valid_points: usize,
@@ -161,7 +168,9 @@ pub struct Sample {
 pub enum Mode<'a> {
     /// Training: skip small instances, augment, random points.
     Train {
+        /// The stream the random choices are drawn from.
         rng: &'a mut ChaCha8Rng,
+        /// The augmentation settings.
         augmentation: &'a Augmentation,
     },
     /// Evaluation: every instance with a point, no augmentation, points drawn from a stream seeded
@@ -172,6 +181,7 @@ pub enum Mode<'a> {
 /// The outcome of [`extract_sample`].
 #[derive(Debug)]
 pub enum Extracted {
+    /// A usable target.
     Sample(Box<Sample>),
     /// Not a usable target, and why.
     Skipped(String),

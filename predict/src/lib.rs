@@ -27,7 +27,9 @@ use serde::{Deserialize, Serialize};
 /// The network's pose of one instance.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Prediction {
+    /// Instance id of the target in the label image.
     pub instance_id: u16,
+    /// Class id of the estimate.
     pub class_id: u32,
     /// `T_cad2cam`, camera frame, metres.
     #[serde(with = "morefusion_data::format::pose_rows")]
@@ -39,10 +41,13 @@ pub struct Prediction {
 /// What happened to one target instance of a frame.
 #[derive(Debug, Clone)]
 pub enum Outcome {
+    /// The network's pose.
     Predicted(Prediction),
     /// Not enough valid points (or similar): no estimate, a missed detection in evaluation.
     Skipped {
+        /// Instance id of the target in the label image.
         instance_id: u16,
+        /// Why there is no estimate.
         reason: String,
     },
 }
@@ -51,7 +56,9 @@ pub enum Outcome {
 pub struct Predictor {
     net: PoseNet,
     device: Device,
+    /// Crop, points and grid settings the network was trained with.
     pub sample: SampleConfig,
+    /// The occupancy the network is given (the validation case by default: observed).
     pub case: OccupancyCase,
     models: Arc<ModelSet>,
     /// Instances per forward pass.
@@ -81,6 +88,7 @@ impl Predictor {
         }
     }
 
+    /// The object models (classes, pitches, evaluation points).
     pub fn models(&self) -> &ModelSet {
         &self.models
     }

@@ -35,8 +35,11 @@ pub const KIND_MODEL: &str = "model";
 /// Per class what inference needs without the model folder.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClassEntry {
+    /// Class id.
     pub id: u32,
+    /// Class name (e.g. `002_master_chef_can`).
     pub name: String,
+    /// Whether ADD-S (the symmetric loss and metric) is used for the class.
     pub symmetric: bool,
     /// Grid pitch the network was trained with, metres (class diagonal / 32).
     pub pitch: f64,
@@ -57,14 +60,17 @@ pub trait TrainingRecord: Serialize + DeserializeOwned + Clone + std::fmt::Debug
 /// with it would drop the rest of the config, so files are written by `morefusion-train`.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct TrainedOn {
+    /// The `[data]` table of the training config.
     pub data: TrainedData,
 }
 
 /// See [`TrainedOn`].
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct TrainedData {
+    /// The models folder (`None`: the embedded procedural set).
     #[serde(default)]
     pub models: Option<std::path::PathBuf>,
+    /// The classes trained on (empty: all).
     #[serde(default)]
     pub classes: Vec<u32>,
 }
@@ -84,11 +90,15 @@ impl TrainingRecord for TrainedOn {
 pub struct Header<C> {
     /// `checkpoint` (resumable) or `model` (exported for inference).
     pub kind: String,
+    /// The network configuration the weights belong to.
     pub network: NetworkConfig,
     /// Crop side and points per instance the network expects.
     pub crop: usize,
+    /// Points per instance.
     pub points: usize,
+    /// Voxels per side of the occupancy grids.
     pub grid: usize,
+    /// The classes the network was trained on, with what inference needs of each.
     pub classes: Vec<ClassEntry>,
     /// The experiment (checkpoints only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -242,8 +252,11 @@ impl<C> Header<C> {
 
 /// A loaded network file.
 pub struct NetworkFile<C> {
+    /// The header (network, classes, sizes, training config, iteration).
     pub header: Header<C>,
+    /// The network's weights, burnpack bytes.
     pub model: Vec<u8>,
+    /// The Adam state, burnpack bytes (empty in an exported model).
     pub optimizer: Vec<u8>,
 }
 
@@ -287,6 +300,7 @@ impl<C: TrainingRecord> NetworkFile<C> {
         })
     }
 
+    /// Writes the file atomically (a temporary file, then a rename): header, weights, optimiser state and checksum.
     pub fn write(&self, path: &Path) -> Result<(), String> {
         let header = serde_json::to_vec_pretty(&self.header).map_err(|e| e.to_string())?;
         let mut out =

@@ -12,20 +12,28 @@ use crate::visualize::Canvas;
 /// One named line.
 #[derive(Debug, Clone)]
 pub struct Series {
+    /// Legend text.
     pub name: String,
+    /// Line colour, RGB8.
     pub color: [u8; 3],
+    /// (x, y) points, drawn in this order.
     pub points: Vec<(f64, f64)>,
 }
 
 /// A chart description.
 #[derive(Debug, Clone, Default)]
 pub struct LinePlot {
+    /// Title above the chart.
     pub title: String,
+    /// Text under the x axis.
     pub x_label: String,
+    /// Text beside the y axis.
     pub y_label: String,
+    /// The lines.
     pub series: Vec<Series>,
     /// Fixed axis ranges; `None` fits the data.
     pub x_range: Option<(f64, f64)>,
+    /// Fixed y range; `None` fits the data.
     pub y_range: Option<(f64, f64)>,
     /// Legend in the lower right corner instead of the upper right.
     pub legend_at_bottom: bool,

@@ -13,12 +13,16 @@ use morefusion_data::imageio;
 /// An RGB8 canvas.
 #[derive(Debug, Clone)]
 pub struct Canvas {
+    /// Width, pixels.
     pub width: u32,
+    /// Height, pixels.
     pub height: u32,
+    /// RGB8 pixels, row-major, `width * height * 3` bytes.
     pub rgb: Vec<u8>,
 }
 
 impl Canvas {
+    /// A canvas of one colour.
     pub fn new(width: u32, height: u32, fill: [u8; 3]) -> Self {
         Self {
             width,
@@ -32,6 +36,7 @@ impl Canvas {
         }
     }
 
+    /// Sets a pixel; points outside the canvas are ignored.
     pub fn put(&mut self, x: i64, y: i64, c: [u8; 3]) {
         if x >= 0 && y >= 0 && (x as u32) < self.width && (y as u32) < self.height {
             let i = ((y as u32 * self.width + x as u32) * 3) as usize;
@@ -76,6 +81,7 @@ impl Canvas {
         }
     }
 
+    /// Writes the canvas as a PNG atomically (a temporary file, then a rename).
     pub fn save_png(&self, path: &Path) -> Result<()> {
         format::write_atomic(
             path,
