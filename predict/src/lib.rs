@@ -2,7 +2,10 @@
 //! the most confident point (paper §3.2.2) per instance; [`network_file`]: the checkpoint and
 //! model file format.
 
+pub mod error;
 pub mod network_file;
+
+pub use error::NetworkFileError;
 
 use std::sync::Arc;
 

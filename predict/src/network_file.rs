@@ -19,6 +19,8 @@ use burn::optim::OptimizerRecord;
 use burn::store::ModuleRecord;
 use burn::tensor::{Bytes, Device};
 use morefusion_data::models::ModelSet;
+
+pub use crate::error::NetworkFileError;
 use morefusion_model::network::{NetworkConfig, PoseNet};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -199,26 +201,31 @@ impl burn::module::ModuleVisitor for FiniteCheck {
 impl<C> Header<C> {
     /// Checks the values a loader relies on: a known kind, a non-empty class table with unique
     /// ids and positive finite pitches, positive sizes.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), NetworkFileError> {
         if self.kind != KIND_CHECKPOINT && self.kind != KIND_MODEL {
-            return Err(format!(
+            return Err(NetworkFileError::InvalidHeader(format!(
                 "header: unknown kind {:?} (expected \"{KIND_CHECKPOINT}\" or \"{KIND_MODEL}\")",
                 self.kind
-            ));
+            )));
         }
         if self.classes.is_empty() {
-            return Err("header: the class table is empty".into());
+            return Err(NetworkFileError::InvalidHeader(
+                "header: the class table is empty".into(),
+            ));
         }
         let mut seen = std::collections::HashSet::new();
         for c in &self.classes {
             if !seen.insert(c.id) {
-                return Err(format!("header: class {} appears twice", c.id));
+                return Err(NetworkFileError::InvalidHeader(format!(
+                    "header: class {} appears twice",
+                    c.id
+                )));
             }
             if !(c.pitch.is_finite() && c.pitch > 0.0) {
-                return Err(format!(
+                return Err(NetworkFileError::InvalidHeader(format!(
                     "header: class {} ({}) has grid pitch {} (expected a positive length in metres)",
                     c.id, c.name, c.pitch
-                ));
+                )));
             }
         }
         for (name, v) in [
@@ -227,11 +234,15 @@ impl<C> Header<C> {
             ("grid", self.grid),
         ] {
             if v == 0 {
-                return Err(format!("header: {name} is 0 (expected a positive size)"));
+                return Err(NetworkFileError::InvalidHeader(format!(
+                    "header: {name} is 0 (expected a positive size)"
+                )));
             }
         }
         if self.kind == KIND_CHECKPOINT && self.config.is_none() {
-            return Err("header: a training checkpoint without its training config".into());
+            return Err(NetworkFileError::InvalidHeader(
+                "header: a training checkpoint without its training config".into(),
+            ));
         }
         Ok(())
     }
@@ -274,7 +285,7 @@ impl<C: TrainingRecord> NetworkFile<C> {
         mut header: Header<C>,
         net: &PoseNet,
         optimizer: Option<OptimizerRecord>,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, NetworkFileError> {
         header.param_ids = if optimizer.is_some() {
             param_ids(net)
         } else {
@@ -284,12 +295,18 @@ impl<C: TrainingRecord> NetworkFile<C> {
             .clone()
             .into_record()
             .into_bytes()
-            .map_err(|e| format!("cannot serialise the weights: {e}"))?
+            .map_err(|e| NetworkFileError::Serialise {
+                what: "weights",
+                message: e.to_string(),
+            })?
             .to_vec();
         let optimizer = match optimizer {
             Some(r) => r
                 .into_bytes()
-                .map_err(|e| format!("cannot serialise the optimiser state: {e}"))?
+                .map_err(|e| NetworkFileError::Serialise {
+                    what: "optimiser state",
+                    message: e.to_string(),
+                })?
                 .to_vec(),
             None => Vec::new(),
         };
@@ -301,8 +318,12 @@ impl<C: TrainingRecord> NetworkFile<C> {
     }
 
     /// Writes the file atomically (a temporary file, then a rename): header, weights, optimiser state and checksum.
-    pub fn write(&self, path: &Path) -> Result<(), String> {
-        let header = serde_json::to_vec_pretty(&self.header).map_err(|e| e.to_string())?;
+    pub fn write(&self, path: &Path) -> Result<(), NetworkFileError> {
+        let header =
+            serde_json::to_vec_pretty(&self.header).map_err(|e| NetworkFileError::Serialise {
+                what: "header",
+                message: e.to_string(),
+            })?;
         let mut out =
             Vec::with_capacity(header.len() + self.model.len() + self.optimizer.len() + 32);
         out.extend_from_slice(MAGIC);
@@ -312,57 +333,56 @@ impl<C: TrainingRecord> NetworkFile<C> {
         let sum = xxhash_rust::xxh3::xxh3_64(&out);
         out.extend_from_slice(&sum.to_le_bytes());
         // Temporary name, synced, renamed: a killed process never leaves half a file.
-        morefusion_data::atomic::write_atomic(path, &out).map_err(|e| e.to_string())
+        Ok(morefusion_data::atomic::write_atomic(path, &out)?)
     }
 
     /// Reads a file written by [`Self::write`]; a missing, foreign, old (format 1), truncated,
     /// extended or damaged file, or one whose header makes no sense, is an error saying so.
-    pub fn read(path: &Path) -> Result<Self, String> {
+    pub fn read(path: &Path) -> Result<Self, NetworkFileError> {
         Self::read_versions(path, false)
     }
 
     /// As [`Self::read`], but also accepts format 1 files (no checksum; the header and, on
     /// load, the weights are still checked). Only for converting them (`morefusion export`).
-    pub fn read_legacy(path: &Path) -> Result<Self, String> {
+    pub fn read_legacy(path: &Path) -> Result<Self, NetworkFileError> {
         Self::read_versions(path, true)
     }
 
-    fn read_versions(path: &Path, legacy: bool) -> Result<Self, String> {
-        let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        Self::parse(&bytes, legacy).map_err(|e| format!("{}: {e}", path.display()))
+    fn read_versions(path: &Path, legacy: bool) -> Result<Self, NetworkFileError> {
+        let bytes = std::fs::read(path).map_err(|source| NetworkFileError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&bytes, legacy).map_err(|e| NetworkFileError::InFile {
+            path: path.to_path_buf(),
+            source: Box::new(e),
+        })
     }
 
     /// Parses the bytes of a network file (see the module documentation for what is checked).
-    pub fn parse(bytes: &[u8], legacy: bool) -> Result<Self, String> {
+    pub fn parse(bytes: &[u8], legacy: bool) -> Result<Self, NetworkFileError> {
         let v1 = bytes.len() >= 8 && &bytes[..8] == MAGIC_V1;
         if v1 && !legacy {
-            return Err(
-                "written by an older morefusion (format 1, without a checksum); convert it once \
-                 with `morefusion export --checkpoint OLD --out NEW` (this checks its header and \
-                 that its weights are finite; the optimiser state is not kept, so training cannot \
-                 be resumed from the result)"
-                    .into(),
-            );
+            return Err(NetworkFileError::OldFormat);
         }
         if bytes.len() < 8 || (!v1 && &bytes[..8] != MAGIC) {
-            return Err("not a morefusion checkpoint or model file (wrong magic bytes)".into());
+            return Err(NetworkFileError::WrongMagic);
         }
         let mut at = 8usize;
-        let mut take = |name: &str| -> Result<Vec<u8>, String> {
+        let mut take = |section: &'static str| -> Result<Vec<u8>, NetworkFileError> {
             let len_end = at.checked_add(8).filter(|&e| e <= bytes.len());
             let Some(len_end) = len_end else {
-                return Err(format!("truncated before the {name} section"));
+                return Err(NetworkFileError::TruncatedBefore { section });
             };
             let len = u64::from_le_bytes(bytes[at..len_end].try_into().expect("8 bytes"));
             let end = usize::try_from(len)
                 .ok()
                 .and_then(|len| len_end.checked_add(len))
                 .filter(|&e| e <= bytes.len())
-                .ok_or_else(|| {
-                    format!(
-                        "truncated: the {name} section needs {len} bytes, {} are left",
-                        bytes.len() - len_end
-                    )
+                .ok_or(NetworkFileError::TruncatedSection {
+                    section,
+                    needed: len,
+                    left: bytes.len() - len_end,
                 })?;
             at = end;
             Ok(bytes[len_end..end].to_vec())
@@ -374,36 +394,33 @@ impl<C: TrainingRecord> NetworkFile<C> {
         if !v1 {
             let left = bytes.len() - body_end;
             if left < 8 {
-                return Err(format!(
-                    "truncated: the checksum needs 8 bytes after the sections, {left} are left"
-                ));
+                return Err(NetworkFileError::TruncatedChecksum { left });
             }
             if left > 8 {
-                return Err(format!(
-                    "{} unexpected bytes after the end of the file's content (appended to or \
-                     damaged)",
-                    left - 8
-                ));
+                return Err(NetworkFileError::TrailingBytes {
+                    count: left - 8,
+                    checksummed: true,
+                });
             }
             let stored = u64::from_le_bytes(bytes[body_end..].try_into().expect("8 bytes"));
             let sum = xxhash_rust::xxh3::xxh3_64(&bytes[..body_end]);
             if stored != sum {
-                return Err(format!(
-                    "damaged: the checksum does not match the content (stored {stored:016x}, \
-                     computed {sum:016x}); the file changed after it was written"
-                ));
+                return Err(NetworkFileError::ChecksumMismatch {
+                    stored,
+                    computed: sum,
+                });
             }
         } else if body_end != bytes.len() {
-            return Err(format!(
-                "{} unexpected bytes after the end of the file's content",
-                bytes.len() - body_end
-            ));
+            return Err(NetworkFileError::TrailingBytes {
+                count: bytes.len() - body_end,
+                checksummed: false,
+            });
         }
         let header: Header<C> =
-            serde_json::from_slice(&header).map_err(|e| format!("damaged header: {e}"))?;
+            serde_json::from_slice(&header).map_err(NetworkFileError::DamagedHeader)?;
         header.validate()?;
         if header.kind == KIND_MODEL && !optimizer.is_empty() {
-            return Err("damaged: an exported model that carries an optimiser state".into());
+            return Err(NetworkFileError::ModelWithOptimiser);
         }
         Ok(Self {
             header,
@@ -414,24 +431,21 @@ impl<C: TrainingRecord> NetworkFile<C> {
 
     /// Builds the network of the header on `device` and loads the weights; weights of another
     /// configuration are an error.
-    pub fn network(&self, device: &Device) -> Result<PoseNet, String> {
+    pub fn network(&self, device: &Device) -> Result<PoseNet, NetworkFileError> {
         self.load_into(self.header.network.init(device))
     }
 
     /// Loads the weights into `net`, which must have the header's configuration.
-    pub fn load_into(&self, net: PoseNet) -> Result<PoseNet, String> {
+    pub fn load_into(&self, net: PoseNet) -> Result<PoseNet, NetworkFileError> {
         let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(self.model.clone()))
-            .map_err(|e| format!("damaged weights: {e}"))?;
+            .map_err(|e| NetworkFileError::DamagedWeights(e.to_string()))?;
         let net = net
             .try_load_record(record)
-            .map_err(|e| format!("weights do not fit the network configuration: {e}"))?;
+            .map_err(|e| NetworkFileError::WeightsMismatch(e.to_string()))?;
         let mut finite = FiniteCheck::default();
         net.visit(&mut finite);
         if let Some(name) = finite.first_bad {
-            return Err(format!(
-                "damaged weights: {name} holds NaN or infinite values (a diverged training run \
-                 or a damaged file); use an earlier checkpoint"
-            ));
+            return Err(NetworkFileError::NonFiniteWeights { parameter: name });
         }
         if self.header.param_ids.is_empty() {
             return Ok(net);
@@ -445,13 +459,13 @@ impl<C: TrainingRecord> NetworkFile<C> {
     }
 
     /// The optimiser state, when the file has one.
-    pub fn optimizer_record(&self) -> Result<Option<OptimizerRecord>, String> {
+    pub fn optimizer_record(&self) -> Result<Option<OptimizerRecord>, NetworkFileError> {
         if self.optimizer.is_empty() {
             return Ok(None);
         }
         OptimizerRecord::from_bytes(Bytes::from_bytes_vec(self.optimizer.clone()))
             .map(Some)
-            .map_err(|e| format!("damaged optimiser state: {e}"))
+            .map_err(|e| NetworkFileError::DamagedOptimiser(e.to_string()))
     }
 }
 
@@ -460,7 +474,7 @@ impl<C: TrainingRecord> NetworkFile<C> {
     /// embedded set), else the models folder of the training config, else the embedded set.
     /// Models whose grid pitch differs from the training one by more than 1% are an error (the
     /// network would see grids at another scale).
-    pub fn models(&self, override_dir: Option<&Path>) -> Result<ModelSet, String> {
+    pub fn models(&self, override_dir: Option<&Path>) -> Result<ModelSet, NetworkFileError> {
         let dir = match override_dir {
             Some(d) if d.as_os_str() == "procedural" => None,
             Some(d) => Some(d.to_path_buf()),
@@ -470,19 +484,17 @@ impl<C: TrainingRecord> NetworkFile<C> {
                 .as_ref()
                 .and_then(|c| c.models_dir().map(Path::to_path_buf)),
         };
-        let models = ModelSet::from_option(dir.as_deref()).map_err(|e| e.to_string())?;
+        let models = ModelSet::from_option(dir.as_deref())?;
         for entry in &self.header.classes {
             if let Some(m) = models.get(entry.id) {
                 let p = m.pitch();
                 if (p - entry.pitch).abs() > 0.01 * entry.pitch {
-                    return Err(format!(
-                        "class {} ({}): the models give a grid pitch of {:.2} mm but the network \
-                         was trained at {:.2} mm; pass the models it was trained with (--models)",
-                        entry.id,
-                        entry.name,
-                        p * 1000.0,
-                        entry.pitch * 1000.0
-                    ));
+                    return Err(NetworkFileError::PitchMismatch {
+                        class: entry.id,
+                        name: entry.name.clone(),
+                        models_mm: p * 1000.0,
+                        trained_mm: entry.pitch * 1000.0,
+                    });
                 }
             }
         }
@@ -517,7 +529,7 @@ impl<C: TrainingRecord> NetworkFile<C> {
         models: std::sync::Arc<ModelSet>,
         case: morefusion_inputs::grids::OccupancyCase,
         device: &Device,
-    ) -> Result<crate::Predictor, String> {
+    ) -> Result<crate::Predictor, NetworkFileError> {
         let net = self.network(device)?;
         Ok(crate::Predictor::new(
             &net,

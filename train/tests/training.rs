@@ -7,7 +7,7 @@ use burn::tensor::Device;
 use morefusion_data::models::ModelSet;
 use morefusion_generate::{GenerateOptions, GeneratorConfig, generate};
 use morefusion_inputs::grids::OccupancyCase;
-use morefusion_predict::Predictor;
+use morefusion_predict::{NetworkFileError, Predictor};
 use morefusion_train::checkpoint::NetworkFile;
 use morefusion_train::config::TrainConfig;
 use morefusion_train::evaluate::{evaluate, table};
@@ -260,17 +260,32 @@ fn tiny_training_lowers_the_loss_and_resume_continues_exactly() {
     assert!(e.contains("5 devices for batch 4"), "{e}");
 }
 
+/// What is wrong with a file's content, without the path `NetworkFile::read` adds.
+fn content(e: &NetworkFileError) -> &NetworkFileError {
+    match e {
+        NetworkFileError::InFile { source, .. } => source,
+        other => other,
+    }
+}
+
 #[test]
 fn bad_checkpoints_and_datasets_are_clear_errors() {
     let tmp = tempfile::tempdir().unwrap();
     let missing = NetworkFile::read(&tmp.path().join("nope.mfpose"))
         .err()
         .unwrap();
+    assert!(
+        matches!(missing, NetworkFileError::Io { .. }),
+        "{missing:?}"
+    );
+    let missing = missing.to_string();
     assert!(missing.contains("nope.mfpose"), "{missing}");
     let junk = tmp.path().join("junk.mfpose");
     std::fs::write(&junk, b"hello world, not a model").unwrap();
     let e = NetworkFile::read(&junk).err().unwrap();
-    assert!(e.contains("magic"), "{e}");
+    assert!(matches!(content(&e), NetworkFileError::WrongMagic), "{e:?}");
+    let e = e.to_string();
+    assert!(e.contains("magic") && e.contains("junk.mfpose"), "{e}");
 
     // A real file, truncated.
     let device = Device::flex();
@@ -286,6 +301,14 @@ fn bad_checkpoints_and_datasets_are_clear_errors() {
     let cut = tmp.path().join("cut.mfpose");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
     let e = NetworkFile::read(&cut).err().unwrap();
+    assert!(
+        matches!(
+            content(&e),
+            NetworkFileError::TruncatedSection { .. } | NetworkFileError::TruncatedBefore { .. }
+        ),
+        "{e:?}"
+    );
+    let e = e.to_string();
     assert!(e.contains("truncated"), "{e}");
 
     // Weights of another configuration.
@@ -294,6 +317,8 @@ fn bad_checkpoints_and_datasets_are_clear_errors() {
     let mut f = NetworkFile::read(&good).unwrap();
     f.header = other;
     let e = f.network(&device).err().unwrap();
+    assert!(matches!(e, NetworkFileError::WeightsMismatch(_)), "{e:?}");
+    let e = e.to_string();
     assert!(e.contains("do not fit"), "{e}");
 
     // A dataset folder without frames.
@@ -361,6 +386,11 @@ fn damaged_network_files_are_refused() {
     std::fs::write(&flipped, &b).unwrap();
     let e = NetworkFile::read(&flipped).err().unwrap();
     assert!(
+        matches!(content(&e), NetworkFileError::ChecksumMismatch { .. }),
+        "{e:?}"
+    );
+    let e = e.to_string();
+    assert!(
         e.contains("checksum") && e.contains("flipped.mfpose"),
         "{e}"
     );
@@ -370,6 +400,17 @@ fn damaged_network_files_are_refused() {
     b.extend_from_slice(b"extra");
     std::fs::write(&flipped, &b).unwrap();
     let e = NetworkFile::read(&flipped).err().unwrap();
+    assert!(
+        matches!(
+            content(&e),
+            NetworkFileError::TrailingBytes {
+                count: 5,
+                checksummed: true
+            }
+        ),
+        "{e:?}"
+    );
+    let e = e.to_string();
     assert!(e.contains("5 unexpected bytes"), "{e}");
 
     // Format 1 (no checksum): refused by `read` with the command that converts it, accepted by
@@ -379,6 +420,8 @@ fn damaged_network_files_are_refused() {
     let old = tmp.path().join("old.mfpose");
     std::fs::write(&old, &v1).unwrap();
     let e = NetworkFile::read(&old).err().unwrap();
+    assert!(matches!(content(&e), NetworkFileError::OldFormat), "{e:?}");
+    let e = e.to_string();
     assert!(
         e.contains("format 1") && e.contains("morefusion export"),
         "{e}"
@@ -394,24 +437,56 @@ fn damaged_network_files_are_refused() {
     let e = NetworkFile::read(&write("kind.mfpose", &h, &net))
         .err()
         .unwrap();
+    assert!(
+        matches!(content(&e), NetworkFileError::InvalidHeader(_)),
+        "{e:?}"
+    );
+    let e = e.to_string();
     assert!(e.contains("unknown kind"), "{e}");
     let mut h = header.clone();
     h.classes.clear();
     let e = NetworkFile::read(&write("noclass.mfpose", &h, &net))
         .err()
         .unwrap();
+    assert!(
+        matches!(content(&e), NetworkFileError::InvalidHeader(_)),
+        "{e:?}"
+    );
+    let e = e.to_string();
     assert!(e.contains("class table is empty"), "{e}");
+    // A pitch the header check refuses (before typed errors this case was a NaN pitch, which
+    // JSON writes as null: refused by the parser, and "pitch" matched only the file name).
     let mut h = header.clone();
-    h.classes[0].pitch = f64::NAN;
-    let e = NetworkFile::read(&write("pitch.mfpose", &h, &net))
+    h.classes[0].pitch = -0.01;
+    let e = NetworkFile::read(&write("negative.mfpose", &h, &net))
         .err()
         .unwrap();
-    assert!(e.contains("pitch"), "{e}");
+    assert!(
+        matches!(content(&e), NetworkFileError::InvalidHeader(_)),
+        "{e:?}"
+    );
+    let e = e.to_string();
+    assert!(e.contains("grid pitch -0.01"), "{e}");
+    let mut h = header.clone();
+    h.classes[0].pitch = f64::NAN;
+    let e = NetworkFile::read(&write("nan-pitch.mfpose", &h, &net))
+        .err()
+        .unwrap();
+    assert!(
+        matches!(content(&e), NetworkFileError::DamagedHeader(_)),
+        "{e:?}"
+    );
+    assert!(e.to_string().contains("damaged header"), "{e}");
 
     // A whole, checksummed file of NaN weights: read, but refused on load, naming a weight.
     let nan = write("nan.mfpose", &header, &net.clone().map(&mut Poison));
     let f = NetworkFile::read(&nan).unwrap();
     let e = f.network(&device).err().unwrap();
+    assert!(
+        matches!(e, NetworkFileError::NonFiniteWeights { .. }),
+        "{e:?}"
+    );
+    let e = e.to_string();
     assert!(e.contains("NaN or infinite"), "{e}");
 }
 

@@ -1,0 +1,145 @@
+//! What can go wrong with a network file (`predict::network_file`): reading, checking, loading
+//! the weights into a network, writing. Every message names what was wrong and, where the user
+//! can do something, what to do; [`NetworkFileError::InFile`] adds the file's path.
+
+use std::path::PathBuf;
+
+use morefusion_data::DataError;
+
+/// An error of a checkpoint or exported model file.
+#[derive(Debug, thiserror::Error)]
+pub enum NetworkFileError {
+    /// The file could not be read.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What the system said.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A problem with the content of the file at `path`.
+    #[error("{}: {source}", path.display())]
+    InFile {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with its content.
+        #[source]
+        source: Box<NetworkFileError>,
+    },
+    /// A file of format 1 (no checksum): only `morefusion export` reads it, to convert it.
+    #[error(
+        "written by an older morefusion (format 1, without a checksum); convert it once with \
+         `morefusion export --checkpoint OLD --out NEW` (this checks its header and that its \
+         weights are finite; the optimiser state is not kept, so training cannot be resumed \
+         from the result)"
+    )]
+    OldFormat,
+    /// Not a network file at all.
+    #[error("not a morefusion checkpoint or model file (wrong magic bytes)")]
+    WrongMagic,
+    /// The file ends before the length of `section`.
+    #[error("truncated before the {section} section")]
+    TruncatedBefore {
+        /// `header`, `weights` or `optimiser`.
+        section: &'static str,
+    },
+    /// The file ends inside `section`.
+    #[error("truncated: the {section} section needs {needed} bytes, {left} are left")]
+    TruncatedSection {
+        /// `header`, `weights` or `optimiser`.
+        section: &'static str,
+        /// Bytes the section's length field announces.
+        needed: u64,
+        /// Bytes left in the file.
+        left: usize,
+    },
+    /// The file ends before its checksum.
+    #[error("truncated: the checksum needs 8 bytes after the sections, {left} are left")]
+    TruncatedChecksum {
+        /// Bytes left after the sections.
+        left: usize,
+    },
+    /// Bytes after the end of the content.
+    #[error(
+        "{count} unexpected bytes after the end of the file's content{}",
+        if *checksummed { " (appended to or damaged)" } else { "" }
+    )]
+    TrailingBytes {
+        /// How many.
+        count: usize,
+        /// Whether the file has a checksum (format 2), after which nothing may follow.
+        checksummed: bool,
+    },
+    /// The content changed after it was written.
+    #[error(
+        "damaged: the checksum does not match the content (stored {stored:016x}, computed \
+         {computed:016x}); the file changed after it was written"
+    )]
+    ChecksumMismatch {
+        /// The checksum in the file.
+        stored: u64,
+        /// The checksum of the content read.
+        computed: u64,
+    },
+    /// The header is not the JSON of a header.
+    #[error("damaged header: {0}")]
+    DamagedHeader(#[source] serde_json::Error),
+    /// The header parses but a value makes no sense (the message starts with `header:`).
+    #[error("{0}")]
+    InvalidHeader(String),
+    /// An exported model must not carry an optimiser state.
+    #[error("damaged: an exported model that carries an optimiser state")]
+    ModelWithOptimiser,
+    /// The weights section is not a burnpack record.
+    #[error("damaged weights: {0}")]
+    DamagedWeights(String),
+    /// The weights belong to another network configuration.
+    #[error("weights do not fit the network configuration: {0}")]
+    WeightsMismatch(String),
+    /// A parameter holds NaN or infinite values.
+    #[error(
+        "damaged weights: {parameter} holds NaN or infinite values (a diverged training run or a \
+         damaged file); use an earlier checkpoint"
+    )]
+    NonFiniteWeights {
+        /// The parameter's path in the network, e.g. `head.rotation.weight`.
+        parameter: String,
+    },
+    /// The optimiser section is not a burnpack record.
+    #[error("damaged optimiser state: {0}")]
+    DamagedOptimiser(String),
+    /// The network or optimiser state could not be serialised.
+    #[error("cannot serialise the {what}: {message}")]
+    Serialise {
+        /// `weights`, `optimiser state` or `header`.
+        what: &'static str,
+        /// What the serialiser said.
+        message: String,
+    },
+    /// The models give a class another grid pitch than the network was trained with.
+    #[error(
+        "class {class} ({name}): the models give a grid pitch of {models_mm:.2} mm but the network \
+         was trained at {trained_mm:.2} mm; pass the models it was trained with (--models)"
+    )]
+    PitchMismatch {
+        /// Class id.
+        class: u32,
+        /// Class name.
+        name: String,
+        /// Pitch of the models given, millimetres.
+        models_mm: f64,
+        /// Pitch recorded in the file, millimetres.
+        trained_mm: f64,
+    },
+    /// Loading the object models or writing the file failed.
+    #[error(transparent)]
+    Data(#[from] DataError),
+}
+
+/// The message, for the callers that report errors as text.
+impl From<NetworkFileError> for String {
+    fn from(e: NetworkFileError) -> Self {
+        e.to_string()
+    }
+}
