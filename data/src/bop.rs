@@ -83,7 +83,9 @@ struct Scene {
 /// One split of a BOP dataset (`<root>/<split>/<scene>/...`).
 #[derive(Debug, Clone)]
 pub struct Bop {
+    /// The dataset root (holding the split folders and `models/`).
     pub root: PathBuf,
+    /// The split folder read (`test`, `train_real`, ...).
     pub split: String,
     scenes: BTreeMap<u32, Scene>,
     frames: Vec<(u32, u32)>,
@@ -517,9 +519,13 @@ fn to_json<T: Serialize>(v: &T) -> Vec<u8> {
 /// One row of a BOP results CSV (`scene_id,im_id,obj_id,score,R,t,time`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct BopResult {
+    /// Scene of the image.
     pub scene_id: u32,
+    /// Image id within the scene.
     pub im_id: u32,
+    /// Object (class) id.
     pub obj_id: u32,
+    /// Confidence of the estimate.
     pub score: f64,
     /// `T_cad2cam`, metres.
     pub pose: Pose,

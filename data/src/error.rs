@@ -10,18 +10,26 @@ pub enum DataError {
     /// a chain printer (`{:#}`) would otherwise repeat it.
     #[error("{path}: {error}")]
     Io {
+        /// The file or folder.
         path: PathBuf,
+        /// What the system said.
         error: std::io::Error,
     },
     /// A file whose content is not what was expected.
     #[error("{path}: {message}")]
-    Format { path: PathBuf, message: String },
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with its content.
+        message: String,
+    },
     /// A value (argument, configuration entry, pose...) that is out of range or inconsistent.
     #[error("{0}")]
     Invalid(String),
 }
 
 impl DataError {
+    /// An I/O failure on `path`.
     pub fn io(path: impl AsRef<Path>, source: std::io::Error) -> Self {
         Self::Io {
             path: path.as_ref().to_path_buf(),
@@ -29,6 +37,7 @@ impl DataError {
         }
     }
 
+    /// A file whose content is not what was expected.
     pub fn format(path: impl AsRef<Path>, message: impl Into<String>) -> Self {
         Self::Format {
             path: path.as_ref().to_path_buf(),
@@ -36,12 +45,21 @@ impl DataError {
         }
     }
 
+    /// A value out of range or inconsistent; `message` names it and what was expected.
     pub fn invalid(message: impl Into<String>) -> Self {
         Self::Invalid(message.into())
     }
 }
 
+/// The result of the data crate's operations.
 pub type Result<T> = std::result::Result<T, DataError>;
+
+/// The message, for the callers that report errors as text.
+impl From<DataError> for String {
+    fn from(e: DataError) -> Self {
+        e.to_string()
+    }
+}
 
 #[cfg(test)]
 mod tests {

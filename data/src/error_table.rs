@@ -17,6 +17,7 @@ pub const GOOD_ROTATION_DEG: f64 = 15.0;
 /// One evaluated target instance.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ErrorEntry {
+    /// Class of the instance.
     pub class_id: u32,
     /// Visible fraction in [0, 1] (NaN when unknown).
     pub visibility: f64,
@@ -30,10 +31,15 @@ pub struct ErrorEntry {
 /// predictions made (NaN when none).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GroupSummary {
+    /// Instances in the group.
     pub instances: usize,
+    /// Of them, instances without a prediction.
     pub missed: usize,
+    /// ADD(-S) AUC (VOCap, 0-10 cm), percent.
     pub auc_add_or_add_s: f64,
+    /// ADD-S AUC, percent.
     pub auc_add_s: f64,
+    /// ADD AUC, percent.
     pub auc_add: f64,
     /// Percentage of ADD(-S) below [`SUCCESS_THRESHOLD`] (2 cm).
     pub below_2cm: f64,
@@ -57,6 +63,7 @@ pub struct ErrorTable {
 }
 
 impl ErrorTable {
+    /// An empty table.
     pub fn new() -> Self {
         Self::default()
     }
@@ -72,14 +79,17 @@ impl ErrorTable {
         });
     }
 
+    /// Every instance, in the order pushed.
     pub fn entries(&self) -> &[ErrorEntry] {
         &self.entries
     }
 
+    /// Number of instances.
     pub fn len(&self) -> usize {
         self.entries.len()
     }
 
+    /// Whether the table has no instance.
     pub fn is_empty(&self) -> bool {
         self.entries.is_empty()
     }

@@ -29,7 +29,9 @@ pub use crate::geometry::{optional_pose_rows, pose_rows};
 /// Train / val scene ids.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Split {
+    /// Training scene ids.
     pub train: Vec<u32>,
+    /// Validation scene ids.
     pub val: Vec<u32>,
 }
 
@@ -45,20 +47,32 @@ impl Split {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DatasetInfo {
+    /// Always [`FORMAT_NAME`].
     pub format: String,
+    /// Always [`FORMAT_VERSION`].
     pub version: u32,
+    /// The class table the dataset was generated with.
     pub classes: Vec<ClassInfo>,
+    /// Where the object models came from.
     pub models: ModelSource,
+    /// The camera of every frame.
     pub camera: Intrinsics,
+    /// Depth PNG units per metre.
     pub depth_scale: f64,
+    /// Number of scenes.
     pub scenes: u32,
+    /// Frames rendered per scene.
     pub frames_per_scene: u32,
+    /// The seed the dataset was generated with.
     pub seed: u64,
+    /// The generator settings.
     pub generator: GeneratorConfig,
+    /// Train / val scene ids.
     pub split: Split,
 }
 
 impl DatasetInfo {
+    /// Reads and checks `dataset.json`.
     pub fn read(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
         let info: Self = serde_json::from_str(&text).map_err(|e| {
@@ -169,6 +183,7 @@ pub struct InstanceMeta {
     pub instance_id: u16,
     /// Class id; 0 = the bin.
     pub class_id: u32,
+    /// Pose of the object, `T_cad2cam`.
     #[serde(rename = "T_cad2cam", with = "pose_rows")]
     pub cad_to_cam: Pose,
     /// Visible pixels / pixels of the object rendered alone at this pose (0 when out of view).
@@ -178,10 +193,14 @@ pub struct InstanceMeta {
 /// `<frame>-meta.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrameMeta {
+    /// Camera matrix, pixels.
     #[serde(rename = "K")]
     pub k: [[f64; 3]; 3],
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
+    /// Depth PNG units per metre.
     pub depth_scale: f64,
     /// `None` for a sequence recorded without camera poses (`morefusion run` then tracks the
     /// camera with its RGB-D odometry).
@@ -192,14 +211,17 @@ pub struct FrameMeta {
         with = "optional_pose_rows"
     )]
     pub cam_to_world: Option<Pose>,
+    /// The objects of the frame (in view or not), the bin included.
     pub instances: Vec<InstanceMeta>,
 }
 
 impl FrameMeta {
+    /// The camera, checked.
     pub fn intrinsics(&self) -> Result<Intrinsics> {
         Intrinsics::from_rows(&self.k, self.width, self.height)
     }
 
+    /// Reads and checks a `meta.json`.
     pub fn read(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
         let meta: Self = serde_json::from_str(&text).map_err(|e| {
@@ -265,9 +287,13 @@ pub const BIN_INSTANCE_ID: u16 = 1;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct GeneratorConfig {
+    /// Frames per scene.
     pub frames: u32,
+    /// The camera.
     pub camera: Intrinsics,
+    /// The pile: bin, object counts, drops.
     pub scene: crate::scene::SceneConfig,
+    /// The camera path.
     pub trajectory: crate::trajectory::TrajectoryConfig,
     /// Randomise the light direction and strength per frame.
     pub random_light: bool,
@@ -289,6 +315,7 @@ impl Default for GeneratorConfig {
 }
 
 impl GeneratorConfig {
+    /// Checks the values a type cannot express.
     pub fn validate(&self) -> Result<()> {
         if self.frames == 0 {
             return Err(DataError::invalid(

@@ -42,6 +42,7 @@ impl Instance {
 pub struct Frame {
     /// Where it came from, for messages: `<scene>/<frame>` or a YCB-Video id.
     pub id: String,
+    /// The camera.
     pub intrinsics: Intrinsics,
     /// Row-major RGB8.
     pub rgb: Vec<u8>,
@@ -51,20 +52,24 @@ pub struct Frame {
     pub label: Vec<u16>,
     /// `T_cam2world` when the dataset has it.
     pub cam_to_world: Option<Pose>,
+    /// The objects of the frame with their poses and visibilities.
     pub instances: Vec<Instance>,
     /// The bin and ground of a generated scene (for the background "full" grids).
     pub layout: Option<SceneLayout>,
 }
 
 impl Frame {
+    /// Image width, pixels.
     pub fn width(&self) -> u32 {
         self.intrinsics.width
     }
 
+    /// Image height, pixels.
     pub fn height(&self) -> u32 {
         self.intrinsics.height
     }
 
+    /// The depth back-projected: one camera-frame point per pixel.
     pub fn cloud(&self) -> OrganizedCloud {
         OrganizedCloud::from_depth(&self.depth, &self.intrinsics)
             .expect("frame images share the camera size")
@@ -132,15 +137,20 @@ fn check_labels(path: &Path, label: &[u16], meta: &FrameMeta) -> Result<()> {
 /// A generated Cluttered-YCB dataset on disk.
 #[derive(Debug, Clone)]
 pub struct ClutteredYcb {
+    /// The dataset folder.
     pub root: PathBuf,
+    /// Its `dataset.json`.
     pub info: DatasetInfo,
 }
 
 /// Which split of a dataset.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SplitName {
+    /// The training scenes.
     Train,
+    /// The validation scenes.
     Val,
+    /// Every scene.
     All,
 }
 
@@ -159,6 +169,7 @@ impl std::str::FromStr for SplitName {
 }
 
 impl ClutteredYcb {
+    /// Opens a generated dataset (reads and checks `dataset.json`).
     pub fn open(root: &Path) -> Result<Self> {
         let info = DatasetInfo::read(&root.join("dataset.json"))?;
         Ok(Self {
@@ -270,10 +281,12 @@ impl ClutteredYcb {
 /// `image_sets/<split>.txt` (lines `<seq>/<frame>`), and `models/`.
 #[derive(Debug, Clone)]
 pub struct YcbVideo {
+    /// The dataset root (`data/`, `image_sets/`).
     pub root: PathBuf,
 }
 
 impl YcbVideo {
+    /// Opens a YCB-Video root (refused without `data/`).
     pub fn open(root: &Path) -> Result<Self> {
         if !root.join("data").is_dir() {
             return Err(DataError::format(

@@ -20,11 +20,17 @@ pub type Pose = Isometry3<f64>;
 /// Pinhole camera intrinsics (no distortion), in pixels.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Intrinsics {
+    /// Focal length along x, pixels.
     pub fx: f64,
+    /// Focal length along y, pixels.
     pub fy: f64,
+    /// Principal point x, pixels.
     pub cx: f64,
+    /// Principal point y, pixels.
     pub cy: f64,
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
 }
 
@@ -119,7 +125,9 @@ impl Intrinsics {
 /// An organised point cloud: one camera-frame point per pixel, `None` where depth is invalid.
 #[derive(Debug, Clone)]
 pub struct OrganizedCloud {
+    /// Width, points.
     pub width: u32,
+    /// Height, points.
     pub height: u32,
     /// Row-major, `height * width` entries.
     pub points: Vec<Option<Point3<f32>>>,
@@ -290,6 +298,7 @@ pub fn look_at(
 pub mod pose_rows {
     use super::*;
 
+    /// Writes the 4x4 rows.
     pub fn serialize<S: serde::Serializer>(
         pose: &Pose,
         s: S,
@@ -297,6 +306,7 @@ pub mod pose_rows {
         pose_to_rows(pose).serialize(s)
     }
 
+    /// Reads 4x4 rows, refused unless they are a rigid transform.
     pub fn deserialize<'de, D: serde::Deserializer<'de>>(
         d: D,
     ) -> std::result::Result<Pose, D::Error> {
@@ -309,6 +319,7 @@ pub mod pose_rows {
 pub mod optional_pose_rows {
     use super::*;
 
+    /// Writes the 4x4 rows, or `null`.
     pub fn serialize<S: serde::Serializer>(
         pose: &Option<Pose>,
         s: S,
@@ -319,6 +330,7 @@ pub mod optional_pose_rows {
         }
     }
 
+    /// Reads 4x4 rows (checked as [`super::pose_rows`]) or `null`.
     pub fn deserialize<'de, D: serde::Deserializer<'de>>(
         d: D,
     ) -> std::result::Result<Option<Pose>, D::Error> {

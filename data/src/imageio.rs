@@ -11,8 +11,11 @@ use crate::error::{DataError, Result};
 /// An image read from disk: size and row-major samples.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Image<T> {
+    /// Width, pixels.
     pub width: u32,
+    /// Height, pixels.
     pub height: u32,
+    /// Row-major samples (channels interleaved).
     pub data: Vec<T>,
 }
 

@@ -8,7 +8,9 @@ use rand::{Rng, RngExt};
 /// An RGB8 texture, row 0 at the top of the image.
 #[derive(Debug, Clone)]
 pub struct Texture {
+    /// Width, pixels.
     pub width: u32,
+    /// Height, pixels.
     pub height: u32,
     /// Row-major RGB8.
     pub data: Vec<u8>,
@@ -49,7 +51,9 @@ impl Texture {
 /// Axis-aligned bounding box.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Aabb {
+    /// Lowest corner.
     pub min: Point3<f64>,
+    /// Highest corner.
     pub max: Point3<f64>,
 }
 
@@ -68,15 +72,18 @@ impl Aabb {
         Some(b)
     }
 
+    /// Extends the box to hold `p`.
     pub fn grow(&mut self, p: &Point3<f64>) {
         self.min = self.min.inf(p);
         self.max = self.max.sup(p);
     }
 
+    /// Side lengths.
     pub fn extents(&self) -> Vector3<f64> {
         self.max - self.min
     }
 
+    /// The box centre.
     pub fn center(&self) -> Point3<f64> {
         nalgebra::center(&self.min, &self.max)
     }
@@ -86,6 +93,7 @@ impl Aabb {
         self.extents().norm()
     }
 
+    /// Volume (0 for an empty box).
     pub fn volume(&self) -> f64 {
         let e = self.extents();
         e.x.max(0.0) * e.y.max(0.0) * e.z.max(0.0)
@@ -103,10 +111,15 @@ impl Aabb {
 /// A textured triangle mesh. Vertices carry one UV each (OBJ "single index" layout).
 #[derive(Debug, Clone)]
 pub struct Mesh {
+    /// Vertex positions, model frame, metres.
     pub positions: Vec<Point3<f32>>,
+    /// Unit vertex normals (area-weighted face normals).
     pub normals: Vec<Vector3<f32>>,
+    /// Texture coordinate per vertex.
     pub uvs: Vec<[f32; 2]>,
+    /// Vertex indices of each triangle.
     pub triangles: Vec<[u32; 3]>,
+    /// The texture image.
     pub texture: Arc<Texture>,
     /// Closed, consistently oriented outward surface: back faces can never be visible, so the
     /// renderer skips them (computed by [`Mesh::new`]).
@@ -162,6 +175,7 @@ impl Mesh {
         !edges.is_empty() && edges.values().all(|&v| v == 0) && volume > 0.0
     }
 
+    /// Recomputes the vertex normals and whether the surface is closed.
     pub fn recompute_normals(&mut self) {
         self.closed = self.check_closed();
         let mut n = vec![Vector3::zeros(); self.positions.len()];
@@ -179,6 +193,7 @@ impl Mesh {
         self.normals = n;
     }
 
+    /// Bounds of the vertices (a point at the origin for an empty mesh).
     pub fn aabb(&self) -> Aabb {
         Aabb::from_points(&self.positions).unwrap_or(Aabb {
             min: Point3::origin(),

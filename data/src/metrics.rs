@@ -15,8 +15,10 @@ pub const SUCCESS_THRESHOLD: f64 = 0.02;
 /// The three distances of one pose estimate, metres (`f64::INFINITY` for a missed detection).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PoseErrors {
+    /// ADD: mean distance of corresponding model points, metres.
     #[serde(deserialize_with = "null_as_infinity")]
     pub add: f64,
+    /// ADD-S: mean distance to the nearest transformed model point, metres.
     #[serde(deserialize_with = "null_as_infinity")]
     pub add_s: f64,
     /// ADD-S for symmetric classes, ADD otherwise.

@@ -24,6 +24,7 @@ pub const EVAL_POINTS: usize = 2621;
 pub struct ClassInfo {
     /// 1..=21 in YCB-Video order; 0 is background.
     pub id: u32,
+    /// YCB name (`002_master_chef_can`, ...).
     pub name: String,
     /// Evaluated with ADD-S (rotational symmetry in the YCB-Video convention).
     pub symmetric: bool,
@@ -78,6 +79,7 @@ pub fn ycb_video_classes() -> Vec<ClassInfo> {
 /// An object model with its derived geometry.
 #[derive(Debug)]
 pub struct ObjectModel {
+    /// Its class.
     pub class: ClassInfo,
     /// The textured render mesh, in the model (CAD) frame.
     pub mesh: Mesh,
@@ -128,6 +130,7 @@ impl ObjectModel {
         })
     }
 
+    /// Bounds of the mesh, CAD frame.
     pub fn aabb(&self) -> Aabb {
         self.aabb
     }
@@ -192,12 +195,16 @@ pub enum ModelSource {
     /// The built-in procedural objects (no files).
     Procedural,
     /// A YCB-Video style models folder.
-    Folder { path: PathBuf },
+    Folder {
+        /// The folder.
+        path: PathBuf,
+    },
 }
 
 /// The models of all available classes, indexed by class id.
 #[derive(Debug, Clone)]
 pub struct ModelSet {
+    /// Where the models came from.
     pub source: ModelSource,
     /// The full class table (also classes without a model in this set).
     pub classes: Vec<ClassInfo>,
@@ -205,6 +212,8 @@ pub struct ModelSet {
 }
 
 impl ModelSet {
+    /// A set of `models` of the class table `classes` (refused when it is empty or a model's
+    /// class id is not in the table; a later model of a class replaces an earlier one).
     pub fn new(
         source: ModelSource,
         classes: Vec<ClassInfo>,
@@ -259,6 +268,7 @@ impl ModelSet {
             .collect()
     }
 
+    /// The models present, in class order.
     pub fn iter(&self) -> impl Iterator<Item = &Arc<ObjectModel>> {
         self.models.iter().flatten()
     }

@@ -13,13 +13,17 @@ use crate::geometry::{Pose, pose_from_rows};
 /// One input pose: a row of eval's `results.json` or of a BOP results CSV.
 #[derive(Debug, Clone)]
 pub struct PoseRow {
+    /// Scene of the image.
     pub scene: u32,
+    /// Image id within the scene.
     pub image: u32,
     /// Absent in BOP results: the refiner assigns the nearest labelled instance of the class.
     pub instance_id: Option<u16>,
+    /// Class of the pose.
     pub class_id: u32,
     /// Absent for a missed detection of `results.json`.
     pub pose: Option<Pose>,
+    /// Confidence of the estimate.
     pub score: f64,
     /// Seconds for the image (BOP), -1 when unknown.
     pub time: f64,

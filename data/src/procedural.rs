@@ -555,6 +555,7 @@ impl ModelSet {
     }
 }
 
+/// The 21 procedural classes (built in parallel): the embedded default model set.
 pub fn model_set() -> ModelSet {
     use rayon::prelude::*;
     let models: Vec<ObjectModel> = (1..=21).into_par_iter().map(model).collect();

@@ -23,6 +23,7 @@ const GROUND_PRIM: u32 = u32::MAX - 1;
 /// One object to draw: its mesh, its pose in the camera frame and its label value.
 #[derive(Debug, Clone, Copy)]
 pub struct RenderObject<'a> {
+    /// Its mesh.
     pub mesh: &'a Mesh,
     /// `T_obj2cam`.
     pub pose: Pose,
@@ -37,10 +38,12 @@ pub struct Ground {
     pub world_to_cam: Pose,
     /// Tile size of the floor pattern, metres.
     pub tile: f64,
+    /// RGB of the two alternating tiles.
     pub colors: [[u8; 3]; 2],
 }
 
 impl Ground {
+    /// The default floor (10 cm tiles of two shades) seen from `world_to_cam`.
     pub fn new(world_to_cam: Pose) -> Self {
         Self {
             world_to_cam,
@@ -55,7 +58,9 @@ impl Ground {
 pub struct Light {
     /// Direction the light travels, camera frame (unit).
     pub direction: Vector3<f32>,
+    /// Ambient strength.
     pub ambient: f32,
+    /// Diffuse (Lambert) strength.
     pub diffuse: f32,
 }
 
@@ -91,8 +96,11 @@ impl Light {
 /// What [`render`] produces; images are row-major, `width * height`.
 #[derive(Debug, Clone)]
 pub struct RenderOutput {
+    /// Width, pixels.
     pub width: u32,
+    /// Height, pixels.
     pub height: u32,
+    /// RGB8, row-major.
     pub rgb: Vec<u8>,
     /// Metres along the optical axis; 0 = no surface.
     pub depth: Vec<f32>,

@@ -57,6 +57,7 @@ impl Default for SceneConfig {
 }
 
 impl SceneConfig {
+    /// Checks the values a type cannot express; the message names the key.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(DataError::invalid(m));
         if self.objects[0] == 0 || self.objects[0] > self.objects[1] {
@@ -151,6 +152,7 @@ impl Bin {
 /// One settled object.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlacedObject {
+    /// Its class.
     pub class_id: u32,
     /// `T_cad2world`.
     #[serde(with = "crate::geometry::pose_rows")]
@@ -160,6 +162,8 @@ pub struct PlacedObject {
 /// A settled pile: the bin and the objects in it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SceneLayout {
+    /// The bin the objects were dropped into.
     pub bin: Bin,
+    /// The settled objects (those that stayed at least half inside the bin).
     pub objects: Vec<PlacedObject>,
 }

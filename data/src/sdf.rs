@@ -69,6 +69,7 @@ impl SignedDistance {
         Some(s)
     }
 
+    /// Bounds of the mesh.
     pub fn aabb(&self) -> Aabb {
         self.aabb
     }

@@ -13,9 +13,13 @@ pub const SOLID_RESOLUTION: usize = 64;
 /// A model's solid as a fine voxel grid in its CAD frame, for fast inside queries.
 #[derive(Debug, Clone)]
 pub struct SolidGrid {
+    /// Lowest corner of the grid, CAD frame.
     pub min: Point3<f64>,
+    /// Cell side, metres.
     pub cell: f64,
+    /// Cells along x, y and z.
     pub dims: [usize; 3],
+    /// Whether each cell is solid, index `(i * dims[1] + j) * dims[2] + k` (z fastest).
     pub bits: Vec<bool>,
     /// Centres of the solid cells, CAD frame.
     pub centres: Vec<Point3<f32>>,
@@ -96,6 +100,7 @@ impl SolidGrid {
             .collect()
     }
 
+    /// Whether `p` (CAD frame) lies in a solid cell.
     pub fn contains(&self, p: &Point3<f64>) -> bool {
         let v = (p - self.min) / self.cell;
         if v.x < 0.0 || v.y < 0.0 || v.z < 0.0 {

@@ -54,6 +54,7 @@ impl Default for TrajectoryConfig {
 }
 
 impl TrajectoryConfig {
+    /// Checks the values a type cannot express; the message names the key.
     pub fn validate(&self) -> Result<()> {
         let [lo, hi] = self.elevation_deg;
         if !(self.distance > 0.0

@@ -119,6 +119,7 @@ impl YcbVideoMeta {
         })
     }
 
+    /// The camera of the frame, for images of `width` x `height`.
     pub fn intrinsics(&self, width: u32, height: u32) -> Result<Intrinsics> {
         Intrinsics::from_rows(&self.k, width, height)
     }

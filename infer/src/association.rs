@@ -10,12 +10,16 @@ use crate::fusion::MultiInstanceMap;
 
 /// IoU below which (with coverage below [`NEW_COVERAGE`]) a detection starts a new instance.
 pub const NEW_IOU: f64 = 0.4;
+/// Share of a detection covered by a map instance's rendered mask at or above which it is that
+/// instance, whatever the IoU.
 pub const NEW_COVERAGE: f64 = 0.9;
 /// Smallest usable mask, pixels, and bounding box (area, side), pixels. The authors use 1600,
 /// 6400 and 60 for their robot camera about 0.5 m from the objects; Cluttered-YCB views are
 /// 1 m away (a quarter of the area), so the defaults here are a quarter of theirs.
 pub const MIN_MASK_PIXELS: usize = 400;
+/// Smallest usable bounding-box area, pixels (the authors: 6400).
 pub const MIN_BBOX_AREA: u32 = 1600;
+/// Smallest usable bounding-box side, pixels (the authors: 60).
 pub const MIN_BBOX_SIDE: u32 = 30;
 /// Width of the image border band of the suspicious-mask test, as a fraction of the image.
 pub const BORDER_FRACTION: f64 = 0.1;
@@ -32,6 +36,7 @@ pub const UNCERTAIN: u32 = u32::MAX;
 pub struct Detection {
     /// Pixel indices (`v * width + u`).
     pub pixels: Vec<u32>,
+    /// Class of the detection (YCB-Video id).
     pub class_id: u32,
 }
 

@@ -16,6 +16,7 @@ pub const MIN_HYPOTHESES: usize = 3;
 pub const MIN_AGREEING: usize = 2;
 /// Agreement thresholds: ADD for asymmetric classes, ADD-S for symmetric ones, metres.
 pub const ADD_THRESHOLD: f64 = 0.02;
+/// Agreement threshold of symmetric classes (ADD-S), metres.
 pub const ADD_S_THRESHOLD: f64 = 0.01;
 
 /// The recent hypotheses of one instance.
@@ -25,10 +26,12 @@ pub struct Hypotheses {
 }
 
 impl Hypotheses {
+    /// Hypotheses kept (at most the latest 6).
     pub fn len(&self) -> usize {
         self.poses.len()
     }
 
+    /// Whether none is kept.
     pub fn is_empty(&self) -> bool {
         self.poses.is_empty()
     }

@@ -27,8 +27,11 @@ pub const FREE_BAND: f64 = 0.2;
 /// One object instance of the map.
 #[derive(Debug, Clone)]
 pub struct MapInstance {
+    /// Map id of the instance (from 1, never reused).
     pub id: u32,
+    /// Its class (YCB-Video id).
     pub class_id: u32,
+    /// Its occupancy map at the class pitch.
     pub map: OccupancyMap,
     /// Grid centre: the centroid of its points at the first integration (world frame).
     pub centre: Point3<f64>,
@@ -39,7 +42,9 @@ pub struct MapInstance {
 /// The background map and the object maps.
 #[derive(Debug, Clone)]
 pub struct MultiInstanceMap {
+    /// Everything that is no object instance, at 1 cm.
     pub background: OccupancyMap,
+    /// The object instances, in creation order.
     pub instances: Vec<MapInstance>,
     next_id: u32,
 }
@@ -51,6 +56,7 @@ impl Default for MultiInstanceMap {
 }
 
 impl MultiInstanceMap {
+    /// An empty map.
     pub fn new() -> Self {
         Self {
             background: OccupancyMap::new(BACKGROUND_RESOLUTION),
@@ -59,10 +65,12 @@ impl MultiInstanceMap {
         }
     }
 
+    /// The instance of map id `id`.
     pub fn get(&self, id: u32) -> Option<&MapInstance> {
         self.instances.iter().find(|i| i.id == id)
     }
 
+    /// The instance of map id `id`, to change.
     pub fn get_mut(&mut self, id: u32) -> Option<&mut MapInstance> {
         self.instances.iter_mut().find(|i| i.id == id)
     }

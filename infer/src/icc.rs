@@ -28,6 +28,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct IccConfig {
+    /// Adam iterations at most.
     pub max_iterations: usize,
     /// Adam step of the quaternion parameters.
     pub lr_quaternion: f64,
@@ -51,7 +52,9 @@ pub struct IccConfig {
     /// stops two interpenetrating boxes after 18 iterations with 4 of 14.5 mm of penetration
     /// left (none left after 30), so the default is 0.001.
     pub early_stop_window: usize,
+    /// See `early_stop_window`.
     pub early_stop_tolerance: f64,
+    /// See `early_stop_window`.
     pub early_stop_passes: usize,
 }
 
@@ -76,7 +79,9 @@ impl Default for IccConfig {
 /// at the class pitch, CAD frame, distance positive inside.
 #[derive(Debug, Clone)]
 pub struct IccModel {
+    /// Solid voxel centres, CAD frame, metres.
     pub points: Vec<Point3<f32>>,
+    /// Signed distance of each point to the surface, metres, positive inside.
     pub sdf: Vec<f32>,
     /// Points on the surface (the evaluation points thinned to half a voxel), for the reward
     /// when [`IccConfig::surface_points`] is set.
@@ -84,6 +89,7 @@ pub struct IccModel {
 }
 
 impl IccModel {
+    /// The point set of `model` (its solid's cell points and their signed distances).
     pub fn from_object(model: &ObjectModel) -> Self {
         let points = model.icc_points();
         let sdf = points.iter().map(|p| model.signed_distance(p)).collect();
@@ -103,6 +109,7 @@ impl IccModel {
 /// One object of the scene to refine.
 #[derive(Debug, Clone)]
 pub struct IccObject<'a> {
+    /// Its class's point set.
     pub model: &'a IccModel,
     /// Initial hypothesis `T_cad2cam`.
     pub pose: Pose,
@@ -123,6 +130,7 @@ pub struct IccResult {
     pub refined: Vec<bool>,
     /// Why objects were left out.
     pub warnings: Vec<String>,
+    /// Iterations run.
     pub iterations: usize,
     /// Loss per iteration (before each update).
     pub losses: Vec<f64>,
@@ -131,11 +139,16 @@ pub struct IccResult {
 /// Errors that stop the whole refinement.
 #[derive(Debug, thiserror::Error)]
 pub enum IccError {
+    /// An object's grid of another size than its companion grid.
     #[error("object {index}: grid has {got} voxels but its {what} grid has {expected}")]
     GridSize {
+        /// The object, in input order.
         index: usize,
+        /// Which companion grid.
         what: &'static str,
+        /// Voxels of its grid.
         got: usize,
+        /// Voxels of the companion grid.
         expected: usize,
     },
 }

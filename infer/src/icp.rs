@@ -18,9 +18,11 @@ pub struct IcpConfig {
     pub voxel: f64,
     /// Largest correspondence distance, metres.
     pub max_distance: f64,
+    /// Iterations at most.
     pub max_iterations: usize,
     /// Stop when an iteration moves the pose by less than this (metres, and radians).
     pub tolerance: f64,
+    /// Point-to-point or point-to-plane.
     pub metric: IcpMetric,
 }
 
@@ -117,8 +119,15 @@ fn point_to_plane_step(a: &[Point3<f64>], b: &[Point3<f64>], n: &[Vector3<f64>])
 /// Why ICP could not refine a pose.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum IcpError {
+    /// Fewer than 3 points on either side.
     #[error("ICP needs at least 3 observed and 3 model points (got {observed} and {model})")]
-    TooFewPoints { observed: usize, model: usize },
+    TooFewPoints {
+        /// Observed points.
+        observed: usize,
+        /// Model points.
+        model: usize,
+    },
+    /// A NaN or infinite initial pose.
     #[error("the initial pose is not finite")]
     NonFinitePose,
 }

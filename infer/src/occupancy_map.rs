@@ -15,6 +15,7 @@ pub const PROB_HIT: f64 = 0.7;
 pub const PROB_MISS: f64 = 0.4;
 /// Clamping of the occupancy probability (OctoMap defaults).
 pub const CLAMP_MIN: f64 = 0.12;
+/// Upper clamp of the occupancy probability.
 pub const CLAMP_MAX: f64 = 0.97;
 
 fn logit(p: f64) -> f32 {
@@ -62,6 +63,7 @@ fn split(k: Key) -> (Key, usize) {
 /// of 8^3 voxels (NaN = unknown).
 #[derive(Debug, Clone)]
 pub struct OccupancyMap {
+    /// Voxel side, metres.
     pub resolution: f64,
     index: HashMap<Key, usize, Build>,
     blocks: Vec<[f32; BLOCK_CELLS]>,
@@ -74,6 +76,7 @@ pub struct OccupancyMap {
 }
 
 impl OccupancyMap {
+    /// An empty map of `resolution` metres per voxel.
     pub fn new(resolution: f64) -> Self {
         Self {
             resolution,
@@ -87,6 +90,7 @@ impl OccupancyMap {
         }
     }
 
+    /// The voxel holding `p`.
     pub fn key(&self, p: &Point3<f64>) -> Key {
         [
             (p.x / self.resolution).floor() as i32,
@@ -95,6 +99,7 @@ impl OccupancyMap {
         ]
     }
 
+    /// The centre of voxel `k`.
     pub fn centre(&self, k: &Key) -> Point3<f64> {
         Point3::new(
             (k[0] as f64 + 0.5) * self.resolution,
@@ -111,6 +116,7 @@ impl OccupancyMap {
             .sum()
     }
 
+    /// Whether no voxel has been observed.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }

@@ -43,6 +43,7 @@ pub struct IcpLevel {
     pub stride: u32,
     /// Largest correspondence distance, metres.
     pub max_distance: f64,
+    /// ICP iterations at this level at most.
     pub iterations: usize,
 }
 
@@ -96,6 +97,7 @@ impl Default for OdometryConfig {
 }
 
 impl OdometryConfig {
+    /// Checks the values a type cannot express; the message names the field.
     pub fn validate(&self) -> Result<(), String> {
         let ok = self.model_voxel > 0.0
             && self.model_stride >= 1
@@ -121,23 +123,36 @@ impl OdometryConfig {
 /// Why a frame could not be registered.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum OdometryError {
+    /// Too few valid depth pixels.
     #[error("the depth image has only {0} usable points (need 100)")]
     TooFewPoints(usize),
+    /// Too few points found a model surfel.
     #[error("tracking lost: {matches} of {points} points matched the model (need {needed})")]
     TooFewMatches {
+        /// Points that matched.
         matches: usize,
+        /// Points tried.
         points: usize,
+        /// Matches needed.
         needed: usize,
     },
+    /// The point-to-plane system is singular (a plane, a corridor).
     #[error("tracking lost: the geometry in view does not constrain all six degrees of freedom")]
     Degenerate,
+    /// The registration left a large residual.
     #[error("tracking lost: residual {rms_mm:.1} mm after registration (limit {limit_mm:.1} mm)")]
-    LargeResidual { rms_mm: f64, limit_mm: f64 },
+    LargeResidual {
+        /// RMS point-to-plane residual, millimetres.
+        rms_mm: f64,
+        /// The limit, millimetres.
+        limit_mm: f64,
+    },
 }
 
 /// The outcome of one registered frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Tracked {
+    /// The registered camera pose.
     pub cam_to_world: Pose,
     /// Matches at the finest level.
     pub matches: usize,
@@ -238,6 +253,7 @@ pub struct SurfaceModel {
 }
 
 impl SurfaceModel {
+    /// An empty model of `voxel`-metre cells.
     pub fn new(voxel: f64) -> Self {
         Self {
             voxel,
@@ -245,10 +261,12 @@ impl SurfaceModel {
         }
     }
 
+    /// Number of surfels.
     pub fn len(&self) -> usize {
         self.cells.len()
     }
 
+    /// Whether the model has no surfel.
     pub fn is_empty(&self) -> bool {
         self.cells.is_empty()
     }
@@ -300,13 +318,16 @@ impl SurfaceModel {
 /// Frame-to-model RGB-D odometry (depth only).
 #[derive(Debug, Clone)]
 pub struct Odometry {
+    /// The registration settings.
     pub cfg: OdometryConfig,
+    /// The surfel model frames are registered against.
     pub model: SurfaceModel,
     /// The last registered pose.
     last: Option<Pose>,
 }
 
 impl Odometry {
+    /// Odometry with an empty model (refused when `cfg` is not valid).
     pub fn new(cfg: OdometryConfig) -> Result<Self, String> {
         cfg.validate()?;
         Ok(Self {
@@ -563,6 +584,7 @@ impl Registration<'_> {
 /// estimate anchored at the first frame's true pose).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct TrajectoryErrors {
+    /// Frames compared.
     pub frames: usize,
     /// Absolute trajectory error: RMS of the camera position errors, metres.
     pub ate_rmse: f64,
@@ -572,9 +594,11 @@ pub struct TrajectoryErrors {
     pub max_rotation_deg: f64,
     /// Position and orientation error at the last frame.
     pub final_translation: f64,
+    /// Orientation error at the last frame, degrees.
     pub final_rotation_deg: f64,
     /// Mean relative pose error between consecutive frames (translation metres, degrees).
     pub rpe_translation: f64,
+    /// Mean relative rotation error between consecutive frames, degrees.
     pub rpe_rotation_deg: f64,
     /// Length of the true camera path, metres.
     pub path_length: f64,

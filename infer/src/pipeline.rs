@@ -31,8 +31,11 @@ pub enum PoseSource<'a> {
     /// a rotation of `rotation_deg` about a random axis, fresh every frame: a stand-in
     /// estimator for testing the fusion, refinement and alignment stages.
     PerturbedTruth {
+        /// Largest translation error per axis, metres.
         translation: f64,
+        /// Rotation error, degrees.
         rotation_deg: f64,
+        /// Seed of the noise.
         seed: u64,
     },
 }
@@ -40,7 +43,9 @@ pub enum PoseSource<'a> {
 /// Settings of a run.
 #[derive(Debug, Clone)]
 pub struct PipelineConfig {
+    /// Refinement of each frame's hypotheses (paper Fig. 9).
     pub refine: Method,
+    /// ICC and ICP settings.
     pub refine_cfg: RefineConfig,
     /// Instances with fewer valid points in the frame get no hypothesis (the authors: 50).
     pub min_points: usize,
@@ -66,12 +71,16 @@ impl Default for PipelineConfig {
 /// One object of a frame's output.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ObjectState {
+    /// Map id of the instance.
     pub map_id: u32,
+    /// Its class.
     pub class_id: u32,
     /// The dataset label it was detected as in this frame (0 if not seen).
     pub label: u16,
+    /// Its pose: the spawned CAD model's, else the latest hypothesis.
     #[serde(rename = "T_cad2world", with = "morefusion_data::format::pose_rows")]
     pub world_pose: Pose,
+    /// Whether its CAD model is spawned (paper §3.4).
     pub spawned: bool,
     /// Whether this frame produced a new hypothesis for it.
     pub updated: bool,
@@ -80,19 +89,26 @@ pub struct ObjectState {
 /// What one frame did.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct FrameReport {
+    /// Name of the frame.
     pub frame: String,
+    /// Every instance of the map that has a pose, after this frame.
     pub objects: Vec<ObjectState>,
+    /// Map ids of the instances this frame created.
     pub created: Vec<u32>,
+    /// Map ids of the instances spawned in this frame.
     pub spawned_now: Vec<u32>,
+    /// What went wrong or was skipped, for the user.
     pub warnings: Vec<String>,
     /// Seconds per stage: associate, integrate, estimate, refine, align.
     pub seconds: [f64; 5],
 }
 
+/// Names of the stages, in the order of [`FrameReport::seconds`].
 pub const STAGES: [&str; 5] = ["associate", "integrate", "estimate", "refine", "align"];
 
 /// The state of a run over a sequence.
 pub struct Pipeline<'a> {
+    /// The fused map.
     pub map: MultiInstanceMap,
     models: &'a ModelSet,
     source: PoseSource<'a>,
@@ -108,6 +124,7 @@ pub struct Pipeline<'a> {
 }
 
 impl<'a> Pipeline<'a> {
+    /// A run with an empty map, estimating with `source`.
     pub fn new(models: &'a ModelSet, source: PoseSource<'a>, cfg: PipelineConfig) -> Self {
         let seed = match &source {
             PoseSource::PerturbedTruth { seed, .. } => *seed,

@@ -20,15 +20,21 @@ use crate::icp::{IcpConfig, icp};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
+    /// The hypotheses as they are.
     None,
+    /// ICP of each object alone.
     Icp,
+    /// ICC: all objects jointly (paper §3.3).
     Icc,
+    /// ICC, then ICP.
     IccIcp,
 }
 
 impl Method {
+    /// Every method, in the order of the comparison tables.
     pub const ALL: [Method; 4] = [Method::None, Method::Icp, Method::Icc, Method::IccIcp];
 
+    /// The method's name, as `--refine` takes it.
     pub fn name(&self) -> &'static str {
         match self {
             Self::None => "none",
@@ -77,15 +83,20 @@ pub fn perturb(pose: &Pose, translation: f64, rotation_deg: f64, rng: &mut impl 
 /// One pose hypothesis of a frame's instance.
 #[derive(Debug, Clone, Copy)]
 pub struct Hypothesis {
+    /// Instance id in the frame's label image.
     pub instance_id: u16,
+    /// Its class.
     pub class_id: u32,
+    /// The hypothesis, `T_cad2cam`.
     pub pose: Pose,
 }
 
 /// Refinement settings.
 #[derive(Debug, Clone, Default)]
 pub struct RefineConfig {
+    /// ICC settings.
     pub icc: IccConfig,
+    /// ICP settings.
     pub icp: IcpConfig,
     /// ICP iterations after ICC (the authors' evaluation: 30).
     pub icp_after_icc_iterations: Option<usize>,
@@ -98,6 +109,7 @@ pub struct IccModels {
 }
 
 impl IccModels {
+    /// The point set of `class_id`, built on first use (`None` for a class not in `models`).
     pub fn get(&mut self, models: &ModelSet, class_id: u32) -> Option<&IccModel> {
         if let std::collections::hash_map::Entry::Vacant(e) = self.by_class.entry(class_id) {
             e.insert(IccModel::from_object(models.get(class_id)?));

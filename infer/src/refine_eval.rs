@@ -22,8 +22,11 @@ pub enum HypothesisSource<'a> {
     /// The true poses, each translation axis disturbed by up to `translation` metres and
     /// rotated by `rotation_deg` degrees ([`perturb`]).
     PerturbedTruth {
+        /// Largest translation error per axis, metres.
         translation: f64,
+        /// Rotation error, degrees.
         rotation_deg: f64,
+        /// The noise's generator.
         rng: Box<rand_chacha::ChaCha8Rng>,
     },
 }
@@ -89,8 +92,11 @@ pub struct MethodComparison {
 pub struct BinRow {
     /// Visibility range; `(0, 1)` with `all` for the row of every instance.
     pub lo: f64,
+    /// Upper end of the visibility range.
     pub hi: f64,
+    /// Whether this is the row of every instance.
     pub all: bool,
+    /// Instances in the bin.
     pub instances: usize,
     /// ADD(-S) AUC per method of [`Method::ALL`], pooled over the bin's instances.
     pub auc: Vec<f64>,
@@ -103,6 +109,7 @@ impl Default for MethodComparison {
 }
 
 impl MethodComparison {
+    /// An empty comparison.
     pub fn new() -> Self {
         Self {
             errors: vec![ErrorTable::new(); Method::ALL.len()],

@@ -17,7 +17,9 @@ use crate::refine::{Hypothesis, IccModels, Method, RefineConfig, assign_instance
 /// A refined row.
 #[derive(Debug, Clone, Copy)]
 pub struct RefinedRow {
+    /// The refined pose, `T_cad2cam`.
     pub pose: Pose,
+    /// The labelled instance the row was refined as.
     pub instance_id: u16,
     /// Against the frame's ground truth, where it has the instance.
     pub errors: Option<PoseErrors>,
@@ -31,6 +33,7 @@ pub struct FrameRefinement {
     pub unassigned: usize,
     /// Seconds the refinement took.
     pub seconds: f64,
+    /// What was left out, and why.
     pub warnings: Vec<String>,
 }
 

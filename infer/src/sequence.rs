@@ -36,6 +36,7 @@ pub enum CameraPoses {
 pub struct Processed {
     /// The camera pose used (the dataset's or the tracked one).
     pub cam_to_world: Pose,
+    /// What the pipeline did with the frame.
     pub report: FrameReport,
 }
 
@@ -51,8 +52,11 @@ pub struct FrameStep {
 /// Odometry statistics of a run that tracked the camera.
 #[derive(Debug, Clone, Copy, serde::Serialize)]
 pub struct OdometryStats {
+    /// Frames registered.
     pub tracked_frames: usize,
+    /// Frames the registration failed on (skipped).
     pub lost_frames: usize,
+    /// Mean registration time, seconds.
     pub seconds_per_frame: f64,
     /// Against the dataset's camera poses, where the frames have them.
     pub drift: Option<TrajectoryErrors>,
@@ -61,8 +65,11 @@ pub struct OdometryStats {
 /// A spawned CAD model at the end of the run, with its error where the truth is known.
 #[derive(Debug, Clone)]
 pub struct SpawnedObject {
+    /// Map id of the instance.
     pub map_id: u32,
+    /// Its class.
     pub class_id: u32,
+    /// The spawned model's pose, `T_cad2world`.
     pub world_pose: Pose,
     /// ADD(-S) error (metres) and the visibility in the last frame that showed the object.
     pub error: Option<(f64, f64)>,
@@ -74,6 +81,7 @@ pub struct SequenceSummary {
     pub frames: usize,
     /// Instances in the map.
     pub instances: usize,
+    /// The spawned CAD models.
     pub spawned: Vec<SpawnedObject>,
     /// Objects seen with some visibility.
     pub objects_in_view: usize,
@@ -85,6 +93,7 @@ pub struct SequenceSummary {
     pub camera_poses: CameraPoses,
     /// `(frame, T_cam2world)` of every processed frame.
     pub trajectory: Vec<(usize, Pose)>,
+    /// Odometry statistics, where the camera was tracked.
     pub odometry: Option<OdometryStats>,
     /// Mean seconds per processed frame of each of [`STAGES`].
     pub stage_seconds_per_frame: [f64; 5],
@@ -113,6 +122,7 @@ pub struct SequenceRun<'a> {
 }
 
 impl<'a> SequenceRun<'a> {
+    /// A run of `pipe` with camera poses from `poses`.
     pub fn new(pipe: Pipeline<'a>, models: &'a ModelSet, poses: CameraPoses) -> Self {
         Self {
             pipe,

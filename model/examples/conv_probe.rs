@@ -1,3 +1,6 @@
+//! Per-layer 2D convolution forward / backward times on flex: Burn's convolution against ours
+//! (`model::conv`), at the network's layer sizes.
+
 use burn::tensor::ops::ConvOptions;
 use burn::tensor::{Device, Distribution, Tensor};
 use std::time::Instant;

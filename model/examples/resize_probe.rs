@@ -1,3 +1,6 @@
+//! Bilinear 2x upsampling (align corners) forward / backward times on flex: Burn's
+//! `interpolate` against ours (`model::resize`).
+
 use burn::tensor::module::interpolate;
 use burn::tensor::ops::{InterpolateMode, InterpolateOptions};
 use burn::tensor::{Device, Distribution, Tensor};

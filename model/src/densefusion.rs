@@ -20,8 +20,11 @@ use crate::quaternion::RotationRepr;
 /// centre less well than MoreFusion's).
 pub const TRANSLATION_FROM_FIT: bool = true;
 
+/// Sizes of DenseFusion* (the baseline of paper Table 1: per-pixel fusion of RGB and point
+/// features, a global feature, no 3D CNN).
 #[derive(Config, Debug)]
 pub struct DenseFusionConfig {
+    /// The 2D branch (ResNet-18 + PSP), shared with MoreFusion.
     #[config(default = "PixelFeaturesConfig::new()")]
     pub pixel: PixelFeaturesConfig,
     /// Per-branch widths of the two fused layers (rgb and points each).
@@ -30,10 +33,14 @@ pub struct DenseFusionConfig {
     /// Widths of the layers before the global average.
     #[config(default = "[512, 1024]")]
     pub global: [usize; 2],
+    /// Hidden widths of the rotation, translation and confidence heads.
     #[config(default = "[640, 256, 128]")]
     pub heads: [usize; 3],
+    /// Object classes (one output set per class; YCB-Video: 21).
     #[config(default = 21)]
     pub classes: usize,
+    /// Side of the batch's voxel grid, voxels: the grid's centre is the point the cloud is
+    /// centred on (DenseFusion* reads no occupancy).
     #[config(default = 32)]
     pub grid: usize,
     /// Rotation output of the heads: the paper's quaternion (absent / `None`) or the 6D
@@ -49,6 +56,7 @@ pub struct DenseFusionConfig {
     pub coordinates: Option<bool>,
 }
 
+/// DenseFusion*: the baseline network.
 #[derive(Module, Debug)]
 pub struct DenseFusion {
     pixel: PixelFeatures,
@@ -60,6 +68,7 @@ pub struct DenseFusion {
 }
 
 impl DenseFusionConfig {
+    /// A network with freshly initialised weights on `device`.
     pub fn init(&self, device: &Device) -> DenseFusion {
         let [f1, f2] = self.fused;
         let [g1, g2] = self.global;
@@ -86,16 +95,18 @@ impl DenseFusionConfig {
 }
 
 impl DenseFusion {
+    /// The network with its 2D branch replaced by `f`'s result (loading ImageNet weights).
     pub fn map_pixel(
         self,
-        f: impl FnOnce(PixelFeatures) -> Result<PixelFeatures, String>,
-    ) -> Result<Self, String> {
+        f: impl FnOnce(PixelFeatures) -> Result<PixelFeatures, crate::ModelError>,
+    ) -> Result<Self, crate::ModelError> {
         Ok(Self {
             pixel: f(self.pixel)?,
             ..self
         })
     }
 
+    /// Per-point poses and confidences of `batch`.
     pub fn forward(&self, batch: &PoseBatch) -> PoseOutput {
         let [b, p, _] = batch.points.dims();
         let pix = self.pixel.forward(batch.rgb.clone(), batch.pixels.clone());

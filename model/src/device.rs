@@ -5,6 +5,7 @@
 //! missing Vulkan / CUDA driver is a clear error at start-up instead of a panic deep inside the
 //! first kernel launch.
 
+use crate::error::ModelError;
 use burn::tensor::Device;
 
 /// Which backend to run on.
@@ -20,13 +21,15 @@ pub enum DeviceChoice {
 }
 
 impl std::str::FromStr for DeviceChoice {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = ModelError;
+    fn from_str(s: &str) -> Result<Self, ModelError> {
         match s {
             "cpu" | "flex" => Ok(Self::Cpu),
             "wgpu" | "gpu" => Ok(Self::Wgpu),
             "cuda" => Ok(Self::Cuda),
-            _ => Err(format!("device `{s}`: expected cpu, wgpu or cuda")),
+            _ => Err(ModelError::UnknownDevice {
+                given: s.to_string(),
+            }),
         }
     }
 }
@@ -43,14 +46,14 @@ impl DeviceChoice {
 
     /// The Burn device (GPU 0 for the GPU backends), checked to run, or an error naming the
     /// missing cargo feature or driver.
-    pub fn device(self) -> Result<Device, String> {
+    pub fn device(self) -> Result<Device, ModelError> {
         let device = self.device_at(None)?;
         probe(self, &device)?;
         Ok(device)
     }
 
     /// The unprobed device: `index` None is the backend's default adapter.
-    fn device_at(self, index: Option<usize>) -> Result<Device, String> {
+    fn device_at(self, index: Option<usize>) -> Result<Device, ModelError> {
         match self {
             Self::Cpu => Ok(Device::flex()),
             #[cfg(feature = "wgpu")]
@@ -61,43 +64,38 @@ impl DeviceChoice {
             #[cfg(not(feature = "wgpu"))]
             Self::Wgpu => {
                 let _ = index;
-                Err(
-                    "--device wgpu: this build has no wgpu backend (built with `--no-default-features`); rebuild with the default features or `--features wgpu`"
-                        .to_string(),
-                )
+                Err(ModelError::NotBuilt { device: "wgpu" })
             }
             #[cfg(feature = "cuda")]
             Self::Cuda => Ok(Device::cuda(index.unwrap_or(0))),
             #[cfg(not(feature = "cuda"))]
             Self::Cuda => {
                 let _ = index;
-                Err(
-                    "--device cuda: this build has no CUDA backend; rebuild with `--features cuda`"
-                        .to_string(),
-                )
+                Err(ModelError::NotBuilt { device: "cuda" })
             }
         }
     }
 
     /// `count` devices for data-parallel training: GPUs 0..count (wgpu's discrete adapters or
     /// CUDA's devices), or the CPU once (burn-flex already runs every core on one device).
-    pub fn devices(self, count: usize) -> Result<Vec<Device>, String> {
+    pub fn devices(self, count: usize) -> Result<Vec<Device>, ModelError> {
         if count == 0 {
-            return Err("--devices 0: at least one device is needed".to_string());
+            return Err(ModelError::NoDevices);
         }
         if count == 1 {
             return Ok(vec![self.device()?]);
         }
         if self == Self::Cpu {
-            return Err(format!(
-                "--devices {count} with --device cpu: burn-flex is one device that already \
-                 uses every core; several devices need --device wgpu or cuda (one per GPU)"
-            ));
+            return Err(ModelError::SeveralCpuDevices { count });
         }
         (0..count)
             .map(|i| {
                 let device = self.device_at(Some(i))?;
-                probe(self, &device).map_err(|e| format!("--devices {count}: GPU {i}: {e}"))?;
+                probe(self, &device).map_err(|e| ModelError::Gpu {
+                    count,
+                    index: i,
+                    inner: Box::new(e),
+                })?;
                 Ok(device)
             })
             .collect()
@@ -106,7 +104,7 @@ impl DeviceChoice {
 
 /// Runs one tiny operation on `device` and turns a backend panic (no adapter, no driver) into
 /// an error that says what to install.
-pub fn probe(choice: DeviceChoice, device: &Device) -> Result<(), String> {
+pub fn probe(choice: DeviceChoice, device: &Device) -> Result<(), ModelError> {
     if choice == DeviceChoice::Cpu {
         return Ok(());
     }
@@ -128,7 +126,10 @@ pub fn probe(choice: DeviceChoice, device: &Device) -> Result<(), String> {
     };
     match result {
         Ok(v) if (v - 3.0).abs() < 1e-6 => Ok(()),
-        Ok(v) => Err(format!("{device:?}: 1 + 2 gave {v}: the backend is broken")),
+        Ok(v) => Err(ModelError::BrokenBackend {
+            device: format!("{device:?}"),
+            got: v,
+        }),
         Err(msg) => {
             // The backend's own words, shortened: which adapters it saw, what failed.
             let detail: String = msg.split_whitespace().collect::<Vec<_>>().join(" ");
@@ -136,10 +137,10 @@ pub fn probe(choice: DeviceChoice, device: &Device) -> Result<(), String> {
                 Some((cut, _)) => format!("{}...", &detail[..cut]),
                 None => detail,
             };
-            Err(if detail.is_empty() {
-                format!("--device {}: {hint}", choice.name())
-            } else {
-                format!("--device {}: {hint} ({detail})", choice.name())
+            Err(ModelError::Unusable {
+                device: choice.name(),
+                hint,
+                detail,
             })
         }
     }
@@ -232,17 +233,29 @@ mod tests {
     #[test]
     fn names_parse_and_unknown_ones_are_refused() {
         for c in [DeviceChoice::Cpu, DeviceChoice::Wgpu, DeviceChoice::Cuda] {
-            assert_eq!(c.name().parse::<DeviceChoice>(), Ok(c));
+            assert_eq!(c.name().parse::<DeviceChoice>().unwrap(), c);
         }
         let e = "tpu".parse::<DeviceChoice>().unwrap_err();
+        assert!(
+            matches!(&e, ModelError::UnknownDevice { given } if given == "tpu"),
+            "{e:?}"
+        );
+        let e = e.to_string();
         assert!(e.contains("cpu, wgpu or cuda"), "{e}");
     }
 
     #[test]
     fn several_cpu_devices_are_refused() {
         let e = DeviceChoice::Cpu.devices(2).unwrap_err();
-        assert!(e.contains("burn-flex is one device"), "{e}");
-        assert!(DeviceChoice::Cpu.devices(0).is_err());
+        assert!(
+            matches!(e, ModelError::SeveralCpuDevices { count: 2 }),
+            "{e:?}"
+        );
+        assert!(e.to_string().contains("burn-flex is one device"), "{e}");
+        assert!(matches!(
+            DeviceChoice::Cpu.devices(0),
+            Err(ModelError::NoDevices)
+        ));
         assert_eq!(DeviceChoice::Cpu.devices(1).unwrap().len(), 1);
     }
 
@@ -250,7 +263,11 @@ mod tests {
     #[test]
     fn a_build_without_cuda_names_the_feature() {
         let e = DeviceChoice::Cuda.device().unwrap_err();
-        assert!(e.contains("--features cuda"), "{e}");
+        assert!(
+            matches!(e, ModelError::NotBuilt { device: "cuda" }),
+            "{e:?}"
+        );
+        assert!(e.to_string().contains("--features cuda"), "{e}");
     }
 
     /// On a machine without the NVIDIA driver (this one, CI), `--device cuda` is an error that
@@ -263,7 +280,8 @@ mod tests {
             Ok(_) => assert!(has_driver, "a CUDA device without the NVIDIA driver?"),
             Err(e) => {
                 assert!(!has_driver, "the NVIDIA driver is there but: {e}");
-                assert!(e.contains("no usable CUDA device"), "{e}");
+                assert!(matches!(e, ModelError::Unusable { .. }), "{e:?}");
+                assert!(e.to_string().contains("no usable CUDA device"), "{e}");
             }
         }
     }

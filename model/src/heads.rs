@@ -147,6 +147,7 @@ fn host_f32(x: burn::tensor::TensorData) -> Vec<f32> {
     x.convert::<f32>().try_into_vec::<f32>().unwrap_or_default()
 }
 
+/// The per-point rotation, translation and confidence heads (one output set per class).
 #[derive(Module, Debug)]
 pub struct PoseHeads {
     rot: Mlp,

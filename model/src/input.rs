@@ -4,6 +4,7 @@ use burn::tensor::{Device, Int, Tensor, TensorData};
 
 /// ImageNet normalisation of the RGB crop (notes §1.2), in RGB order.
 pub const RGB_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
+/// ImageNet standard deviations of the RGB crop (notes §1.2), in RGB order.
 pub const RGB_STD: [f32; 3] = [0.229, 0.224, 0.225];
 /// Occupancy channels, in order: self, other, free, unknown.
 pub const OCCUPANCY_CHANNELS: usize = 4;
@@ -39,16 +40,27 @@ pub struct PoseBatch {
 /// `morefusion_predict::flat_sample`).
 #[derive(Debug, Clone)]
 pub struct FlatSample {
+    /// Masked crop, normalised, channel-major: `3 * crop * crop`.
     pub rgb: Vec<f32>,
+    /// Crop pixel index of each sampled point: `points`.
     pub pixels: Vec<i64>,
+    /// Sampled points, camera frame, metres: `points * 3`.
     pub points: Vec<f32>,
+    /// Centre of voxel (0, 0, 0), camera frame, metres.
     pub origin: [f32; 3],
+    /// Voxel pitch, metres.
     pub pitch: f32,
+    /// Class id, 1..=21.
     pub class_id: i64,
+    /// Occupancy of the surroundings, channel-major: `4 * D^3`.
     pub occupancy: Vec<f32>,
+    /// Ground-truth rotation (w, x, y, z).
     pub quaternion: [f32; 4],
+    /// Ground-truth translation, metres.
     pub translation: [f32; 3],
+    /// Model points for the loss, CAD frame: `model_points * 3`.
     pub model_points: Vec<f32>,
+    /// 1 for classes evaluated with ADD-S, else 0.
     pub symmetric: f32,
 }
 
@@ -60,10 +72,10 @@ impl PoseBatch {
         crop: usize,
         grid: usize,
         device: &Device,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, crate::ModelError> {
         let b = items.len();
         if b == 0 {
-            return Err("cannot batch zero samples".to_string());
+            return Err(crate::ModelError::EmptyBatch);
         }
         let p = items[0].pixels.len();
         let m = items[0].model_points.len() / 3;
@@ -74,25 +86,28 @@ impl PoseBatch {
                 && it.occupancy.len() == OCCUPANCY_CHANNELS * grid * grid * grid
                 && it.model_points.len() == 3 * m;
             if !ok {
-                return Err(format!(
-                    "sample {k} of the batch has mismatched shapes: rgb {}, pixels {}, points {}, occupancy {}, model points {} \
+                return Err(crate::ModelError::BatchShapes {
+                    sample: k,
+                    detail: format!(
+                        "rgb {}, pixels {}, points {}, occupancy {}, model points {} \
                      (expected {} / {p} / {} / {} / {})",
-                    it.rgb.len(),
-                    it.pixels.len(),
-                    it.points.len(),
-                    it.occupancy.len(),
-                    it.model_points.len(),
-                    3 * crop * crop,
-                    3 * p,
-                    OCCUPANCY_CHANNELS * grid * grid * grid,
-                    3 * m
-                ));
+                        it.rgb.len(),
+                        it.pixels.len(),
+                        it.points.len(),
+                        it.occupancy.len(),
+                        it.model_points.len(),
+                        3 * crop * crop,
+                        3 * p,
+                        OCCUPANCY_CHANNELS * grid * grid * grid,
+                        3 * m
+                    ),
+                });
             }
             if !(1..=21).contains(&it.class_id) {
-                return Err(format!(
-                    "sample {k} of the batch has class id {}: expected 1..=21",
-                    it.class_id
-                ));
+                return Err(crate::ModelError::BatchClass {
+                    sample: k,
+                    class: it.class_id,
+                });
             }
         }
         let cat_f = |f: &dyn Fn(&FlatSample) -> &[f32]| {

@@ -5,6 +5,7 @@ pub mod allocator;
 pub mod conv;
 pub mod densefusion;
 pub mod device;
+pub mod error;
 pub mod heads;
 pub mod input;
 pub mod loss;
@@ -22,3 +23,5 @@ pub mod rigid_fit;
 pub mod sparse_conv;
 pub mod trilinear;
 pub mod voxelize;
+
+pub use error::ModelError;

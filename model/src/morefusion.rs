@@ -39,8 +39,10 @@ pub enum OccupancyMode {
     FourState,
 }
 
+/// Sizes of MoreFusion (paper §3.2, Fig. 3).
 #[derive(Config, Debug)]
 pub struct MoreFusionConfig {
+    /// The 2D branch (ResNet-18 + PSP).
     #[config(default = "PixelFeaturesConfig::new()")]
     pub pixel: PixelFeaturesConfig,
     /// Widths of the two RGB-feature encoder layers.
@@ -49,6 +51,7 @@ pub struct MoreFusionConfig {
     /// Widths of the two geometry encoder layers.
     #[config(default = "[8, 16]")]
     pub pcd_encoder: [usize; 2],
+    /// What the network is told of the surroundings (paper Table 3).
     #[config(default = "OccupancyMode::Impenetrable")]
     pub occupancy: OccupancyMode,
     /// Channels of the two occupancy convolutions.
@@ -60,8 +63,10 @@ pub struct MoreFusionConfig {
     /// Hidden widths of the heads.
     #[config(default = "[640, 256, 128]")]
     pub heads: [usize; 3],
+    /// Object classes (one output set per class; YCB-Video: 21).
     #[config(default = 21)]
     pub classes: usize,
+    /// Side of the voxel grid, voxels (paper: 32).
     #[config(default = 32)]
     pub grid: usize,
     /// Rotation output of the heads: the paper's quaternion (absent / `None`) or the 6D
@@ -81,6 +86,8 @@ pub struct MoreFusionConfig {
     pub sparse_voxels: bool,
 }
 
+/// MoreFusion: point features averaged into a voxel grid with the occupancy of the
+/// surroundings, a 3D CNN, features sampled back at the points, per-point poses.
 #[derive(Module, Debug)]
 pub struct MoreFusion {
     pixel: PixelFeatures,
@@ -98,6 +105,7 @@ pub struct MoreFusion {
 }
 
 impl MoreFusionConfig {
+    /// A network with freshly initialised weights on `device`.
     pub fn init(&self, device: &Device) -> MoreFusion {
         let c3 = |cin: usize, cout: usize, k: usize, stride: usize, pad: usize, dil: usize| {
             Conv3dConfig::new([cin, cout], [k, k, k])
@@ -148,10 +156,11 @@ impl MoreFusion {
         self
     }
 
+    /// The network with its 2D branch replaced by `f`'s result (loading ImageNet weights).
     pub fn map_pixel(
         self,
-        f: impl FnOnce(PixelFeatures) -> Result<PixelFeatures, String>,
-    ) -> Result<Self, String> {
+        f: impl FnOnce(PixelFeatures) -> Result<PixelFeatures, crate::ModelError>,
+    ) -> Result<Self, crate::ModelError> {
         Ok(Self {
             pixel: f(self.pixel)?,
             ..self

@@ -1,6 +1,7 @@
 //! The pose network of a run, MoreFusion or DenseFusion*, its configuration (TOML) with the
 //! paper, CPU-small and test-tiny presets, and checked saving / loading through `burn::store`.
 
+use crate::error::ModelError;
 use std::path::Path;
 
 use burn::module::Module;
@@ -18,7 +19,9 @@ use crate::resnet::ResNetConfig;
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum NetworkConfig {
+    /// MoreFusion (`kind = "more_fusion"`).
     MoreFusion(MoreFusionConfig),
+    /// DenseFusion*, the baseline (`kind = "dense_fusion"`).
     DenseFusion(DenseFusionConfig),
 }
 
@@ -121,6 +124,7 @@ impl NetworkConfig {
         }
     }
 
+    /// A network of this configuration with freshly initialised weights on `device`.
     pub fn init(&self, device: &Device) -> PoseNet {
         match self {
             Self::MoreFusion(c) => PoseNet::MoreFusion(c.init(device)),
@@ -129,8 +133,8 @@ impl NetworkConfig {
     }
 
     /// Parses a TOML table (`kind = "more_fusion" | "dense_fusion"` and the sizes).
-    pub fn from_toml(text: &str) -> Result<Self, String> {
-        toml::from_str(text).map_err(|e| e.to_string())
+    pub fn from_toml(text: &str) -> Result<Self, ModelError> {
+        Ok(toml::from_str(text)?)
     }
 }
 
@@ -139,11 +143,14 @@ impl NetworkConfig {
 #[allow(clippy::large_enum_variant)]
 #[derive(Module, Debug)]
 pub enum PoseNet {
+    /// MoreFusion.
     MoreFusion(MoreFusion),
+    /// DenseFusion*.
     DenseFusion(DenseFusion),
 }
 
 impl PoseNet {
+    /// Per-point poses and confidences of `batch`.
     pub fn forward(&self, batch: &PoseBatch) -> PoseOutput {
         match self {
             Self::MoreFusion(m) => m.forward(batch),
@@ -164,8 +171,8 @@ impl PoseNet {
         self,
         f: impl FnOnce(
             crate::pixel_features::PixelFeatures,
-        ) -> Result<crate::pixel_features::PixelFeatures, String>,
-    ) -> Result<Self, String> {
+        ) -> Result<crate::pixel_features::PixelFeatures, ModelError>,
+    ) -> Result<Self, ModelError> {
         Ok(match self {
             Self::MoreFusion(m) => Self::MoreFusion(m.map_pixel(f)?),
             Self::DenseFusion(m) => Self::DenseFusion(m.map_pixel(f)?),
@@ -174,7 +181,7 @@ impl PoseNet {
 
     /// Loads torchvision ResNet-18 ImageNet weights (a `.pth` or `.safetensors` file the user
     /// supplies; nothing is downloaded) into the 2D branch.
-    pub fn load_imagenet(self, path: &Path) -> Result<Self, String> {
+    pub fn load_imagenet(self, path: &Path) -> Result<Self, ModelError> {
         self.map_pixel(|p| p.load_imagenet(path))
     }
 
@@ -191,31 +198,36 @@ impl PoseNet {
     }
 
     /// Saves the weights (burnpack) to `path` atomically.
-    pub fn save(&self, path: &Path) -> Result<(), String> {
+    pub fn save(&self, path: &Path) -> Result<(), ModelError> {
         let tmp = path.with_extension("tmp.bpk");
-        self.clone()
-            .save_file(&tmp)
-            .map_err(|e| format!("{}: cannot save the model: {e}", tmp.display()))?;
+        self.clone().save_file(&tmp).map_err(|e| ModelError::Save {
+            path: tmp.clone(),
+            message: e.to_string(),
+        })?;
         // burn may add its extension; find what it wrote.
         let written = if tmp.exists() {
             tmp.clone()
         } else {
             tmp.with_extension("bpk")
         };
-        std::fs::rename(&written, path).map_err(|e| format!("{}: {e}", path.display()))
+        std::fs::rename(&written, path).map_err(|error| ModelError::Io {
+            path: path.to_path_buf(),
+            error,
+        })
     }
 
     /// Loads weights saved by [`Self::save`] into a network of the same configuration; a file of
     /// another configuration or a damaged file is an error, not a panic.
-    pub fn load(self, path: &Path) -> Result<Self, String> {
+    pub fn load(self, path: &Path) -> Result<Self, ModelError> {
         if !path.exists() {
-            return Err(format!("{}: checkpoint not found", path.display()));
+            return Err(ModelError::CheckpointNotFound {
+                path: path.to_path_buf(),
+            });
         }
-        self.try_load_file(path).map_err(|e| {
-            format!(
-                "{}: not a checkpoint of this network configuration: {e}",
-                path.display()
-            )
-        })
+        self.try_load_file(path)
+            .map_err(|e| ModelError::CheckpointMismatch {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })
     }
 }

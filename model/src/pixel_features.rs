@@ -8,13 +8,16 @@ use burn::tensor::{Device, Int, Tensor};
 use crate::psp::{Psp, PspConfig};
 use crate::resnet::{ResNet, ResNetConfig};
 
+/// Sizes of the 2D branch: a dilated ResNet-18 and a PSP decoder (notes §1.2).
 #[derive(Config, Debug)]
 pub struct PixelFeaturesConfig {
+    /// The ResNet trunk.
     #[config(default = "ResNetConfig::new()")]
     pub resnet: ResNetConfig,
     /// Bottleneck width of the PSP module.
     #[config(default = 1024)]
     pub bottleneck: usize,
+    /// Output channels of the PSP's three upsampling stages.
     #[config(default = "[256, 64, 64]")]
     pub up: [usize; 3],
     /// Channels per pixel (notes: 32).
@@ -29,6 +32,7 @@ pub struct PixelFeaturesConfig {
     pub freeze_stem: bool,
 }
 
+/// The 2D branch: a feature per pixel of the crop.
 #[derive(Module, Debug)]
 pub struct PixelFeatures {
     resnet: ResNet,
@@ -37,6 +41,7 @@ pub struct PixelFeatures {
 }
 
 impl PixelFeaturesConfig {
+    /// A branch with freshly initialised weights on `device`.
     pub fn init(&self, device: &Device) -> PixelFeatures {
         let psp = PspConfig::new(self.resnet.widths[3])
             .with_bottleneck(self.bottleneck)
@@ -54,7 +59,7 @@ impl PixelFeaturesConfig {
 
 impl PixelFeatures {
     /// Loads torchvision ResNet-18 ImageNet weights into the trunk (see [`ResNet::load_torchvision`]).
-    pub fn load_imagenet(self, path: &std::path::Path) -> Result<Self, String> {
+    pub fn load_imagenet(self, path: &std::path::Path) -> Result<Self, crate::ModelError> {
         Ok(Self {
             resnet: self.resnet.load_torchvision(path)?,
             ..self

@@ -15,24 +15,31 @@ use burn::tensor::{Device, Tensor};
 
 use crate::resnet::lecun;
 
+/// Sizes of the pyramid scene parsing decoder (Zhao et al. 2017, as in DenseFusion).
 #[derive(Config, Debug)]
 pub struct PspConfig {
+    /// Channels of the trunk's output.
     pub in_channels: usize,
+    /// Side of each pyramid level's pooled grid.
     #[config(default = "[1, 2, 3, 6]")]
     pub bins: [usize; 4],
+    /// Channels after fusing the pyramid levels.
     #[config(default = 1024)]
     pub bottleneck: usize,
     /// Output channels of the three upsampling stages.
     #[config(default = "[256, 64, 64]")]
     pub up: [usize; 3],
+    /// Channels per pixel of the output.
     #[config(default = 32)]
     pub out_channels: usize,
     /// Upsampling stages applied (3 = full crop resolution; 2 or 1 stop at 1/2 or 1/4, and the
     /// points read their features there).
     #[config(default = 3)]
     pub stages: usize,
+    /// Dropout after the bottleneck.
     #[config(default = 0.3)]
     pub dropout: f64,
+    /// Dropout after each upsampling stage but the last.
     #[config(default = 0.15)]
     pub up_dropout: f64,
 }
@@ -89,6 +96,7 @@ fn tap_interpolation(
     TapInterpolation { rows, weights }
 }
 
+/// The PSP decoder.
 #[derive(Module, Debug)]
 pub struct Psp {
     levels: Vec<Conv2d>,
@@ -111,6 +119,7 @@ fn conv(cin: usize, cout: usize, k: usize, bias: bool, device: &Device) -> Conv2
 }
 
 impl PspConfig {
+    /// A decoder with freshly initialised weights on `device`.
     pub fn init(&self, device: &Device) -> Psp {
         let c = self.in_channels;
         let mut cin = self.bottleneck;

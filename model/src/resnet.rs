@@ -50,6 +50,7 @@ pub struct BasicBlock {
 }
 
 impl BasicBlock {
+    /// A block from `cin` to `cout` channels (a 1x1 projection where they or the stride differ).
     pub fn new(cin: usize, cout: usize, stride: usize, dilation: usize, device: &Device) -> Self {
         let downsample = (cin != cout || stride != 1).then(|| {
             (
@@ -80,6 +81,7 @@ impl BasicBlock {
 /// Channel widths of the four stages.
 #[derive(Config, Debug)]
 pub struct ResNetConfig {
+    /// Output channels of stages 1-4 (ResNet-18: 64, 128, 256, 512).
     #[config(default = "[64, 128, 256, 512]")]
     pub widths: [usize; 4],
 }
@@ -97,6 +99,7 @@ pub struct ResNet {
 }
 
 impl ResNetConfig {
+    /// A trunk with freshly initialised weights on `device`.
     pub fn init(&self, device: &Device) -> ResNet {
         let [w1, w2, w3, w4] = self.widths;
         ResNet {
@@ -170,13 +173,13 @@ impl ResNet {
     /// Loads torchvision `resnet18` ImageNet weights (the user's file: PyTorch `.pth` / `.pt` state
     /// dict or `.safetensors`); `fc.*` is ignored. Names match torchvision's, so no remapping is
     /// needed beyond batch norm's weight/bias -> gamma/beta, which the PyTorch adapter does.
-    pub fn load_torchvision(mut self, path: &std::path::Path) -> Result<Self, String> {
+    pub fn load_torchvision(mut self, path: &std::path::Path) -> Result<Self, crate::ModelError> {
+        use crate::ModelError;
         use burn::store::{ModuleSnapshot, PytorchStore, SafetensorsStore};
         if !path.exists() {
-            return Err(format!(
-                "{}: ImageNet weights file not found",
-                path.display()
-            ));
+            return Err(ModelError::WeightsNotFound {
+                path: path.to_path_buf(),
+            });
         }
         let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
         let result = match ext {
@@ -191,20 +194,21 @@ impl ResNet {
                 self.load_from(&mut store).map_err(|e| e.to_string())
             }
             _ => {
-                return Err(format!(
-                    "{}: expected a .pth, .pt or .safetensors file of torchvision's resnet18",
-                    path.display()
-                ));
+                return Err(ModelError::WeightsFormat {
+                    path: path.to_path_buf(),
+                });
             }
         }
-        .map_err(|e| format!("{}: cannot load ResNet-18 weights: {e}", path.display()))?;
+        .map_err(|message| ModelError::WeightsLoad {
+            path: path.to_path_buf(),
+            message,
+        })?;
         if !result.errors.is_empty() || result.applied.is_empty() {
-            return Err(format!(
-                "{}: not torchvision resnet18 weights of this width ({} tensors applied, errors: {:?})",
-                path.display(),
-                result.applied.len(),
-                result.errors
-            ));
+            return Err(ModelError::WeightsMismatch {
+                path: path.to_path_buf(),
+                applied: result.applied.len(),
+                errors: format!("{:?}", result.errors),
+            });
         }
         Ok(self)
     }

@@ -20,6 +20,7 @@ const MAD_TO_SIGMA: f64 = 1.4826;
 /// A rigid transform `x -> R x + t` from the object frame into the camera frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RigidFit {
+    /// Rotation, object to camera.
     pub rotation: Matrix3<f64>,
     /// Metres.
     pub translation: Vector3<f64>,

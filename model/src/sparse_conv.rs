@@ -17,7 +17,9 @@ pub struct SparseVoxels {
     pub values: Tensor<2>,
     /// `(batch, i, j, k)` of each row.
     pub coords: Vec<[usize; 4]>,
+    /// Samples in the batch.
     pub batch: usize,
+    /// Side of the dense grid, voxels.
     pub dim: usize,
 }
 

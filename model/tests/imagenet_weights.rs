@@ -44,15 +44,24 @@ fn torchvision_weights_reproduce_pytorch_output() {
     }
     // Wrong widths or a missing file: errors, not panics.
     let wide = ResNetConfig::new().init(&device);
+    let e = wide
+        .load_torchvision(&fixture("resnet18_tiny.pth"))
+        .unwrap_err();
     assert!(
-        wide.load_torchvision(&fixture("resnet18_tiny.pth"))
-            .is_err()
+        matches!(
+            e,
+            morefusion_model::ModelError::WeightsMismatch { .. }
+                | morefusion_model::ModelError::WeightsLoad { .. }
+        ),
+        "{e:?}"
     );
+    let e = ResNetConfig::new()
+        .init(&device)
+        .load_torchvision(&fixture("none.pth"))
+        .unwrap_err();
     assert!(
-        ResNetConfig::new()
-            .init(&device)
-            .load_torchvision(&fixture("none.pth"))
-            .unwrap_err()
-            .contains("not found")
+        matches!(e, morefusion_model::ModelError::WeightsNotFound { .. }),
+        "{e:?}"
     );
+    assert!(e.to_string().contains("not found"), "{e}");
 }

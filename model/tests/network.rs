@@ -4,6 +4,7 @@
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::Device;
+use morefusion_model::ModelError;
 use morefusion_model::input::{FlatSample, PoseBatch, synthetic_batch};
 use morefusion_model::loss::{CONFIDENCE_LAMBDA, pose_loss};
 use morefusion_model::network::NetworkConfig;
@@ -204,15 +205,21 @@ fn saved_and_loaded_model_gives_identical_outputs() {
     );
     // Another configuration or a truncated file is an error, not a panic.
     let other = NetworkConfig::small().init(&device);
-    assert!(other.load(&path).is_err());
+    assert!(matches!(
+        other.load(&path),
+        Err(ModelError::CheckpointMismatch { .. })
+    ));
     let bytes = std::fs::read(&path).unwrap();
     std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
     assert!(cfg.init(&device).load(&path).is_err());
+    let e = cfg
+        .init(&device)
+        .load(&dir.path().join("missing.bpk"))
+        .unwrap_err();
+    assert!(matches!(e, ModelError::CheckpointNotFound { .. }), "{e:?}");
     assert!(
-        cfg.init(&device)
-            .load(&dir.path().join("missing.bpk"))
-            .unwrap_err()
-            .contains("not found")
+        e.to_string().contains("missing.bpk: checkpoint not found"),
+        "{e}"
     );
     let _ = net.num_params();
 }
@@ -238,16 +245,28 @@ fn bad_batches_are_errors() {
     short.points.pop();
     let err = PoseBatch::stack(&[ok.clone(), short], 8, 32, &device).unwrap_err();
     assert!(
+        matches!(err, ModelError::BatchShapes { sample: 1, .. }),
+        "{err:?}"
+    );
+    let err = err.to_string();
+    assert!(
         err.contains("sample 1") && err.contains("mismatched"),
         "{err}"
     );
     let mut unknown = ok;
     unknown.class_id = 40;
+    let err = PoseBatch::stack(&[unknown], 8, 32, &device).unwrap_err();
     assert!(
-        PoseBatch::stack(&[unknown], 8, 32, &device)
-            .unwrap_err()
-            .contains("class id 40")
+        matches!(
+            err,
+            ModelError::BatchClass {
+                sample: 0,
+                class: 40
+            }
+        ),
+        "{err:?}"
     );
+    assert!(err.to_string().contains("class id 40"), "{err}");
 }
 
 #[test]

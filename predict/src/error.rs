@@ -1,6 +1,9 @@
 //! What can go wrong with a network file (`predict::network_file`): reading, checking, loading
 //! the weights into a network, writing. Every message names what was wrong and, where the user
 //! can do something, what to do; [`NetworkFileError::InFile`] adds the file's path.
+//!
+//! A wrapped error is part of the message, not a `source`, as in `DataError`: a chain printer
+//! (`{:#}`) would otherwise print it twice.
 
 use std::path::PathBuf;
 
@@ -10,22 +13,20 @@ use morefusion_data::DataError;
 #[derive(Debug, thiserror::Error)]
 pub enum NetworkFileError {
     /// The file could not be read.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {error}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// What the system said.
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// A problem with the content of the file at `path`.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {inner}", path.display())]
     InFile {
         /// The file.
         path: PathBuf,
         /// What is wrong with its content.
-        #[source]
-        source: Box<NetworkFileError>,
+        inner: Box<NetworkFileError>,
     },
     /// A file of format 1 (no checksum): only `morefusion export` reads it, to convert it.
     #[error(
@@ -84,7 +85,7 @@ pub enum NetworkFileError {
     },
     /// The header is not the JSON of a header.
     #[error("damaged header: {0}")]
-    DamagedHeader(#[source] serde_json::Error),
+    DamagedHeader(serde_json::Error),
     /// The header parses but a value makes no sense (the message starts with `header:`).
     #[error("{0}")]
     InvalidHeader(String),

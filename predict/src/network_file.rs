@@ -349,13 +349,13 @@ impl<C: TrainingRecord> NetworkFile<C> {
     }
 
     fn read_versions(path: &Path, legacy: bool) -> Result<Self, NetworkFileError> {
-        let bytes = std::fs::read(path).map_err(|source| NetworkFileError::Io {
+        let bytes = std::fs::read(path).map_err(|error| NetworkFileError::Io {
             path: path.to_path_buf(),
-            source,
+            error,
         })?;
         Self::parse(&bytes, legacy).map_err(|e| NetworkFileError::InFile {
             path: path.to_path_buf(),
-            source: Box::new(e),
+            inner: Box::new(e),
         })
     }
 

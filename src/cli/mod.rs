@@ -15,6 +15,7 @@ mod predict;
 mod refine;
 mod refine_eval;
 mod run;
+mod run_outputs;
 mod train;
 
 use clap::{Parser, Subcommand};

@@ -28,8 +28,8 @@ impl TrainingRecord for TrainConfig {
 
 /// Writes `bytes` to `path` atomically ([`morefusion_data::atomic::write_atomic`]); the error
 /// names the file.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), String> {
-    morefusion_data::atomic::write_atomic(path, bytes).map_err(|e| e.to_string())
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), morefusion_data::DataError> {
+    morefusion_data::atomic::write_atomic(path, bytes)
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@ use morefusion_inputs::sample::SampleConfig;
 use morefusion_model::network::NetworkConfig;
 use serde::{Deserialize, Serialize};
 
+use crate::error::ConfigError;
 use crate::lr_schedule::{LrDecay, LrSchedule};
 
 /// Where training and validation data come from.
@@ -24,15 +25,13 @@ pub enum DatasetFormat {
 }
 
 impl std::str::FromStr for DatasetFormat {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = ConfigError;
+    fn from_str(s: &str) -> Result<Self, ConfigError> {
         match s {
             "cluttered_ycb" => Ok(Self::ClutteredYcb),
             "ycb_video" => Ok(Self::YcbVideo),
             "bop" => Ok(Self::Bop),
-            _ => Err(format!(
-                "dataset format `{s}`: expected cluttered_ycb, ycb_video or bop"
-            )),
+            _ => Err(ConfigError::UnknownFormat(s.to_string())),
         }
     }
 }
@@ -61,19 +60,23 @@ impl DatasetFormat {
     }
 }
 
+/// `[data]`: where the samples come from and how they are cut.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DataConfig {
     /// Dataset root; a relative path is taken from the config file's folder's parent when it
     /// exists there, else from the working directory (see [`TrainConfig::resolve_paths`]).
     pub dataset: PathBuf,
+    /// Layout of `dataset` (default: generated Cluttered YCB).
     #[serde(default = "default_format")]
     pub format: DatasetFormat,
     /// YCB-Video-style models folder; absent = the embedded procedural objects.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub models: Option<PathBuf>,
+    /// Split trained on (generated: `train`; YCB-Video: an image-set name; BOP: a split folder).
     #[serde(default = "default_train_split")]
     pub train_split: String,
+    /// Split validated on during training, named as `train_split`.
     #[serde(default = "default_val_split")]
     pub val_split: String,
     /// Class ids to train on (empty = all).
@@ -144,6 +147,7 @@ pub struct ExtraSource {
     /// As `[data] min_in_box`; unset: the format's default.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub min_in_box: Option<f64>,
+    /// `all`: each instance once per epoch; `with_replacement`: `items` random draws.
     #[serde(default)]
     pub draw: DrawPolicy,
     /// `with_replacement`: draws per epoch; unset: as many as the source before it has items.
@@ -170,15 +174,16 @@ impl DatasetFormat {
 }
 
 /// Checks a `min_in_box` value of `what`.
-fn check_fraction(what: &str, v: Option<f64>) -> Result<(), String> {
+fn check_fraction(what: &str, v: Option<f64>) -> Result<(), ConfigError> {
     match v {
-        Some(f) if !(0.0..=1.0).contains(&f) => Err(format!(
+        Some(f) if !(0.0..=1.0).contains(&f) => Err(ConfigError::value(format!(
             "{what} min_in_box = {f}: expected a fraction in 0..=1"
-        )),
+        ))),
         _ => Ok(()),
     }
 }
 
+/// `[train]`: optimiser, schedule, validation, checkpoints and the 2D branch's weights.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScheduleConfig {
@@ -228,6 +233,7 @@ pub struct ScheduleConfig {
     /// Write the `latest` checkpoint every this many iterations.
     #[serde(default = "default_checkpoint_every")]
     pub checkpoint_every: usize,
+    /// Seed of the initial weights, the data order, augmentation and dropout.
     #[serde(default)]
     pub seed: u64,
     /// torchvision ResNet-18 ImageNet weights (`.pth` or `.safetensors`) for the 2D branch.
@@ -239,7 +245,9 @@ pub struct ScheduleConfig {
     /// Freeze every batch norm of the 2D branch (the authors, with ImageNet weights).
     #[serde(default)]
     pub freeze_batch_norm: bool,
-    /// Data-loading threads.
+    /// Threads of the data-loading pool that builds the next batches' samples while the
+    /// network runs (a pool of its own, so sample building does not queue behind the backend's
+    /// work on the global rayon pool). The data are the same for any number.
     #[serde(default = "default_workers")]
     pub workers: usize,
 }
@@ -248,8 +256,11 @@ pub struct ScheduleConfig {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
+    /// `[network]`: the network's sizes (a preset or a full table).
     pub network: NetworkConfig,
+    /// `[data]`: the training and validation data.
     pub data: DataConfig,
+    /// `[train]`: the schedule.
     pub train: ScheduleConfig,
 }
 
@@ -315,19 +326,14 @@ fn default_workers() -> usize {
 }
 
 /// Network presets that `[network] preset = "..."` may name.
-pub fn network_preset(name: &str) -> Result<NetworkConfig, String> {
+pub fn network_preset(name: &str) -> Result<NetworkConfig, ConfigError> {
     Ok(match name {
         "paper" => NetworkConfig::paper(),
         "paper_densefusion" | "paper-densefusion" => NetworkConfig::paper_densefusion(),
         "small" => NetworkConfig::small(),
         "small_densefusion" | "small-densefusion" => NetworkConfig::small_densefusion(),
         "tiny" => NetworkConfig::tiny(),
-        other => {
-            return Err(format!(
-                "network preset `{other}`: expected paper, paper_densefusion, small, \
-                 small_densefusion or tiny"
-            ));
-        }
+        other => return Err(ConfigError::UnknownPreset(other.to_string())),
     })
 }
 
@@ -350,52 +356,41 @@ fn unknown_keys(given: &toml::Value, canonical: &toml::Value, path: &str, out: &
 }
 
 /// Parses a network table strictly: `preset = "name"` alone, or a full [`NetworkConfig`].
-pub fn parse_network(value: toml::Value) -> Result<NetworkConfig, String> {
+pub fn parse_network(value: toml::Value) -> Result<NetworkConfig, ConfigError> {
     if let Some(table) = value.as_table()
         && let Some(preset) = table.get("preset")
     {
         if table.len() > 1 {
-            return Err(
-                "[network]: `preset` cannot be combined with other keys (copy the preset's \
-                 table from configs/network-*.toml to change sizes)"
-                    .into(),
-            );
+            return Err(ConfigError::PresetWithKeys);
         }
-        let name = preset
-            .as_str()
-            .ok_or("[network] preset: expected a string")?;
+        let name = preset.as_str().ok_or(ConfigError::PresetNotAString)?;
         return network_preset(name);
     }
-    let cfg: NetworkConfig = value
-        .clone()
-        .try_into()
-        .map_err(|e: toml::de::Error| format!("[network]: {e}"))?;
-    let canonical = toml::Value::try_from(&cfg).map_err(|e| e.to_string())?;
+    let cfg: NetworkConfig = value.clone().try_into().map_err(ConfigError::Network)?;
+    let canonical = toml::Value::try_from(&cfg)?;
     let mut unknown = Vec::new();
     unknown_keys(&value, &canonical, "network", &mut unknown);
     if !unknown.is_empty() {
-        return Err(format!("unknown key(s): {}", unknown.join(", ")));
+        return Err(ConfigError::UnknownKeys(unknown));
     }
     Ok(cfg)
 }
 
 impl TrainConfig {
     /// Parses a config's text; `origin` names it in messages.
-    pub fn from_toml(text: &str, origin: &str) -> Result<Self, String> {
-        let mut table: toml::Table = text.parse().map_err(|e| format!("{origin}: {e}"))?;
-        let network = table
-            .remove("network")
-            .ok_or_else(|| format!("{origin}: missing [network] table"))?;
-        let network = parse_network(network).map_err(|e| format!("{origin}: {e}"))?;
+    pub fn from_toml(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        Self::parse(text).map_err(|e| e.in_origin(origin))
+    }
+
+    /// [`Self::from_toml`] without the origin.
+    fn parse(text: &str) -> Result<Self, ConfigError> {
+        let mut table: toml::Table = text.parse()?;
+        let network = table.remove("network").ok_or(ConfigError::MissingNetwork)?;
+        let network = parse_network(network)?;
         // Re-insert the resolved network so the strict parse of the rest sees every section.
-        table.insert(
-            "network".into(),
-            toml::Value::try_from(&network).map_err(|e| e.to_string())?,
-        );
-        let cfg: Self = toml::Value::Table(table)
-            .try_into()
-            .map_err(|e: toml::de::Error| format!("{origin}: {e}"))?;
-        cfg.validate().map_err(|e| format!("{origin}: {e}"))?;
+        table.insert("network".into(), toml::Value::try_from(&network)?);
+        let cfg: Self = toml::Value::Table(table).try_into()?;
+        cfg.validate()?;
         Ok(cfg)
     }
 
@@ -404,65 +399,81 @@ impl TrainConfig {
         text: &str,
         origin: &str,
         weights: &Path,
-    ) -> Result<Self, String> {
-        let mut table: toml::Table = text.parse().map_err(|e| format!("{origin}: {e}"))?;
+    ) -> Result<Self, ConfigError> {
+        let mut table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| ConfigError::from(e).in_origin(origin))?;
         let train = table
             .entry("train")
             .or_insert_with(|| toml::Value::Table(toml::Table::new()));
         let toml::Value::Table(train) = train else {
-            return Err(format!("{origin}: [train] must be a table"));
+            return Err(ConfigError::TrainNotATable.in_origin(origin));
         };
         train.insert(
             "imagenet".into(),
             toml::Value::String(weights.to_string_lossy().into_owned()),
         );
-        Self::from_toml(&toml::to_string(&table).map_err(|e| e.to_string())?, origin)
+        Self::from_toml(&toml::to_string(&table)?, origin)
     }
 
     /// Reads and parses a config file; relative dataset / models / weights paths are resolved
     /// against the working directory.
-    pub fn read(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    pub fn read(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
+            path: path.to_path_buf(),
+            error,
+        })?;
         Self::from_toml(&text, &path.display().to_string())
     }
 
     /// Checks values a type cannot express.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         let d = &self.data;
         let t = &self.train;
         if d.crop < 16 || d.crop > 1024 {
-            return Err(format!(
+            return Err(ConfigError::value(format!(
                 "[data] crop = {}: expected 16..=1024 pixels",
                 d.crop
-            ));
+            )));
         }
         if d.points == 0 || d.model_points == 0 {
-            return Err("[data] points and model_points must be positive".into());
-        }
-        if t.batch == 0 {
-            return Err("[train] batch must be positive".into());
-        }
-        if !(t.lr > 0.0 && t.lr.is_finite()) {
-            return Err(format!("[train] lr = {}: expected a positive number", t.lr));
-        }
-        if t.iterations.is_none() && !(t.epochs > 0.0 && t.epochs.is_finite()) {
-            return Err(format!(
-                "[train] epochs = {}: expected a positive number (or set iterations)",
-                t.epochs
+            return Err(ConfigError::value(
+                "[data] points and model_points must be positive",
             ));
         }
+        if t.batch == 0 {
+            return Err(ConfigError::value("[train] batch must be positive"));
+        }
+        if !(t.lr > 0.0 && t.lr.is_finite()) {
+            return Err(ConfigError::value(format!(
+                "[train] lr = {}: expected a positive number",
+                t.lr
+            )));
+        }
+        if t.iterations.is_none() && !(t.epochs > 0.0 && t.epochs.is_finite()) {
+            return Err(ConfigError::value(format!(
+                "[train] epochs = {}: expected a positive number (or set iterations)",
+                t.epochs
+            )));
+        }
         if t.iterations == Some(0) {
-            return Err("[train] iterations = 0: expected a positive number of iterations".into());
+            return Err(ConfigError::value(
+                "[train] iterations = 0: expected a positive number of iterations",
+            ));
         }
         if t.val_every == Some(0) {
-            return Err("[train] val_every = 0: expected a positive number of iterations".into());
+            return Err(ConfigError::value(
+                "[train] val_every = 0: expected a positive number of iterations",
+            ));
         }
         if t.warmup_epochs < 0.0 || t.val_every_epochs <= 0.0 {
-            return Err("[train] warmup_epochs must be >= 0 and val_every_epochs > 0".into());
+            return Err(ConfigError::value(
+                "[train] warmup_epochs must be >= 0 and val_every_epochs > 0",
+            ));
         }
         LrSchedule::validate(t.lr_final_fraction, &t.lr_milestones, t.lr_gamma)?;
         if (t.freeze_stem || t.freeze_batch_norm) && t.imagenet.is_none() {
-            let keys: Vec<&str> = [
+            let keys: Vec<&'static str> = [
                 (t.freeze_stem, "train.freeze_stem"),
                 (t.freeze_batch_norm, "train.freeze_batch_norm"),
             ]
@@ -470,38 +481,41 @@ impl TrainConfig {
             .filter(|(on, _)| *on)
             .map(|(_, k)| *k)
             .collect();
-            return Err(format!(
-                "{} = true without train.imagenet: frozen layers would keep their random (or \
-                 identity) initial values; give ImageNet weights (train.imagenet or --imagenet \
-                 PATH) or set {} = false to train from scratch",
-                keys.join(" and "),
-                keys.join(" and ")
-            ));
+            return Err(ConfigError::FreezeWithoutWeights { keys });
         }
         check_fraction("[data]", d.min_in_box)?;
         for (i, x) in d.extra.iter().enumerate() {
             let what = format!("[[data.extra]] {} ({})", i + 1, x.dataset.display());
             check_fraction(&what, x.min_in_box)?;
             if x.frame_stride == 0 {
-                return Err(format!("{what}: frame_stride = 0: expected 1 or more"));
+                return Err(ConfigError::value(format!(
+                    "{what}: frame_stride = 0: expected 1 or more"
+                )));
             }
             if x.items == Some(0) {
-                return Err(format!(
+                return Err(ConfigError::value(format!(
                     "{what}: items = 0: expected a positive number of draws"
-                ));
+                )));
             }
             if x.items.is_some() && x.draw == DrawPolicy::All {
-                return Err(format!(
+                return Err(ConfigError::value(format!(
                     "{what}: items is for draw = \"with_replacement\" (draw = \"all\" takes \
                      every instance once)"
-                ));
+                )));
             }
         }
+        if t.workers == 0 {
+            return Err(ConfigError::value(
+                "[train] workers = 0: expected 1 or more data-loading threads",
+            ));
+        }
         if t.checkpoint_every == 0 {
-            return Err("[train] checkpoint_every must be positive".into());
+            return Err(ConfigError::value(
+                "[train] checkpoint_every must be positive",
+            ));
         }
         morefusion_inputs::grids::OccupancyCase::from_eval_name(&t.val_occupancy)
-            .map_err(|e| format!("[train] val_occupancy: {e}"))?;
+            .map_err(|e| ConfigError::value(format!("[train] val_occupancy: {e}")))?;
         Ok(())
     }
 
@@ -623,7 +637,9 @@ iterations = 3
             ("frame_stride = 8", "frame_stride = 8\nitems = 5"),
             ("frame_stride = 8", "frame_stride = 8\nstride = 2"),
         ] {
-            let e = TrainConfig::from_toml(&text.replacen(bad, key, 1), "x").unwrap_err();
+            let e = TrainConfig::from_toml(&text.replacen(bad, key, 1), "x")
+                .unwrap_err()
+                .to_string();
             let name = key.lines().last().unwrap().split(' ').next().unwrap();
             assert!(e.contains(name), "{key}: {e}");
         }
@@ -632,14 +648,20 @@ iterations = 3
     #[test]
     fn unknown_keys_and_wrong_types_are_errors_that_name_them() {
         let e = TrainConfig::from_toml(&BASE.replace("crop = 64", "crop = 64\ncorp = 3"), "x")
-            .unwrap_err();
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("corp"), "{e}");
-        let e =
-            TrainConfig::from_toml(&BASE.replace("crop = 64", "crop = \"big\""), "x").unwrap_err();
+        let e = TrainConfig::from_toml(&BASE.replace("crop = 64", "crop = \"big\""), "x")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("crop"), "{e}");
-        let e = TrainConfig::from_toml(&BASE.replace("batch = 2", "bacth = 2"), "x").unwrap_err();
+        let e = TrainConfig::from_toml(&BASE.replace("batch = 2", "bacth = 2"), "x")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("bacth"), "{e}");
-        let e = TrainConfig::from_toml(&BASE.replace("\"tiny\"", "\"huge\""), "x").unwrap_err();
+        let e = TrainConfig::from_toml(&BASE.replace("\"tiny\"", "\"huge\""), "x")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("huge"), "{e}");
         // Inside an inline network table too.
         let inline = std::fs::read_to_string(
@@ -652,16 +674,23 @@ iterations = 3
         );
         TrainConfig::from_toml(&text, "inline").unwrap();
         let bad = text.replace("grid = 32", "grid = 32\ngird = 1");
-        let e = TrainConfig::from_toml(&bad, "x").unwrap_err();
+        let e = TrainConfig::from_toml(&bad, "x").unwrap_err().to_string();
         assert!(e.contains("network.gird"), "{e}");
-        let e = TrainConfig::from_toml(&BASE.replace("batch = 2", "batch = 0"), "x").unwrap_err();
+        let e = TrainConfig::from_toml(&BASE.replace("batch = 2", "batch = 0"), "x")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("batch"), "{e}");
         let e = TrainConfig::from_toml(
             &BASE.replace("batch = 2", "batch = 2\nlr_decay = \"cos\""),
             "x",
         )
-        .unwrap_err();
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("lr_decay"), "{e}");
+        let e = TrainConfig::from_toml(&BASE.replace("batch = 2", "batch = 2\nworkers = 0"), "x")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("[train] workers = 0"), "{e}");
     }
 
     #[test]
@@ -672,7 +701,13 @@ iterations = 3
         );
         let e = TrainConfig::from_toml(&frozen, "x").unwrap_err();
         assert!(
-            e.contains("train.freeze_stem and train.freeze_batch_norm"),
+            matches!(e.content(), ConfigError::FreezeWithoutWeights { keys }
+                if keys == &["train.freeze_stem", "train.freeze_batch_norm"]),
+            "{e:?}"
+        );
+        let e = e.to_string();
+        assert!(
+            e.starts_with("x: train.freeze_stem and train.freeze_batch_norm = true"),
             "{e}"
         );
         assert!(e.contains("train.imagenet"), "{e}");
@@ -681,6 +716,12 @@ iterations = 3
             "x",
         )
         .unwrap_err();
+        assert!(
+            matches!(e.content(), ConfigError::FreezeWithoutWeights { keys }
+                if keys == &["train.freeze_batch_norm"]),
+            "{e:?}"
+        );
+        let e = e.to_string();
         assert!(
             e.contains("train.freeze_batch_norm") && !e.contains("freeze_stem"),
             "{e}"

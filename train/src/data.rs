@@ -34,19 +34,27 @@ enum FrameKey {
 #[derive(Debug, Clone)]
 pub enum DrawMode {
     /// Augmentation, a uniformly random training occupancy case, random model points.
-    Train { augmentation: Augmentation },
+    Train {
+        /// The augmentation settings.
+        augmentation: Augmentation,
+    },
     /// No augmentation, the given case, deterministic points.
-    Eval { case: OccupancyCase },
+    Eval {
+        /// The occupancy case of every item.
+        case: OccupancyCase,
+    },
 }
 
 /// Settings of a [`SampleDataset`].
 #[derive(Debug, Clone)]
 pub struct DatasetConfig {
+    /// How one instance becomes a network input (crop, points, grid, filters).
     pub sample: SampleConfig,
     /// Model points per item for the loss (notes §2.4: 500).
     pub model_points: usize,
     /// Classes to keep (empty = all).
     pub classes: Vec<u32>,
+    /// Seed of the per-item sampling and augmentation streams.
     pub seed: u64,
 }
 
@@ -317,7 +325,9 @@ impl Dataset<FlatSample> for SampleDataset {
 /// Stacks flattened samples into a [`PoseBatch`].
 #[derive(Debug, Clone)]
 pub struct PoseBatcher {
+    /// Crop side, pixels.
     pub crop: usize,
+    /// Voxel grid side, voxels.
     pub grid: usize,
 }
 

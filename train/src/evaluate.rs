@@ -24,19 +24,26 @@ pub const OCCLUDED_VISIBILITY: f64 = 0.3;
 /// The evaluation of one target instance.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct InstanceResult {
+    /// Scene of the frame (BOP numbering).
     pub scene_id: u32,
+    /// Image of the frame within its scene.
     pub image_id: u32,
+    /// Instance id in the frame's label image.
     pub instance_id: u16,
+    /// YCB-Video class id (1..=21).
     pub class_id: u32,
     /// Visible fraction (NaN when unknown; `null` in JSON).
     #[serde(deserialize_with = "morefusion_data::metrics::null_as_nan")]
     pub visibility: f64,
+    /// Ground-truth pose, object to camera.
     #[serde(with = "morefusion_data::format::pose_rows")]
     pub truth: Pose,
     /// `None` for a missed detection.
     #[serde(default, with = "optional_pose")]
     pub prediction: Option<Pose>,
+    /// Confidence of the chosen per-point pose (the network's `c`).
     pub confidence: f32,
+    /// ADD, ADD-S, ADD(-S), rotation and translation errors (all infinite for a missed one).
     pub errors: PoseErrors,
     /// Seconds of inference for the whole image (BOP `time`).
     pub image_seconds: f64,
@@ -46,10 +53,12 @@ mod optional_pose {
     use morefusion_data::geometry::{Pose, pose_from_rows, pose_to_rows};
     use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
+    /// `None` as `null`, a pose as its 4x4 rows.
     pub fn serialize<S: Serializer>(p: &Option<Pose>, s: S) -> Result<S::Ok, S::Error> {
         p.as_ref().map(pose_to_rows).serialize(s)
     }
 
+    /// The inverse of [`serialize`], with the rigid-matrix check.
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Pose>, D::Error> {
         let rows = Option::<[[f64; 4]; 4]>::deserialize(d)?;
         rows.map(|r| pose_from_rows(&r).map_err(serde::de::Error::custom))
@@ -139,13 +148,19 @@ pub fn evaluate(
 /// The metrics of one class (or of the class mean).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct ClassRow {
+    /// Class id (0 for the class mean).
     pub class_id: u32,
+    /// Class name.
     pub name: String,
+    /// Target instances evaluated.
     pub instances: usize,
+    /// Of them, instances the network gave no pose for.
     pub missed: usize,
     /// AUCs in percent.
     pub auc_add_or_add_s: f64,
+    /// ADD-S AUC, percent.
     pub auc_add_s: f64,
+    /// ADD AUC, percent.
     pub auc_add: f64,
     /// Percentage of ADD(-S) below 2 cm.
     pub below_2cm: f64,
@@ -205,7 +220,9 @@ impl ClassRow {
 /// Per-class rows and their mean.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Table {
+    /// Heading of the table (what was evaluated).
     pub title: String,
+    /// One row per class, in class order.
     pub rows: Vec<ClassRow>,
     /// The mean over classes (class_id 0).
     pub mean: ClassRow,
@@ -277,6 +294,7 @@ impl Table {
         s
     }
 
+    /// The table as CSV: a header line, then the class rows and the mean.
     pub fn csv(&self) -> String {
         let mut s = String::from(
             "class_id,name,instances,missed,auc_add_or_add_s,auc_add_s,auc_add,below_2cm,\

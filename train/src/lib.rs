@@ -1,6 +1,6 @@
 //! `morefusion-train`: training, validation, evaluation and network files (single-view inference: `morefusion-predict`).
 //!
-//! - [`config`]: the experiment TOML (strict parsing).
+//! - [`config`]: the experiment TOML (strict parsing); [`error`]: its errors.
 //! - [`data`]: Burn datasets of pose samples and their batcher.
 //! - [`source`]: opening a dataset split.
 //! - [`data_parallel`]: one step's gradients with the batch split over several devices.
@@ -8,15 +8,18 @@
 //! - [`training_set`]: the training split combined with further sources (paper §4.2).
 //! - [`trainer`]: the training loop and resumable checkpoints.
 //! - [`validation`]: the validation AUC during training (the error table of `eval`).
-//! - [`run_folder`], [`run_log`]: the run folder's checks and its `metrics.jsonl`.
+//! - [`run_files`], [`run_folder`], [`run_log`]: the run folder's file names, its checks and its
+//!   `metrics.jsonl`.
 //! - [`checkpoint`]: checkpoint / exported-model files.
 
 pub mod checkpoint;
 pub mod config;
 pub mod data;
 pub mod data_parallel;
+pub mod error;
 pub mod evaluate;
 pub mod lr_schedule;
+pub mod run_files;
 pub mod run_folder;
 pub mod run_log;
 pub mod source;

@@ -8,6 +8,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::error::ConfigError;
+
 /// Rate at the first warm-up iteration, as a fraction of the peak.
 pub const WARMUP_START_FRACTION: f64 = 0.01;
 
@@ -32,6 +34,7 @@ pub struct LrSchedule {
     pub peak: f64,
     /// Iterations of linear warm-up from `WARMUP_START_FRACTION * peak` to `peak`.
     pub warmup: usize,
+    /// What follows the warm-up: constant, cosine or step decay.
     pub decay: LrDecay,
     /// Cosine: the last rate as a fraction of the peak.
     pub final_fraction: f64,
@@ -68,22 +71,28 @@ impl LrSchedule {
     }
 
     /// Checks the numbers a type cannot express; messages name the `[train]` key.
-    pub fn validate(final_fraction: f64, milestones: &[f64], gamma: f64) -> Result<(), String> {
+    pub fn validate(
+        final_fraction: f64,
+        milestones: &[f64],
+        gamma: f64,
+    ) -> Result<(), ConfigError> {
         if !(0.0..=1.0).contains(&final_fraction) {
-            return Err(format!(
+            return Err(ConfigError::value(format!(
                 "[train] lr_final_fraction = {final_fraction}: expected 0..=1"
-            ));
+            )));
         }
         if !(gamma > 0.0 && gamma <= 1.0) {
-            return Err(format!("[train] lr_gamma = {gamma}: expected (0, 1]"));
+            return Err(ConfigError::value(format!(
+                "[train] lr_gamma = {gamma}: expected (0, 1]"
+            )));
         }
         if milestones.iter().any(|m| !(*m > 0.0 && *m < 1.0))
             || milestones.windows(2).any(|w| w[0] >= w[1])
         {
-            return Err(format!(
+            return Err(ConfigError::value(format!(
                 "[train] lr_milestones = {milestones:?}: expected increasing fractions of \
                  training in (0, 1)"
-            ));
+            )));
         }
         Ok(())
     }
@@ -153,21 +162,25 @@ mod tests {
         assert!(
             LrSchedule::validate(1.5, &[], 0.1)
                 .unwrap_err()
+                .to_string()
                 .contains("lr_final_fraction")
         );
         assert!(
             LrSchedule::validate(0.0, &[0.6, 0.5], 0.1)
                 .unwrap_err()
+                .to_string()
                 .contains("lr_milestones")
         );
         assert!(
             LrSchedule::validate(0.0, &[1.0], 0.1)
                 .unwrap_err()
+                .to_string()
                 .contains("lr_milestones")
         );
         assert!(
             LrSchedule::validate(0.0, &[0.5], 0.0)
                 .unwrap_err()
+                .to_string()
                 .contains("lr_gamma")
         );
         LrSchedule::validate(0.0, &[0.5, 0.8], 0.1).unwrap();

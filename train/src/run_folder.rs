@@ -5,29 +5,24 @@
 use std::path::Path;
 
 use crate::config::TrainConfig;
+use crate::error::RunError;
 use crate::run_log::{LogRow, read_log};
 
-/// File names inside a run folder.
-pub const LATEST: &str = "latest.mfpose";
-pub const BEST: &str = "best.mfpose";
-pub const METRICS: &str = "metrics.jsonl";
-pub const CONFIG: &str = "config.toml";
+pub use crate::run_files::{BEST, CONFIG, LATEST, METRICS};
 
 /// Refuses to start over an existing run (without `resume`) or to resume what is not a
 /// resumable run, saying what the folder holds.
-pub(crate) fn check_run_folder(out: &Path, resume: bool) -> Result<(), String> {
+pub(crate) fn check_run_folder(out: &Path, resume: bool) -> Result<(), RunError> {
     let present: Vec<&str> = [LATEST, BEST, METRICS]
         .into_iter()
         .filter(|f| out.join(f).exists())
         .collect();
     if !resume {
         if !present.is_empty() {
-            return Err(format!(
-                "{}: a run is already there ({}); pass --resume to continue it or choose another \
-                 --out",
-                out.display(),
-                present.join(", ")
-            ));
+            return Err(RunError::RunExists {
+                out: out.to_path_buf(),
+                present,
+            });
         }
         return Ok(());
     }
@@ -35,10 +30,9 @@ pub(crate) fn check_run_folder(out: &Path, resume: bool) -> Result<(), String> {
         return Ok(());
     }
     if present.is_empty() {
-        return Err(format!(
-            "--resume: {} holds no run to resume (no {LATEST}); drop --resume to start one",
-            out.display()
-        ));
+        return Err(RunError::NothingToResume {
+            out: out.to_path_buf(),
+        });
     }
     let log = out.join(METRICS);
     let rows = if log.exists() {
@@ -51,13 +45,11 @@ pub(crate) fn check_run_folder(out: &Path, resume: bool) -> Result<(), String> {
     } else {
         String::new()
     };
-    Err(format!(
-        "--resume: {} has {}{rows} but no {LATEST}, which holds the optimiser state and where \
-         training stood; nothing was changed. Restore {LATEST}, or start a new run in another \
-         --out",
-        out.display(),
-        present.join(" and ")
-    ))
+    Err(RunError::NoLatest {
+        out: out.to_path_buf(),
+        present,
+        log: rows,
+    })
 }
 
 /// Removes temporary files that a killed or failed write left in the run folder
@@ -75,11 +67,9 @@ pub(crate) fn remove_stale_temporaries(out: &Path) {
 }
 
 /// Dotted keys whose values differ between the config a run was started with and `now`.
-pub fn changed_settings(old: &TrainConfig, now: &TrainConfig) -> Result<Vec<String>, String> {
-    let parse = |c: &TrainConfig| -> Result<toml::Table, String> {
-        c.to_toml()
-            .parse::<toml::Table>()
-            .map_err(|e| e.to_string())
+pub fn changed_settings(old: &TrainConfig, now: &TrainConfig) -> Result<Vec<String>, RunError> {
+    let parse = |c: &TrainConfig| -> Result<toml::Table, RunError> {
+        Ok(c.to_toml().parse::<toml::Table>()?)
     };
     let mut out = Vec::new();
     diff_tables("", &parse(old)?, &parse(now)?, &mut out);

@@ -2,6 +2,7 @@
 
 use std::path::Path;
 
+use morefusion_data::DataError;
 use morefusion_data::bop::Bop;
 use morefusion_data::frame::{ClutteredYcb, Frame, SplitName, YcbVideo};
 use morefusion_data::models::ModelSet;
@@ -22,7 +23,9 @@ pub enum FrameSource {
 /// The frames of one split, readable one by one.
 #[derive(Debug, Clone)]
 pub struct FrameList {
+    /// The opened dataset.
     pub source: FrameSource,
+    /// The split the frames are of (`All` for YCB-Video and BOP, whose splits are chosen on opening).
     pub split: SplitName,
     /// `(scene id, image id)` per frame, as BOP numbers them (YCB-Video: sequence and frame).
     pub ids: Vec<(u32, u32)>,
@@ -30,21 +33,23 @@ pub struct FrameList {
 
 /// Opens `dataset` as `format` and selects `split` (train / val / all for generated data, an
 /// image-set name for YCB-Video, a split folder for BOP). A dataset without frames in the split is an error.
-pub fn open_split(format: DatasetFormat, dataset: &Path, split: &str) -> Result<FrameList, String> {
+pub fn open_split(
+    format: DatasetFormat,
+    dataset: &Path,
+    split: &str,
+) -> Result<FrameList, DataError> {
     let list = match format {
         DatasetFormat::ClutteredYcb => {
             if !dataset.join("dataset.json").exists() {
-                return Err(format!(
+                return Err(DataError::invalid(format!(
                     "{}: not a generated Cluttered-YCB dataset (no dataset.json; make one with \
                      `morefusion generate`)",
                     dataset.display()
-                ));
+                )));
             }
-            let ds = ClutteredYcb::open(dataset).map_err(|e| e.to_string())?;
-            let split_name: SplitName = split
-                .parse()
-                .map_err(|e: morefusion_data::DataError| e.to_string())?;
-            let ids = ds.frames(split_name).map_err(|e| e.to_string())?;
+            let ds = ClutteredYcb::open(dataset)?;
+            let split_name: SplitName = split.parse()?;
+            let ids = ds.frames(split_name)?;
             FrameList {
                 source: FrameSource::Cluttered(Box::new(ds)),
                 split: split_name,
@@ -52,8 +57,8 @@ pub fn open_split(format: DatasetFormat, dataset: &Path, split: &str) -> Result<
             }
         }
         DatasetFormat::YcbVideo => {
-            let ds = YcbVideo::open(dataset).map_err(|e| e.to_string())?;
-            let frames = ds.image_set(split).map_err(|e| e.to_string())?;
+            let ds = YcbVideo::open(dataset)?;
+            let frames = ds.image_set(split)?;
             let ids = frames
                 .iter()
                 .map(|id| {
@@ -70,7 +75,7 @@ pub fn open_split(format: DatasetFormat, dataset: &Path, split: &str) -> Result<
             }
         }
         DatasetFormat::Bop => {
-            let ds = Bop::open(dataset, split).map_err(|e| e.to_string())?;
+            let ds = Bop::open(dataset, split)?;
             let ids = ds.frames().to_vec();
             FrameList {
                 source: FrameSource::Bop(Box::new(ds), ids.clone()),
@@ -94,19 +99,21 @@ pub fn open_split(format: DatasetFormat, dataset: &Path, split: &str) -> Result<
                 }
             ),
         };
-        return Err(format!(
+        return Err(DataError::invalid(format!(
             "{}: the `{split}` split has no frames: {why}",
             dataset.display()
-        ));
+        )));
     }
     Ok(list)
 }
 
 impl FrameList {
+    /// Number of frames.
     pub fn len(&self) -> usize {
         self.ids.len()
     }
 
+    /// Whether the list has no frames.
     pub fn is_empty(&self) -> bool {
         self.ids.is_empty()
     }
@@ -158,18 +165,16 @@ impl FrameList {
     }
 
     /// Reads frame `i` of the list.
-    pub fn read(&self, i: usize, models: &ModelSet) -> Result<Frame, String> {
+    pub fn read(&self, i: usize, models: &ModelSet) -> Result<Frame, DataError> {
         match &self.source {
             FrameSource::Cluttered(ds) => {
                 let (s, f) = self.ids[i];
-                ds.read_frame(s, f).map_err(|e| e.to_string())
+                ds.read_frame(s, f)
             }
-            FrameSource::YcbVideo(ds, frames) => ds
-                .read_frame(&frames[i], Some(models))
-                .map_err(|e| e.to_string()),
+            FrameSource::YcbVideo(ds, frames) => ds.read_frame(&frames[i], Some(models)),
             FrameSource::Bop(ds, ids) => {
                 let (s, im) = ids[i];
-                ds.read_frame(s, im).map_err(|e| e.to_string())
+                ds.read_frame(s, im)
             }
         }
     }

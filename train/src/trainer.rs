@@ -16,8 +16,10 @@ use std::time::Instant;
 use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::tensor::Device;
 use indicatif::{ProgressBar, ProgressStyle};
+use morefusion_data::DataError;
 use morefusion_data::models::ModelSet;
 use morefusion_inputs::grids::OccupancyCase;
+use morefusion_model::ModelError;
 use morefusion_model::input::FlatSample;
 use morefusion_model::loss::Warmup;
 use morefusion_model::network::PoseNet;
@@ -30,6 +32,8 @@ use crate::checkpoint::{Header, NetworkFile};
 use crate::config::TrainConfig;
 use crate::data::{DatasetConfig, DrawMode, SampleDataset};
 use crate::data_parallel::{ShardRun, step_gradients};
+use crate::error::RunError;
+pub use crate::error::TrainError;
 pub use crate::run_folder::{BEST, CONFIG, LATEST, METRICS, changed_settings};
 use crate::run_folder::{check_run_folder, remove_stale_temporaries};
 pub use crate::run_log::{LogRow, read_log};
@@ -45,12 +49,15 @@ const DROPOUT_STREAM: u64 = 0xD50F_0A7E_11C3_5EED;
 /// How to run a training job.
 #[derive(Debug, Clone)]
 pub struct TrainOptions {
+    /// The run folder (`latest.mfpose`, `best.mfpose`, `metrics.jsonl`, `config.toml`).
     pub out: PathBuf,
+    /// Continue the run in `out` from `latest.mfpose` (refused where there is none).
     pub resume: bool,
     /// Base (non-autodiff) devices; training runs on their autodiff wrappers, the batch split
     /// over them (see [`crate::data_parallel`]). The first also validates and holds the weights
     /// and the optimiser.
     pub devices: Vec<Device>,
+    /// Show a progress bar (and print validation lines above it).
     pub progress: bool,
     /// Stop after this many iterations of this invocation (tests; a stand-in for a kill).
     pub stop_after: Option<usize>,
@@ -58,37 +65,48 @@ pub struct TrainOptions {
     /// printed); without it such a resume is refused.
     pub allow_changed_settings: bool,
     /// Set (by a SIGINT / SIGTERM handler) to stop after the current iteration: the state is
-    /// checkpointed to `latest.mfpose` and [`train`] returns [`INTERRUPTED`] in its error.
+    /// checkpointed to `latest.mfpose` and [`train`] returns [`TrainError::Interrupted`].
     pub stop: Option<Arc<AtomicBool>>,
 }
-
-/// Start of the error [`train`] returns after a requested stop (the checkpoint is written).
-pub const INTERRUPTED: &str = "interrupted";
 
 /// What a training run did.
 #[derive(Debug, Clone)]
 pub struct TrainSummary {
+    /// Iteration this invocation started at (0, or the checkpoint's on resume).
     pub start_iteration: usize,
+    /// Iteration it stopped at.
     pub end_iteration: usize,
+    /// Iterations of the whole run.
     pub total_iterations: usize,
+    /// Iterations per epoch (training items / batch, rounded up).
     pub iterations_per_epoch: usize,
+    /// Loss of the last step (`None` if no step ran).
     pub last_loss: Option<f64>,
+    /// Loss of this invocation's first step.
     pub first_loss: Option<f64>,
+    /// Best validation ADD(-S) AUC (in [0, 1]) and its iteration.
     pub best_auc: Option<(f64, usize)>,
+    /// Training samples per second over this invocation.
     pub samples_per_s: f64,
+    /// Wall time of this invocation, seconds.
     pub seconds: f64,
 }
 
 /// Fixed schedule numbers derived from the config and the dataset size.
 #[derive(Debug, Clone, Copy)]
 pub struct Schedule {
+    /// Training items / batch, rounded up.
     pub iterations_per_epoch: usize,
+    /// Iterations of the run (`iterations`, or `epochs` x iterations per epoch).
     pub total: usize,
+    /// Iterations of the ADD-loss warm-up before ADD-S is used for symmetric classes (eq. 3).
     pub warmup: usize,
+    /// Validate (and maybe keep `best`) every this many iterations.
     pub val_every: usize,
 }
 
 impl Schedule {
+    /// The schedule of `cfg` for a training set of `instances` items.
     pub fn new(cfg: &TrainConfig, instances: usize) -> Self {
         let t = &cfg.train;
         let ipe = instances.div_ceil(t.batch).max(1);
@@ -126,10 +144,9 @@ fn adam() -> ModuleOptimizer {
 }
 
 /// Trains according to `cfg` into `opts.out`.
-pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, String> {
+pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, TrainError> {
     cfg.validate()?;
-    let models =
-        Arc::new(ModelSet::from_option(cfg.data.models.as_deref()).map_err(|e| e.to_string())?);
+    let models = Arc::new(ModelSet::from_option(cfg.data.models.as_deref())?);
     let val_list = open_split(cfg.data.format, &cfg.data.dataset, &cfg.data.val_split)?;
     let sample = cfg.sample_config();
     let ds_cfg = DatasetConfig {
@@ -151,8 +168,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
             eprintln!("  {line}");
         }
     }
-    let case =
-        OccupancyCase::from_eval_name(&cfg.train.val_occupancy).map_err(|e| e.to_string())?;
+    let case = OccupancyCase::from_eval_name(&cfg.train.val_occupancy)?;
     let val_ds = SampleDataset::new(
         val_list.source,
         val_list.split,
@@ -166,12 +182,9 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
         },
         DrawMode::Eval { case },
     )
-    .map_err(|e| {
-        format!(
-            "{} ({}): {e}",
-            cfg.data.dataset.display(),
-            cfg.data.val_split
-        )
+    .map_err(|error| TrainError::Source {
+        what: format!("{} ({})", cfg.data.dataset.display(), cfg.data.val_split),
+        error,
     })?;
     let val_idx = val_subset(val_ds.len(), cfg.train.val_instances);
     let sched = Schedule::new(cfg, train_ds.len());
@@ -180,37 +193,30 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
     };
 
     if cfg.train.batch > train_ds.len() {
-        return Err(format!(
-            "train.batch = {} but the training split ({} of {}) has {} instances: lower the batch \
-             or use a larger dataset",
-            cfg.train.batch,
-            cfg.data.train_split,
-            cfg.data.dataset.display(),
-            train_ds.len()
-        ));
+        return Err(TrainError::BatchTooLarge {
+            batch: cfg.train.batch,
+            split: cfg.data.train_split.clone(),
+            dataset: cfg.data.dataset.clone(),
+            instances: train_ds.len(),
+        });
     }
 
     // Run folder.
     let latest = opts.out.join(LATEST);
     let log_path = opts.out.join(METRICS);
     check_run_folder(&opts.out, opts.resume)?;
-    std::fs::create_dir_all(&opts.out).map_err(|e| format!("{}: {e}", opts.out.display()))?;
+    std::fs::create_dir_all(&opts.out).map_err(RunError::io(&opts.out))?;
     remove_stale_temporaries(&opts.out);
-    let device = opts
-        .devices
-        .first()
-        .cloned()
-        .ok_or_else(|| "no training device given".to_string())?;
+    let device = opts.devices.first().cloned().ok_or(TrainError::NoDevice)?;
     if opts.devices.len() > cfg.train.batch {
-        return Err(format!(
-            "{} devices for batch {}: every device needs at least one sample of the batch",
-            opts.devices.len(),
-            cfg.train.batch
-        ));
+        return Err(TrainError::TooManyDevices {
+            devices: opts.devices.len(),
+            batch: cfg.train.batch,
+        });
     }
     let ad = device.clone().autodiff();
     let train_devices: Vec<Device> = opts.devices.iter().map(|d| d.clone().autodiff()).collect();
-    let fresh = || -> Result<PoseNet, String> {
+    let fresh = || -> Result<PoseNet, ModelError> {
         // Seeded initialisation: the same config gives the same initial weights.
         ad.seed(cfg.train.seed);
         let mut net = cfg.network.init(&ad);
@@ -221,20 +227,13 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
     };
     let (mut net, mut optim, start, mut best) = if opts.resume {
         let file = NetworkFile::read(&latest)?;
-        let saved = serde_json::to_string(&file.header.network).map_err(|e| e.to_string())?;
-        let now = serde_json::to_string(&cfg.network).map_err(|e| e.to_string())?;
+        let saved = serde_json::to_string(&file.header.network).map_err(TrainError::Json)?;
+        let now = serde_json::to_string(&cfg.network).map_err(TrainError::Json)?;
         if saved != now {
-            return Err(format!(
-                "{}: the checkpoint's network differs from the config's [network]",
-                latest.display()
-            ));
+            return Err(TrainError::NetworkDiffers { checkpoint: latest });
         }
         let Some(record) = file.optimizer_record()? else {
-            return Err(format!(
-                "{}: has no optimiser state (an exported model or a best-only file), so training \
-                 cannot continue exactly; restore the run's own latest.mfpose or start a new run",
-                latest.display()
-            ));
+            return Err(TrainError::NoOptimiserState { checkpoint: latest });
         };
         let changed = match &file.header.config {
             Some(old) => changed_settings(old, cfg)?,
@@ -242,15 +241,11 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
         };
         if !changed.is_empty() {
             if !opts.allow_changed_settings {
-                return Err(format!(
-                    "{}: --resume with other settings than the run was started with: {}; \
-                     resume with the run's own config ({}), start a new run in another --out, \
-                     or pass --allow-changed-settings (the best checkpoint is then chosen over \
-                     validations that may differ)",
-                    latest.display(),
-                    changed.join(", "),
-                    opts.out.join(CONFIG).display()
-                ));
+                return Err(TrainError::ChangedSettings {
+                    checkpoint: latest,
+                    changed,
+                    config: opts.out.join(CONFIG),
+                });
             }
             eprintln!(
                 "resuming with changed settings (--allow-changed-settings): {}",
@@ -263,7 +258,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
         (net, optim, file.header.iteration, file.header.best_auc)
     } else {
         if log_path.exists() {
-            std::fs::remove_file(&log_path).map_err(|e| format!("{}: {e}", log_path.display()))?;
+            std::fs::remove_file(&log_path).map_err(RunError::io(&log_path))?;
         }
         (fresh()?, adam(), 0, None)
     };
@@ -286,8 +281,17 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
         Some(n) => (start + n).min(sched.total),
         None => sched.total,
     };
-    // Prefetch: one thread builds the next batches (items in parallel) while the network runs.
-    let (tx, rx) = sync_channel::<(usize, Result<Vec<FlatSample>, String>)>(2);
+    // Prefetch: one thread builds the next batches (items in parallel on `workers` threads of
+    // their own) while the network runs.
+    let (tx, rx) = sync_channel::<(usize, Result<Vec<FlatSample>, DataError>)>(2);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(cfg.train.workers)
+        .thread_name(|i| format!("morefusion-data-{i}"))
+        .build()
+        .map_err(|e| TrainError::DataPool {
+            workers: cfg.train.workers,
+            message: e.to_string(),
+        })?;
     let producer = {
         let ds = train_ds.clone();
         let (seed, batch, ipe) = (cfg.train.seed, cfg.train.batch, sched.iterations_per_epoch);
@@ -295,10 +299,8 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
             for it in start..end {
                 ds.set_epoch((it / ipe) as u64);
                 let idx = batch_indices(seed, ds.len(), batch, ipe, it);
-                let items: Result<Vec<FlatSample>, String> = idx
-                    .par_iter()
-                    .map(|&i| ds.item(i).map_err(|e| e.to_string()))
-                    .collect();
+                let items: Result<Vec<FlatSample>, DataError> =
+                    pool.install(|| idx.par_iter().map(|&i| ds.item(i)).collect());
                 if tx.send((it, items)).is_err() {
                     return;
                 }
@@ -351,20 +353,15 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
             } else {
                 ShardRun::Parallel
             },
-        )?;
+        )
+        .map_err(TrainError::Step)?;
         let (loss_value, add) = (step.loss, step.add);
         if !loss_value.is_finite() {
-            return Err(format!(
-                "iteration {it}: the loss is {loss_value}; stopping ({})",
-                if latest.exists() {
-                    format!(
-                        "{} is intact: lower train.lr and --resume, or start again",
-                        latest.display()
-                    )
-                } else {
-                    "no checkpoint was written yet: lower train.lr and start again".to_string()
-                }
-            ));
+            return Err(TrainError::Diverged {
+                iteration: it,
+                loss: loss_value,
+                latest: latest.exists().then(|| latest.clone()),
+            });
         }
         let lr = lr_schedule.lr(it);
         net = optim.step(lr, net, step.grads);
@@ -398,7 +395,8 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
                 cfg.data.crop,
                 sample.grid_dim,
                 &device,
-            )?;
+            )
+            .map_err(TrainError::Step)?;
             rows.push(LogRow::Val {
                 iteration: it,
                 epoch: it as f64 / sched.iterations_per_epoch as f64,
@@ -439,11 +437,11 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Str
     let _ = producer.join();
     bar.finish_and_clear();
     if interrupted {
-        return Err(format!(
-            "{INTERRUPTED} after iteration {it} of {}: {} holds it; continue with --resume",
-            sched.total,
-            latest.display()
-        ));
+        return Err(TrainError::Interrupted {
+            iteration: it,
+            total: sched.total,
+            latest,
+        });
     }
     let seconds = t0.elapsed().as_secs_f64();
     Ok(TrainSummary {

@@ -19,13 +19,16 @@ use morefusion_model::input::FlatSample;
 
 use crate::config::{DatasetFormat, DrawPolicy, TrainConfig};
 use crate::data::{DatasetConfig, DrawMode, SampleDataset};
+use crate::error::TrainError;
 use crate::source::open_split;
 
 /// One source of the training set.
 pub struct Part {
     /// What it is, for messages: `dataset (split[, every n-th image])`.
     pub name: String,
+    /// Its samples.
     pub dataset: SampleDataset,
+    /// How an epoch draws from it.
     pub draw: DrawPolicy,
     /// Items per epoch: the instance count (`all`) or the draws (`with_replacement`).
     pub items: usize,
@@ -46,7 +49,7 @@ impl TrainingSet {
     pub fn new(
         parts: Vec<(String, SampleDataset, DrawPolicy, Option<usize>)>,
         seed: u64,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, TrainError> {
         let mut out: Vec<Part> = Vec::new();
         for (name, dataset, draw, items) in parts {
             let items = match draw {
@@ -65,7 +68,7 @@ impl TrainingSet {
             });
         }
         if out.is_empty() {
-            return Err("the training set has no parts".into());
+            return Err(TrainError::NoParts);
         }
         let mut offsets = Vec::with_capacity(out.len());
         let mut total = 0;
@@ -87,7 +90,7 @@ impl TrainingSet {
         cfg: &TrainConfig,
         models: &Arc<ModelSet>,
         mode: &DrawMode,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, TrainError> {
         let ds_cfg = |sample| DatasetConfig {
             sample,
             model_points: cfg.data.model_points,
@@ -103,21 +106,24 @@ impl TrainingSet {
             ds_cfg(cfg.sample_config()),
             mode.clone(),
         )
-        .map_err(|e| format!("{name}: {e}"))?;
+        .map_err(|error| TrainError::Source {
+            what: name.clone(),
+            error,
+        })?;
         parts.push((name, ds, DrawPolicy::All, None));
         for (i, x) in cfg.data.extra.iter().enumerate() {
             let what = format!("[[data.extra]] {} ({})", i + 1, x.dataset.display());
             let format = match x.format {
                 Some(f) => f,
-                None => DatasetFormat::detect(&x.dataset).ok_or_else(|| {
-                    format!(
-                        "{what}: not a dataset folder of a known layout (no dataset.json, no \
-                         data/ with image_sets/, no BOP split folder); set `format`"
-                    )
-                })?,
+                None => DatasetFormat::detect(&x.dataset)
+                    .ok_or_else(|| TrainError::UnknownLayout { what: what.clone() })?,
+            };
+            let source = |error| TrainError::Source {
+                what: what.clone(),
+                error,
             };
             let list = open_split(format, &x.dataset, &x.split)
-                .map_err(|e| format!("{what}: {e}"))?
+                .map_err(source)?
                 .image_stride(x.frame_stride);
             let name = format!(
                 "{} ({}{})",
@@ -131,7 +137,7 @@ impl TrainingSet {
             );
             let sample = cfg.sample_config_for(format, x.min_points, x.min_in_box);
             let ds = SampleDataset::from_list(list, models.clone(), ds_cfg(sample), mode.clone())
-                .map_err(|e| format!("{what}: {e}"))?;
+                .map_err(source)?;
             parts.push((name, ds, x.draw, x.items));
         }
         Self::new(parts, cfg.train.seed)
@@ -142,10 +148,12 @@ impl TrainingSet {
         self.offsets.last().copied().unwrap_or(0) + self.parts.last().map_or(0, |p| p.items)
     }
 
+    /// Whether an epoch has no items.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
 
+    /// The sources, main split first.
     pub fn parts(&self) -> &[Part] {
         &self.parts
     }

@@ -25,9 +25,13 @@ pub fn val_subset(len: usize, n: usize) -> Vec<usize> {
 /// Validation result: class-mean AUCs of ADD(-S) and ADD-S.
 #[derive(Debug, Clone, Copy)]
 pub struct ValResult {
+    /// Class-mean ADD(-S) AUC in [0, 1].
     pub auc: f64,
+    /// Class-mean ADD-S AUC in [0, 1].
     pub auc_add_s: f64,
+    /// Instances validated.
     pub instances: usize,
+    /// Of them, instances without a pose.
     pub missed: usize,
 }
 

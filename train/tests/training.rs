@@ -12,7 +12,9 @@ use morefusion_train::checkpoint::NetworkFile;
 use morefusion_train::config::TrainConfig;
 use morefusion_train::evaluate::{evaluate, table};
 use morefusion_train::source::open_split;
-use morefusion_train::trainer::{LATEST, LogRow, METRICS, TrainOptions, read_log, train};
+use morefusion_train::trainer::{
+    LATEST, LogRow, METRICS, TrainError, TrainOptions, read_log, train,
+};
 
 fn dataset(dir: &Path) {
     let cfg = GeneratorConfig {
@@ -139,7 +141,9 @@ fn tiny_training_lowers_the_loss_and_resume_continues_exactly() {
     assert!(last < first, "loss did not fall: {first:.4} -> {last:.4}");
     // The last validation wrote `best`; the run refuses to be overwritten without --resume.
     assert!(run.join("best.mfpose").exists());
-    let e = train(&cfg, &opts(&run, false, None)).unwrap_err();
+    let e = train(&cfg, &opts(&run, false, None))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("--resume"), "{e}");
 
     // Interrupted after 3 of 6 iterations, then resumed: same weights and Adam state as one
@@ -256,14 +260,14 @@ fn tiny_training_lowers_the_loss_and_resume_continues_exactly() {
     );
     let mut o = opts(&tmp.path().join("five"), false, None);
     o.devices = vec![Device::flex(); 5];
-    let e = train(&cfg, &o).unwrap_err();
+    let e = train(&cfg, &o).unwrap_err().to_string();
     assert!(e.contains("5 devices for batch 4"), "{e}");
 }
 
 /// What is wrong with a file's content, without the path `NetworkFile::read` adds.
 fn content(e: &NetworkFileError) -> &NetworkFileError {
     match e {
-        NetworkFileError::InFile { source, .. } => source,
+        NetworkFileError::InFile { inner, .. } => inner,
         other => other,
     }
 }
@@ -327,7 +331,8 @@ fn bad_checkpoints_and_datasets_are_clear_errors() {
         tmp.path(),
         "train",
     )
-    .unwrap_err();
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("dataset.json"), "{e}");
 }
 
@@ -500,7 +505,9 @@ fn runs_are_not_damaged_by_resume_mistakes() {
     let run = tmp.path().join("run");
 
     // --resume where there is no run.
-    let e = train(&cfg, &opts(&run, true, None)).unwrap_err();
+    let e = train(&cfg, &opts(&run, true, None))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("holds no run to resume"), "{e}");
     assert!(!run.join(LATEST).exists());
 
@@ -509,7 +516,19 @@ fn runs_are_not_damaged_by_resume_mistakes() {
     let mut o = opts(&run, false, None);
     o.stop = Some(stop);
     let e = train(&cfg, &o).unwrap_err();
-    assert!(e.starts_with(morefusion_train::trainer::INTERRUPTED), "{e}");
+    assert!(
+        matches!(
+            e,
+            TrainError::Interrupted {
+                iteration: 1,
+                total: 4,
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    let e = e.to_string();
+    assert!(e.starts_with("interrupted"), "{e}");
     assert!(e.contains("after iteration 1 of 4"), "{e}");
     assert_eq!(
         NetworkFile::read(&run.join(LATEST))
@@ -530,7 +549,9 @@ fn runs_are_not_damaged_by_resume_mistakes() {
     let mut longer = cfg.clone();
     longer.train.iterations = Some(5);
     longer.train.batch = 3;
-    let e = train(&longer, &opts(&run, true, None)).unwrap_err();
+    let e = train(&longer, &opts(&run, true, None))
+        .unwrap_err()
+        .to_string();
     assert!(
         e.contains("train.batch (4 -> 3)") && e.contains("train.iterations (4 -> 5)"),
         "{e}"
@@ -545,13 +566,17 @@ fn runs_are_not_damaged_by_resume_mistakes() {
     std::fs::remove_file(run.join(LATEST)).unwrap();
     let best = std::fs::read(run.join("best.mfpose")).unwrap();
     let log = std::fs::read(run.join(METRICS)).unwrap();
-    let e = train(&longer, &opts(&run, true, None)).unwrap_err();
+    let e = train(&longer, &opts(&run, true, None))
+        .unwrap_err()
+        .to_string();
     assert!(
         e.contains("best.mfpose and metrics.jsonl") && e.contains("no latest.mfpose"),
         "{e}"
     );
     assert!(e.contains("up to iteration 5"), "{e}");
-    let e = train(&longer, &opts(&run, false, None)).unwrap_err();
+    let e = train(&longer, &opts(&run, false, None))
+        .unwrap_err()
+        .to_string();
     assert!(
         e.contains("a run is already there (best.mfpose, metrics.jsonl)"),
         "{e}"
@@ -562,6 +587,8 @@ fn runs_are_not_damaged_by_resume_mistakes() {
     // A latest.mfpose without optimiser state (e.g. best.mfpose copied over it): refused.
     std::fs::copy(run.join("best.mfpose"), run.join(LATEST)).unwrap();
     let e = train(&longer, &opts(&run, true, None)).unwrap_err();
+    assert!(matches!(e, TrainError::NoOptimiserState { .. }), "{e:?}");
+    let e = e.to_string();
     assert!(e.contains("no optimiser state"), "{e}");
     assert_eq!(std::fs::read(run.join(METRICS)).unwrap(), log);
 
@@ -570,11 +597,18 @@ fn runs_are_not_damaged_by_resume_mistakes() {
     big.train.batch = 10_000;
     let e = train(&big, &opts(&tmp.path().join("big"), false, None)).unwrap_err();
     assert!(
+        matches!(e, TrainError::BatchTooLarge { batch: 10_000, .. }),
+        "{e:?}"
+    );
+    let e = e.to_string();
+    assert!(
         e.contains("train.batch = 10000") && e.contains("instances"),
         "{e}"
     );
     let mut zero = cfg.clone();
     zero.train.iterations = Some(0);
-    let e = train(&zero, &opts(&tmp.path().join("zero"), false, None)).unwrap_err();
+    let e = train(&zero, &opts(&tmp.path().join("zero"), false, None))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("iterations = 0"), "{e}");
 }
