@@ -245,9 +245,10 @@ pub struct ScheduleConfig {
     /// Freeze every batch norm of the 2D branch (the authors, with ImageNet weights).
     #[serde(default)]
     pub freeze_batch_norm: bool,
-    /// Threads of the data-loading pool that builds the next batches' samples while the
-    /// network runs (a pool of its own, so sample building does not queue behind the backend's
-    /// work on the global rayon pool). The data are the same for any number.
+    /// Not used, kept so that configs and checkpoints that name it still parse: the next
+    /// batches' samples are built on the rayon pool the backend shares. A pool of `workers`
+    /// threads of their own was measured slower on 2 cores (`cpu_small`, 12 iterations: 38-42 s
+    /// with 2 or 1 threads against 35-36 s shared).
     #[serde(default = "default_workers")]
     pub workers: usize,
 }
@@ -504,11 +505,6 @@ impl TrainConfig {
                 )));
             }
         }
-        if t.workers == 0 {
-            return Err(ConfigError::value(
-                "[train] workers = 0: expected 1 or more data-loading threads",
-            ));
-        }
         if t.checkpoint_every == 0 {
             return Err(ConfigError::value(
                 "[train] checkpoint_every must be positive",
@@ -687,10 +683,6 @@ iterations = 3
         .unwrap_err()
         .to_string();
         assert!(e.contains("lr_decay"), "{e}");
-        let e = TrainConfig::from_toml(&BASE.replace("batch = 2", "batch = 2\nworkers = 0"), "x")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("[train] workers = 0"), "{e}");
     }
 
     #[test]

@@ -337,14 +337,6 @@ pub enum TrainError {
         /// The checkpoint that holds it.
         latest: PathBuf,
     },
-    /// The data-loading threads could not be started.
-    #[error("[train] workers = {workers}: cannot start the data-loading threads: {message}")]
-    DataPool {
-        /// Threads asked for.
-        workers: usize,
-        /// What rayon said.
-        message: String,
-    },
     /// A training or validation step failed; the message says where.
     #[error("{0}")]
     Step(String),

@@ -281,17 +281,9 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
         Some(n) => (start + n).min(sched.total),
         None => sched.total,
     };
-    // Prefetch: one thread builds the next batches (items in parallel on `workers` threads of
-    // their own) while the network runs.
+    // Prefetch: one thread builds the next batches (items in parallel on the rayon pool the
+    // backend shares; see `[train] workers`) while the network runs.
     let (tx, rx) = sync_channel::<(usize, Result<Vec<FlatSample>, DataError>)>(2);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(cfg.train.workers)
-        .thread_name(|i| format!("morefusion-data-{i}"))
-        .build()
-        .map_err(|e| TrainError::DataPool {
-            workers: cfg.train.workers,
-            message: e.to_string(),
-        })?;
     let producer = {
         let ds = train_ds.clone();
         let (seed, batch, ipe) = (cfg.train.seed, cfg.train.batch, sched.iterations_per_epoch);
@@ -300,7 +292,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
                 ds.set_epoch((it / ipe) as u64);
                 let idx = batch_indices(seed, ds.len(), batch, ipe, it);
                 let items: Result<Vec<FlatSample>, DataError> =
-                    pool.install(|| idx.par_iter().map(|&i| ds.item(i)).collect());
+                    idx.par_iter().map(|&i| ds.item(i)).collect();
                 if tx.send((it, items)).is_err() {
                     return;
                 }
