@@ -138,6 +138,17 @@ pub enum NetworkFileError {
     Data(#[from] DataError),
 }
 
+impl NetworkFileError {
+    /// What is wrong with the file's content, without the [`NetworkFileError::InFile`] layer
+    /// that names the file.
+    pub fn content(&self) -> &NetworkFileError {
+        match self {
+            Self::InFile { inner, .. } => inner.content(),
+            other => other,
+        }
+    }
+}
+
 /// The message, for the callers that report errors as text.
 impl From<NetworkFileError> for String {
     fn from(e: NetworkFileError) -> Self {

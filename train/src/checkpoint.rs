@@ -26,11 +26,7 @@ impl TrainingRecord for TrainConfig {
     }
 }
 
-/// Writes `bytes` to `path` atomically ([`morefusion_data::atomic::write_atomic`]); the error
-/// names the file.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), morefusion_data::DataError> {
-    morefusion_data::atomic::write_atomic(path, bytes)
-}
+pub use morefusion_data::atomic::write_atomic;
 
 #[cfg(test)]
 mod tests {

@@ -101,8 +101,5 @@ pub(crate) fn truncate_log(path: &Path, iteration: usize) -> Result<(), RunError
             keep.push('\n');
         }
     }
-    Ok(morefusion_data::atomic::write_atomic(
-        path,
-        keep.as_bytes(),
-    )?)
+    Ok(crate::checkpoint::write_atomic(path, keep.as_bytes())?)
 }

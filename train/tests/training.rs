@@ -264,14 +264,6 @@ fn tiny_training_lowers_the_loss_and_resume_continues_exactly() {
     assert!(e.contains("5 devices for batch 4"), "{e}");
 }
 
-/// What is wrong with a file's content, without the path `NetworkFile::read` adds.
-fn content(e: &NetworkFileError) -> &NetworkFileError {
-    match e {
-        NetworkFileError::InFile { inner, .. } => inner,
-        other => other,
-    }
-}
-
 #[test]
 fn bad_checkpoints_and_datasets_are_clear_errors() {
     let tmp = tempfile::tempdir().unwrap();
@@ -287,7 +279,7 @@ fn bad_checkpoints_and_datasets_are_clear_errors() {
     let junk = tmp.path().join("junk.mfpose");
     std::fs::write(&junk, b"hello world, not a model").unwrap();
     let e = NetworkFile::read(&junk).err().unwrap();
-    assert!(matches!(content(&e), NetworkFileError::WrongMagic), "{e:?}");
+    assert!(matches!(e.content(), NetworkFileError::WrongMagic), "{e:?}");
     let e = e.to_string();
     assert!(e.contains("magic") && e.contains("junk.mfpose"), "{e}");
 
@@ -307,7 +299,7 @@ fn bad_checkpoints_and_datasets_are_clear_errors() {
     let e = NetworkFile::read(&cut).err().unwrap();
     assert!(
         matches!(
-            content(&e),
+            e.content(),
             NetworkFileError::TruncatedSection { .. } | NetworkFileError::TruncatedBefore { .. }
         ),
         "{e:?}"
@@ -391,7 +383,7 @@ fn damaged_network_files_are_refused() {
     std::fs::write(&flipped, &b).unwrap();
     let e = NetworkFile::read(&flipped).err().unwrap();
     assert!(
-        matches!(content(&e), NetworkFileError::ChecksumMismatch { .. }),
+        matches!(e.content(), NetworkFileError::ChecksumMismatch { .. }),
         "{e:?}"
     );
     let e = e.to_string();
@@ -407,7 +399,7 @@ fn damaged_network_files_are_refused() {
     let e = NetworkFile::read(&flipped).err().unwrap();
     assert!(
         matches!(
-            content(&e),
+            e.content(),
             NetworkFileError::TrailingBytes {
                 count: 5,
                 checksummed: true
@@ -425,7 +417,7 @@ fn damaged_network_files_are_refused() {
     let old = tmp.path().join("old.mfpose");
     std::fs::write(&old, &v1).unwrap();
     let e = NetworkFile::read(&old).err().unwrap();
-    assert!(matches!(content(&e), NetworkFileError::OldFormat), "{e:?}");
+    assert!(matches!(e.content(), NetworkFileError::OldFormat), "{e:?}");
     let e = e.to_string();
     assert!(
         e.contains("format 1") && e.contains("morefusion export"),
@@ -443,7 +435,7 @@ fn damaged_network_files_are_refused() {
         .err()
         .unwrap();
     assert!(
-        matches!(content(&e), NetworkFileError::InvalidHeader(_)),
+        matches!(e.content(), NetworkFileError::InvalidHeader(_)),
         "{e:?}"
     );
     let e = e.to_string();
@@ -454,7 +446,7 @@ fn damaged_network_files_are_refused() {
         .err()
         .unwrap();
     assert!(
-        matches!(content(&e), NetworkFileError::InvalidHeader(_)),
+        matches!(e.content(), NetworkFileError::InvalidHeader(_)),
         "{e:?}"
     );
     let e = e.to_string();
@@ -467,7 +459,7 @@ fn damaged_network_files_are_refused() {
         .err()
         .unwrap();
     assert!(
-        matches!(content(&e), NetworkFileError::InvalidHeader(_)),
+        matches!(e.content(), NetworkFileError::InvalidHeader(_)),
         "{e:?}"
     );
     let e = e.to_string();
@@ -478,7 +470,7 @@ fn damaged_network_files_are_refused() {
         .err()
         .unwrap();
     assert!(
-        matches!(content(&e), NetworkFileError::DamagedHeader(_)),
+        matches!(e.content(), NetworkFileError::DamagedHeader(_)),
         "{e:?}"
     );
     assert!(e.to_string().contains("damaged header"), "{e}");
