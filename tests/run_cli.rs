@@ -57,8 +57,8 @@ fn run_skips_bad_frames_and_writes_its_outputs() {
     )
     .unwrap();
     assert!(spawned.is_array());
-    let ply = std::fs::read_to_string(tmp.path().join("out/reconstruction.ply")).unwrap();
-    assert!(ply.starts_with("ply\nformat ascii 1.0\n"));
+    let ply = std::fs::read(tmp.path().join("out/reconstruction.ply")).unwrap();
+    assert!(ply.starts_with(b"ply\nformat binary_little_endian 1.0\n"));
     assert_eq!(
         std::fs::read_dir(tmp.path().join("out/overlays"))
             .unwrap()

@@ -1,43 +1,122 @@
 //! Atomic file writes: every output a later step trusts (checkpoints, configs, logs, dataset
-//! metadata, evaluation outputs) is written to a temporary file, synced and renamed.
+//! metadata, evaluation outputs) is written to a temporary file, synced and renamed
+//! (`tempfile`'s `persist`).
 
 use std::io::Write;
 use std::path::Path;
 
 use crate::error::{DataError, Result};
 
-/// Whether `name` is a temporary file of [`write_atomic`] (`.<name>.tmp<pid>`).
+/// Random characters in a temporary file's name after `.tmp`.
+const TEMPORARY_RANDOM_CHARS: usize = 8;
+
+/// Whether `name` is a temporary file of [`write_atomic`]: `.<name>.tmp<random>`, `<random>`
+/// letters and digits (older versions wrote the process id there, also recognised).
 pub fn is_temporary_name(name: &str) -> bool {
     name.starts_with('.')
-        && name
-            .rsplit_once(".tmp")
-            .is_some_and(|(_, pid)| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
+        && name.rsplit_once(".tmp").is_some_and(|(_, tail)| {
+            !tail.is_empty() && tail.bytes().all(|b| b.is_ascii_alphanumeric())
+        })
 }
 
-/// Writes `bytes` to `path` through a temporary file in the same folder (`.<name>.tmp<pid>`),
+/// Writes `bytes` to `path` through a temporary file in the same folder
+/// (`.<name>.tmp<random>`, unique per write, so concurrent writes of one path never share it),
 /// synced to disk before the rename: a kill or a full disk leaves the old file or none, never
-/// part of one (a failed write removes its temporary file).
+/// part of one (a failed write removes its temporary file). The file gets the permissions a
+/// plain `File::create` gives (`0o666` less the umask), not `tempfile`'s private `0o600`.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty());
-    if let Some(d) = dir {
-        std::fs::create_dir_all(d).map_err(|e| DataError::io(d, e))?;
-    }
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
     let name = path
         .file_name()
         .ok_or_else(|| DataError::format(path, "not a file path"))?;
-    let tmp = path.with_file_name(format!(
-        ".{}.tmp{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
+    let prefix = format!(".{}.tmp", name.to_string_lossy());
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(&prefix).rand_bytes(TEMPORARY_RANDOM_CHARS);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        builder.permissions(std::fs::Permissions::from_mode(0o666));
+    }
+    let written = (|| {
+        // Dropped on an error before `persist`, the temporary file is removed.
+        let mut tmp = builder.tempfile_in(dir)?;
+        tmp.write_all(bytes)?;
+        tmp.as_file().sync_all()?;
+        tmp.persist(path).map_err(|e| e.error)?;
+        Ok(())
     })();
-    result.map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        DataError::io(path, e)
-    })
+    written.map_err(|e: std::io::Error| DataError::io(path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn writes_and_replaces_the_file_and_leaves_no_temporary() {
+        let tmp = tempfile::tempdir().unwrap();
+        let p = tmp.path().join("sub/latest.mfpose");
+        write_atomic(&p, b"first").unwrap();
+        write_atomic(&p, b"second").unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"second");
+        assert_eq!(names(&tmp.path().join("sub")), vec!["latest.mfpose"]);
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn the_file_has_the_permissions_of_a_plain_create() {
+        use std::os::unix::fs::PermissionsExt;
+        let tmp = tempfile::tempdir().unwrap();
+        let plain = tmp.path().join("plain");
+        std::fs::File::create(&plain).unwrap();
+        let atomic = tmp.path().join("atomic");
+        write_atomic(&atomic, b"x").unwrap();
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode(&atomic), mode(&plain));
+    }
+
+    #[test]
+    fn a_failed_write_names_the_path_and_leaves_no_temporary() {
+        let tmp = tempfile::tempdir().unwrap();
+        // A folder where the file should go: the rename fails.
+        let p = tmp.path().join("table.md");
+        std::fs::create_dir(&p).unwrap();
+        std::fs::write(p.join("inside"), b"keep").unwrap();
+        let err = write_atomic(&p, b"x").unwrap_err().to_string();
+        assert!(err.starts_with(&p.display().to_string()), "{err}");
+        assert_eq!(names(tmp.path()), vec!["table.md"]);
+        assert_eq!(std::fs::read(p.join("inside")).unwrap(), b"keep");
+    }
+
+    #[test]
+    fn temporary_names_are_told_from_outputs() {
+        let tmp = tempfile::tempdir().unwrap();
+        // A temporary file as write_atomic names it, kept from being renamed.
+        let kept = tempfile::Builder::new()
+            .prefix(".metrics.jsonl.tmp")
+            .rand_bytes(TEMPORARY_RANDOM_CHARS)
+            .tempfile_in(tmp.path())
+            .unwrap()
+            .into_temp_path();
+        let name = kept.file_name().unwrap().to_string_lossy().into_owned();
+        assert!(is_temporary_name(&name), "{name}");
+        // The process-id names of earlier versions.
+        assert!(is_temporary_name(".latest.mfpose.tmp4242"));
+        for output in ["latest.mfpose", ".hidden", ".x.tmp", ".x.tmp-1", "a.tmp12"] {
+            assert!(!is_temporary_name(output), "{output}");
+        }
+    }
 }

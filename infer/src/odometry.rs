@@ -98,7 +98,7 @@ impl Default for OdometryConfig {
 
 impl OdometryConfig {
     /// Checks the values a type cannot express; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidOdometrySettings> {
         let ok = self.model_voxel > 0.0
             && self.model_stride >= 1
             && !self.levels.is_empty()
@@ -113,11 +113,22 @@ impl OdometryConfig {
         if ok {
             Ok(())
         } else {
-            Err(format!(
-                "odometry settings {self:?}: expected positive sizes, strides >= 1, at least one level, normal angle in [0, 90], match fraction in [0, 1]"
-            ))
+            Err(InvalidOdometrySettings {
+                settings: format!("{self:?}"),
+            })
         }
     }
+}
+
+/// Odometry settings a type cannot refuse: a size or stride out of range, no level.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "odometry settings {settings}: expected positive sizes, strides >= 1, at least one level, \
+     normal angle in [0, 90], match fraction in [0, 1]"
+)]
+pub struct InvalidOdometrySettings {
+    /// The settings refused, as printed by `Debug`.
+    pub settings: String,
 }
 
 /// Why a frame could not be registered.
@@ -328,7 +339,7 @@ pub struct Odometry {
 
 impl Odometry {
     /// Odometry with an empty model (refused when `cfg` is not valid).
-    pub fn new(cfg: OdometryConfig) -> Result<Self, String> {
+    pub fn new(cfg: OdometryConfig) -> Result<Self, InvalidOdometrySettings> {
         cfg.validate()?;
         Ok(Self {
             model: SurfaceModel::new(cfg.model_voxel),
@@ -707,6 +718,7 @@ mod tests {
         assert!(
             Odometry::new(cfg)
                 .unwrap_err()
+                .to_string()
                 .contains("at least one level")
         );
     }

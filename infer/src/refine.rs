@@ -45,16 +45,18 @@ impl Method {
     }
 }
 
+/// A refinement method name that is none of [`Method::ALL`]'s.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("method `{0}`: expected none, icp, icc or icc+icp")]
+pub struct UnknownMethod(pub String);
+
 impl FromStr for Method {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        Ok(match s {
-            "none" => Self::None,
-            "icp" => Self::Icp,
-            "icc" => Self::Icc,
-            "icc+icp" => Self::IccIcp,
-            _ => return Err(format!("method `{s}`: expected none, icp, icc or icc+icp")),
-        })
+    type Err = UnknownMethod;
+    fn from_str(s: &str) -> Result<Self, UnknownMethod> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| UnknownMethod(s.to_string()))
     }
 }
 

@@ -17,7 +17,7 @@ use morefusion_data::models::ModelSet;
 use nalgebra::Point3;
 use serde_json::json;
 
-use crate::odometry::{Odometry, OdometryConfig, TrajectoryErrors};
+use crate::odometry::{Odometry, OdometryConfig, OdometryError, TrajectoryErrors};
 use crate::pipeline::{FrameReport, Pipeline, STAGES};
 
 /// Where the camera poses come from.
@@ -46,7 +46,18 @@ pub struct FrameStep {
     /// warnings), processed or not.
     pub notes: Vec<String>,
     /// The processed frame, or why it was skipped (odometry lost, no camera pose).
-    pub outcome: Result<Box<Processed>, String>,
+    pub outcome: Result<Box<Processed>, FrameSkipped>,
+}
+
+/// Why a frame of a sequence was skipped: it has no camera pose.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FrameSkipped {
+    /// The dataset gives no camera pose for the frame and odometry was not asked for.
+    #[error("no camera pose; use --poses odometry")]
+    NoCameraPose,
+    /// RGB-D odometry could not register the frame.
+    #[error(transparent)]
+    TrackingLost(OdometryError),
 }
 
 /// Odometry statistics of a run that tracked the camera.
@@ -151,7 +162,7 @@ impl<'a> SequenceRun<'a> {
         f: usize,
         frame: &Frame,
         notes: &mut Vec<String>,
-    ) -> Result<Pose, String> {
+    ) -> Result<Pose, FrameSkipped> {
         if self.poses == CameraPoses::Auto {
             self.poses = if frame.cam_to_world.is_some() {
                 CameraPoses::Dataset
@@ -168,12 +179,10 @@ impl<'a> SequenceRun<'a> {
             self.odometry_seconds += t.elapsed().as_secs_f64();
             return tracked.map(|t| t.cam_to_world).map_err(|e| {
                 self.odometry_lost += 1;
-                e.to_string()
+                FrameSkipped::TrackingLost(e)
             });
         }
-        frame
-            .cam_to_world
-            .ok_or_else(|| "no camera pose; use --poses odometry".to_string())
+        frame.cam_to_world.ok_or(FrameSkipped::NoCameraPose)
     }
 
     /// Processes frame `f` (its index in the sequence).
@@ -188,7 +197,7 @@ impl<'a> SequenceRun<'a> {
         f: usize,
         frame: &Frame,
         notes: &mut Vec<String>,
-    ) -> Result<Box<Processed>, String> {
+    ) -> Result<Box<Processed>, FrameSkipped> {
         let cam_to_world = self.camera_pose(f, frame, notes)?;
         self.trajectory.push((f, cam_to_world, frame.cam_to_world));
         // The truth in the world frame: the dataset's camera pose where known (so odometry

@@ -93,7 +93,13 @@ fn refinement_lowers_the_error_of_perturbed_poses() {
     assert!(mean[1] < 0.6 * mean[0], "ICP did not help: {mean:?}");
     assert!(mean[3] < 0.6 * mean[0], "ICC+ICP did not help: {mean:?}");
     assert!("icc+icp".parse::<Method>().is_ok());
-    assert!("icx".parse::<Method>().unwrap_err().contains("icx"));
+    assert!(
+        "icx"
+            .parse::<Method>()
+            .unwrap_err()
+            .to_string()
+            .contains("icx")
+    );
 }
 
 /// Class-level hypotheses (a BOP results CSV has no instance ids) go to the instance of their

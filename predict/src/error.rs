@@ -155,3 +155,32 @@ impl From<NetworkFileError> for String {
         e.to_string()
     }
 }
+
+/// Why the network gave no pose for an instance (`Predictor`): the instance yields no network
+/// input, or the network could not be run on it.
+#[derive(Debug, thiserror::Error)]
+pub enum PredictError {
+    /// The instance yields no sample (too few valid points, too small in the image...); the
+    /// reason as the sampler states it.
+    #[error("{0}")]
+    NoSample(String),
+    /// The class of the instance has no object model among those given.
+    #[error("class {0} has no object model (not among the models given)")]
+    UnknownClass(u32),
+    /// Extracting the sample or its occupancy input failed.
+    #[error(transparent)]
+    Input(#[from] DataError),
+    /// Batching the inputs onto the device failed.
+    #[error(transparent)]
+    Model(#[from] morefusion_model::ModelError),
+    /// The network returned fewer poses than it was given inputs.
+    #[error("the network returned no pose")]
+    NoOutput,
+}
+
+/// The message, for the callers that report errors as text.
+impl From<PredictError> for String {
+    fn from(e: PredictError) -> Self {
+        e.to_string()
+    }
+}

@@ -5,7 +5,7 @@
 pub mod error;
 pub mod network_file;
 
-pub use error::NetworkFileError;
+pub use error::{NetworkFileError, PredictError};
 
 use std::sync::Arc;
 
@@ -105,12 +105,11 @@ impl Predictor {
         cloud: &morefusion_data::geometry::OrganizedCloud,
         k: usize,
         observed: Option<&(dyn Fn(&GridFrame) -> ObservedGrids + Sync)>,
-    ) -> Result<FlatSample, String> {
-        let extracted = extract_sample(frame, cloud, k, &self.models, &self.sample, Mode::Eval)
-            .map_err(|e| e.to_string())?;
+    ) -> Result<FlatSample, PredictError> {
+        let extracted = extract_sample(frame, cloud, k, &self.models, &self.sample, Mode::Eval)?;
         let mut sample = match extracted {
             Extracted::Sample(s) => s,
-            Extracted::Skipped(reason) => return Err(reason),
+            Extracted::Skipped(reason) => return Err(PredictError::NoSample(reason)),
         };
         if let Some(f) = observed {
             sample.observed = f(&sample.grid);
@@ -122,8 +121,7 @@ impl Predictor {
         };
         // Evaluation cases draw nothing at random; the stream only satisfies the signature.
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let occ = occupancy_input(&sample.observed, sample.full.as_ref(), case, &mut rng)
-            .map_err(|e| e.to_string())?;
+        let occ = occupancy_input(&sample.observed, sample.full.as_ref(), case, &mut rng)?;
         let symmetric = self
             .models
             .get(sample.class_id)
@@ -148,16 +146,13 @@ impl Predictor {
                 if inst.class_id > 0 && !known {
                     outcomes.push(Outcome::Skipped {
                         instance_id: inst.id,
-                        reason: format!(
-                            "class {} has no object model (not among the models given)",
-                            inst.class_id
-                        ),
+                        reason: PredictError::UnknownClass(inst.class_id).to_string(),
                     });
                 }
                 inst.class_id > 0 && known
             })
             .collect();
-        let inputs: Vec<(usize, Result<FlatSample, String>)> = targets
+        let inputs: Vec<(usize, Result<FlatSample, PredictError>)> = targets
             .par_iter()
             .map(|&k| (k, self.input(frame, &cloud, k, None)))
             .collect();
@@ -166,9 +161,9 @@ impl Predictor {
             let inst = &frame.instances[k];
             match r {
                 Ok(s) => ready.push((inst.id, inst.class_id, s)),
-                Err(reason) => outcomes.push(Outcome::Skipped {
+                Err(e) => outcomes.push(Outcome::Skipped {
                     instance_id: inst.id,
-                    reason,
+                    reason: e.to_string(),
                 }),
             }
         }
@@ -185,7 +180,8 @@ impl Predictor {
                         }));
                     }
                 }
-                Err(reason) => {
+                Err(e) => {
+                    let reason = e.to_string();
                     for (id, _, _) in chunk {
                         outcomes.push(Outcome::Skipped {
                             instance_id: *id,
@@ -210,15 +206,15 @@ impl Predictor {
         cloud: &morefusion_data::geometry::OrganizedCloud,
         k: usize,
         observed: &(dyn Fn(&GridFrame) -> ObservedGrids + Sync),
-    ) -> Result<(Pose, f32), String> {
+    ) -> Result<(Pose, f32), PredictError> {
         let item = self.input(frame, cloud, k, Some(observed))?;
         self.run(std::slice::from_ref(&item))?
             .pop()
-            .ok_or_else(|| "no output".to_string())
+            .ok_or(PredictError::NoOutput)
     }
 
     /// Best-point poses of stacked items.
-    pub fn run(&self, items: &[FlatSample]) -> Result<Vec<(Pose, f32)>, String> {
+    pub fn run(&self, items: &[FlatSample]) -> Result<Vec<(Pose, f32)>, PredictError> {
         let batch = PoseBatch::stack(items, self.sample.crop, self.sample.grid_dim, &self.device)?;
         Ok(best_poses(&self.net, &batch))
     }

@@ -86,7 +86,7 @@ impl OccupancyArg {
     }
 }
 
-/// `--method`: the refinement of `refine`.
+/// `refine --method` and `run --refine`: the refinement of the hypotheses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum MethodArg {
     /// The poses as given.

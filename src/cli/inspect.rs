@@ -72,47 +72,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         None => ModelSet::load_folder(&a.dir.join("models")).ok(),
     };
     let list = open_split(format, &a.dir, split).map_err(|e| anyhow!(e))?;
-    let in_scene: Vec<usize> = (0..list.len())
-        .filter(|&i| list.ids[i].0 == a.scene)
-        .collect();
-    if in_scene.is_empty() {
-        let mut scenes: Vec<u32> = list.ids.iter().map(|x| x.0).collect();
-        scenes.dedup();
-        anyhow::bail!(
-            "{} ({split}): no scene {} (scenes: {})",
-            a.dir.display(),
-            a.scene,
-            scenes
-                .iter()
-                .map(u32::to_string)
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
-    }
-    let images: Vec<u32> = in_scene.iter().map(|&i| list.ids[i].1).collect();
-    let chosen: Vec<usize> = if a.frames.is_empty() {
-        let mut c = vec![0, in_scene.len() / 2, in_scene.len() - 1];
-        c.dedup();
-        c.into_iter().map(|k| in_scene[k]).collect()
-    } else {
-        a.frames
-            .iter()
-            .map(|f| {
-                images
-                    .iter()
-                    .position(|im| im == f)
-                    .map(|k| in_scene[k])
-                    .ok_or_else(|| {
-                        anyhow!(
-                            "--frames {f}: scene {} of {split} has images {}..={}",
-                            a.scene,
-                            images.first().copied().unwrap_or(0),
-                            images.last().copied().unwrap_or(0)
-                        )
-                    })
-            })
-            .collect::<anyhow::Result<_>>()?
-    };
+    let what = format!("{} ({split})", a.dir.display());
+    let chosen = list
+        .scene_frames(a.scene, &a.frames, &what)
+        .map_err(|e| anyhow!(e))?;
     // Only YCB-Video's reader uses the models (visibility); the others take any set.
     let procedural = models.is_none().then(ModelSet::procedural);
     let frames = chosen

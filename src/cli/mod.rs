@@ -12,6 +12,7 @@ mod inspect_sample;
 mod models;
 mod plot;
 mod predict;
+mod predict_frame;
 mod refine;
 mod refine_eval;
 mod run;

@@ -2,7 +2,7 @@
 //! BOP dataset): fused map, per-frame poses, spawned CAD models, a reconstruction PLY, overlays
 //! and timings.
 
-use super::choices::DeviceArg;
+use super::choices::{DeviceArg, MethodArg};
 use super::run_outputs::{write_frame, write_summary};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -35,9 +35,9 @@ pub struct Args {
     /// Rotation of the stand-in estimator's perturbation, degrees.
     #[arg(long, default_value_t = 10.0)]
     simulate_rotation: f64,
-    /// none, icp, icc or icc+icp.
-    #[arg(long, default_value = "icc+icp")]
-    refine: String,
+    /// The refinement of the hypotheses: none, icp, icc or icc+icp.
+    #[arg(long, value_enum, default_value_t = MethodArg::IccIcp)]
+    refine: MethodArg,
     /// Models folder ("procedural"; default: the model's, else the dataset's (BOP:
     /// `<root>/models`), else procedural).
     #[arg(long)]
@@ -82,10 +82,7 @@ impl From<PoseMode> for CameraPoses {
 pub fn run(a: Args) -> anyhow::Result<()> {
     super::non_negative("--simulate-translation", a.simulate_translation)?;
     super::non_negative("--simulate-rotation", a.simulate_rotation)?;
-    let method: Method = a
-        .refine
-        .parse()
-        .map_err(|e: String| anyhow!("--refine: {e}"))?;
+    let method = Method::from(a.refine);
     let seq = a
         .sequence
         .canonicalize()

@@ -75,7 +75,7 @@ pub(super) fn write_summary(
         .collect();
     write_atomic(
         &out.join("reconstruction.ply"),
-        reconstruction_ply(models, &spawned, &s.background).as_bytes(),
+        &reconstruction_ply(models, &spawned, &s.background),
     )
     .map_err(|e| anyhow!(e))?;
     write_atomic(

@@ -144,29 +144,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         },
     )
     .map_err(|e| anyhow!(e))?;
-    println!(
-        "done: iterations {}..{} of {} ({} per epoch) in {:.0} s, {:.1} samples/s",
-        s.start_iteration,
-        s.end_iteration,
-        s.total_iterations,
-        s.iterations_per_epoch,
-        s.seconds,
-        s.samples_per_s
-    );
-    if let (Some(a), Some(b)) = (s.first_loss, s.last_loss) {
-        println!("loss: first {a:.4}, last {b:.4}");
-    }
-    if let Some((auc, it)) = s.best_auc {
-        println!(
-            "best validation ADD(-S) AUC {:.2} at iteration {it} -> {}",
-            auc * 100.0,
-            out.join(morefusion_train::trainer::BEST).display()
-        );
-    }
-    println!(
-        "checkpoint: {}; metrics: {}",
-        out.join(morefusion_train::trainer::LATEST).display(),
-        out.join(morefusion_train::trainer::METRICS).display()
-    );
+    print!("{}", s.report(&out));
     Ok(())
 }

@@ -23,6 +23,7 @@ use morefusion_model::input::{FlatSample, PoseBatch};
 use morefusion_model::loss::{CONFIDENCE_LAMBDA, pose_loss};
 use morefusion_model::network::PoseNet;
 
+use crate::error::TrainError;
 use crate::validation::batch_add;
 
 /// Loss and gradients of one training step.
@@ -72,20 +73,17 @@ pub fn step_gradients(
     devices: &[Device],
     dropout_seed: u64,
     run: ShardRun,
-) -> Result<StepGradients, String> {
-    let main = devices
-        .first()
-        .ok_or_else(|| "no training device".to_string())?;
+) -> Result<StepGradients, TrainError> {
+    let main = devices.first().ok_or(TrainError::NoDevice)?;
     if items.len() < devices.len() {
-        return Err(format!(
-            "batch {} is smaller than the {} devices; every device needs at least one sample",
-            items.len(),
-            devices.len()
-        ));
+        return Err(TrainError::TooManyDevices {
+            devices: devices.len(),
+            batch: items.len(),
+        });
     }
     let total = items.len() as f64;
     // Each shard's loss, ADD and gradients weighted by its share of the batch.
-    let shard = |k: usize, range: std::ops::Range<usize>| -> Result<StepGradients, String> {
+    let shard = |k: usize, range: std::ops::Range<usize>| -> Result<StepGradients, TrainError> {
         let device = &devices[k];
         let local = if k == 0 {
             net.clone()
@@ -112,7 +110,7 @@ pub fn step_gradients(
         })
     };
     let ranges = shard_ranges(items.len(), devices.len());
-    let results: Vec<Result<StepGradients, String>> = match run {
+    let results: Vec<Result<StepGradients, TrainError>> = match run {
         ShardRun::Sequential => ranges
             .into_iter()
             .enumerate()
@@ -129,9 +127,10 @@ pub fn step_gradients(
                 .collect();
             handles
                 .into_iter()
-                .map(|h| {
+                .enumerate()
+                .map(|(k, h)| {
                     h.join()
-                        .unwrap_or_else(|_| Err("a device's training thread panicked".into()))
+                        .unwrap_or(Err(TrainError::DeviceThreadPanicked { device: k }))
                 })
                 .collect()
         }),
@@ -316,7 +315,16 @@ mod tests {
         let err = step_gradients(&net, &items, 64, 32, false, &devices, 0, ShardRun::Parallel)
             .err()
             .unwrap();
-        assert!(err.contains("smaller than the 2 devices"), "{err}");
+        assert!(
+            matches!(
+                err,
+                TrainError::TooManyDevices {
+                    devices: 2,
+                    batch: 1
+                }
+            ),
+            "{err}"
+        );
     }
 
     /// `--devices 2` on two wgpu devices (in CI: two devices of Mesa's software Vulkan adapter,

@@ -337,9 +337,12 @@ pub enum TrainError {
         /// The checkpoint that holds it.
         latest: PathBuf,
     },
-    /// A training or validation step failed; the message says where.
-    #[error("{0}")]
-    Step(String),
+    /// The training thread of one device of a data-parallel step panicked.
+    #[error("the training thread of device {device} panicked")]
+    DeviceThreadPanicked {
+        /// The device's index among the training devices.
+        device: usize,
+    },
     /// A value could not be written as JSON.
     #[error("{0}")]
     Json(serde_json::Error),

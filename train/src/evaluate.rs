@@ -7,6 +7,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
+use morefusion_data::DataError;
 use morefusion_data::error_table::{ErrorTable, GroupSummary, class_mean, median};
 use morefusion_data::geometry::Pose;
 use morefusion_data::metrics::{AUC_MAX_THRESHOLD, PoseErrors, accuracy_curve, vocap_auc};
@@ -74,7 +75,7 @@ pub fn evaluate(
     classes: &[u32],
     max_frames: Option<usize>,
     progress: bool,
-) -> Result<Vec<InstanceResult>, String> {
+) -> Result<Vec<InstanceResult>, DataError> {
     let models = predictor.models();
     let n = max_frames.unwrap_or(usize::MAX).min(list.len());
     let bar = if progress {
@@ -111,7 +112,7 @@ pub fn evaluate(
             if visibility == 0.0 {
                 continue;
             }
-            let model = models.require(inst.class_id).map_err(|e| e.to_string())?;
+            let model = models.require(inst.class_id)?;
             let (prediction, confidence, errors) = match o {
                 Outcome::Predicted(p) => (
                     Some(p.pose),
@@ -418,8 +419,8 @@ pub fn write_outputs(
     models: &ModelSet,
     all: &Table,
     occluded: &Table,
-) -> Result<(), String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+) -> Result<(), DataError> {
+    std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
     // Everything is written into a scratch folder inside `dir` first and moved into place only
     // once all of it is written: a full disk or a failure midway leaves `dir` as it was (no
     // folder that looks finished with half of the outputs), and the scratch folder is removed.
@@ -428,7 +429,7 @@ pub fn write_outputs(
     let moved = written.and_then(|names| {
         for name in names {
             std::fs::rename(scratch.join(name), dir.join(name))
-                .map_err(|e| format!("{}: cannot write: {e}", dir.join(name).display()))?;
+                .map_err(|e| DataError::io(dir.join(name), e))?;
         }
         Ok(())
     });
@@ -443,8 +444,8 @@ fn write_all(
     models: &ModelSet,
     all: &Table,
     occluded: &Table,
-) -> Result<Vec<&'static str>, String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+) -> Result<Vec<&'static str>, DataError> {
+    std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
     write_atomic(&dir.join("results.json"), to_json(&results).as_bytes())?;
     write_atomic(
         &dir.join("table.md"),
@@ -468,13 +469,10 @@ fn write_all(
         "ADD(-S) accuracy vs threshold",
         &[("all", errs(false)), ("visibility < 0.3", errs(true))],
     );
-    plot.render(720, 480)
-        .save_png(&dir.join("auc.png"))
-        .map_err(|e| e.to_string())?;
+    plot.render(720, 480).save_png(&dir.join("auc.png"))?;
     rotation_histogram_plot(results, models)
         .render(720, 520)
-        .save_png(&dir.join("rotation_error.png"))
-        .map_err(|e| e.to_string())?;
+        .save_png(&dir.join("rotation_error.png"))?;
     Ok(vec![
         "results.json",
         "table.md",

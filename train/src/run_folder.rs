@@ -53,7 +53,7 @@ pub(crate) fn check_run_folder(out: &Path, resume: bool) -> Result<(), RunError>
 }
 
 /// Removes temporary files that a killed or failed write left in the run folder
-/// (`.<name>.tmp<pid>`, see [`crate::checkpoint::write_atomic`]).
+/// (`.<name>.tmp<random>`, see [`crate::checkpoint::write_atomic`]).
 pub(crate) fn remove_stale_temporaries(out: &Path) {
     let Ok(entries) = std::fs::read_dir(out) else {
         return;

@@ -113,6 +113,24 @@ impl FrameList {
         self.ids.len()
     }
 
+    /// The position in the list of frame `(scene, image)`, or an error that names the frame,
+    /// the list (`what`, e.g. `dataset (split)`), its size and its first frame.
+    pub fn position(&self, key: (u32, u32), what: &str) -> Result<usize, DataError> {
+        frame_position(&self.ids, key, what)
+    }
+
+    /// The positions in the list of scene `scene`'s frames with image ids `images` (none
+    /// given: the first, middle and last frame of the scene), or an error that names the scene
+    /// or image the list (`what`) does not have and what it has.
+    pub fn scene_frames(
+        &self,
+        scene: u32,
+        images: &[u32],
+        what: &str,
+    ) -> Result<Vec<usize>, DataError> {
+        scene_frames(&self.ids, scene, images, what)
+    }
+
     /// Whether the list has no frames.
     pub fn is_empty(&self) -> bool {
         self.ids.is_empty()
@@ -177,5 +195,104 @@ impl FrameList {
                 ds.read_frame(s, im)
             }
         }
+    }
+}
+
+/// [`FrameList::position`] over the list's ids.
+fn frame_position(ids: &[(u32, u32)], key: (u32, u32), what: &str) -> Result<usize, DataError> {
+    ids.iter().position(|&x| x == key).ok_or_else(|| {
+        DataError::invalid(format!(
+            "frame {}/{}: no such frame in {what} ({} frames{})",
+            key.0,
+            key.1,
+            ids.len(),
+            ids.first()
+                .map(|(s, i)| format!(", the first {s}/{i}"))
+                .unwrap_or_default()
+        ))
+    })
+}
+
+/// [`FrameList::scene_frames`] over the list's ids.
+fn scene_frames(
+    ids: &[(u32, u32)],
+    scene: u32,
+    images: &[u32],
+    what: &str,
+) -> Result<Vec<usize>, DataError> {
+    let in_scene: Vec<usize> = (0..ids.len()).filter(|&i| ids[i].0 == scene).collect();
+    if in_scene.is_empty() {
+        let mut scenes: Vec<u32> = ids.iter().map(|x| x.0).collect();
+        scenes.dedup();
+        let scenes: Vec<String> = scenes.iter().map(u32::to_string).collect();
+        return Err(DataError::invalid(format!(
+            "{what}: no scene {scene} (scenes: {})",
+            scenes.join(", ")
+        )));
+    }
+    if images.is_empty() {
+        let mut chosen = vec![0, in_scene.len() / 2, in_scene.len() - 1];
+        chosen.dedup();
+        return Ok(chosen.into_iter().map(|k| in_scene[k]).collect());
+    }
+    images
+        .iter()
+        .map(|&image| {
+            in_scene
+                .iter()
+                .copied()
+                .find(|&i| ids[i].1 == image)
+                .ok_or_else(|| {
+                    DataError::invalid(format!(
+                        "image {image}: scene {scene} of {what} has images {}..={}",
+                        ids[in_scene[0]].1,
+                        ids[in_scene[in_scene.len() - 1]].1
+                    ))
+                })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Scene 3 with images 0..=4, scene 8 with images 10 and 11.
+    fn ids() -> Vec<(u32, u32)> {
+        let mut ids: Vec<(u32, u32)> = (0..5).map(|i| (3, i)).collect();
+        ids.extend([(8, 10), (8, 11)]);
+        ids
+    }
+
+    #[test]
+    fn a_frame_is_found_by_scene_and_image() {
+        assert_eq!(frame_position(&ids(), (8, 11), "d (val)").unwrap(), 6);
+        let err = frame_position(&ids(), (8, 12), "d (val)")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            err,
+            "frame 8/12: no such frame in d (val) (7 frames, the first 3/0)"
+        );
+    }
+
+    #[test]
+    fn scene_frames_default_to_first_middle_and_last() {
+        assert_eq!(scene_frames(&ids(), 3, &[], "d").unwrap(), vec![0, 2, 4]);
+        // Two frames: the middle is the last, given once.
+        assert_eq!(scene_frames(&ids(), 8, &[], "d").unwrap(), vec![5, 6]);
+        assert_eq!(scene_frames(&ids(), 3, &[4, 1], "d").unwrap(), vec![4, 1]);
+    }
+
+    #[test]
+    fn missing_scenes_and_images_are_named() {
+        let err = scene_frames(&ids(), 7, &[], "d (test)")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(err, "d (test): no scene 7 (scenes: 3, 8)");
+        let err = scene_frames(&ids(), 8, &[12], "d (test)")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(err, "image 12: scene 8 of d (test) has images 10..=11");
     }
 }

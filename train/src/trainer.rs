@@ -92,6 +92,38 @@ pub struct TrainSummary {
     pub seconds: f64,
 }
 
+impl TrainSummary {
+    /// What `morefusion train` prints at the end: the iterations and speed, the first and last
+    /// loss, the best validation ADD(-S) AUC and the run's files in `out`.
+    pub fn report(&self, out: &std::path::Path) -> String {
+        let mut lines = vec![format!(
+            "done: iterations {}..{} of {} ({} per epoch) in {:.0} s, {:.1} samples/s",
+            self.start_iteration,
+            self.end_iteration,
+            self.total_iterations,
+            self.iterations_per_epoch,
+            self.seconds,
+            self.samples_per_s
+        )];
+        if let (Some(a), Some(b)) = (self.first_loss, self.last_loss) {
+            lines.push(format!("loss: first {a:.4}, last {b:.4}"));
+        }
+        if let Some((auc, it)) = self.best_auc {
+            lines.push(format!(
+                "best validation ADD(-S) AUC {:.2} at iteration {it} -> {}",
+                auc * 100.0,
+                out.join(BEST).display()
+            ));
+        }
+        lines.push(format!(
+            "checkpoint: {}; metrics: {}",
+            out.join(LATEST).display(),
+            out.join(METRICS).display()
+        ));
+        lines.join("\n") + "\n"
+    }
+}
+
 /// Fixed schedule numbers derived from the config and the dataset size.
 #[derive(Debug, Clone, Copy)]
 pub struct Schedule {
@@ -345,8 +377,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
             } else {
                 ShardRun::Parallel
             },
-        )
-        .map_err(TrainError::Step)?;
+        )?;
         let (loss_value, add) = (step.loss, step.add);
         if !loss_value.is_finite() {
             return Err(TrainError::Diverged {
@@ -387,8 +418,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
                 cfg.data.crop,
                 sample.grid_dim,
                 &device,
-            )
-            .map_err(TrainError::Step)?;
+            )?;
             rows.push(LogRow::Val {
                 iteration: it,
                 epoch: it as f64 / sched.iterations_per_epoch as f64,
@@ -453,4 +483,41 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
 /// output is not a terminal).
 pub fn println_above(bar: &indicatif::ProgressBar, line: String) {
     bar.suspend(|| eprintln!("{line}"));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_summary_report_names_losses_best_auc_and_files() {
+        let s = TrainSummary {
+            start_iteration: 100,
+            end_iteration: 400,
+            total_iterations: 400,
+            iterations_per_epoch: 358,
+            last_loss: Some(0.04321),
+            first_loss: Some(0.1),
+            best_auc: Some((0.5312, 300)),
+            samples_per_s: 4.96,
+            seconds: 967.6,
+        };
+        assert_eq!(
+            s.report(std::path::Path::new("runs/a")),
+            "done: iterations 100..400 of 400 (358 per epoch) in 968 s, 5.0 samples/s\n\
+             loss: first 0.1000, last 0.0432\n\
+             best validation ADD(-S) AUC 53.12 at iteration 300 -> runs/a/best.mfpose\n\
+             checkpoint: runs/a/latest.mfpose; metrics: runs/a/metrics.jsonl\n"
+        );
+        let none_run = TrainSummary {
+            last_loss: None,
+            first_loss: None,
+            best_auc: None,
+            ..s
+        };
+        assert_eq!(
+            none_run.report(std::path::Path::new("r")).lines().count(),
+            2
+        );
+    }
 }

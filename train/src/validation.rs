@@ -13,6 +13,7 @@ use morefusion_predict::{best_poses, output_poses, pose_from_wxyz};
 use rayon::prelude::*;
 
 use crate::data::SampleDataset;
+use crate::error::TrainError;
 
 /// Evenly spaced fixed validation subset of `n` of `len` items (all when `n` is 0 or larger).
 pub fn val_subset(len: usize, n: usize) -> Vec<usize> {
@@ -45,20 +46,19 @@ pub fn validate(
     crop: usize,
     grid: usize,
     device: &Device,
-) -> Result<ValResult, String> {
+) -> Result<ValResult, TrainError> {
     let net = net.valid();
     let mut errors = ErrorTable::new();
     let mut missed = 0;
     for chunk in indices.chunks(16) {
-        let items: Vec<(usize, Result<FlatSample, String>)> = chunk
-            .par_iter()
-            .map(|&i| (i, ds.item(i).map_err(|e| e.to_string())))
-            .collect();
+        // An item that yields no sample is a miss, whatever the reason.
+        let items: Vec<(usize, Option<FlatSample>)> =
+            chunk.par_iter().map(|&i| (i, ds.item(i).ok())).collect();
         let mut ok = Vec::new();
         for (i, r) in items {
             match r {
-                Ok(s) => ok.push(s),
-                Err(_) => {
+                Some(s) => ok.push(s),
+                None => {
                     missed += 1;
                     errors.push(ds.target_class(i), f64::NAN, None);
                 }
@@ -71,7 +71,7 @@ pub fn validate(
         let poses = best_poses(&net, &batch);
         for (s, (pose, _)) in ok.iter().zip(poses) {
             let class = s.class_id as u32;
-            let model = models.require(class).map_err(|e| e.to_string())?;
+            let model = models.require(class)?;
             let truth = pose_from_wxyz(s.quaternion.map(f64::from), s.translation.map(f64::from));
             let err = PoseErrors::compute(&model.points, &truth, &pose, model.class.symmetric);
             errors.push(class, f64::NAN, Some(err));
