@@ -26,6 +26,7 @@ pub mod scene;
 pub mod sdf;
 pub mod sequence;
 pub mod solid;
+pub mod stl;
 pub mod trajectory;
 pub mod ycb_video;
 

@@ -498,7 +498,7 @@ pub fn load_model(dir: &Path, class: ClassInfo) -> Result<ObjectModel> {
         .collect();
     stls.sort();
     for stl in &stls {
-        collision.push(read_stl(stl)?);
+        collision.push(crate::stl::read_stl(stl)?);
     }
     if collision.is_empty() {
         // No convex pieces: the hull of the whole mesh.
@@ -609,57 +609,6 @@ pub fn read_xyz(path: &Path) -> Result<Vec<Point3<f32>>> {
     }
     if pts.is_empty() {
         return Err(DataError::format(path, "no points"));
-    }
-    Ok(pts)
-}
-
-/// Reads the vertices of a binary or ASCII STL file.
-pub fn read_stl(path: &Path) -> Result<Vec<Point3<f32>>> {
-    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
-    let mut pts = Vec::new();
-    let binary_len = |n: usize| 84 + 50 * n;
-    let is_binary = bytes.len() >= 84 && {
-        let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as usize;
-        binary_len(n) == bytes.len()
-    };
-    if is_binary {
-        let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as usize;
-        for t in 0..n {
-            let base = 84 + 50 * t + 12;
-            for v in 0..3 {
-                let f = |k: usize| {
-                    let o = base + 12 * v + 4 * k;
-                    f32::from_le_bytes([bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]])
-                };
-                pts.push(Point3::new(f(0), f(1), f(2)));
-            }
-        }
-    } else {
-        let text = std::str::from_utf8(&bytes).map_err(|_| {
-            DataError::format(
-                path,
-                "neither a binary STL (size does not match its triangle count) nor ASCII STL",
-            )
-        })?;
-        for line in text.lines() {
-            let line = line.trim();
-            if let Some(rest) = line.strip_prefix("vertex") {
-                let v: Vec<f32> = rest
-                    .split_whitespace()
-                    .filter_map(|s| s.parse().ok())
-                    .collect();
-                if v.len() != 3 {
-                    return Err(DataError::format(path, format!("bad vertex line `{line}`")));
-                }
-                pts.push(Point3::new(v[0], v[1], v[2]));
-            }
-        }
-    }
-    if pts.len() < 4 || pts.iter().any(|p| !p.coords.iter().all(|v| v.is_finite())) {
-        return Err(DataError::format(
-            path,
-            "STL has fewer than 4 finite vertices: cannot form a convex piece",
-        ));
     }
     Ok(pts)
 }
