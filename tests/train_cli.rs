@@ -64,6 +64,10 @@ fn train_eval_export_predict_round_trip() {
         table.contains("rot. err. median (deg)") && table.contains("symmetry flips (%)"),
         "{table}"
     );
+    // The class mean and the summary pooled over instances, in each table that has instances.
+    let means = table.matches("| **mean** |").count();
+    assert!(means >= 1, "{table}");
+    assert_eq!(table.matches("| **pooled** |").count(), means, "{table}");
     let results: serde_json::Value =
         serde_json::from_slice(&std::fs::read(tmp.path().join("eval/results.json")).unwrap())
             .unwrap();
@@ -103,6 +107,8 @@ fn train_eval_export_predict_round_trip() {
         "train",
         "--every",
         "3",
+        "--translation",
+        "fit",
         "--out",
         &p("eval-train"),
     ]);
@@ -110,6 +116,10 @@ fn train_eval_export_predict_round_trip() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     // 5 training scenes x 2 frames: every third frame is 4 frames.
     assert!(stdout.contains("train, 4 frames"), "{stdout}");
+    assert!(
+        stdout.contains("occupancy observed, translation fit)"),
+        "{stdout}"
+    );
     let bop = std::fs::read_to_string(tmp.path().join("eval/bop.csv")).unwrap();
     assert!(bop.starts_with("scene_id,im_id,obj_id,score,R,t,time\n"));
     assert!(bop.lines().count() > 1);

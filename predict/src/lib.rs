@@ -55,6 +55,29 @@ pub enum Outcome {
     },
 }
 
+/// Where the translation of a fitted (coordinate-head, asymmetric) pose comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TranslationSource {
+    /// The network's own choice (`TRANSLATION_FROM_FIT` of MoreFusion / DenseFusion\*).
+    #[default]
+    Network,
+    /// The most confident point's translation (paper §3.2.3).
+    BestPoint,
+    /// The rigid fit's translation (points against predicted model coordinates).
+    Fit,
+}
+
+impl TranslationSource {
+    /// Applies the choice to a network output.
+    pub fn apply(self, out: &mut PoseOutput) {
+        match self {
+            Self::Network => {}
+            Self::BestPoint => out.translation_from_fit = false,
+            Self::Fit => out.translation_from_fit = true,
+        }
+    }
+}
+
 /// A network ready for inference with its sample settings.
 pub struct Predictor {
     net: PoseNet,
@@ -66,6 +89,8 @@ pub struct Predictor {
     models: Arc<ModelSet>,
     /// Instances per forward pass.
     pub max_batch: usize,
+    /// The translation of fitted poses (the network's choice by default).
+    pub translation: TranslationSource,
 }
 
 impl Predictor {
@@ -88,6 +113,7 @@ impl Predictor {
             case,
             models,
             max_batch: 16,
+            translation: TranslationSource::Network,
         }
     }
 
@@ -213,10 +239,12 @@ impl Predictor {
             .ok_or(PredictError::NoOutput)
     }
 
-    /// Best-point poses of stacked items.
+    /// Poses of stacked items ([`output_poses`], with [`Self::translation`]).
     pub fn run(&self, items: &[FlatSample]) -> Result<Vec<(Pose, f32)>, PredictError> {
         let batch = PoseBatch::stack(items, self.sample.crop, self.sample.grid_dim, &self.device)?;
-        Ok(best_poses(&self.net, &batch))
+        let mut out = self.net.forward(&batch);
+        self.translation.apply(&mut out);
+        Ok(output_poses(&out, &batch))
     }
 }
 
@@ -304,4 +332,35 @@ pub fn output_poses(out: &PoseOutput, batch: &PoseBatch) -> Vec<(Pose, f32)> {
 /// The pose of every sample of `batch` (see [`output_poses`]).
 pub fn best_poses(net: &PoseNet, batch: &PoseBatch) -> Vec<(Pose, f32)> {
     output_poses(&net.forward(batch), batch)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::Tensor;
+
+    /// `Network` keeps each network's choice; the other two set it whatever it was.
+    #[test]
+    fn translation_source_overrides_the_networks_choice_only_when_asked() {
+        let device = Device::flex();
+        let output = |from_fit| PoseOutput {
+            rotation: Tensor::<4>::zeros([1, 2, 3, 3], &device),
+            translation: Tensor::<3>::zeros([1, 2, 3], &device),
+            confidence: Tensor::<2>::zeros([1, 2], &device),
+            coordinates: None,
+            translation_from_fit: from_fit,
+        };
+        for network in [false, true] {
+            for (source, want) in [
+                (TranslationSource::Network, network),
+                (TranslationSource::BestPoint, false),
+                (TranslationSource::Fit, true),
+            ] {
+                let mut out = output(network);
+                source.apply(&mut out);
+                assert_eq!(out.translation_from_fit, want, "{source:?} on {network}");
+            }
+        }
+        assert_eq!(TranslationSource::default(), TranslationSource::Network);
+    }
 }

@@ -1,20 +1,21 @@
 //! `morefusion bench-network`: forward and training-step timings of a network preset on a
 //! synthetic batch, with peak memory.
 
-use super::choices::DeviceArg;
+use super::choices::{DeviceArg, PresetArg};
 use std::time::Instant;
 
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
+use morefusion_data::error_table::median;
 use morefusion_model::input::synthetic_batch;
 use morefusion_model::loss::{CONFIDENCE_LAMBDA, pose_loss};
 use morefusion_model::network::NetworkConfig;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// paper, paper-densefusion, small, small-densefusion or tiny.
-    #[arg(long, default_value = "small")]
-    preset: String,
+    /// The network preset (without --network or --config).
+    #[arg(long, value_enum, default_value_t = PresetArg::Small)]
+    preset: PresetArg,
     /// A network TOML (as in `configs/network-*.toml`) instead of a preset.
     #[arg(long)]
     network: Option<std::path::PathBuf>,
@@ -50,11 +51,6 @@ fn peak_rss_mib() -> Option<f64> {
     Some(kb / 1024.0)
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 pub fn run(mut a: Args) -> anyhow::Result<()> {
     let experiment = a
         .config
@@ -73,18 +69,9 @@ pub fn run(mut a: Args) -> anyhow::Result<()> {
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         NetworkConfig::from_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?
     } else {
-        match a.preset.as_str() {
-            "paper" => NetworkConfig::paper(),
-            "paper-densefusion" => NetworkConfig::paper_densefusion(),
-            "small" => NetworkConfig::small(),
-            "small-densefusion" => NetworkConfig::small_densefusion(),
-            "tiny" => NetworkConfig::tiny(),
-            other => anyhow::bail!(
-                "--preset {other}: expected paper, paper-densefusion, small, small-densefusion or tiny"
-            ),
-        }
+        a.preset.config()
     };
-    let paper = a.preset.starts_with("paper");
+    let paper = a.preset.is_paper();
     let crop = a.crop.unwrap_or(if paper { 256 } else { 128 });
     let points = a.points.unwrap_or(if paper { 1000 } else { 500 });
     let batch_size = a.batch.unwrap_or(16);
@@ -106,7 +93,7 @@ pub fn run(mut a: Args) -> anyhow::Result<()> {
             NetworkConfig::MoreFusion(_) => "MoreFusion",
             NetworkConfig::DenseFusion(_) => "DenseFusion*",
         },
-        a.preset,
+        a.preset.name(),
         net.num_params(),
         batch_size,
         device

@@ -3,9 +3,12 @@
 
 use clap::ValueEnum;
 use morefusion_infer::refine::Method;
+use morefusion_infer::sequence::CameraPoses;
 use morefusion_inputs::grids::OccupancyCase;
 use morefusion_model::device::DeviceChoice;
-use morefusion_train::config::DatasetFormat;
+use morefusion_model::network::NetworkConfig;
+use morefusion_predict::TranslationSource;
+use morefusion_train::config::{DatasetFormat, network_preset};
 
 /// `--device`: where Burn runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -111,6 +114,82 @@ impl From<MethodArg> for Method {
     }
 }
 
+/// `eval --translation`: the translation of a pose whose rotation is the coordinate fit's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TranslationArg {
+    /// The network's own choice (MoreFusion: the best point's; DenseFusion*: the fit's).
+    Network,
+    /// The most confident point's.
+    BestPoint,
+    /// The rigid fit's.
+    Fit,
+}
+
+impl From<TranslationArg> for TranslationSource {
+    fn from(t: TranslationArg) -> Self {
+        match t {
+            TranslationArg::Network => Self::Network,
+            TranslationArg::BestPoint => Self::BestPoint,
+            TranslationArg::Fit => Self::Fit,
+        }
+    }
+}
+
+/// `run --poses`: where the camera poses come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PoseMode {
+    /// The frames' camera poses (the robot-arm case).
+    Dataset,
+    /// Track the camera by RGB-D odometry.
+    Odometry,
+    /// The dataset's when the first frame has one, else odometry.
+    Auto,
+}
+
+impl From<PoseMode> for CameraPoses {
+    fn from(m: PoseMode) -> Self {
+        match m {
+            PoseMode::Dataset => Self::Dataset,
+            PoseMode::Odometry => Self::Odometry,
+            PoseMode::Auto => Self::Auto,
+        }
+    }
+}
+
+/// `bench-network --preset`: a network preset (as `[network] preset = "..."` names it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PresetArg {
+    /// The paper's MoreFusion.
+    Paper,
+    /// The paper's DenseFusion*.
+    PaperDensefusion,
+    /// The CPU-small MoreFusion.
+    Small,
+    /// The CPU-small DenseFusion*.
+    SmallDensefusion,
+    /// The test-size network.
+    Tiny,
+}
+
+impl PresetArg {
+    /// The command-line spelling (`paper-densefusion`).
+    pub fn name(self) -> String {
+        self.to_possible_value()
+            .map(|v| v.get_name().to_string())
+            .unwrap_or_default()
+    }
+
+    /// The network of the preset (the config parser's table of presets).
+    pub fn config(self) -> NetworkConfig {
+        network_preset(&self.name()).expect("every value is a preset of the config parser")
+    }
+
+    /// A paper-size preset (crop 256 and 1,000 points by default).
+    pub fn is_paper(self) -> bool {
+        matches!(self, Self::Paper | Self::PaperDensefusion)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -135,6 +214,9 @@ mod tests {
         }
         for o in OccupancyArg::value_variants() {
             assert_eq!(OccupancyCase::from_eval_name(&o.name()).unwrap(), o.case());
+        }
+        for p in PresetArg::value_variants() {
+            assert!(network_preset(&p.name()).is_ok(), "{p:?}");
         }
         for m in MethodArg::value_variants() {
             let name = m.to_possible_value().unwrap().get_name().to_string();

@@ -1,6 +1,6 @@
 //! `morefusion eval`: ADD / ADD-S / ADD(-S) AUC of a checkpoint or exported model on a split.
 
-use super::choices::{DeviceArg, FormatArg, OccupancyArg};
+use super::choices::{DeviceArg, FormatArg, OccupancyArg, TranslationArg};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -28,6 +28,10 @@ pub struct Args {
     /// Occupancy input: none, observed, target (oracle of the target's free space), target+bg.
     #[arg(long, value_enum, default_value_t = OccupancyArg::Observed)]
     occupancy: OccupancyArg,
+    /// Translation of the poses whose rotation is the coordinate fit's: network (its own
+    /// choice), best-point or fit. For comparing the two on one checkpoint.
+    #[arg(long, value_enum, default_value_t = TranslationArg::Network)]
+    translation: TranslationArg,
     /// Models folder ("procedural" for the embedded objects; default: as in training).
     #[arg(long)]
     models: Option<PathBuf>,
@@ -55,9 +59,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .parent()
             .unwrap_or(std::path::Path::new("."))
             .join(format!(
-                "eval-{}-{}",
+                "eval-{}-{}{}",
                 a.split,
-                a.occupancy.name().replace('+', "_")
+                a.occupancy.name().replace('+', "_"),
+                translation_suffix(a.translation, "-")
             ))
     });
     let file = NetworkFile::read(&a.checkpoint).map_err(|e| anyhow!(e))?;
@@ -86,7 +91,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     } else {
         a.classes.clone()
     };
-    let predictor = Predictor::new(&net, device, file.sample_config(), case, models.clone());
+    let mut predictor = Predictor::new(&net, device, file.sample_config(), case, models.clone());
+    predictor.translation = a.translation.into();
     let frames = a.max_frames.unwrap_or(usize::MAX).min(list.len());
     println!(
         "evaluating {} on {} ({}, {frames} frames, occupancy {})",
@@ -107,9 +113,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     let all = table(
         &format!(
-            "All instances ({} split, occupancy {})",
+            "All instances ({} split, occupancy {}{})",
             a.split,
-            a.occupancy.name()
+            a.occupancy.name(),
+            translation_suffix(a.translation, ", translation ")
         ),
         &results,
         &models,
@@ -133,4 +140,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         out.display()
     );
     Ok(())
+}
+
+/// `""` for the network's own translation, else `sep` and the option's value (`-fit`).
+fn translation_suffix(t: TranslationArg, sep: &str) -> String {
+    use clap::ValueEnum;
+    match t {
+        TranslationArg::Network => String::new(),
+        _ => t
+            .to_possible_value()
+            .map(|v| format!("{sep}{}", v.get_name()))
+            .unwrap_or_default(),
+    }
 }

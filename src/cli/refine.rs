@@ -6,14 +6,13 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::anyhow;
-use indicatif::ProgressBar;
 use morefusion_data::atomic::write_atomic;
 use morefusion_data::models::ModelSet;
 use morefusion_data::pose_list::{is_csv, read_pose_rows, rows_by_frame};
 use morefusion_infer::refine::{IccModels, Method, RefineConfig};
 use morefusion_infer::refine_poses::{RefinedRow, refine_rows, refined_csv, refined_json};
+use morefusion_train::progress::println_above;
 use morefusion_train::source::open_split;
-use morefusion_train::trainer::println_above;
 
 #[derive(Debug, clap::Args)]
 pub struct RefineArgs {
@@ -76,7 +75,7 @@ pub fn run_refine(a: RefineArgs) -> anyhow::Result<()> {
     let mut refined: Vec<Option<RefinedRow>> = vec![None; rows.len()];
     let mut unassigned = 0;
     let mut image_seconds: BTreeMap<usize, f64> = BTreeMap::new();
-    let bar = ProgressBar::new(frames.len() as u64);
+    let bar = morefusion_train::progress::bar(frames.len() as u64, "frames", true);
     for ((scene, image), members) in &frames {
         let k = *index.get(&(*scene, *image)).ok_or_else(|| {
             anyhow!(

@@ -6,19 +6,17 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::anyhow;
-use indicatif::{ProgressBar, ProgressStyle};
-use morefusion_data::atomic::write_atomic;
 use morefusion_infer::refine::{IccModels, RefineConfig};
 use morefusion_infer::refine_eval::{HypothesisSource, MethodComparison};
 use morefusion_inputs::grids::OccupancyCase;
 use morefusion_predict::network_file::ModelFile as NetworkFile;
 use morefusion_train::source::open_split;
-use morefusion_viz::plot::{LinePlot, PALETTE, Series};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 
 use super::refine::models_from;
+use super::refine_eval_outputs::write_outputs;
 
 #[derive(Debug, clap::Args)]
 pub struct RefineEvalArgs {
@@ -97,13 +95,7 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
     };
     let n = a.max_frames.unwrap_or(usize::MAX).min(list.len());
     let mut comparison = MethodComparison::new();
-    let bar = ProgressBar::new(n as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} frames ETA {eta}",
-        )
-        .expect("template"),
-    );
+    let bar = morefusion_train::progress::bar(n as u64, "frames", true);
     for i in 0..n {
         let frame = list.read(i, &models).map_err(|e| anyhow!(e))?;
         let hyps = source.hypotheses(&frame, &models, &classes);
@@ -131,36 +123,7 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
         "hypotheses": source,
         "methods": comparison.methods_json(),
     });
-    std::fs::create_dir_all(&a.out)?;
-    write_atomic(
-        &a.out.join("summary.json"),
-        serde_json::to_string_pretty(&summary)?.as_bytes(),
-    )
-    .map_err(|e| anyhow!(e))?;
-    write_atomic(&a.out.join("refine.md"), md.as_bytes()).map_err(|e| anyhow!(e))?;
-    write_atomic(&a.out.join("refine.csv"), comparison.csv().as_bytes()).map_err(|e| anyhow!(e))?;
-    let series = comparison
-        .curves()
-        .into_iter()
-        .zip(PALETTE)
-        .map(|((name, points), color)| Series {
-            name: name.to_string(),
-            color,
-            points,
-        })
-        .collect();
-    LinePlot {
-        title: "ADD(-S) AUC by visibility".into(),
-        x_label: "visibility".into(),
-        y_label: "AUC".into(),
-        series,
-        x_range: Some((0.0, 1.0)),
-        y_range: Some((0.0, 100.0)),
-        legend_at_bottom: true,
-    }
-    .render(720, 480)
-    .save_png(&a.out.join("refine.png"))
-    .map_err(|e| anyhow!(e))?;
+    write_outputs(&a.out, &comparison, &md, &summary)?;
     println!("{md}");
     println!(
         "wrote {}/refine.md, refine.csv, refine.png, summary.json",

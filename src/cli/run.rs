@@ -2,21 +2,20 @@
 //! BOP dataset): fused map, per-frame poses, spawned CAD models, a reconstruction PLY, overlays
 //! and timings.
 
-use super::choices::{DeviceArg, MethodArg};
+use super::choices::{DeviceArg, MethodArg, PoseMode};
 use super::run_outputs::{write_frame, write_summary};
 use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context, anyhow};
-use indicatif::{ProgressBar, ProgressStyle};
 use morefusion_data::models::ModelSet;
 use morefusion_data::sequence::Sequence;
 use morefusion_infer::pipeline::{Pipeline, PipelineConfig, PoseSource};
 use morefusion_infer::refine::Method;
-use morefusion_infer::sequence::{CameraPoses, SequenceRun};
+use morefusion_infer::sequence::SequenceRun;
 use morefusion_inputs::grids::OccupancyCase;
 use morefusion_predict::network_file::ModelFile as NetworkFile;
-use morefusion_train::trainer::println_above;
+use morefusion_train::progress::{self, println_above};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -56,27 +55,6 @@ pub struct Args {
     /// cpu (flex), wgpu or cuda: the network and ICC run there.
     #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
     device: DeviceArg,
-}
-
-/// Where the camera poses come from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum PoseMode {
-    /// The frames' camera poses (the robot-arm case).
-    Dataset,
-    /// Track the camera by RGB-D odometry.
-    Odometry,
-    /// The dataset's when the first frame has one, else odometry.
-    Auto,
-}
-
-impl From<PoseMode> for CameraPoses {
-    fn from(m: PoseMode) -> Self {
-        match m {
-            PoseMode::Dataset => Self::Dataset,
-            PoseMode::Odometry => Self::Odometry,
-            PoseMode::Auto => Self::Auto,
-        }
-    }
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -129,13 +107,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let mut poses_file =
         std::fs::File::create(&poses_path).with_context(|| poses_path.display().to_string())?;
     let n = a.max_frames.unwrap_or(ds.len()).min(ds.len());
-    let bar = ProgressBar::new(n as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} frames  {msg}",
-        )
-        .expect("template"),
-    );
+    let bar = progress::bar(n as u64, "frames", true);
     let t0 = std::time::Instant::now();
     for f in 0..n {
         bar.inc(1);

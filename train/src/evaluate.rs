@@ -6,7 +6,6 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
-use indicatif::{ProgressBar, ProgressStyle};
 use morefusion_data::DataError;
 use morefusion_data::error_table::{ErrorTable, GroupSummary, class_mean, median};
 use morefusion_data::geometry::Pose;
@@ -78,18 +77,7 @@ pub fn evaluate(
 ) -> Result<Vec<InstanceResult>, DataError> {
     let models = predictor.models();
     let n = max_frames.unwrap_or(usize::MAX).min(list.len());
-    let bar = if progress {
-        let b = ProgressBar::new(n as u64);
-        b.set_style(
-            ProgressStyle::with_template(
-                "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} frames  {msg} ETA {eta}",
-            )
-            .expect("template"),
-        );
-        b
-    } else {
-        ProgressBar::hidden()
-    };
+    let bar = crate::progress::bar(n as u64, "frames", progress);
     let mut results = Vec::new();
     for i in 0..n {
         let frame = list.read(i, models)?;
@@ -218,15 +206,21 @@ impl ClassRow {
     }
 }
 
-/// Per-class rows and their mean.
+/// Per-class rows, their mean and the summary pooled over instances.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Table {
     /// Heading of the table (what was evaluated).
     pub title: String,
     /// One row per class, in class order.
     pub rows: Vec<ClassRow>,
-    /// The mean over classes (class_id 0).
+    /// The mean over classes (class_id 0): the paper's Tables 1-2 summary.
     pub mean: ClassRow,
+    /// The same metrics over all instances together (class_id 0, name "pooled"). Where a class
+    /// has only a few instances (a visibility bin, a subset) its AUC swings by up to 100 / n
+    /// points per instance and moves the class mean with it; the pooled row weighs every
+    /// instance once. Absent (None) in summaries written before it existed.
+    #[serde(default)]
+    pub pooled: Option<ClassRow>,
 }
 
 /// The shared error table of `results` (a missed detection: no prediction).
@@ -262,10 +256,12 @@ pub fn table(
         })
         .collect();
     let mean = ClassRow::new(0, "mean".into(), &class_mean(&per_class));
+    let pooled = ClassRow::new(0, "pooled".into(), &errors.summary());
     Table {
         title: title.into(),
         rows,
         mean,
+        pooled: Some(pooled),
     }
 }
 
@@ -280,9 +276,9 @@ impl Table {
             "{}\n\n| class | instances | missed | ADD(-S) AUC | ADD-S AUC | ADD AUC | ADD(-S) < 2 cm | rot. err. median (deg) | rot. err. < 15 deg (%) | trans. err. median (mm) | symmetry flips (%) |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
             self.title
         );
-        for r in self.rows.iter().chain(std::iter::once(&self.mean)) {
+        for r in self.rows_and_means() {
             let name = if r.class_id == 0 {
-                "**mean**".to_string()
+                format!("**{}**", r.name)
             } else {
                 format!("{:02} {}", r.class_id, r.name)
             };
@@ -295,13 +291,21 @@ impl Table {
         s
     }
 
-    /// The table as CSV: a header line, then the class rows and the mean.
+    /// The class rows, then the class mean, then the pooled row (where present).
+    fn rows_and_means(&self) -> impl Iterator<Item = &ClassRow> {
+        self.rows
+            .iter()
+            .chain(std::iter::once(&self.mean))
+            .chain(self.pooled.as_ref())
+    }
+
+    /// The table as CSV: a header line, then the class rows, the class mean and the pooled row.
     pub fn csv(&self) -> String {
         let mut s = String::from(
             "class_id,name,instances,missed,auc_add_or_add_s,auc_add_s,auc_add,below_2cm,\
              rotation_deg_median,rotation_below_15deg,translation_mm_median,flips\n",
         );
-        for r in self.rows.iter().chain(std::iter::once(&self.mean)) {
+        for r in self.rows_and_means() {
             s.push_str(&format!(
                 "{},{},{},{}",
                 r.class_id, r.name, r.instances, r.missed
@@ -559,9 +563,23 @@ mod tests {
             "{}",
             t.markdown()
         );
+        // Pooled over the four instances, ADD(-S) {0, 0.015, missed, 0}: each interval at its
+        // right end's accuracy, (0.015 * 3/4 + 0.085 * 3/4) / 0.1 = 75%, below the class mean
+        // because the class with the miss has three of the four instances.
+        let pooled = t.pooled.as_ref().unwrap();
+        assert_eq!((pooled.instances, pooled.missed), (4, 1));
+        assert!((pooled.auc_add_or_add_s - 75.0).abs() < 1e-9, "{pooled:?}");
+        assert!(t.markdown().contains("| **pooled** | 4 | 1 | 75.0 |"));
         let csv = t.csv();
-        let last = csv.lines().last().unwrap();
-        assert!(last.starts_with("0,mean,4,1,83.3333,"), "{csv}");
+        let lines: Vec<&str> = csv.lines().collect();
+        assert!(
+            lines[lines.len() - 2].starts_with("0,mean,4,1,83.3333,"),
+            "{csv}"
+        );
+        assert!(
+            lines[lines.len() - 1].starts_with("0,pooled,4,1,75.0000,"),
+            "{csv}"
+        );
         // Written outputs hold these tables; a failure midway leaves the folder as it was.
         let tmp = tempfile::tempdir().unwrap();
         let occluded = table("occluded", &results, &models, |_| false);
@@ -580,6 +598,8 @@ mod tests {
             (Some(4), Some(1))
         );
         assert!((mean["auc_add_or_add_s"].as_f64().unwrap() - want).abs() < 1e-9);
+        assert_eq!(summary[0]["pooled"]["name"].as_str(), Some("pooled"));
+        assert!((summary[0]["pooled"]["auc_add_or_add_s"].as_f64().unwrap() - 75.0).abs() < 1e-9);
         assert_eq!(summary[1]["mean"]["instances"].as_u64(), Some(0));
         let back: Vec<InstanceResult> =
             serde_json::from_slice(&std::fs::read(tmp.path().join("results.json")).unwrap())

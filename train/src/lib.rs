@@ -5,6 +5,7 @@
 //! - [`source`]: opening a dataset split.
 //! - [`data_parallel`]: one step's gradients with the batch split over several devices.
 //! - [`lr_schedule`]: learning-rate warm-up and decay.
+//! - [`progress`]: the progress bars of the long commands.
 //! - [`training_set`]: the training split combined with further sources (paper §4.2).
 //! - [`trainer`]: the training loop and resumable checkpoints.
 //! - [`validation`]: the validation AUC during training (the error table of `eval`).
@@ -19,6 +20,7 @@ pub mod data_parallel;
 pub mod error;
 pub mod evaluate;
 pub mod lr_schedule;
+pub mod progress;
 pub mod run_files;
 pub mod run_folder;
 pub mod run_log;

@@ -13,9 +13,9 @@ use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::sync_channel;
 use std::time::Instant;
 
+use crate::progress::println_above;
 use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::tensor::Device;
-use indicatif::{ProgressBar, ProgressStyle};
 use morefusion_data::DataError;
 use morefusion_data::models::ModelSet;
 use morefusion_inputs::grids::OccupancyCase;
@@ -332,20 +332,9 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
         })
     };
 
-    let bar = if opts.progress {
-        let b = ProgressBar::new(sched.total as u64);
-        b.set_style(
-            ProgressStyle::with_template(
-                "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} it  {msg}  ETA {eta}",
-            )
-            .expect("template"),
-        );
-        b.set_position(start as u64);
-        b.reset_eta();
-        b
-    } else {
-        ProgressBar::hidden()
-    };
+    let bar = crate::progress::bar(sched.total as u64, "it", opts.progress);
+    bar.set_position(start as u64);
+    bar.reset_eta();
     let t0 = Instant::now();
     let (mut first_loss, mut last_loss) = (None, None);
     let mut samples = 0usize;
@@ -477,12 +466,6 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
         samples_per_s: samples as f64 / seconds.max(1e-9),
         seconds,
     })
-}
-
-/// Prints a line above the progress bar (on stderr, also when the bar is hidden because the
-/// output is not a terminal).
-pub fn println_above(bar: &indicatif::ProgressBar, line: String) {
-    bar.suspend(|| eprintln!("{line}"));
 }
 
 #[cfg(test)]
