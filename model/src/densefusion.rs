@@ -7,7 +7,7 @@ use burn::module::Module;
 use burn::tensor::Device;
 use burn::tensor::Tensor;
 
-use crate::heads::{PoseHeads, PoseOutput};
+use crate::heads::{FitTranslation, PoseHeads, PoseOutput};
 use crate::input::PoseBatch;
 use crate::mlp::Mlp;
 use crate::pixel_features::{PixelFeatures, PixelFeaturesConfig};
@@ -18,7 +18,7 @@ use crate::quaternion::RotationRepr;
 /// against 33.2 with the best point's translation at 1,200 iterations and 44.7 against 42.3 at
 /// 2,400 (its per-point offsets, from a median-centred cloud without the 3D CNN, locate the
 /// centre less well than MoreFusion's).
-pub const TRANSLATION_FROM_FIT: bool = true;
+pub const FIT_TRANSLATION: FitTranslation = FitTranslation::Fit;
 
 /// Sizes of DenseFusion* (the baseline of paper Table 1: per-pixel fusion of RGB and point
 /// features, a global feature, no 3D CNN).
@@ -133,7 +133,7 @@ impl DenseFusion {
             rotation: out.rotation,
             translation,
             confidence: out.confidence,
-            translation_from_fit: TRANSLATION_FROM_FIT,
+            fit_translation: FIT_TRANSLATION,
             // In units of the grid's half extent (pitch * D / 2, about the object's radius),
             // as MoreFusion's.
             coordinates: out.coordinates.map(|c| {

@@ -22,10 +22,34 @@ pub struct PoseOutput {
     /// With the coordinate head only: each point's predicted position on the CAD model
     /// (object frame, metres), for the rigid fit of [`crate::rigid_fit`]: `[batch, points, 3]`.
     pub coordinates: Option<Tensor<3>>,
-    /// With the coordinate head: whether an asymmetric sample's translation is the rigid
-    /// fit's (DenseFusion\*) or the most confident point's (MoreFusion); each network sets
+    /// With the coordinate head: where an asymmetric sample's translation comes from, the
+    /// rigid fit (DenseFusion\*) or the most confident point (MoreFusion); each network sets
     /// the one that measured better for it (see [`PoseOutput::estimates`]).
-    pub translation_from_fit: bool,
+    pub fit_translation: FitTranslation,
+}
+
+/// Where the translation of a pose whose rotation is the coordinate fit's comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FitTranslation {
+    /// The most confident point's translation (paper §3.2.3).
+    BestPoint,
+    /// The rigid fit's translation.
+    Fit,
+    /// The fit's where its median residual is below this many metres (the predicted
+    /// coordinates agree with one rigid pose, so its rotation, which the fit's translation
+    /// follows, is likely right), else the most confident point's.
+    FitWithin(f64),
+}
+
+impl FitTranslation {
+    /// Whether a fit with `median_residual` (metres) gives the translation.
+    pub fn takes_fit(self, median_residual: f64) -> bool {
+        match self {
+            Self::BestPoint => false,
+            Self::Fit => true,
+            Self::FitWithin(max) => median_residual < max,
+        }
+    }
 }
 
 impl PoseOutput {
@@ -81,7 +105,7 @@ impl PoseOutput {
     /// Each sample's pose: with the coordinate head, for a sample with `symmetric = 0`, the
     /// rotation of the robust rigid fit of its `points` `[b, p, 3]` to their predicted
     /// coordinates ([`crate::rigid_fit::robust_rigid_fit`]) and the most confident point's
-    /// translation, or the fit's with [`Self::translation_from_fit`]; otherwise (and where the
+    /// translation, or the fit's as [`Self::fit_translation`] says; otherwise (and where the
     /// fit is degenerate) the most confident point's rotation and translation (paper §3.2.3).
     /// `symmetric`: `[b]`.
     pub fn estimates(&self, points: &Tensor<3>, symmetric: &Tensor<1>) -> Vec<PoseEstimate> {
@@ -118,7 +142,7 @@ impl PoseOutput {
                     // the fit, as the network chose (README "Training within a CPU budget").
                     Some(fit) => PoseEstimate {
                         rotation: fit.rotation,
-                        translation: if self.translation_from_fit {
+                        translation: if self.fit_translation.takes_fit(fit.median_residual) {
                             fit.translation
                         } else {
                             vec3(&t, i)
@@ -296,7 +320,7 @@ mod tests {
                 TensorData::new(coords, [b, p, 3]),
                 &device,
             )),
-            translation_from_fit: false,
+            fit_translation: FitTranslation::BestPoint,
         };
         let points = Tensor::<3>::from_data(TensorData::new(points, [b, p, 3]), &device);
         let symmetric = Tensor::<1>::from_data(TensorData::new(vec![0.0f32, 1.0], [2]), &device);
@@ -314,15 +338,23 @@ mod tests {
         assert!((est[1].translation - own_t(19)).norm() < 1e-6);
         // The best point's confidence is reported.
         assert!((est[0].confidence - 0.509).abs() < 1e-6);
-        // With `translation_from_fit` the asymmetric sample takes the fit's translation.
-        let fit_t = PoseOutput {
-            translation_from_fit: true,
-            ..out.clone()
+        // With `Fit` the asymmetric sample takes the fit's translation, and with `FitWithin`
+        // where the fit's residual (here 0: exact coordinates) is below the bound.
+        for (choice, from_fit) in [
+            (FitTranslation::Fit, true),
+            (FitTranslation::FitWithin(0.005), true),
+            (FitTranslation::FitWithin(0.0), false),
+        ] {
+            let fit_t = PoseOutput {
+                fit_translation: choice,
+                ..out.clone()
+            }
+            .estimates(&points, &symmetric);
+            let want = if from_fit { t } else { own_t(9) };
+            assert!((fit_t[0].translation - want).norm() < 1e-5, "{choice:?}");
+            assert_eq!(fit_t[0].rotation, est[0].rotation);
+            assert!((fit_t[1].translation - own_t(19)).norm() < 1e-6);
         }
-        .estimates(&points, &symmetric);
-        assert!((fit_t[0].translation - t).norm() < 1e-5);
-        assert_eq!(fit_t[0].rotation, est[0].rotation);
-        assert!((fit_t[1].translation - own_t(19)).norm() < 1e-6);
         // Without the coordinate head every sample takes the best point's pose.
         let plain = PoseOutput {
             coordinates: None,

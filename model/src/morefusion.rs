@@ -11,7 +11,7 @@ use burn::nn::conv::{Conv3d, Conv3dConfig};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
-use crate::heads::{PoseHeads, PoseOutput};
+use crate::heads::{FitTranslation, PoseHeads, PoseOutput};
 use crate::input::PoseBatch;
 use crate::mlp::Mlp;
 use crate::pixel_features::{PixelFeatures, PixelFeaturesConfig};
@@ -22,11 +22,20 @@ use crate::trilinear::trilinear_sample;
 use crate::voxelize::average_voxelize;
 use burn::tensor::ops::ConvOptions;
 
-/// With the coordinate head, MoreFusion's asymmetric poses take the most confident point's
-/// translation, not the rigid fit's: measured on all 1,176 val instances of the 1,200-iteration
-/// cpu_small run, ADD(-S) AUC 40.1 against 36.7 and a median translation error of 24 against
-/// 38 mm (the fit's translation follows its rotation's errors).
-pub const TRANSLATION_FROM_FIT: bool = false;
+/// Median residual of the coordinate fit below which MoreFusion takes the fit's translation,
+/// metres. Chosen on the training split (every 10th frame, the one-schedule 2,400-iteration
+/// checkpoint at 2,000 iterations: 3, 5, 10 and 20 mm tried, 10 best) and then measured on all
+/// 1,176 val instances: ADD(-S) AUC 50.4 -> 51.1 (class mean), 45.0 -> 48.2 below 0.3
+/// visibility (pooled), ADD-S unchanged (README "Training within a CPU budget").
+pub const FIT_RESIDUAL_BOUND_M: f64 = 0.010;
+
+/// With the coordinate head, MoreFusion's asymmetric poses take the rigid fit's translation
+/// where the fit's median residual is below [`FIT_RESIDUAL_BOUND_M`], else the most confident
+/// point's. The best point's alone measured better than the fit's alone (1,200 iterations:
+/// 40.1 against 36.7; 2,000: 50.4 against 48.7): the fit's translation follows its rotation's
+/// errors, so it is worse for the classes whose rotations are not learnt yet (can, cracker box,
+/// mustard bottle) and better for those whose are (banana, drill); a small residual says which.
+pub const FIT_TRANSLATION: FitTranslation = FitTranslation::FitWithin(FIT_RESIDUAL_BOUND_M);
 
 /// What the network sees of the target's surroundings.
 #[derive(Config, Debug, Copy, PartialEq)]
@@ -231,7 +240,7 @@ impl MoreFusion {
             rotation: out.rotation,
             translation,
             confidence: out.confidence,
-            translation_from_fit: TRANSLATION_FROM_FIT,
+            fit_translation: FIT_TRANSLATION,
             // In units of the grid's half extent (pitch * D / 2, about the object's radius).
             coordinates: out
                 .coordinates

@@ -18,7 +18,7 @@ use morefusion_data::models::ModelSet;
 use morefusion_inputs::grids::{GridFrame, ObservedGrids, OccupancyCase, occupancy_input};
 use morefusion_inputs::sample::Sample;
 use morefusion_inputs::sample::{Extracted, Mode, SampleConfig, extract_sample};
-use morefusion_model::heads::PoseOutput;
+use morefusion_model::heads::{FitTranslation, PoseOutput};
 use morefusion_model::input::{FlatSample, OCCUPANCY_CHANNELS, PoseBatch, RGB_MEAN, RGB_STD};
 use morefusion_model::network::PoseNet;
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
@@ -56,24 +56,20 @@ pub enum Outcome {
 }
 
 /// Where the translation of a fitted (coordinate-head, asymmetric) pose comes from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum TranslationSource {
-    /// The network's own choice (`TRANSLATION_FROM_FIT` of MoreFusion / DenseFusion\*).
+    /// The network's own choice (`FIT_TRANSLATION` of MoreFusion / DenseFusion\*).
     #[default]
     Network,
-    /// The most confident point's translation (paper §3.2.3).
-    BestPoint,
-    /// The rigid fit's translation (points against predicted model coordinates).
-    Fit,
+    /// This one instead (for comparisons on one checkpoint).
+    Set(FitTranslation),
 }
 
 impl TranslationSource {
     /// Applies the choice to a network output.
     pub fn apply(self, out: &mut PoseOutput) {
-        match self {
-            Self::Network => {}
-            Self::BestPoint => out.translation_from_fit = false,
-            Self::Fit => out.translation_from_fit = true,
+        if let Self::Set(choice) = self {
+            out.fit_translation = choice;
         }
     }
 }
@@ -315,7 +311,7 @@ pub fn pose_from_rotation(m: &nalgebra::Matrix3<f64>, t: [f64; 3]) -> Pose {
 /// The pose of every sample of a network output ([`PoseOutput::estimates`]: the rotation of
 /// the rigid fit of the coordinates where the network has the coordinate head and the class is
 /// asymmetric, else the most confident point's; the translation the most confident point's,
-/// or the fit's where the network sets `translation_from_fit`) with its confidence.
+/// or the fit's as the network's `fit_translation` says) with its confidence.
 pub fn output_poses(out: &PoseOutput, batch: &PoseBatch) -> Vec<(Pose, f32)> {
     out.estimates(&batch.points, &batch.symmetric)
         .into_iter()
@@ -339,26 +335,30 @@ mod tests {
     use super::*;
     use burn::tensor::Tensor;
 
-    /// `Network` keeps each network's choice; the other two set it whatever it was.
+    /// `Network` keeps each network's choice; `Set` replaces it whatever it was.
     #[test]
     fn translation_source_overrides_the_networks_choice_only_when_asked() {
         let device = Device::flex();
-        let output = |from_fit| PoseOutput {
+        let output = |choice| PoseOutput {
             rotation: Tensor::<4>::zeros([1, 2, 3, 3], &device),
             translation: Tensor::<3>::zeros([1, 2, 3], &device),
             confidence: Tensor::<2>::zeros([1, 2], &device),
             coordinates: None,
-            translation_from_fit: from_fit,
+            fit_translation: choice,
         };
-        for network in [false, true] {
-            for (source, want) in [
-                (TranslationSource::Network, network),
-                (TranslationSource::BestPoint, false),
-                (TranslationSource::Fit, true),
-            ] {
+        let choices = [
+            FitTranslation::BestPoint,
+            FitTranslation::Fit,
+            FitTranslation::FitWithin(0.01),
+        ];
+        for network in choices {
+            let mut out = output(network);
+            TranslationSource::Network.apply(&mut out);
+            assert_eq!(out.fit_translation, network);
+            for set in choices {
                 let mut out = output(network);
-                source.apply(&mut out);
-                assert_eq!(out.translation_from_fit, want, "{source:?} on {network}");
+                TranslationSource::Set(set).apply(&mut out);
+                assert_eq!(out.fit_translation, set, "{set:?} on {network:?}");
             }
         }
         assert_eq!(TranslationSource::default(), TranslationSource::Network);

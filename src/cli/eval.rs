@@ -29,9 +29,13 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = OccupancyArg::Observed)]
     occupancy: OccupancyArg,
     /// Translation of the poses whose rotation is the coordinate fit's: network (its own
-    /// choice), best-point or fit. For comparing the two on one checkpoint.
+    /// choice), best-point, fit, or fit-within (the fit's where its median residual is below
+    /// --fit-residual-mm). For comparing them on one checkpoint.
     #[arg(long, value_enum, default_value_t = TranslationArg::Network)]
     translation: TranslationArg,
+    /// The residual bound of `--translation fit-within`, millimetres.
+    #[arg(long, default_value_t = 5.0)]
+    fit_residual_mm: f64,
     /// Models folder ("procedural" for the embedded objects; default: as in training).
     #[arg(long)]
     models: Option<PathBuf>,
@@ -62,7 +66,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 "eval-{}-{}{}",
                 a.split,
                 a.occupancy.name().replace('+', "_"),
-                translation_suffix(a.translation, "-")
+                translation_suffix(a.translation, a.fit_residual_mm, "-")
             ))
     });
     let file = NetworkFile::read(&a.checkpoint).map_err(|e| anyhow!(e))?;
@@ -92,7 +96,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         a.classes.clone()
     };
     let mut predictor = Predictor::new(&net, device, file.sample_config(), case, models.clone());
-    predictor.translation = a.translation.into();
+    super::non_negative("--fit-residual-mm", a.fit_residual_mm)?;
+    predictor.translation = a.translation.source(a.fit_residual_mm);
     let frames = a.max_frames.unwrap_or(usize::MAX).min(list.len());
     println!(
         "evaluating {} on {} ({}, {frames} frames, occupancy {})",
@@ -116,7 +121,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             "All instances ({} split, occupancy {}{})",
             a.split,
             a.occupancy.name(),
-            translation_suffix(a.translation, ", translation ")
+            translation_suffix(a.translation, a.fit_residual_mm, ", translation ")
         ),
         &results,
         &models,
@@ -143,13 +148,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 }
 
 /// `""` for the network's own translation, else `sep` and the option's value (`-fit`).
-fn translation_suffix(t: TranslationArg, sep: &str) -> String {
+fn translation_suffix(t: TranslationArg, residual_mm: f64, sep: &str) -> String {
     use clap::ValueEnum;
+    let name = t
+        .to_possible_value()
+        .map(|v| v.get_name().to_string())
+        .unwrap_or_default();
     match t {
         TranslationArg::Network => String::new(),
-        _ => t
-            .to_possible_value()
-            .map(|v| format!("{sep}{}", v.get_name()))
-            .unwrap_or_default(),
+        TranslationArg::FitWithin => format!("{sep}{name}-{residual_mm}mm"),
+        _ => format!("{sep}{name}"),
     }
 }
