@@ -11,6 +11,13 @@ use morefusion_model::network::NetworkConfig;
 use morefusion_predict::TranslationSource;
 use morefusion_train::config::{DatasetFormat, network_preset};
 
+/// The command-line spelling of a value (`target+bg`, `fit-within`).
+pub fn value_name(v: &impl ValueEnum) -> String {
+    v.to_possible_value()
+        .map(|p| p.get_name().to_string())
+        .unwrap_or_default()
+}
+
 /// `--device`: where Burn runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum DeviceArg {
@@ -84,9 +91,7 @@ impl OccupancyArg {
 
     /// The command-line spelling (`target+bg`).
     pub fn name(self) -> String {
-        self.to_possible_value()
-            .map(|v| v.get_name().to_string())
-            .unwrap_or_default()
+        value_name(&self)
     }
 }
 
@@ -182,9 +187,7 @@ pub enum PresetArg {
 impl PresetArg {
     /// The command-line spelling (`paper-densefusion`).
     pub fn name(self) -> String {
-        self.to_possible_value()
-            .map(|v| v.get_name().to_string())
-            .unwrap_or_default()
+        value_name(&self)
     }
 
     /// The network of the preset (the config parser's table of presets).
@@ -207,14 +210,14 @@ mod tests {
     #[test]
     fn each_value_means_the_librarys_value_of_that_name() {
         for d in DeviceArg::value_variants() {
-            let name = d.to_possible_value().unwrap().get_name().to_string();
+            let name = value_name(d);
             assert_eq!(
                 name.parse::<DeviceChoice>().unwrap(),
                 DeviceChoice::from(*d)
             );
         }
         for f in FormatArg::value_variants() {
-            let name = f.to_possible_value().unwrap().get_name().to_string();
+            let name = value_name(f);
             assert_eq!(
                 name.parse::<DatasetFormat>().unwrap(),
                 DatasetFormat::from(*f)
@@ -227,7 +230,7 @@ mod tests {
             assert!(network_preset(&p.name()).is_ok(), "{p:?}");
         }
         for m in MethodArg::value_variants() {
-            let name = m.to_possible_value().unwrap().get_name().to_string();
+            let name = value_name(m);
             assert_eq!(name.parse::<Method>().unwrap(), Method::from(*m));
         }
         assert_eq!(DeviceArg::from_str("flex", false), Ok(DeviceArg::Cpu));

@@ -1,6 +1,6 @@
 //! `morefusion eval`: ADD / ADD-S / ADD(-S) AUC of a checkpoint or exported model on a split.
 
-use super::choices::{DeviceArg, FormatArg, OccupancyArg, TranslationArg};
+use super::choices::{DeviceArg, FormatArg, OccupancyArg, TranslationArg, value_name};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -58,6 +58,7 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
+    super::non_negative("--fit-residual-mm", a.fit_residual_mm)?;
     let out = a.out.clone().unwrap_or_else(|| {
         a.checkpoint
             .parent()
@@ -96,7 +97,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         a.classes.clone()
     };
     let mut predictor = Predictor::new(&net, device, file.sample_config(), case, models.clone());
-    super::non_negative("--fit-residual-mm", a.fit_residual_mm)?;
     predictor.translation = a.translation.source(a.fit_residual_mm);
     let frames = a.max_frames.unwrap_or(usize::MAX).min(list.len());
     println!(
@@ -149,11 +149,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 
 /// `""` for the network's own translation, else `sep` and the option's value (`-fit`).
 fn translation_suffix(t: TranslationArg, residual_mm: f64, sep: &str) -> String {
-    use clap::ValueEnum;
-    let name = t
-        .to_possible_value()
-        .map(|v| v.get_name().to_string())
-        .unwrap_or_default();
+    let name = value_name(&t);
     match t {
         TranslationArg::Network => String::new(),
         TranslationArg::FitWithin => format!("{sep}{name}-{residual_mm}mm"),
