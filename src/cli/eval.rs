@@ -33,8 +33,8 @@ pub struct Args {
     /// --fit-residual-mm). For comparing them on one checkpoint.
     #[arg(long, value_enum, default_value_t = TranslationArg::Network)]
     translation: TranslationArg,
-    /// The residual bound of `--translation fit-within`, millimetres.
-    #[arg(long, default_value_t = 5.0)]
+    /// The residual bound of `--translation fit-within`, millimetres (default: MoreFusion's).
+    #[arg(long, default_value_t = 1000.0 * morefusion_model::morefusion::FIT_RESIDUAL_BOUND_M)]
     fit_residual_mm: f64,
     /// Models folder ("procedural" for the embedded objects; default: as in training).
     #[arg(long)]
