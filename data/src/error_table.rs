@@ -13,6 +13,8 @@ use crate::metrics::{AUC_MAX_THRESHOLD, PoseErrors, SUCCESS_THRESHOLD, success_r
 
 /// Rotation error below which a prediction counts as a "good rotation", degrees.
 pub const GOOD_ROTATION_DEG: f64 = 15.0;
+/// Visibility below which an instance counts as heavily occluded (paper Table 2).
+pub const OCCLUDED_VISIBILITY: f64 = 0.3;
 
 /// One evaluated target instance.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,9 +1,11 @@
 //! The refinement comparison of paper Figure 9 (`morefusion refine-eval`): every method of
 //! [`Method::ALL`] refines the same hypotheses of each frame, and the ADD(-S) AUC, pooled over
-//! instances, is reported per visibility bin, with the mean errors and the seconds per frame.
+//! instances, is reported per visibility bin, with the mean errors and the seconds per frame;
+//! then per class, with the class mean of paper Tables 1-2 and the heavily occluded instances,
+//! so that a refined network reads against `eval`'s tables.
 
 use burn::tensor::Device;
-use morefusion_data::error_table::ErrorTable;
+use morefusion_data::error_table::{ErrorTable, GroupSummary, OCCLUDED_VISIBILITY};
 use morefusion_data::frame::Frame;
 use morefusion_data::metrics::PoseErrors;
 use morefusion_data::models::ModelSet;
@@ -102,6 +104,57 @@ pub struct BinRow {
     pub auc: Vec<f64>,
 }
 
+/// What a row of [`MethodComparison::class_rows`] covers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ClassGroup {
+    /// The instances of one class.
+    Class(u32),
+    /// The mean of the classes' AUCs (paper Tables 1-2).
+    ClassMean,
+    /// Every instance at once.
+    Pooled,
+    /// The class mean over the instances below [`OCCLUDED_VISIBILITY`] (paper Table 2).
+    OccludedClassMean,
+    /// The instances below [`OCCLUDED_VISIBILITY`] at once.
+    OccludedPooled,
+}
+
+impl ClassGroup {
+    /// The row's label; `name` names a class id.
+    pub fn label(self, name: &dyn Fn(u32) -> String) -> String {
+        match self {
+            Self::Class(c) => format!("{c:02} {}", name(c)),
+            Self::ClassMean => "class mean".into(),
+            Self::Pooled => "pooled".into(),
+            Self::OccludedClassMean => format!("class mean, visibility < {OCCLUDED_VISIBILITY}"),
+            Self::OccludedPooled => format!("pooled, visibility < {OCCLUDED_VISIBILITY}"),
+        }
+    }
+
+    /// A key for `summary.json` and the CSV: the class id, or the group's name.
+    pub fn key(self) -> String {
+        match self {
+            Self::Class(c) => c.to_string(),
+            Self::ClassMean => "class_mean".into(),
+            Self::Pooled => "pooled".into(),
+            Self::OccludedClassMean => "occluded_class_mean".into(),
+            Self::OccludedPooled => "occluded_pooled".into(),
+        }
+    }
+}
+
+/// One row of the per-class comparison.
+pub struct ClassRow {
+    /// The instances the row covers.
+    pub group: ClassGroup,
+    /// Instances in the row (for a class mean: the total).
+    pub instances: usize,
+    /// ADD(-S) AUC per method of [`Method::ALL`].
+    pub auc: Vec<f64>,
+    /// ADD-S AUC per method of [`Method::ALL`].
+    pub auc_add_s: Vec<f64>,
+}
+
 impl Default for MethodComparison {
     fn default() -> Self {
         Self::new()
@@ -191,6 +244,112 @@ impl MethodComparison {
             .collect()
     }
 
+    /// Each class present (ascending id), then the class mean, the pooled row, and the two
+    /// again over the instances below [`OCCLUDED_VISIBILITY`] (where there are any).
+    pub fn class_rows(&self) -> Vec<ClassRow> {
+        let row = |group: ClassGroup, summary: &dyn Fn(&ErrorTable) -> GroupSummary| {
+            let s: Vec<GroupSummary> = self.errors.iter().map(summary).collect();
+            ClassRow {
+                group,
+                instances: s[0].instances,
+                auc: s.iter().map(|s| s.auc_add_or_add_s).collect(),
+                auc_add_s: s.iter().map(|s| s.auc_add_s).collect(),
+            }
+        };
+        let mut rows: Vec<ClassRow> = self.errors[0]
+            .per_class()
+            .into_iter()
+            .map(|(c, _)| {
+                row(ClassGroup::Class(c), &|t| {
+                    t.filter(|e| e.class_id == c).summary()
+                })
+            })
+            .collect();
+        if rows.is_empty() {
+            return rows;
+        }
+        rows.push(row(ClassGroup::ClassMean, &|t| t.class_mean()));
+        rows.push(row(ClassGroup::Pooled, &|t| t.summary()));
+        if !self.errors[0]
+            .below_visibility(OCCLUDED_VISIBILITY)
+            .is_empty()
+        {
+            rows.push(row(ClassGroup::OccludedClassMean, &|t| {
+                t.below_visibility(OCCLUDED_VISIBILITY).class_mean()
+            }));
+            rows.push(row(ClassGroup::OccludedPooled, &|t| {
+                t.below_visibility(OCCLUDED_VISIBILITY).summary()
+            }));
+        }
+        rows
+    }
+
+    /// The per-class table of `refine.md`: ADD(-S) AUC of each method, then ADD-S AUC.
+    pub fn class_markdown(&self, name: &dyn Fn(u32) -> String) -> String {
+        let mut md = String::from("| class | instances |");
+        for metric in ["ADD(-S)", "ADD-S"] {
+            for m in Method::ALL {
+                md.push_str(&format!(" {} {metric} |", m.name()));
+            }
+        }
+        md.push_str("\n|---|---:|");
+        md.push_str(&"---:|".repeat(2 * Method::ALL.len()));
+        md.push('\n');
+        for r in self.class_rows() {
+            let label = match r.group {
+                ClassGroup::Class(_) => r.group.label(name),
+                _ => format!("**{}**", r.group.label(name)),
+            };
+            md.push_str(&format!("| {label} | {} |", r.instances));
+            for v in r.auc.iter().chain(&r.auc_add_s) {
+                md.push_str(&format!(" {v:.1} |"));
+            }
+            md.push('\n');
+        }
+        md
+    }
+
+    /// `refine_classes.csv`: one line per row of [`Self::class_rows`], ADD(-S) then ADD-S AUC
+    /// per method.
+    pub fn class_csv(&self) -> String {
+        let mut csv = String::from("group,instances");
+        for metric in ["add_or_add_s", "add_s"] {
+            for m in Method::ALL {
+                csv.push_str(&format!(",{}_{metric}", m.name()));
+            }
+        }
+        csv.push('\n');
+        for r in self.class_rows() {
+            csv.push_str(&format!("{},{}", r.group.key(), r.instances));
+            for v in r.auc.iter().chain(&r.auc_add_s) {
+                csv.push_str(&format!(",{v:.3}"));
+            }
+            csv.push('\n');
+        }
+        csv
+    }
+
+    /// `summary.json`'s `classes`: per row of [`Self::class_rows`], its key, instances and,
+    /// per method, the ADD(-S) and ADD-S AUC.
+    pub fn classes_json(&self) -> serde_json::Value {
+        self.class_rows()
+            .into_iter()
+            .map(|r| {
+                let methods: serde_json::Map<String, serde_json::Value> = Method::ALL
+                    .iter()
+                    .enumerate()
+                    .map(|(mi, m)| {
+                        (
+                            m.name().to_string(),
+                            json!({"auc": r.auc[mi], "auc_add_s": r.auc_add_s[mi]}),
+                        )
+                    })
+                    .collect();
+                json!({"group": r.group.key(), "instances": r.instances, "methods": methods})
+            })
+            .collect()
+    }
+
     fn seconds_per_frame(&self, mi: usize) -> f64 {
         self.seconds[mi] / self.frames.max(1) as f64
     }
@@ -204,9 +363,10 @@ impl MethodComparison {
         )
     }
 
-    /// `refine.md`: the table by visibility, seconds per frame and mean errors; `title` is its
-    /// first line.
-    pub fn markdown(&self, title: &str) -> String {
+    /// `refine.md`: the table by visibility, seconds per frame and mean errors, then the
+    /// per-class table ([`Self::class_markdown`]); `title` is its first line, `name` names a
+    /// class id.
+    pub fn markdown(&self, title: &str, name: &dyn Fn(u32) -> String) -> String {
         let mut md = format!("{title}\n\n| visibility | instances |");
         for m in Method::ALL {
             md.push_str(&format!(" {} |", m.name()));
@@ -235,7 +395,8 @@ impl MethodComparison {
             let (add, add_or_add_s) = self.mean_mm(mi);
             md.push_str(&format!(" {} {add:.1} / {add_or_add_s:.1};", m.name()));
         }
-        md.push('\n');
+        md.push_str("\n\nBy class (AUC; the class mean as in paper Tables 1-2):\n\n");
+        md.push_str(&self.class_markdown(name));
         md
     }
 
@@ -345,7 +506,7 @@ mod tests {
             csv.lines().last(),
             Some("0,1,3,66.667,100.000,100.000,100.000")
         );
-        let md = c.markdown("title");
+        let md = c.markdown("title", &|id| format!("class{id}"));
         assert!(
             md.contains("| 0.0-0.2 | 2 | 50.0 | 100.0 | 100.0 | 100.0 |"),
             "{md}"
@@ -366,5 +527,74 @@ mod tests {
         let methods = c.methods_json();
         assert_eq!(methods[3]["seconds_per_frame"], 4.0);
         assert_eq!(methods[0]["instances"], 3);
+
+        // By class: "none" scores 100 on class 1 (two exact poses) and 0 on class 2 (20 cm), so
+        // its class mean is 50 and its pooled AUC 200 / 3; below 0.3 visibility the exact
+        // class-1 pose and the class-2 one: 50 either way.
+        let rows = c.class_rows();
+        let groups: Vec<ClassGroup> = rows.iter().map(|r| r.group).collect();
+        assert_eq!(
+            groups,
+            vec![
+                ClassGroup::Class(1),
+                ClassGroup::Class(2),
+                ClassGroup::ClassMean,
+                ClassGroup::Pooled,
+                ClassGroup::OccludedClassMean,
+                ClassGroup::OccludedPooled,
+            ]
+        );
+        let none: Vec<(usize, f64)> = rows.iter().map(|r| (r.instances, r.auc[0])).collect();
+        let want = [
+            (2, 100.0),
+            (1, 0.0),
+            (3, 50.0),
+            (3, 200.0 / 3.0),
+            (2, 50.0),
+            (2, 50.0),
+        ];
+        for (got, want) in none.iter().zip(want) {
+            assert_eq!(got.0, want.0);
+            assert!((got.1 - want.1).abs() < 1e-9, "{none:?}");
+        }
+        assert!(rows.iter().all(|r| r.auc[1..] == [100.0; 3]));
+        assert!(
+            md.contains("| 02 class2 | 1 | 0.0 | 100.0 | 100.0 | 100.0 | 0.0 |"),
+            "{md}"
+        );
+        assert!(md.contains("| **class mean** | 3 | 50.0 |"), "{md}");
+        assert!(
+            md.contains("| **pooled, visibility < 0.3** | 2 | 50.0 |"),
+            "{md}"
+        );
+        let class_csv = c.class_csv();
+        assert!(class_csv.starts_with("group,instances,none_add_or_add_s,"));
+        assert!(
+            class_csv.contains("\nclass_mean,3,50.000,100.000,"),
+            "{class_csv}"
+        );
+        let classes = c.classes_json();
+        assert_eq!(classes[4]["group"], "occluded_class_mean");
+        assert_eq!(classes[0]["methods"]["icc+icp"]["auc"], 100.0);
+    }
+
+    /// No instance below 0.3 visibility: no occluded rows (no means of nothing); no instance
+    /// at all: no rows.
+    #[test]
+    fn class_rows_leave_out_empty_groups() {
+        let mut c = MethodComparison::new();
+        assert!(c.class_rows().is_empty());
+        for t in c.errors.iter_mut() {
+            t.push(5, 0.9, Some(errors(0.01)));
+        }
+        let groups: Vec<ClassGroup> = c.class_rows().iter().map(|r| r.group).collect();
+        assert_eq!(
+            groups,
+            vec![
+                ClassGroup::Class(5),
+                ClassGroup::ClassMean,
+                ClassGroup::Pooled
+            ]
+        );
     }
 }

@@ -43,10 +43,15 @@ pub struct RefineEvalArgs {
     /// Models folder ("procedural" or a path; default: the checkpoint's, else procedural).
     #[arg(long)]
     models: Option<PathBuf>,
+    /// Use every K-th frame of the split (a subset that spans all its scenes).
+    #[arg(long, default_value_t = 1)]
+    every: usize,
+    /// At most this many frames (after `--every`).
     #[arg(long)]
     max_frames: Option<usize>,
-    /// Output folder for refine.md, refine.csv, refine.png and summary.json (per method: AUC,
-    /// mean ADD and ADD(-S) in mm, seconds per frame).
+    /// Output folder for refine.md, refine.csv (by visibility), refine_classes.csv (by class),
+    /// refine.png and summary.json (per method: AUC, mean ADD and ADD(-S) in mm, seconds per
+    /// frame; per class and mean: ADD(-S) and ADD-S AUC).
     #[arg(long, default_value = "refine-eval")]
     out: PathBuf,
     /// cpu (flex), wgpu or cuda: the network and ICC run there.
@@ -57,6 +62,9 @@ pub struct RefineEvalArgs {
 pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
     super::non_negative("--perturb-translation", a.perturb_translation)?;
     super::non_negative("--perturb-rotation", a.perturb_rotation)?;
+    if a.every == 0 {
+        anyhow::bail!("--every 0: expected a frame step of at least 1");
+    }
     let network = a
         .checkpoint
         .as_ref()
@@ -93,10 +101,14 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
         icp_after_icc_iterations: Some(30),
         ..RefineConfig::default()
     };
-    let n = a.max_frames.unwrap_or(usize::MAX).min(list.len());
+    let frames: Vec<usize> = (0..list.len())
+        .step_by(a.every)
+        .take(a.max_frames.unwrap_or(usize::MAX))
+        .collect();
+    let n = frames.len();
     let mut comparison = MethodComparison::new();
     let bar = morefusion_train::progress::bar(n as u64, "frames", true);
-    for i in 0..n {
+    for &i in &frames {
         let frame = list.read(i, &models).map_err(|e| anyhow!(e))?;
         let hyps = source.hypotheses(&frame, &models, &classes);
         comparison.add_frame(&frame, &hyps, &models, &mut icc_models, &cfg, &device)?;
@@ -111,22 +123,37 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
             a.perturb_rotation
         ),
     };
-    let md = comparison.markdown(&format!(
-        "ADD(-S) AUC (pooled over instances) by visibility, {} split of {}, {n} frames; hypotheses: {source}",
-        a.split,
-        a.dataset.display()
-    ));
+    let every = match a.every {
+        1 => String::new(),
+        k => format!(" (every {k}th)"),
+    };
+    let name = |c: u32| {
+        models
+            .get(c)
+            .map(|m| m.class.name.clone())
+            .unwrap_or_default()
+    };
+    let md = comparison.markdown(
+        &format!(
+            "ADD(-S) AUC (pooled over instances) by visibility, {} split of {}, {n} frames{every}; hypotheses: {source}",
+            a.split,
+            a.dataset.display()
+        ),
+        &name,
+    );
     let summary = json!({
         "dataset": a.dataset.display().to_string(),
         "split": a.split,
         "frames": n,
+        "every": a.every,
         "hypotheses": source,
         "methods": comparison.methods_json(),
+        "classes": comparison.classes_json(),
     });
     write_outputs(&a.out, &comparison, &md, &summary)?;
     println!("{md}");
     println!(
-        "wrote {}/refine.md, refine.csv, refine.png, summary.json",
+        "wrote {}/refine.md, refine.csv, refine_classes.csv, refine.png, summary.json",
         a.out.display()
     );
     Ok(())

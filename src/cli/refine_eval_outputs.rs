@@ -1,5 +1,6 @@
-//! The outputs of `morefusion refine-eval`: `summary.json`, `refine.md`, `refine.csv` and the
-//! AUC-by-visibility plot `refine.png`, each written whole (temp file, then rename).
+//! The outputs of `morefusion refine-eval`: `summary.json`, `refine.md`, `refine.csv`,
+//! `refine_classes.csv` and the AUC-by-visibility plot `refine.png`, each written whole (temp
+//! file, then rename).
 
 use std::path::Path;
 
@@ -23,6 +24,11 @@ pub fn write_outputs(
     .map_err(|e| anyhow!(e))?;
     write_atomic(&out.join("refine.md"), md.as_bytes()).map_err(|e| anyhow!(e))?;
     write_atomic(&out.join("refine.csv"), comparison.csv().as_bytes()).map_err(|e| anyhow!(e))?;
+    write_atomic(
+        &out.join("refine_classes.csv"),
+        comparison.class_csv().as_bytes(),
+    )
+    .map_err(|e| anyhow!(e))?;
     let series = comparison
         .curves()
         .into_iter()

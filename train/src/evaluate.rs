@@ -18,8 +18,7 @@ use crate::checkpoint::write_atomic;
 use crate::source::FrameList;
 use morefusion_predict::{Outcome, Predictor};
 
-/// Visibility below which an instance counts as heavily occluded (paper Table 2).
-pub const OCCLUDED_VISIBILITY: f64 = 0.3;
+pub use morefusion_data::error_table::OCCLUDED_VISIBILITY;
 
 /// The evaluation of one target instance.
 #[derive(Debug, Clone, Serialize, Deserialize)]
