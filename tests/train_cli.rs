@@ -134,6 +134,41 @@ fn train_eval_export_predict_round_trip() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
 
+    // refine-eval with the trained network: the per-class table beside the visibility bins,
+    // on a spread subset of frames, with a chosen translation of the fitted poses.
+    let o = morefusion(&[
+        "refine-eval",
+        "--dataset",
+        &p("cy"),
+        "--checkpoint",
+        &p("model.mfpose"),
+        "--every",
+        "2",
+        "--max-frames",
+        "2",
+        "--translation",
+        "best-point",
+        "--out",
+        &p("refine"),
+    ]);
+    assert!(o.status.success(), "refine-eval: {}", stderr(&o));
+    let md = std::fs::read_to_string(tmp.path().join("refine/refine.md")).unwrap();
+    assert!(md.contains("1 frames (one in 2)"), "{md}");
+    assert!(md.contains("translation best-point"), "{md}");
+    assert!(md.contains("| **class mean** |"), "{md}");
+    let classes = std::fs::read_to_string(tmp.path().join("refine/refine_classes.csv")).unwrap();
+    assert!(
+        classes.starts_with("group,instances,none_add_or_add_s,"),
+        "{classes}"
+    );
+    assert!(classes.contains("\npooled,"), "{classes}");
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(tmp.path().join("refine/summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(summary["every"], 2);
+    assert!(summary["classes"].as_array().is_some_and(|c| c.len() >= 3));
+
     // Exporting onto the checkpoint itself (by another spelling of its path) is refused and
     // leaves it as it was, optimiser state included.
     let latest = std::fs::read(tmp.path().join("run/latest.mfpose")).unwrap();

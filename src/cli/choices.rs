@@ -6,9 +6,7 @@ use morefusion_infer::refine::Method;
 use morefusion_infer::sequence::CameraPoses;
 use morefusion_inputs::grids::OccupancyCase;
 use morefusion_model::device::DeviceChoice;
-use morefusion_model::heads::FitTranslation;
 use morefusion_model::network::NetworkConfig;
-use morefusion_predict::TranslationSource;
 use morefusion_train::config::{DatasetFormat, network_preset};
 
 /// The command-line spelling of a value (`target+bg`, `fit-within`).
@@ -116,34 +114,6 @@ impl From<MethodArg> for Method {
             MethodArg::Icp => Self::Icp,
             MethodArg::Icc => Self::Icc,
             MethodArg::IccIcp => Self::IccIcp,
-        }
-    }
-}
-
-/// `eval --translation`: the translation of a pose whose rotation is the coordinate fit's.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum TranslationArg {
-    /// The network's own choice (MoreFusion: the fit's within 10 mm, else the best point's;
-    /// DenseFusion*: the fit's).
-    Network,
-    /// The most confident point's.
-    BestPoint,
-    /// The rigid fit's.
-    Fit,
-    /// The fit's where its median residual is below `--fit-residual-mm`, else the best point's.
-    FitWithin,
-}
-
-impl TranslationArg {
-    /// The predictor's setting; `fit_residual_mm` is the bound of `fit-within`.
-    pub fn source(self, fit_residual_mm: f64) -> TranslationSource {
-        match self {
-            Self::Network => TranslationSource::Network,
-            Self::BestPoint => TranslationSource::Set(FitTranslation::BestPoint),
-            Self::Fit => TranslationSource::Set(FitTranslation::Fit),
-            Self::FitWithin => {
-                TranslationSource::Set(FitTranslation::FitWithin(fit_residual_mm / 1000.0))
-            }
         }
     }
 }

@@ -1,6 +1,7 @@
 //! `morefusion eval`: ADD / ADD-S / ADD(-S) AUC of a checkpoint or exported model on a split.
 
-use super::choices::{DeviceArg, FormatArg, OccupancyArg, TranslationArg, value_name};
+use super::choices::{DeviceArg, FormatArg, OccupancyArg};
+use super::translation_args::TranslationArgs;
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -28,14 +29,8 @@ pub struct Args {
     /// Occupancy input: none, observed, target (oracle of the target's free space), target+bg.
     #[arg(long, value_enum, default_value_t = OccupancyArg::Observed)]
     occupancy: OccupancyArg,
-    /// Translation of the poses whose rotation is the coordinate fit's: network (its own
-    /// choice), best-point, fit, or fit-within (the fit's where its median residual is below
-    /// --fit-residual-mm). For comparing them on one checkpoint.
-    #[arg(long, value_enum, default_value_t = TranslationArg::Network)]
-    translation: TranslationArg,
-    /// The residual bound of `--translation fit-within`, millimetres (default: MoreFusion's).
-    #[arg(long, default_value_t = 1000.0 * morefusion_model::morefusion::FIT_RESIDUAL_BOUND_M)]
-    fit_residual_mm: f64,
+    #[command(flatten)]
+    translation: TranslationArgs,
     /// Models folder ("procedural" for the embedded objects; default: as in training).
     #[arg(long)]
     models: Option<PathBuf>,
@@ -58,7 +53,7 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    super::non_negative("--fit-residual-mm", a.fit_residual_mm)?;
+    let translation = a.translation.source()?;
     let out = a.out.clone().unwrap_or_else(|| {
         a.checkpoint
             .parent()
@@ -67,7 +62,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                 "eval-{}-{}{}",
                 a.split,
                 a.occupancy.name().replace('+', "_"),
-                translation_suffix(a.translation, a.fit_residual_mm, "-")
+                a.translation.suffix("-")
             ))
     });
     let file = NetworkFile::read(&a.checkpoint).map_err(|e| anyhow!(e))?;
@@ -97,7 +92,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         a.classes.clone()
     };
     let mut predictor = Predictor::new(&net, device, file.sample_config(), case, models.clone());
-    predictor.translation = a.translation.source(a.fit_residual_mm);
+    predictor.translation = translation;
     let frames = a.max_frames.unwrap_or(usize::MAX).min(list.len());
     println!(
         "evaluating {} on {} ({}, {frames} frames, occupancy {})",
@@ -121,7 +116,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             "All instances ({} split, occupancy {}{})",
             a.split,
             a.occupancy.name(),
-            translation_suffix(a.translation, a.fit_residual_mm, ", translation ")
+            a.translation.suffix(", translation ")
         ),
         &results,
         &models,
@@ -145,14 +140,4 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         out.display()
     );
     Ok(())
-}
-
-/// `""` for the network's own translation, else `sep` and the option's value (`-fit`).
-fn translation_suffix(t: TranslationArg, residual_mm: f64, sep: &str) -> String {
-    let name = value_name(&t);
-    match t {
-        TranslationArg::Network => String::new(),
-        TranslationArg::FitWithin => format!("{sep}{name}-{residual_mm}mm"),
-        _ => format!("{sep}{name}"),
-    }
 }

@@ -20,6 +20,7 @@ mod refine_eval_outputs;
 mod run;
 mod run_outputs;
 mod train;
+mod translation_args;
 
 use arg_checks::{non_negative, worker_threads, writable_dir, writable_file};
 use clap::{Parser, Subcommand};

@@ -2,6 +2,7 @@
 //! ICC+ICP by visibility ([`morefusion_infer::refine_eval`]).
 
 use super::choices::{DeviceArg, FormatArg};
+use super::translation_args::TranslationArgs;
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -54,12 +55,16 @@ pub struct RefineEvalArgs {
     /// frame; per class and mean: ADD(-S) and ADD-S AUC).
     #[arg(long, default_value = "refine-eval")]
     out: PathBuf,
+    // With a network: the translation of its fitted poses (as `eval --translation`).
+    #[command(flatten)]
+    translation: TranslationArgs,
     /// cpu (flex), wgpu or cuda: the network and ICC run there.
     #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
     device: DeviceArg,
 }
 
 pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
+    let translation = a.translation.source()?;
     super::non_negative("--perturb-translation", a.perturb_translation)?;
     super::non_negative("--perturb-rotation", a.perturb_rotation)?;
     if a.every == 0 {
@@ -82,7 +87,11 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
         .as_ref()
         .map(|f| f.predictor(models.clone(), OccupancyCase::EmptyNontarget, &base_device))
         .transpose()
-        .map_err(|e| anyhow!(e))?;
+        .map_err(|e| anyhow!(e))?
+        .map(|mut p| {
+            p.translation = translation;
+            p
+        });
     let classes = network
         .as_ref()
         .map(|f| f.trained_classes())
@@ -116,7 +125,11 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
     }
     bar.finish_and_clear();
     let source = match &a.checkpoint {
-        Some(c) => format!("predictions of {}", c.display()),
+        Some(c) => format!(
+            "predictions of {}{}",
+            c.display(),
+            a.translation.suffix(", translation ")
+        ),
         None => format!(
             "true poses perturbed by up to {} cm per axis and {} degrees",
             a.perturb_translation * 100.0,
@@ -125,7 +138,7 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
     };
     let every = match a.every {
         1 => String::new(),
-        k => format!(" (every {k}th)"),
+        k => format!(" (one in {k})"),
     };
     let name = |c: u32| {
         models

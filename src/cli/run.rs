@@ -4,6 +4,7 @@
 
 use super::choices::{DeviceArg, MethodArg, PoseMode};
 use super::run_outputs::{write_frame, write_summary};
+use super::translation_args::TranslationArgs;
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -52,12 +53,16 @@ pub struct Args {
     poses: PoseMode,
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    // With a network: the translation of its fitted poses (as `eval --translation`).
+    #[command(flatten)]
+    translation: TranslationArgs,
     /// cpu (flex), wgpu or cuda: the network and ICC run there.
     #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
     device: DeviceArg,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
+    let translation = a.translation.source()?;
     super::non_negative("--simulate-translation", a.simulate_translation)?;
     super::non_negative("--simulate-rotation", a.simulate_rotation)?;
     let method = Method::from(a.refine);
@@ -83,7 +88,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .as_ref()
         .map(|f| f.predictor(models.clone(), OccupancyCase::EmptyNontarget, &device))
         .transpose()
-        .map_err(|e| anyhow!(e))?;
+        .map_err(|e| anyhow!(e))?
+        .map(|mut p| {
+            p.translation = translation;
+            p
+        });
     let source = match &predictor {
         Some(p) => PoseSource::Network(p),
         None => PoseSource::PerturbedTruth {
