@@ -14,10 +14,9 @@ use morefusion_predict::network_file::ModelFile as NetworkFile;
 use morefusion_train::source::open_split;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde_json::json;
 
 use super::refine::models_from;
-use super::refine_eval_outputs::write_outputs;
+use super::refine_eval_outputs::{RunInfo, report};
 
 #[derive(Debug, clap::Args)]
 pub struct RefineEvalArgs {
@@ -114,9 +113,8 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
         .step_by(a.every)
         .take(a.max_frames.unwrap_or(usize::MAX))
         .collect();
-    let n = frames.len();
     let mut comparison = MethodComparison::new();
-    let bar = morefusion_train::progress::bar(n as u64, "frames", true);
+    let bar = morefusion_train::progress::bar(frames.len() as u64, "frames", true);
     for &i in &frames {
         let frame = list.read(i, &models).map_err(|e| anyhow!(e))?;
         let hyps = source.hypotheses(&frame, &models, &classes);
@@ -124,7 +122,7 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let source = match &a.checkpoint {
+    let hypotheses = match &a.checkpoint {
         Some(c) => format!(
             "predictions of {}{}",
             c.display(),
@@ -136,9 +134,12 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
             a.perturb_rotation
         ),
     };
-    let every = match a.every {
-        1 => String::new(),
-        k => format!(" (one in {k})"),
+    let info = RunInfo {
+        dataset: &a.dataset,
+        split: &a.split,
+        frames: frames.len(),
+        every: a.every,
+        hypotheses,
     };
     let name = |c: u32| {
         models
@@ -146,28 +147,6 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
             .map(|m| m.class.name.clone())
             .unwrap_or_default()
     };
-    let md = comparison.markdown(
-        &format!(
-            "ADD(-S) AUC (pooled over instances) by visibility, {} split of {}, {n} frames{every}; hypotheses: {source}",
-            a.split,
-            a.dataset.display()
-        ),
-        &name,
-    );
-    let summary = json!({
-        "dataset": a.dataset.display().to_string(),
-        "split": a.split,
-        "frames": n,
-        "every": a.every,
-        "hypotheses": source,
-        "methods": comparison.methods_json(),
-        "classes": comparison.classes_json(),
-    });
-    write_outputs(&a.out, &comparison, &md, &summary)?;
-    println!("{md}");
-    println!(
-        "wrote {}/refine.md, refine.csv, refine_classes.csv, refine.png, summary.json",
-        a.out.display()
-    );
+    report(&a.out, &comparison, &info, &name)?;
     Ok(())
 }

@@ -8,9 +8,63 @@ use anyhow::anyhow;
 use morefusion_data::atomic::write_atomic;
 use morefusion_infer::refine_eval::MethodComparison;
 use morefusion_viz::plot::{LinePlot, PALETTE, Series};
+use serde_json::json;
+
+/// What a comparison ran on: its title and `summary.json`'s header.
+pub struct RunInfo<'a> {
+    /// The dataset's folder.
+    pub dataset: &'a Path,
+    /// The split compared.
+    pub split: &'a str,
+    /// Frames compared.
+    pub frames: usize,
+    /// One frame in `every` of the split.
+    pub every: usize,
+    /// Where the hypotheses come from, in words.
+    pub hypotheses: String,
+}
+
+/// Writes the comparison's files into `out` and prints its tables; `name` names a class id.
+pub fn report(
+    out: &Path,
+    comparison: &MethodComparison,
+    info: &RunInfo,
+    name: &dyn Fn(u32) -> String,
+) -> anyhow::Result<()> {
+    let every = match info.every {
+        1 => String::new(),
+        k => format!(" (one in {k})"),
+    };
+    let md = comparison.markdown(
+        &format!(
+            "ADD(-S) AUC (pooled over instances) by visibility, {} split of {}, {} frames{every}; hypotheses: {}",
+            info.split,
+            info.dataset.display(),
+            info.frames,
+            info.hypotheses
+        ),
+        name,
+    );
+    let summary = json!({
+        "dataset": info.dataset.display().to_string(),
+        "split": info.split,
+        "frames": info.frames,
+        "every": info.every,
+        "hypotheses": info.hypotheses,
+        "methods": comparison.methods_json(),
+        "classes": comparison.classes_json(),
+    });
+    write_outputs(out, comparison, &md, &summary)?;
+    println!("{md}");
+    println!(
+        "wrote {}/refine.md, refine.csv, refine_classes.csv, refine.png, summary.json",
+        out.display()
+    );
+    Ok(())
+}
 
 /// Writes the comparison's files into `out` (created if missing); `md` is its markdown table.
-pub fn write_outputs(
+fn write_outputs(
     out: &Path,
     comparison: &MethodComparison,
     md: &str,
