@@ -9,7 +9,6 @@ use std::sync::Arc;
 use anyhow::anyhow;
 use morefusion_infer::refine::{IccModels, RefineConfig};
 use morefusion_infer::refine_eval::{HypothesisSource, MethodComparison};
-use morefusion_inputs::grids::OccupancyCase;
 use morefusion_predict::network_file::ModelFile as NetworkFile;
 use morefusion_train::source::open_split;
 use rand::SeedableRng;
@@ -63,7 +62,7 @@ pub struct RefineEvalArgs {
 }
 
 pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
-    let translation = a.translation.source()?;
+    a.translation.source()?; // the translation options, checked before any work
     super::non_negative("--perturb-translation", a.perturb_translation)?;
     super::non_negative("--perturb-rotation", a.perturb_rotation)?;
     if a.every == 0 {
@@ -84,13 +83,8 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
     let base_device = super::device(a.device)?;
     let predictor = network
         .as_ref()
-        .map(|f| f.predictor(models.clone(), OccupancyCase::EmptyNontarget, &base_device))
-        .transpose()
-        .map_err(|e| anyhow!(e))?
-        .map(|mut p| {
-            p.translation = translation;
-            p
-        });
+        .map(|f| a.translation.predictor(f, models.clone(), &base_device))
+        .transpose()?;
     let classes = network
         .as_ref()
         .map(|f| f.trained_classes())

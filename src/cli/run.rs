@@ -14,7 +14,6 @@ use morefusion_data::sequence::Sequence;
 use morefusion_infer::pipeline::{Pipeline, PipelineConfig, PoseSource};
 use morefusion_infer::refine::Method;
 use morefusion_infer::sequence::SequenceRun;
-use morefusion_inputs::grids::OccupancyCase;
 use morefusion_predict::network_file::ModelFile as NetworkFile;
 use morefusion_train::progress::{self, println_above};
 
@@ -62,7 +61,7 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let translation = a.translation.source()?;
+    a.translation.source()?; // the translation options, checked before any work
     super::non_negative("--simulate-translation", a.simulate_translation)?;
     super::non_negative("--simulate-rotation", a.simulate_rotation)?;
     let method = Method::from(a.refine);
@@ -86,13 +85,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let device = super::device(a.device)?;
     let predictor = file
         .as_ref()
-        .map(|f| f.predictor(models.clone(), OccupancyCase::EmptyNontarget, &device))
-        .transpose()
-        .map_err(|e| anyhow!(e))?
-        .map(|mut p| {
-            p.translation = translation;
-            p
-        });
+        .map(|f| a.translation.predictor(f, models.clone(), &device))
+        .transpose()?;
     let source = match &predictor {
         Some(p) => PoseSource::Network(p),
         None => PoseSource::PerturbedTruth {

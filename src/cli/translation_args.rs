@@ -2,9 +2,15 @@
 //! translation the poses whose rotation is the coordinate fit's take, for comparing the choices
 //! on one checkpoint (README "The fit's translation where the fit is consistent").
 
+use std::sync::Arc;
+
+use burn::tensor::Device;
 use clap::ValueEnum;
+use morefusion_data::models::ModelSet;
+use morefusion_inputs::grids::OccupancyCase;
 use morefusion_model::heads::FitTranslation;
-use morefusion_predict::TranslationSource;
+use morefusion_predict::network_file::ModelFile;
+use morefusion_predict::{Predictor, TranslationSource};
 
 use super::choices::value_name;
 
@@ -47,6 +53,22 @@ impl TranslationArgs {
                 TranslationSource::Set(FitTranslation::FitWithin(mm / 1000.0))
             }
         })
+    }
+
+    /// The predictor of `file`'s network on `device` with the observed grids of one view and
+    /// this translation (`refine-eval` and `run`, whose hypotheses are single-view poses).
+    pub fn predictor(
+        &self,
+        file: &ModelFile,
+        models: Arc<ModelSet>,
+        device: &Device,
+    ) -> anyhow::Result<Predictor> {
+        let translation = self.source()?;
+        let mut p = file
+            .predictor(models, OccupancyCase::EmptyNontarget, device)
+            .map_err(|e| anyhow::anyhow!(e))?;
+        p.translation = translation;
+        Ok(p)
     }
 
     /// `""` for the network's own translation, else `sep` and the option's value (`-fit`,
