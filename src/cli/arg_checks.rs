@@ -10,6 +10,14 @@ pub fn non_negative(flag: &str, value: f64) -> anyhow::Result<f64> {
     }
 }
 
+/// Checks an `--every K` frame stride: 1 or more.
+pub fn frame_stride(every: usize) -> anyhow::Result<usize> {
+    if every == 0 {
+        anyhow::bail!("--every 0: expected a frame stride of 1 or more");
+    }
+    Ok(every)
+}
+
 /// The worker threads of a `--jobs` option: 0 is every core; more than the cores is capped at
 /// them (threads beyond the cores only add contention), with a note.
 pub fn worker_threads(jobs: usize) -> usize {

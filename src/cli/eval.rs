@@ -79,12 +79,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .ok_or_else(|| anyhow!("--dataset: this model file names no dataset; pass one"))?;
     let format = super::dataset_format(a.format, &dataset, trained.map(|c| c.data.format))?;
     let case = a.occupancy.case();
-    if a.every == 0 {
-        anyhow::bail!("--every 0: expected a frame stride of 1 or more");
-    }
+    let every = super::frame_stride(a.every)?;
     let list = open_split(format, &dataset, &a.split)
         .map_err(|e| anyhow!(e))?
-        .every(a.every);
+        .every(every);
     super::writable_dir("--out", &out)?;
     let classes = if a.classes.is_empty() {
         file.trained_classes()

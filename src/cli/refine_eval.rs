@@ -2,7 +2,7 @@
 //! ICC+ICP by visibility ([`morefusion_infer::refine_eval`]).
 
 use super::choices::{DeviceArg, FormatArg};
-use super::translation_args::TranslationArgs;
+use super::translation_args::{TranslationArgs, single_view_predictor};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -62,12 +62,10 @@ pub struct RefineEvalArgs {
 }
 
 pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
-    a.translation.source()?; // the translation options, checked before any work
+    let translation = a.translation.source()?;
     super::non_negative("--perturb-translation", a.perturb_translation)?;
     super::non_negative("--perturb-rotation", a.perturb_rotation)?;
-    if a.every == 0 {
-        anyhow::bail!("--every 0: expected a frame step of at least 1");
-    }
+    let every = super::frame_stride(a.every)?;
     let network = a
         .checkpoint
         .as_ref()
@@ -78,12 +76,14 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
         (None, m) => models_from(m.as_deref())?,
     });
     let format = super::dataset_format(a.format, &a.dataset, None)?;
-    let list = open_split(format, &a.dataset, &a.split).map_err(|e| anyhow!(e))?;
+    let list = open_split(format, &a.dataset, &a.split)
+        .map_err(|e| anyhow!(e))?
+        .every(every);
     super::writable_dir("--out", &a.out)?;
     let base_device = super::device(a.device)?;
     let predictor = network
         .as_ref()
-        .map(|f| a.translation.predictor(f, models.clone(), &base_device))
+        .map(|f| single_view_predictor(f, models.clone(), &base_device, translation))
         .transpose()?;
     let classes = network
         .as_ref()
@@ -103,13 +103,10 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
         icp_after_icc_iterations: Some(30),
         ..RefineConfig::default()
     };
-    let frames: Vec<usize> = (0..list.len())
-        .step_by(a.every)
-        .take(a.max_frames.unwrap_or(usize::MAX))
-        .collect();
+    let frames = a.max_frames.unwrap_or(usize::MAX).min(list.len());
     let mut comparison = MethodComparison::new();
-    let bar = morefusion_train::progress::bar(frames.len() as u64, "frames", true);
-    for &i in &frames {
+    let bar = morefusion_train::progress::bar(frames as u64, "frames", true);
+    for i in 0..frames {
         let frame = list.read(i, &models).map_err(|e| anyhow!(e))?;
         let hyps = source.hypotheses(&frame, &models, &classes);
         comparison.add_frame(&frame, &hyps, &models, &mut icc_models, &cfg, &device)?;
@@ -131,8 +128,8 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
     let info = RunInfo {
         dataset: &a.dataset,
         split: &a.split,
-        frames: frames.len(),
-        every: a.every,
+        frames,
+        every,
         hypotheses,
     };
     let name = |c: u32| {

@@ -4,7 +4,7 @@
 
 use super::choices::{DeviceArg, MethodArg, PoseMode};
 use super::run_outputs::{write_frame, write_summary};
-use super::translation_args::TranslationArgs;
+use super::translation_args::{TranslationArgs, single_view_predictor};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -61,7 +61,7 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    a.translation.source()?; // the translation options, checked before any work
+    let translation = a.translation.source()?;
     super::non_negative("--simulate-translation", a.simulate_translation)?;
     super::non_negative("--simulate-rotation", a.simulate_rotation)?;
     let method = Method::from(a.refine);
@@ -85,7 +85,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let device = super::device(a.device)?;
     let predictor = file
         .as_ref()
-        .map(|f| a.translation.predictor(f, models.clone(), &device))
+        .map(|f| single_view_predictor(f, models.clone(), &device, translation))
         .transpose()?;
     let source = match &predictor {
         Some(p) => PoseSource::Network(p),

@@ -55,22 +55,6 @@ impl TranslationArgs {
         })
     }
 
-    /// The predictor of `file`'s network on `device` with the observed grids of one view and
-    /// this translation (`refine-eval` and `run`, whose hypotheses are single-view poses).
-    pub fn predictor(
-        &self,
-        file: &ModelFile,
-        models: Arc<ModelSet>,
-        device: &Device,
-    ) -> anyhow::Result<Predictor> {
-        let translation = self.source()?;
-        let mut p = file
-            .predictor(models, OccupancyCase::EmptyNontarget, device)
-            .map_err(|e| anyhow::anyhow!(e))?;
-        p.translation = translation;
-        Ok(p)
-    }
-
     /// `""` for the network's own translation, else `sep` and the option's value (`-fit`,
     /// `-fit-within-5mm`): for output folder names and titles.
     pub fn suffix(&self, sep: &str) -> String {
@@ -81,6 +65,22 @@ impl TranslationArgs {
             _ => format!("{sep}{name}"),
         }
     }
+}
+
+/// The predictor of `file`'s network on `device` with the observed grids of one view and the
+/// checked `translation` ([`TranslationArgs::source`]): the single-view hypotheses of
+/// `refine-eval` and `run`.
+pub fn single_view_predictor(
+    file: &ModelFile,
+    models: Arc<ModelSet>,
+    device: &Device,
+    translation: TranslationSource,
+) -> anyhow::Result<Predictor> {
+    let mut p = file
+        .predictor(models, OccupancyCase::EmptyNontarget, device)
+        .map_err(|e| anyhow::anyhow!(e))?;
+    p.translation = translation;
+    Ok(p)
 }
 
 #[cfg(test)]
