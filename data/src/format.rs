@@ -93,37 +93,40 @@ impl DatasetInfo {
                 ),
             ));
         }
-        info.validate().map_err(|e| DataError::format(path, e))?;
+        info.validate()
+            .map_err(|e| DataError::format(path, e.to_string()))?;
         Ok(info)
     }
 
     /// Checks what the type cannot: a positive depth scale, a valid camera, at least one scene
     /// and frame, unique class ids, and splits of existing scenes that do not overlap.
-    pub fn validate(&self) -> std::result::Result<(), String> {
+    pub fn validate(&self) -> Result<()> {
         check_depth_scale(self.depth_scale)?;
-        self.camera.validate().map_err(|e| format!("camera: {e}"))?;
+        self.camera
+            .validate()
+            .map_err(|e| DataError::invalid(format!("camera: {e}")))?;
         if self.scenes == 0 || self.frames_per_scene == 0 {
-            return Err(format!(
+            return Err(DataError::invalid(format!(
                 "scenes = {}, frames_per_scene = {}: expected at least one of each",
                 self.scenes, self.frames_per_scene
-            ));
+            )));
         }
         let mut ids = std::collections::HashSet::new();
         for c in &self.classes {
             if c.id == 0 || !ids.insert(c.id) {
-                return Err(format!(
+                return Err(DataError::invalid(format!(
                     "classes: id {} is 0 (the bin) or appears twice",
                     c.id
-                ));
+                )));
             }
         }
         let train = scene_set("split.train", &self.split.train, self.scenes)?;
         scene_set("split.val", &self.split.val, self.scenes)?;
         if let Some(s) = self.split.val.iter().find(|s| train.contains(s)) {
-            return Err(format!(
+            return Err(DataError::invalid(format!(
                 "split: scene {s} is in both train and val (validation would measure \
                  training frames)"
-            ));
+            )));
         }
         Ok(())
     }
@@ -148,17 +151,13 @@ pub fn non_json_number_hint(text: &str, e: &serde_json::Error) -> &'static str {
 
 /// The scenes of one split list as a set; a scene listed twice or not below `scenes` is an
 /// error naming the list.
-fn scene_set(
-    name: &str,
-    list: &[u32],
-    scenes: u32,
-) -> std::result::Result<std::collections::HashSet<u32>, String> {
+fn scene_set(name: &str, list: &[u32], scenes: u32) -> Result<std::collections::HashSet<u32>> {
     let mut set = std::collections::HashSet::new();
     for &s in list {
         if s >= scenes || !set.insert(s) {
-            return Err(format!(
+            return Err(DataError::invalid(format!(
                 "{name}: scene {s} is listed twice or not below scenes = {scenes}"
-            ));
+            )));
         }
     }
     Ok(set)
@@ -167,11 +166,11 @@ fn scene_set(
 /// Largest translation accepted in a meta file, metres: anything beyond is a damaged value.
 pub const MAX_TRANSLATION_M: f64 = 100.0;
 
-fn check_depth_scale(scale: f64) -> std::result::Result<(), String> {
+fn check_depth_scale(scale: f64) -> Result<()> {
     if !(scale > 0.0 && scale.is_finite()) {
-        return Err(format!(
+        return Err(DataError::invalid(format!(
             "depth_scale = {scale}: expected a positive number (depth units per metre)"
-        ));
+        )));
     }
     Ok(())
 }
@@ -233,35 +232,36 @@ impl FrameMeta {
                 ),
             )
         })?;
-        meta.validate().map_err(|e| DataError::format(path, e))?;
+        meta.validate()
+            .map_err(|e| DataError::format(path, e.to_string()))?;
         Ok(meta)
     }
 
     /// Checks what the type cannot: a positive depth scale, unique non-zero instance ids,
     /// visibilities in [0, 1], translations within [`MAX_TRANSLATION_M`].
-    pub fn validate(&self) -> std::result::Result<(), String> {
+    pub fn validate(&self) -> Result<()> {
         check_depth_scale(self.depth_scale)?;
         let mut ids = std::collections::HashSet::new();
         for inst in &self.instances {
             if inst.instance_id == 0 || !ids.insert(inst.instance_id) {
-                return Err(format!(
+                return Err(DataError::invalid(format!(
                     "instance_id {} is 0 (the background) or appears twice",
                     inst.instance_id
-                ));
+                )));
             }
             let t = inst.cad_to_cam.translation.vector;
             let norm = t.norm();
             if !norm.is_finite() || norm > MAX_TRANSLATION_M {
-                return Err(format!(
+                return Err(DataError::invalid(format!(
                     "instance {}: translation ({}, {}, {}) m is not finite or beyond {} m",
                     inst.instance_id, t.x, t.y, t.z, MAX_TRANSLATION_M
-                ));
+                )));
             }
             if !(0.0..=1.0).contains(&inst.visibility) {
-                return Err(format!(
+                return Err(DataError::invalid(format!(
                     "instance {}: visibility {} (expected 0 to 1)",
                     inst.instance_id, inst.visibility
-                ));
+                )));
             }
         }
         Ok(())

@@ -8,7 +8,6 @@ use morefusion_data::format::{DatasetInfo, scene_dir};
 use morefusion_data::frame::ClutteredYcb;
 use morefusion_data::models::{ModelSet, ModelSource};
 use morefusion_train::config::DatasetFormat;
-use morefusion_train::data::FrameSource;
 use morefusion_train::source::open_split;
 use morefusion_viz::visualize::frames_contact_sheet;
 
@@ -76,23 +75,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let chosen = list
         .scene_frames(a.scene, &a.frames, &what)
         .map_err(|e| anyhow!(e))?;
-    // Only YCB-Video's reader uses the models (visibility); the others take any set.
-    let procedural = models.is_none().then(ModelSet::procedural);
     let frames = chosen
         .iter()
-        .map(|&i| match &list.source {
-            // YCB-Video's visibility needs the models; without them it is unknown.
-            FrameSource::YcbVideo(ds, ids) => ds
-                .read_frame(&ids[i], models.as_ref())
-                .map_err(|e| anyhow!("{e}")),
-            _ => list
-                .read(
-                    i,
-                    models.as_ref().or(procedural.as_ref()).expect("one is set"),
-                )
-                .map_err(|e| anyhow!(e)),
-        })
-        .collect::<anyhow::Result<Vec<_>>>()?;
+        .map(|&i| list.read_with(i, models.as_ref()))
+        .collect::<Result<Vec<_>, _>>()?;
     save_sheet(&frames, models.as_ref(), &out)?;
     println!(
         "wrote {} ({} frames of scene {} of {split})",

@@ -104,6 +104,11 @@ pub struct DataConfig {
     /// Colour and mask augmentation in training.
     #[serde(default = "default_true")]
     pub augment: bool,
+    /// `[data.augmentation]`: the augmentation's settings, each unset one the authors' (notes
+    /// §2.3), e.g. `resize = [0.5, 1.0]`. Unset: all the authors'. `augment = false` turns it
+    /// off whatever this says.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub augmentation: Option<Augmentation>,
     /// Further training sources, drawn after the main dataset's train split: the paper's
     /// combined training set (§4.2) as `[[data.extra]]` tables. Validation stays on the main
     /// dataset.
@@ -181,6 +186,40 @@ fn check_fraction(what: &str, v: Option<f64>) -> Result<(), ConfigError> {
         ))),
         _ => Ok(()),
     }
+}
+
+/// Checks the ranges of a `[data.augmentation]` table: each `[lo, hi]` ordered and inside its
+/// domain.
+fn check_augmentation(a: &Augmentation) -> Result<(), ConfigError> {
+    let ranges: [(&str, [f64; 2], f64, f64); 5] = [
+        ("contrast", a.contrast, 0.0, f64::INFINITY),
+        ("saturation_value", a.saturation_value, 0.0, f64::INFINITY),
+        ("hue", a.hue, 0.0, f64::INFINITY),
+        ("blur_sigma", a.blur_sigma, 0.0, 100.0),
+        ("resize", a.resize, 0.01, 1.0),
+    ];
+    for (key, [lo, hi], min, max) in ranges {
+        if !(lo.is_finite() && hi.is_finite() && min <= lo && lo <= hi && hi <= max) {
+            return Err(ConfigError::value(format!(
+                "[data.augmentation] {key} = [{lo}, {hi}]: expected lo <= hi, both in {min}..={max}"
+            )));
+        }
+    }
+    let fractions = [("truncate", a.truncate), ("point_dropout", a.point_dropout)];
+    for (key, v) in fractions {
+        if !(0.0..=1.0).contains(&v) {
+            return Err(ConfigError::value(format!(
+                "[data.augmentation] {key} = {v}: expected a fraction in 0..=1"
+            )));
+        }
+    }
+    if !(a.point_noise >= 0.0 && a.point_noise.is_finite()) {
+        return Err(ConfigError::value(format!(
+            "[data.augmentation] point_noise = {}: expected metres >= 0",
+            a.point_noise
+        )));
+    }
+    Ok(())
 }
 
 /// `[train]`: optimiser, schedule, validation, checkpoints and the 2D branch's weights.
@@ -485,6 +524,9 @@ impl TrainConfig {
             return Err(ConfigError::FreezeWithoutWeights { keys });
         }
         check_fraction("[data]", d.min_in_box)?;
+        if let Some(a) = &d.augmentation {
+            check_augmentation(a)?;
+        }
         for (i, x) in d.extra.iter().enumerate() {
             let what = format!("[[data.extra]] {} ({})", i + 1, x.dataset.display());
             check_fraction(&what, x.min_in_box)?;
@@ -551,16 +593,12 @@ impl TrainConfig {
         }
     }
 
-    /// Training augmentation (the authors' defaults, or none).
+    /// Training augmentation: `[data.augmentation]` over the authors' defaults, off when
+    /// `augment = false`.
     pub fn augmentation(&self) -> Augmentation {
-        if self.data.augment {
-            Augmentation::default()
-        } else {
-            Augmentation {
-                enabled: false,
-                ..Augmentation::default()
-            }
-        }
+        let mut augmentation = self.data.augmentation.clone().unwrap_or_default();
+        augmentation.enabled &= self.data.augment;
+        augmentation
     }
 
     /// The config as TOML (stored in checkpoints and run folders).
@@ -638,6 +676,49 @@ iterations = 3
                 .to_string();
             let name = key.lines().last().unwrap().split(' ').next().unwrap();
             assert!(e.contains(name), "{key}: {e}");
+        }
+    }
+
+    #[test]
+    fn augmentation_table_overrides_the_authors_settings_key_by_key() {
+        // Unset: the authors' settings (notes §2.3), and nothing written back.
+        let cfg = TrainConfig::from_toml(BASE, "x").unwrap();
+        assert_eq!(cfg.augmentation(), Augmentation::default());
+        assert!(!cfg.to_toml().contains("augmentation"));
+        let text =
+            format!("{BASE}\n[data.augmentation]\nresize = [0.5, 1.0]\nblur_sigma = [0.0, 0.5]\n");
+        let cfg = TrainConfig::from_toml(&text, "x").unwrap();
+        let a = cfg.augmentation();
+        assert_eq!((a.resize, a.blur_sigma), ([0.5, 1.0], [0.0, 0.5]));
+        assert_eq!(
+            Augmentation {
+                resize: [0.25, 1.0],
+                blur_sigma: [0.0, 1.0],
+                ..a.clone()
+            },
+            Augmentation::default()
+        );
+        let again = TrainConfig::from_toml(&cfg.to_toml(), "again").unwrap();
+        assert_eq!(again.augmentation(), a);
+        // `augment = false` wins over the table.
+        let off = TrainConfig::from_toml(
+            &text.replace("points = 100", "points = 100\naugment = false"),
+            "x",
+        )
+        .unwrap();
+        assert!(!off.augmentation().enabled);
+        for (bad, key) in [
+            ("resize = [0.9, 0.5]", "resize"),
+            ("resize = [0.0, 1.0]", "resize"),
+            ("resize = [0.5, 1.5]", "resize"),
+            ("blur_sigma = [1.0, 0.5]", "blur_sigma"),
+            ("truncate = 1.5", "truncate"),
+            ("point_noise = -0.001", "point_noise"),
+            ("resise = [0.5, 1.0]", "resise"),
+        ] {
+            let text = format!("{BASE}\n[data.augmentation]\n{bad}\n");
+            let e = TrainConfig::from_toml(&text, "x").unwrap_err().to_string();
+            assert!(e.contains(key), "{bad}: {e}");
         }
     }
 

@@ -184,12 +184,18 @@ impl FrameList {
 
     /// Reads frame `i` of the list.
     pub fn read(&self, i: usize, models: &ModelSet) -> Result<Frame, DataError> {
+        self.read_with(i, Some(models))
+    }
+
+    /// Reads frame `i` of the list; only YCB-Video uses `models` (for the instances'
+    /// visibility, unknown without them).
+    pub fn read_with(&self, i: usize, models: Option<&ModelSet>) -> Result<Frame, DataError> {
         match &self.source {
             FrameSource::Cluttered(ds) => {
                 let (s, f) = self.ids[i];
                 ds.read_frame(s, f)
             }
-            FrameSource::YcbVideo(ds, frames) => ds.read_frame(&frames[i], Some(models)),
+            FrameSource::YcbVideo(ds, frames) => ds.read_frame(&frames[i], models),
             FrameSource::Bop(ds, ids) => {
                 let (s, im) = ids[i];
                 ds.read_frame(s, im)
