@@ -178,11 +178,11 @@ impl DatasetFormat {
     }
 }
 
-/// Checks a `min_in_box` value of `what`.
-fn check_fraction(what: &str, v: Option<f64>) -> Result<(), ConfigError> {
+/// Checks that `key` of the table `what`, when set, is a fraction in 0..=1.
+fn check_fraction(what: &str, key: &str, v: Option<f64>) -> Result<(), ConfigError> {
     match v {
         Some(f) if !(0.0..=1.0).contains(&f) => Err(ConfigError::value(format!(
-            "{what} min_in_box = {f}: expected a fraction in 0..=1"
+            "{what} {key} = {f}: expected a fraction in 0..=1"
         ))),
         _ => Ok(()),
     }
@@ -205,14 +205,12 @@ fn check_augmentation(a: &Augmentation) -> Result<(), ConfigError> {
             )));
         }
     }
-    let fractions = [("truncate", a.truncate), ("point_dropout", a.point_dropout)];
-    for (key, v) in fractions {
-        if !(0.0..=1.0).contains(&v) {
-            return Err(ConfigError::value(format!(
-                "[data.augmentation] {key} = {v}: expected a fraction in 0..=1"
-            )));
-        }
-    }
+    check_fraction("[data.augmentation]", "truncate", Some(a.truncate))?;
+    check_fraction(
+        "[data.augmentation]",
+        "point_dropout",
+        Some(a.point_dropout),
+    )?;
     if !(a.point_noise >= 0.0 && a.point_noise.is_finite()) {
         return Err(ConfigError::value(format!(
             "[data.augmentation] point_noise = {}: expected metres >= 0",
@@ -523,13 +521,13 @@ impl TrainConfig {
             .collect();
             return Err(ConfigError::FreezeWithoutWeights { keys });
         }
-        check_fraction("[data]", d.min_in_box)?;
+        check_fraction("[data]", "min_in_box", d.min_in_box)?;
         if let Some(a) = &d.augmentation {
             check_augmentation(a)?;
         }
         for (i, x) in d.extra.iter().enumerate() {
             let what = format!("[[data.extra]] {} ({})", i + 1, x.dataset.display());
-            check_fraction(&what, x.min_in_box)?;
+            check_fraction(&what, "min_in_box", x.min_in_box)?;
             if x.frame_stride == 0 {
                 return Err(ConfigError::value(format!(
                     "{what}: frame_stride = 0: expected 1 or more"
