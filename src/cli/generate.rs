@@ -4,7 +4,6 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
-use indicatif::{ProgressBar, ProgressStyle};
 use morefusion_data::models::ModelSet;
 use morefusion_generate::{GenerateOptions, GeneratorConfig, generate};
 
@@ -64,13 +63,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             None => "the built-in procedural set".to_string(),
         }
     );
-    let bar = ProgressBar::new(a.scenes as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} scenes  {msg}  [{elapsed_precise} < {eta_precise}]",
-        )
-        .expect("valid template"),
-    );
+    let bar = morefusion_train::progress::bar(a.scenes as u64, "scenes", true);
     bar.enable_steady_tick(Duration::from_millis(500));
     let frames_done = std::sync::atomic::AtomicU64::new(0);
     let started = std::time::Instant::now();

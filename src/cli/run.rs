@@ -144,13 +144,5 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let summary = runner.finish();
     write_summary(&a.out, &summary, &models, secs)?;
     print!("{}", summary.report(&models, secs));
-    println!(
-        "\nwrote {} (per frame), {}, {}, {}, {}/overlays/",
-        poses_path.display(),
-        a.out.join("trajectory.txt").display(),
-        a.out.join("spawned.json").display(),
-        a.out.join("reconstruction.ply").display(),
-        a.out.display()
-    );
     Ok(())
 }

@@ -56,7 +56,8 @@ pub(super) fn write_frame(
     .map_err(|e| anyhow!(e))
 }
 
-/// `trajectory.txt` (TUM format), `reconstruction.ply` and `summary.json`.
+/// `trajectory.txt` (TUM format), `reconstruction.ply` and `summary.json`, then the line that
+/// names the files.
 pub(super) fn write_summary(
     out: &Path,
     s: &SequenceSummary,
@@ -82,5 +83,10 @@ pub(super) fn write_summary(
         &out.join("summary.json"),
         serde_json::to_string_pretty(&s.to_json(secs))?.as_bytes(),
     )
-    .map_err(|e| anyhow!(e))
+    .map_err(|e| anyhow!(e))?;
+    println!(
+        "wrote {}/{{poses.jsonl (per frame), trajectory.txt, spawned.json, reconstruction.ply, summary.json, overlays/}}",
+        out.display()
+    );
+    Ok(())
 }
