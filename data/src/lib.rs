@@ -17,6 +17,7 @@ pub mod imageio;
 pub mod mesh;
 pub mod metrics;
 pub mod models;
+pub mod paired_bootstrap;
 pub mod ply;
 pub mod pose_list;
 pub mod primitives;

@@ -4,6 +4,7 @@ mod arg_checks;
 mod bench;
 mod bench_learning;
 mod choices;
+mod compare;
 mod demo;
 mod eval;
 mod export;
@@ -51,6 +52,8 @@ pub enum Command {
     Train(train::Args),
     /// Evaluate a checkpoint: ADD / ADD-S / ADD(-S) AUC per class, BOP results, curves.
     Eval(eval::Args),
+    /// Compare two evaluations of the same instances: AUC differences with bootstrap intervals.
+    Compare(compare::Args),
     /// Export a checkpoint as a self-contained model file for inference.
     Export(export::Args),
     /// Single-view poses of one RGB-D frame, as JSON and an overlay PNG.
@@ -108,6 +111,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::InspectSample(a) => inspect_sample::run(a),
         Command::Train(a) => train::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::Compare(a) => compare::run(a),
         Command::Export(a) => export::run(a),
         Command::Predict(a) => predict::run(a),
         Command::Plot(a) => plot::run(a),

@@ -1,0 +1,202 @@
+//! `morefusion compare`: two evaluations of the same instances (eval's `results.json`, plain or
+//! gzip-compressed), their ADD(-S) / ADD-S AUC differences over all instances and below 0.3
+//! visibility, each with a paired scene-bootstrap 95% interval (`data::paired_bootstrap`).
+
+use std::collections::BTreeMap;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use morefusion_data::atomic::write_atomic;
+use morefusion_data::error_table::{ErrorEntry, OCCLUDED_VISIBILITY};
+use morefusion_data::paired_bootstrap::{
+    CONFIDENCE, Difference, GroupComparison, PairedInstance, compare,
+};
+use morefusion_train::evaluate::InstanceResult;
+use serde_json::json;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Evaluation A: an eval output folder or its `results.json` / `results.json.gz`.
+    a: PathBuf,
+    /// Evaluation B, of the same instances (same dataset, split and frames).
+    b: PathBuf,
+    /// Bootstrap resamples of the scenes.
+    #[arg(long, default_value_t = 2000)]
+    resamples: usize,
+    /// Seed of the resampling (the same seed gives the same intervals).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Also write the comparison as JSON to this file.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// The results file of `path`: the path itself, or a folder's `results.json[.gz]`.
+fn results_file(path: &Path) -> anyhow::Result<PathBuf> {
+    if !path.is_dir() {
+        return Ok(path.to_path_buf());
+    }
+    ["results.json", "results.json.gz"]
+        .iter()
+        .map(|n| path.join(n))
+        .find(|p| p.is_file())
+        .with_context(|| {
+            format!(
+                "{}: no results.json or results.json.gz in this folder (the output folder of `morefusion eval`)",
+                path.display()
+            )
+        })
+}
+
+/// Reads eval's per-instance results, keyed by (scene, image, instance).
+fn read_results(path: &Path) -> anyhow::Result<BTreeMap<(u32, u32, u16), InstanceResult>> {
+    let file = results_file(path)?;
+    let mut bytes = std::fs::read(&file).with_context(|| file.display().to_string())?;
+    if bytes.starts_with(&[0x1f, 0x8b]) {
+        let mut plain = Vec::new();
+        flate2::read::GzDecoder::new(bytes.as_slice())
+            .read_to_end(&mut plain)
+            .with_context(|| format!("{}: not a readable gzip file", file.display()))?;
+        bytes = plain;
+    }
+    let rows: Vec<InstanceResult> = serde_json::from_slice(&bytes).with_context(|| {
+        format!(
+            "{}: expected eval's results.json (a list of per-instance results)",
+            file.display()
+        )
+    })?;
+    let mut by_key = BTreeMap::new();
+    for r in rows {
+        let key = (r.scene_id, r.image_id, r.instance_id);
+        if by_key.insert(key, r).is_some() {
+            bail!(
+                "{}: scene {} image {} instance {} appears twice",
+                file.display(),
+                key.0,
+                key.1,
+                key.2
+            );
+        }
+    }
+    Ok(by_key)
+}
+
+fn entry(r: &InstanceResult) -> ErrorEntry {
+    ErrorEntry {
+        class_id: r.class_id,
+        visibility: r.visibility,
+        errors: r.errors,
+        predicted: r.prediction.is_some(),
+    }
+}
+
+/// Pairs the instances of A and B; refuses sets that differ.
+fn pair(
+    a: &BTreeMap<(u32, u32, u16), InstanceResult>,
+    b: &BTreeMap<(u32, u32, u16), InstanceResult>,
+    names: (&Path, &Path),
+) -> anyhow::Result<Vec<PairedInstance>> {
+    let common = a.keys().filter(|k| b.contains_key(k)).count();
+    if common != a.len() || common != b.len() {
+        bail!(
+            "{} has {} instances and {} has {}, {common} of them in common: compare evaluations of the same dataset, split and frames (same --every / --max-frames)",
+            names.0.display(),
+            a.len(),
+            names.1.display(),
+            b.len()
+        );
+    }
+    a.iter()
+        .map(|(k, ra)| {
+            let rb = &b[k];
+            if ra.class_id != rb.class_id {
+                bail!(
+                    "scene {} image {} instance {}: class {} in {} but {} in {}",
+                    k.0,
+                    k.1,
+                    k.2,
+                    ra.class_id,
+                    names.0.display(),
+                    rb.class_id,
+                    names.1.display()
+                );
+            }
+            Ok(PairedInstance {
+                scene: k.0,
+                a: entry(ra),
+                b: entry(rb),
+            })
+        })
+        .collect()
+}
+
+fn row(what: &str, d: &Difference) -> String {
+    format!(
+        "| {what} | {:.1} | {:.1} | {:+.1} | [{:+.1}, {:+.1}] | {:.1}% |",
+        d.a,
+        d.b,
+        d.difference,
+        d.low,
+        d.high,
+        100.0 * d.a_ahead
+    )
+}
+
+fn difference_json(d: &Difference) -> serde_json::Value {
+    json!({"a": d.a, "b": d.b, "difference": d.difference, "low": d.low, "high": d.high, "a_ahead": d.a_ahead})
+}
+
+fn group_json(g: &GroupComparison) -> serde_json::Value {
+    json!({
+        "instances": g.instances, "scenes": g.scenes,
+        "add_or_add_s_class_mean": difference_json(&g.class_mean),
+        "add_or_add_s_pooled": difference_json(&g.pooled),
+        "add_s_class_mean": difference_json(&g.add_s_class_mean),
+    })
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    if a.resamples == 0 {
+        bail!("--resamples 0: expected at least 1 (2000 gives stable 95% intervals)");
+    }
+    if let Some(out) = &a.out {
+        super::writable_file("--out", out)?;
+    }
+    let (ra, rb) = (read_results(&a.a)?, read_results(&a.b)?);
+    let pairs = pair(&ra, &rb, (&a.a, &a.b))?;
+    let occluded: Vec<PairedInstance> = pairs
+        .iter()
+        .copied()
+        .filter(|p| p.a.visibility < OCCLUDED_VISIBILITY)
+        .collect();
+    let groups = [
+        ("all instances", compare(&pairs, a.resamples, a.seed)),
+        ("visibility < 0.3", compare(&occluded, a.resamples, a.seed)),
+    ];
+    println!("A: {}\nB: {}", a.a.display(), a.b.display());
+    for (name, g) in &groups {
+        println!(
+            "\n{name}: {} instances from {} scenes; {:.0}% intervals from {} scene resamples (paired)\n",
+            g.instances,
+            g.scenes,
+            100.0 * CONFIDENCE,
+            a.resamples
+        );
+        println!("| AUC | A | B | A - B | interval | resamples with A ahead |");
+        println!("|---|---:|---:|---:|---|---:|");
+        println!("{}", row("ADD(-S), class mean", &g.class_mean));
+        println!("{}", row("ADD(-S), pooled", &g.pooled));
+        println!("{}", row("ADD-S, class mean", &g.add_s_class_mean));
+    }
+    if let Some(out) = &a.out {
+        let doc = json!({
+            "a": a.a.display().to_string(), "b": a.b.display().to_string(),
+            "resamples": a.resamples, "seed": a.seed, "confidence": CONFIDENCE,
+            "all": group_json(&groups[0].1), "below_0.3_visibility": group_json(&groups[1].1),
+        });
+        write_atomic(out, serde_json::to_string_pretty(&doc)?.as_bytes())?;
+        println!("\nwrote {}", out.display());
+    }
+    Ok(())
+}
