@@ -216,8 +216,8 @@ mod tests {
     fn the_interval_holds_the_difference_and_widens_with_fewer_scenes() {
         // A is better on even scenes, B on odd ones: the difference depends on which scenes
         // are drawn.
-        let a = |s: u32| if s % 2 == 0 { 0.01 } else { 0.06 };
-        let b = |s: u32| if s % 2 == 0 { 0.04 } else { 0.04 };
+        let a = |s: u32| if s.is_multiple_of(2) { 0.01 } else { 0.06 };
+        let b = |_: u32| 0.04;
         let wide = compare(&pairs(6, a, b), 500, 0).pooled;
         let narrow = compare(&pairs(60, a, b), 500, 0).pooled;
         for d in [wide, narrow] {
