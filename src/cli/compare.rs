@@ -15,6 +15,10 @@ use morefusion_data::paired_bootstrap::{
 use morefusion_train::evaluate::InstanceResult;
 use serde_json::json;
 
+/// Below this many scenes the percentile interval under-covers (a bootstrap sees only the
+/// scenes it has); the output says so.
+const FEW_SCENES: usize = 10;
+
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Evaluation A: an eval output folder or its `results.json` / `results.json.gz`.
@@ -183,6 +187,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             100.0 * CONFIDENCE,
             a.resamples
         );
+        if g.scenes < FEW_SCENES {
+            println!(
+                "note: only {} scenes; a bootstrap over so few gives intervals that are too narrow\n",
+                g.scenes
+            );
+        }
         println!("| AUC | A | B | A - B | interval | resamples with A ahead |");
         println!("|---|---:|---:|---:|---|---:|");
         println!("{}", row("ADD(-S), class mean", &g.class_mean));
