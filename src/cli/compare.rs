@@ -8,11 +8,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use morefusion_data::atomic::write_atomic;
-use morefusion_data::error_table::{ErrorEntry, OCCLUDED_VISIBILITY};
+use morefusion_data::error_table::OCCLUDED_VISIBILITY;
 use morefusion_data::paired_bootstrap::{
     CONFIDENCE, Difference, GroupComparison, PairedInstance, compare,
 };
-use morefusion_train::evaluate::InstanceResult;
+use morefusion_train::evaluate::{InstanceResult, error_table};
 use serde_json::json;
 
 /// Below this many scenes the percentile interval under-covers (a bootstrap sees only the
@@ -86,15 +86,6 @@ fn read_results(path: &Path) -> anyhow::Result<BTreeMap<(u32, u32, u16), Instanc
     Ok(by_key)
 }
 
-fn entry(r: &InstanceResult) -> ErrorEntry {
-    ErrorEntry {
-        class_id: r.class_id,
-        visibility: r.visibility,
-        errors: r.errors,
-        predicted: r.prediction.is_some(),
-    }
-}
-
 /// Pairs the instances of A and B; refuses sets that differ.
 fn pair(
     a: &BTreeMap<(u32, u32, u16), InstanceResult>,
@@ -111,28 +102,31 @@ fn pair(
             b.len()
         );
     }
-    a.iter()
-        .map(|(k, ra)| {
-            let rb = &b[k];
-            if ra.class_id != rb.class_id {
-                bail!(
-                    "scene {} image {} instance {}: class {} in {} but {} in {}",
-                    k.0,
-                    k.1,
-                    k.2,
-                    ra.class_id,
-                    names.0.display(),
-                    rb.class_id,
-                    names.1.display()
-                );
-            }
-            Ok(PairedInstance {
-                scene: k.0,
-                a: entry(ra),
-                b: entry(rb),
-            })
+    for (k, ra) in a {
+        let rb = &b[k];
+        if ra.class_id != rb.class_id {
+            bail!(
+                "scene {} image {} instance {}: class {} in {} but {} in {}",
+                k.0,
+                k.1,
+                k.2,
+                ra.class_id,
+                names.0.display(),
+                rb.class_id,
+                names.1.display()
+            );
+        }
+    }
+    // Both maps hold the same keys, so their tables list the instances in the same order.
+    let (ta, tb) = (error_table(a.values()), error_table(b.values()));
+    Ok(a.keys()
+        .zip(ta.entries().iter().zip(tb.entries()))
+        .map(|(k, (ea, eb))| PairedInstance {
+            scene: k.0,
+            a: *ea,
+            b: *eb,
         })
-        .collect()
+        .collect())
 }
 
 fn row(what: &str, d: &Difference) -> String {
