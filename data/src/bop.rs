@@ -539,28 +539,37 @@ const RESULTS_HEADER: &str = "scene_id,im_id,obj_id,score,R,t,time";
 /// Reads a BOP results CSV (R row-major, 9 numbers; t in millimetres, 3 numbers, each
 /// space-separated). Errors name the file and line.
 pub fn read_results_csv(path: &Path) -> Result<Vec<BopResult>> {
-    let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
-    let mut lines = text.lines().enumerate();
-    match lines.next() {
-        Some((_, h)) if h.trim().replace(' ', "") == RESULTS_HEADER => {}
-        other => {
-            return Err(DataError::format(
-                path,
-                format!(
-                    "line 1 is {:?}: expected the BOP results header `{RESULTS_HEADER}`",
-                    other.map(|(_, h)| h).unwrap_or("")
-                ),
-            ));
-        }
+    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+    // The csv crate splits the fields (quoted ones included) and skips blank lines; the
+    // header is checked here so that its message names what was expected.
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .from_reader(bytes.as_slice());
+    let mut records = reader.records();
+    let not_csv = |e: csv::Error| {
+        let line = e.position().map_or(0, |p| p.line());
+        DataError::format(path, format!("line {line}: not CSV text: {e}"))
+    };
+    let header = records.next().transpose().map_err(not_csv)?;
+    let header_text = header
+        .as_ref()
+        .map(|h| h.iter().collect::<Vec<_>>().join(","))
+        .unwrap_or_default();
+    if header_text.replace(' ', "") != RESULTS_HEADER {
+        return Err(DataError::format(
+            path,
+            format!(
+                "line 1 is {header_text:?}: expected the BOP results header `{RESULTS_HEADER}`"
+            ),
+        ));
     }
     let mut out = Vec::new();
-    for (i, line) in lines {
-        let line = line.trim();
-        if line.is_empty() {
-            continue;
-        }
-        let at = |m: String| DataError::format(path, format!("line {}: {m}", i + 1));
-        let cols: Vec<&str> = line.split(',').collect();
+    for record in records {
+        let cols = record.map_err(not_csv)?;
+        let line = cols.position().map_or(0, |p| p.line());
+        let at = |m: String| DataError::format(path, format!("line {line}: {m}"));
         if cols.len() != 7 {
             return Err(at(format!(
                 "{} comma-separated fields: expected 7 ({RESULTS_HEADER})",
@@ -568,10 +577,12 @@ pub fn read_results_csv(path: &Path) -> Result<Vec<BopResult>> {
             )));
         }
         let id = |k: usize, name: &str| {
-            cols[k]
-                .trim()
-                .parse::<u32>()
-                .map_err(|_| at(format!("`{name}` = {:?}: expected a whole number", cols[k])))
+            cols[k].trim().parse::<u32>().map_err(|_| {
+                at(format!(
+                    "`{name}` = {:?}: expected a whole number",
+                    &cols[k]
+                ))
+            })
         };
         let real = |k: usize, name: &str| {
             cols[k]
@@ -582,7 +593,7 @@ pub fn read_results_csv(path: &Path) -> Result<Vec<BopResult>> {
                 .ok_or_else(|| {
                     at(format!(
                         "`{name}` = {:?}: expected a finite number",
-                        cols[k]
+                        &cols[k]
                     ))
                 })
         };
@@ -622,30 +633,29 @@ pub fn read_results_csv(path: &Path) -> Result<Vec<BopResult>> {
 
 /// Writes rows as a BOP results CSV (R to 6 decimals, t in millimetres to 3).
 pub fn results_csv(rows: &[BopResult]) -> String {
-    let mut s = format!("{RESULTS_HEADER}\n");
-    for r in rows {
-        let m = r.pose.rotation.to_rotation_matrix();
-        let rot: Vec<String> = m
-            .matrix()
-            .transpose()
-            .iter()
-            .map(|v| format!("{v:.6}"))
-            .collect();
-        let t = r.pose.translation.vector * MM_PER_M;
-        s.push_str(&format!(
-            "{},{},{},{:.6},{},{:.3} {:.3} {:.3},{:.4}\n",
-            r.scene_id,
-            r.im_id,
-            r.obj_id,
-            r.score,
-            rot.join(" "),
-            t.x,
-            t.y,
-            t.z,
-            r.time
-        ));
-    }
-    s
+    let header: Vec<&str> = RESULTS_HEADER.split(',').collect();
+    crate::csv_table::csv_text(
+        &header,
+        rows.iter().map(|r| {
+            let m = r.pose.rotation.to_rotation_matrix();
+            let rot: Vec<String> = m
+                .matrix()
+                .transpose()
+                .iter()
+                .map(|v| format!("{v:.6}"))
+                .collect();
+            let t = r.pose.translation.vector * MM_PER_M;
+            [
+                r.scene_id.to_string(),
+                r.im_id.to_string(),
+                r.obj_id.to_string(),
+                format!("{:.6}", r.score),
+                rot.join(" "),
+                format!("{:.3} {:.3} {:.3}", t.x, t.y, t.z),
+                format!("{:.4}", r.time),
+            ]
+        }),
+    )
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@
 
 pub mod atomic;
 pub mod bop;
+pub mod csv_table;
 pub mod error;
 pub mod error_table;
 pub mod format;

@@ -5,6 +5,7 @@
 //! so that a refined network reads against `eval`'s tables.
 
 use burn::tensor::Device;
+use morefusion_data::csv_table::csv_text;
 use morefusion_data::error_table::{ErrorTable, GroupSummary, OCCLUDED_VISIBILITY};
 use morefusion_data::frame::Frame;
 use morefusion_data::metrics::PoseErrors;
@@ -312,21 +313,22 @@ impl MethodComparison {
     /// `refine_classes.csv`: one line per row of [`Self::class_rows`], ADD(-S) then ADD-S AUC
     /// per method.
     pub fn class_csv(&self) -> String {
-        let mut csv = String::from("group,instances");
+        let mut header = vec!["group".to_string(), "instances".to_string()];
         for metric in ["add_or_add_s", "add_s"] {
             for m in Method::ALL {
-                csv.push_str(&format!(",{}_{metric}", m.name()));
+                header.push(format!("{}_{metric}", m.name()));
             }
         }
-        csv.push('\n');
-        for r in self.class_rows() {
-            csv.push_str(&format!("{},{}", r.group.key(), r.instances));
-            for v in r.auc.iter().chain(&r.auc_add_s) {
-                csv.push_str(&format!(",{v:.3}"));
-            }
-            csv.push('\n');
-        }
-        csv
+        let header: Vec<&str> = header.iter().map(String::as_str).collect();
+        csv_text(
+            &header,
+            self.class_rows().iter().map(|r| {
+                [r.group.key(), r.instances.to_string()]
+                    .into_iter()
+                    .chain(r.auc.iter().chain(&r.auc_add_s).map(|v| format!("{v:.3}")))
+                    .collect::<Vec<_>>()
+            }),
+        )
     }
 
     /// `summary.json`'s `classes`: per row of [`Self::class_rows`], its key, instances and,
@@ -402,19 +404,17 @@ impl MethodComparison {
 
     /// `refine.csv`: one line per row of [`Self::rows`].
     pub fn csv(&self) -> String {
-        let mut csv = String::from("visibility_lo,visibility_hi,instances");
-        for m in Method::ALL {
-            csv.push_str(&format!(",{}", m.name()));
-        }
-        csv.push('\n');
-        for r in self.rows() {
-            csv.push_str(&format!("{},{},{}", r.lo, r.hi, r.instances));
-            for auc in &r.auc {
-                csv.push_str(&format!(",{auc:.3}"));
-            }
-            csv.push('\n');
-        }
-        csv
+        let mut header = vec!["visibility_lo", "visibility_hi", "instances"];
+        header.extend(Method::ALL.iter().map(|m| m.name()));
+        csv_text(
+            &header,
+            self.rows().iter().map(|r| {
+                [r.lo.to_string(), r.hi.to_string(), r.instances.to_string()]
+                    .into_iter()
+                    .chain(r.auc.iter().map(|auc| format!("{auc:.3}")))
+                    .collect::<Vec<_>>()
+            }),
+        )
     }
 
     /// Per method: AUC overall, mean errors, seconds per frame (`summary.json`'s `methods`).

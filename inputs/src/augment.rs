@@ -1,7 +1,12 @@
 //! Training augmentation of an instance crop (notes §2.3), seeded: mask truncation on one side
 //! plus dropping of mask blobs (then re-cropped and centred again), contrast / hue / saturation /
 //! value jitter, Gaussian blur, down-and-up resizing, point dropout and Gaussian point noise.
+//! Blob labelling and blur are imageproc's, resizing the image crate's.
 
+use image::imageops::{FilterType, resize};
+use image::{GrayImage, Luma, RgbImage};
+use imageproc::filter::gaussian_blur_f32;
+use imageproc::region_labelling::{Connectivity, connected_components};
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
@@ -58,41 +63,17 @@ fn uniform(rng: &mut impl Rng, r: [f64; 2]) -> f64 {
     }
 }
 
-/// Connected components (4-neighbourhood) of a mask: a label per pixel (0 = off) and sizes.
+/// Connected components (4-neighbourhood) of a mask: a label per pixel (0 = off) and the size
+/// of each label (`sizes[0]` unused), by imageproc's labelling.
 fn components(mask: &[bool], size: usize) -> (Vec<u32>, Vec<usize>) {
-    let mut label = vec![0u32; mask.len()];
-    let mut sizes = vec![0usize];
-    let mut stack = Vec::new();
-    for start in 0..mask.len() {
-        if !mask[start] || label[start] != 0 {
-            continue;
-        }
-        let id = sizes.len() as u32;
-        sizes.push(0);
-        label[start] = id;
-        stack.push(start);
-        while let Some(p) = stack.pop() {
-            sizes[id as usize] += 1;
-            let (x, y) = (p % size, p / size);
-            let mut visit = |q: usize| {
-                if mask[q] && label[q] == 0 {
-                    label[q] = id;
-                    stack.push(q);
-                }
-            };
-            if x > 0 {
-                visit(p - 1);
-            }
-            if x + 1 < size {
-                visit(p + 1);
-            }
-            if y > 0 {
-                visit(p - size);
-            }
-            if y + 1 < size {
-                visit(p + size);
-            }
-        }
+    let side = size as u32;
+    let image = GrayImage::from_fn(side, side, |x, y| {
+        Luma([u8::from(mask[(y * side + x) as usize])])
+    });
+    let label = connected_components(&image, Connectivity::Four, Luma([0u8])).into_raw();
+    let mut sizes = vec![0usize; label.iter().max().map_or(1, |&m| m as usize + 1)];
+    for &l in label.iter().filter(|&&l| l != 0) {
+        sizes[l as usize] += 1;
     }
     (label, sizes)
 }
@@ -184,74 +165,26 @@ pub fn hsv_to_rgb(h: f64, s: f64, v: f64) -> (f64, f64, f64) {
     }
 }
 
-/// Separable Gaussian blur of an RGB8 square image (edges clamped).
+/// Gaussian blur of an RGB8 square image (imageproc's separable filter); sigma below 0.1
+/// pixels leaves it as it is.
 fn blur(rgb: &mut [u8], size: usize, sigma: f64) {
     if sigma < 0.1 {
         return;
     }
-    let r = (3.0 * sigma).ceil() as usize;
-    let kernel: Vec<f32> = (0..=2 * r)
-        .map(|k| (-((k as f32 - r as f32).powi(2)) / (2.0 * (sigma * sigma) as f32)).exp())
-        .collect();
-    let norm: f32 = kernel.iter().sum();
-    let kernel: Vec<f32> = kernel.iter().map(|k| k / norm).collect();
-    let clamp = |i: isize| i.clamp(0, size as isize - 1) as usize;
-    let src: Vec<f32> = rgb.iter().map(|&v| v as f32).collect();
-    let mut tmp = vec![0f32; rgb.len()];
-    for y in 0..size {
-        let row = y * size;
-        for x in 0..size {
-            let mut acc = [0f32; 3];
-            for (k, wk) in kernel.iter().enumerate() {
-                let xx = clamp(x as isize + k as isize - r as isize);
-                let o = (row + xx) * 3;
-                acc[0] += wk * src[o];
-                acc[1] += wk * src[o + 1];
-                acc[2] += wk * src[o + 2];
-            }
-            tmp[(row + x) * 3..(row + x) * 3 + 3].copy_from_slice(&acc);
-        }
-    }
-    for y in 0..size {
-        for x in 0..size {
-            let mut acc = [0f32; 3];
-            for (k, wk) in kernel.iter().enumerate() {
-                let o = (clamp(y as isize + k as isize - r as isize) * size + x) * 3;
-                acc[0] += wk * tmp[o];
-                acc[1] += wk * tmp[o + 1];
-                acc[2] += wk * tmp[o + 2];
-            }
-            let o = (y * size + x) * 3;
-            for c in 0..3 {
-                rgb[o + c] = (acc[c] + 0.5).clamp(0.0, 255.0) as u8;
-            }
-        }
-    }
+    let image = rgb_image(rgb, size);
+    rgb.copy_from_slice(gaussian_blur_f32(&image, sigma as f32).as_raw());
 }
 
-/// Bilinear resize of a square RGB8 image from `from` to `to` pixels per side.
+/// Bilinear (triangle-filter) resize of a square RGB8 image from `from` to `to` pixels per side.
 fn resize_rgb(rgb: &[u8], from: usize, to: usize) -> Vec<u8> {
-    let mut out = vec![0u8; to * to * 3];
-    let s = from as f64 / to as f64;
-    for y in 0..to {
-        let fy = ((y as f64 + 0.5) * s - 0.5).clamp(0.0, from as f64 - 1.0);
-        let y0 = fy as usize;
-        let wy = fy - y0 as f64;
-        let y1 = (y0 + 1).min(from - 1);
-        for x in 0..to {
-            let fx = ((x as f64 + 0.5) * s - 0.5).clamp(0.0, from as f64 - 1.0);
-            let x0 = fx as usize;
-            let wx = fx - x0 as f64;
-            let x1 = (x0 + 1).min(from - 1);
-            for c in 0..3 {
-                let p = |yy: usize, xx: usize| rgb[(yy * from + xx) * 3 + c] as f64;
-                let v = (p(y0, x0) * (1.0 - wx) + p(y0, x1) * wx) * (1.0 - wy)
-                    + (p(y1, x0) * (1.0 - wx) + p(y1, x1) * wx) * wy;
-                out[(y * to + x) * 3 + c] = (v + 0.5).clamp(0.0, 255.0) as u8;
-            }
-        }
-    }
-    out
+    let side = to as u32;
+    resize(&rgb_image(rgb, from), side, side, FilterType::Triangle).into_raw()
+}
+
+/// The square RGB8 image of `rgb` (row-major, `size` pixels per side).
+fn rgb_image(rgb: &[u8], size: usize) -> RgbImage {
+    RgbImage::from_raw(size as u32, size as u32, rgb.to_vec())
+        .expect("a crop holds size x size RGB pixels")
 }
 
 /// A pair of independent standard normal samples (Box-Muller).
@@ -375,6 +308,29 @@ mod tests {
             &mut rand_chacha::ChaCha8Rng::seed_from_u64(4),
         );
         assert_eq!(d.rgb, blob_crop().rgb);
+    }
+
+    #[test]
+    fn blobs_blur_and_resize_known_values() {
+        let c = blob_crop();
+        let mask: Vec<bool> = c.pcd.iter().map(|p| p.is_some()).collect();
+        let (label, sizes) = components(&mask, c.size);
+        let mut blobs = sizes[1..].to_vec();
+        blobs.sort_unstable();
+        // 8 x 7 and 30 x 40 pixels.
+        assert_eq!(blobs, vec![56, 1200]);
+        assert!(label.iter().zip(&mask).all(|(l, m)| (*l != 0) == *m));
+        // A flat image stays flat under blur and resize.
+        let mut flat = vec![77u8; 16 * 16 * 3];
+        blur(&mut flat, 16, 1.0);
+        assert!(flat.iter().all(|&v| v == 77));
+        assert_eq!(resize_rgb(&flat, 16, 4), vec![77u8; 4 * 4 * 3]);
+        // Blur spreads a bright pixel to its neighbours.
+        let mut dot = vec![0u8; 9 * 9 * 3];
+        dot[(4 * 9 + 4) * 3] = 255;
+        blur(&mut dot, 9, 1.0);
+        assert!(dot[(4 * 9 + 4) * 3] < 255 && dot[(4 * 9 + 5) * 3] > 0);
+        assert_eq!(dot[(4 * 9 + 4) * 3 + 1], 0);
     }
 
     #[test]

@@ -1,18 +1,17 @@
 //! `morefusion compare`: two evaluations of the same instances (eval's `results.json`, plain or
 //! gzip-compressed), their ADD(-S) / ADD-S AUC differences over all instances and below 0.3
-//! visibility, each with a paired scene-bootstrap 95% interval (`data::paired_bootstrap`).
+//! visibility, each with a paired scene-bootstrap 95% interval (`data::paired_bootstrap`); the
+//! files are read and paired by `train::eval_results`.
 
-use std::collections::BTreeMap;
-use std::io::Read;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use anyhow::{Context, bail};
+use anyhow::bail;
 use morefusion_data::atomic::write_atomic;
 use morefusion_data::error_table::OCCLUDED_VISIBILITY;
 use morefusion_data::paired_bootstrap::{
     CONFIDENCE, Difference, GroupComparison, PairedInstance, compare,
 };
-use morefusion_train::evaluate::{InstanceResult, error_table};
+use morefusion_train::eval_results::{pair, read_results};
 use serde_json::json;
 
 /// Below this many scenes the percentile interval under-covers (a bootstrap sees only the
@@ -34,99 +33,6 @@ pub struct Args {
     /// Also write the comparison as JSON to this file.
     #[arg(long)]
     out: Option<PathBuf>,
-}
-
-/// The results file of `path`: the path itself, or a folder's `results.json[.gz]`.
-fn results_file(path: &Path) -> anyhow::Result<PathBuf> {
-    if !path.is_dir() {
-        return Ok(path.to_path_buf());
-    }
-    ["results.json", "results.json.gz"]
-        .iter()
-        .map(|n| path.join(n))
-        .find(|p| p.is_file())
-        .with_context(|| {
-            format!(
-                "{}: no results.json or results.json.gz in this folder (the output folder of `morefusion eval`)",
-                path.display()
-            )
-        })
-}
-
-/// Reads eval's per-instance results, keyed by (scene, image, instance).
-fn read_results(path: &Path) -> anyhow::Result<BTreeMap<(u32, u32, u16), InstanceResult>> {
-    let file = results_file(path)?;
-    let mut bytes = std::fs::read(&file).with_context(|| file.display().to_string())?;
-    if bytes.starts_with(&[0x1f, 0x8b]) {
-        let mut plain = Vec::new();
-        flate2::read::GzDecoder::new(bytes.as_slice())
-            .read_to_end(&mut plain)
-            .with_context(|| format!("{}: not a readable gzip file", file.display()))?;
-        bytes = plain;
-    }
-    let rows: Vec<InstanceResult> = serde_json::from_slice(&bytes).with_context(|| {
-        format!(
-            "{}: expected eval's results.json (a list of per-instance results)",
-            file.display()
-        )
-    })?;
-    let mut by_key = BTreeMap::new();
-    for r in rows {
-        let key = (r.scene_id, r.image_id, r.instance_id);
-        if by_key.insert(key, r).is_some() {
-            bail!(
-                "{}: scene {} image {} instance {} appears twice",
-                file.display(),
-                key.0,
-                key.1,
-                key.2
-            );
-        }
-    }
-    Ok(by_key)
-}
-
-/// Pairs the instances of A and B; refuses sets that differ.
-fn pair(
-    a: &BTreeMap<(u32, u32, u16), InstanceResult>,
-    b: &BTreeMap<(u32, u32, u16), InstanceResult>,
-    names: (&Path, &Path),
-) -> anyhow::Result<Vec<PairedInstance>> {
-    let common = a.keys().filter(|k| b.contains_key(k)).count();
-    if common != a.len() || common != b.len() {
-        bail!(
-            "{} has {} instances and {} has {}, {common} of them in common: compare evaluations of the same dataset, split and frames (same --every / --max-frames)",
-            names.0.display(),
-            a.len(),
-            names.1.display(),
-            b.len()
-        );
-    }
-    for (k, ra) in a {
-        let rb = &b[k];
-        if ra.class_id != rb.class_id {
-            bail!(
-                "scene {} image {} instance {}: class {} in {} but {} in {}",
-                k.0,
-                k.1,
-                k.2,
-                ra.class_id,
-                names.0.display(),
-                rb.class_id,
-                names.1.display()
-            );
-        }
-    }
-    // Both maps hold the same keys, so their tables list the instances in the same order.
-    let (ta, tb) = (error_table(a.values()), error_table(b.values()));
-    Ok(a.keys()
-        .zip(ta.entries().iter().zip(tb.entries()))
-        .map(|(k, (ea, eb))| PairedInstance {
-            scene: k.0,
-            a: *ea,
-            b: *eb,
-        })
-        .collect())
 }
 
 fn row(what: &str, d: &Difference) -> String {

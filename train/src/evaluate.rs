@@ -300,21 +300,34 @@ impl Table {
 
     /// The table as CSV: a header line, then the class rows, the class mean and the pooled row.
     pub fn csv(&self) -> String {
-        let mut s = String::from(
-            "class_id,name,instances,missed,auc_add_or_add_s,auc_add_s,auc_add,below_2cm,\
-             rotation_deg_median,rotation_below_15deg,translation_mm_median,flips\n",
-        );
-        for r in self.rows_and_means() {
-            s.push_str(&format!(
-                "{},{},{},{}",
-                r.class_id, r.name, r.instances, r.missed
-            ));
-            for v in r.metrics() {
-                s.push_str(&format!(",{v:.4}"));
-            }
-            s.push('\n');
-        }
-        s
+        let header = [
+            "class_id",
+            "name",
+            "instances",
+            "missed",
+            "auc_add_or_add_s",
+            "auc_add_s",
+            "auc_add",
+            "below_2cm",
+            "rotation_deg_median",
+            "rotation_below_15deg",
+            "translation_mm_median",
+            "flips",
+        ];
+        morefusion_data::csv_table::csv_text(
+            &header,
+            self.rows_and_means().map(|r| {
+                [
+                    r.class_id.to_string(),
+                    r.name.clone(),
+                    r.instances.to_string(),
+                    r.missed.to_string(),
+                ]
+                .into_iter()
+                .chain(r.metrics().into_iter().map(|v| format!("{v:.4}")))
+                .collect::<Vec<_>>()
+            }),
+        )
     }
 }
 

@@ -12,12 +12,14 @@
 //! - [`run_files`], [`run_folder`], [`run_log`]: the run folder's file names, its checks and its
 //!   `metrics.jsonl`.
 //! - [`checkpoint`]: checkpoint / exported-model files.
+//! - [`eval_results`]: `eval`'s per-instance results read back and paired (`compare`).
 
 pub mod checkpoint;
 pub mod config;
 pub mod data;
 pub mod data_parallel;
 pub mod error;
+pub mod eval_results;
 pub mod evaluate;
 pub mod lr_schedule;
 pub mod progress;
