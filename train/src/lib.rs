@@ -5,6 +5,7 @@
 //! - [`source`]: opening a dataset split.
 //! - [`data_parallel`]: one step's gradients with the batch split over several devices.
 //! - [`lr_schedule`]: learning-rate warm-up and decay.
+//! - [`prefetch`]: the next training batches, built while the network runs.
 //! - [`progress`]: the progress bars of the long commands.
 //! - [`training_set`]: the training split combined with further sources (paper §4.2).
 //! - [`trainer`]: the training loop and resumable checkpoints.
@@ -22,6 +23,7 @@ pub mod error;
 pub mod eval_results;
 pub mod evaluate;
 pub mod lr_schedule;
+pub mod prefetch;
 pub mod progress;
 pub mod run_files;
 pub mod run_folder;

@@ -6,17 +6,19 @@
 //!
 //! The data order is a pure function of (seed, epoch, position), and each item's random draws
 //! of (seed, epoch, index), so a resumed run sees exactly the batches it would have seen.
+//!
+//! The pieces: `RunData` (models, splits, schedule), `start_state` (fresh or resumed),
+//! [`crate::prefetch`] (the next batches built meanwhile), `optimiser_step`,
+//! `validation_row`; [`train`] is the loop over them with the checkpoint policy.
 
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
-use std::sync::mpsc::sync_channel;
 use std::time::Instant;
 
 use crate::progress::println_above;
 use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::tensor::Device;
-use morefusion_data::DataError;
 use morefusion_data::models::ModelSet;
 use morefusion_inputs::grids::OccupancyCase;
 use morefusion_model::ModelError;
@@ -26,7 +28,6 @@ use morefusion_model::network::PoseNet;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
 
 use crate::checkpoint::{Header, NetworkFile};
 use crate::config::TrainConfig;
@@ -34,6 +35,7 @@ use crate::data::{DatasetConfig, DrawMode, SampleDataset};
 use crate::data_parallel::{ShardRun, step_gradients};
 use crate::error::RunError;
 pub use crate::error::TrainError;
+use crate::prefetch::{BatchPlan, Prefetch};
 pub use crate::run_folder::{BEST, CONFIG, LATEST, METRICS, changed_settings};
 use crate::run_folder::{check_run_folder, remove_stale_temporaries};
 pub use crate::run_log::{LogRow, read_log};
@@ -175,65 +177,258 @@ fn adam() -> ModuleOptimizer {
     AdamConfig::new().with_epsilon(1e-8).init()
 }
 
+/// The data of a run: the object models, the training set, the validation set and its fixed
+/// subset, the sample settings and the schedule.
+struct RunData {
+    models: Arc<ModelSet>,
+    train_ds: Arc<TrainingSet>,
+    val_ds: SampleDataset,
+    val_idx: Vec<usize>,
+    sample: morefusion_inputs::sample::SampleConfig,
+    sched: Schedule,
+}
+
+impl RunData {
+    /// Opens the models and both splits of `cfg`; refuses a batch larger than the training set.
+    fn open(cfg: &TrainConfig) -> Result<Self, TrainError> {
+        let models = Arc::new(ModelSet::from_option(cfg.data.models.as_deref())?);
+        let val_list = open_split(cfg.data.format, &cfg.data.dataset, &cfg.data.val_split)?;
+        let sample = cfg.sample_config();
+        let train_ds = Arc::new(TrainingSet::open(
+            cfg,
+            &models,
+            &DrawMode::Train {
+                augmentation: cfg.augmentation(),
+            },
+        )?);
+        if train_ds.parts().len() > 1 {
+            eprintln!("combined training set, {} items per epoch:", train_ds.len());
+            for line in train_ds.describe() {
+                eprintln!("  {line}");
+            }
+        }
+        let case = OccupancyCase::from_eval_name(&cfg.train.val_occupancy)?;
+        let val_ds = SampleDataset::new(
+            val_list.source,
+            val_list.split,
+            models.clone(),
+            DatasetConfig {
+                sample: morefusion_inputs::sample::SampleConfig {
+                    full_grids: case.needs_full(),
+                    ..sample.clone()
+                },
+                model_points: cfg.data.model_points,
+                classes: cfg.data.classes.clone(),
+                seed: cfg.train.seed,
+            },
+            DrawMode::Eval { case },
+        )
+        .map_err(|error| TrainError::Source {
+            what: format!("{} ({})", cfg.data.dataset.display(), cfg.data.val_split),
+            error,
+        })?;
+        let val_idx = val_subset(val_ds.len(), cfg.train.val_instances);
+        let sched = Schedule::new(cfg, train_ds.len());
+        if cfg.train.batch > train_ds.len() {
+            return Err(TrainError::BatchTooLarge {
+                batch: cfg.train.batch,
+                split: cfg.data.train_split.clone(),
+                dataset: cfg.data.dataset.clone(),
+                instances: train_ds.len(),
+            });
+        }
+        Ok(Self {
+            models,
+            train_ds,
+            val_ds,
+            val_idx,
+            sample,
+            sched,
+        })
+    }
+}
+
+/// Where a run starts: the network, Adam, the iteration and the best validation so far.
+struct StartState {
+    net: PoseNet,
+    optim: ModuleOptimizer,
+    iteration: usize,
+    best: Option<(f64, usize)>,
+}
+
+/// A fresh seeded network (the same config gives the same initial weights), or, with
+/// `opts.resume`, the state of `latest.mfpose` after the checks of a resume (same network,
+/// optimiser state present, settings unchanged unless allowed); the log is cut back to the
+/// checkpoint (resume) or removed (a new run).
+fn start_state(
+    cfg: &TrainConfig,
+    opts: &TrainOptions,
+    ad: &Device,
+    latest: &std::path::Path,
+    log_path: &std::path::Path,
+) -> Result<StartState, TrainError> {
+    let fresh = || -> Result<PoseNet, ModelError> {
+        ad.seed(cfg.train.seed);
+        let mut net = cfg.network.init(ad);
+        if let Some(w) = &cfg.train.imagenet {
+            net = net.load_imagenet(w)?;
+        }
+        Ok(net.freeze_pretrained(cfg.train.freeze_stem, cfg.train.freeze_batch_norm))
+    };
+    if !opts.resume {
+        if log_path.exists() {
+            std::fs::remove_file(log_path).map_err(RunError::io(log_path))?;
+        }
+        return Ok(StartState {
+            net: fresh()?,
+            optim: adam(),
+            iteration: 0,
+            best: None,
+        });
+    }
+    let latest = latest.to_path_buf();
+    let file = NetworkFile::read(&latest)?;
+    let saved = serde_json::to_string(&file.header.network).map_err(TrainError::Json)?;
+    let now = serde_json::to_string(&cfg.network).map_err(TrainError::Json)?;
+    if saved != now {
+        return Err(TrainError::NetworkDiffers { checkpoint: latest });
+    }
+    let Some(record) = file.optimizer_record()? else {
+        return Err(TrainError::NoOptimiserState { checkpoint: latest });
+    };
+    let changed = match &file.header.config {
+        Some(old) => changed_settings(old, cfg)?,
+        None => vec!["(the checkpoint has no training config)".to_string()],
+    };
+    if !changed.is_empty() {
+        if !opts.allow_changed_settings {
+            return Err(TrainError::ChangedSettings {
+                checkpoint: latest,
+                changed,
+                config: opts.out.join(CONFIG),
+            });
+        }
+        eprintln!(
+            "resuming with changed settings (--allow-changed-settings): {}",
+            changed.join(", ")
+        );
+    }
+    let net = file.load_into(fresh()?)?;
+    truncate_log(log_path, file.header.iteration)?;
+    Ok(StartState {
+        net,
+        optim: adam().load_record(record),
+        iteration: file.header.iteration,
+        best: file.header.best_auc,
+    })
+}
+
+/// One optimiser step on `items` at iteration `it`: the gradients (the batch split over
+/// `devices`), the divergence check, Adam at the scheduled rate. Returns the updated network
+/// and the step's log row (iteration counted after the step).
+#[allow(clippy::too_many_arguments)]
+fn optimiser_step(
+    cfg: &TrainConfig,
+    data: &RunData,
+    net: PoseNet,
+    optim: &mut ModuleOptimizer,
+    lr: f64,
+    items: &[FlatSample],
+    it: usize,
+    devices: &[Device],
+    latest: &std::path::Path,
+) -> Result<(PoseNet, LogRow), TrainError> {
+    let ts = Instant::now();
+    let symmetric = Warmup {
+        iterations: data.sched.warmup,
+    }
+    .symmetric_active(it);
+    // The dropout masks of the PSP decoder come from the backend's generator: seeding it per
+    // iteration (and device) makes a resumed run draw the masks an uninterrupted one would.
+    let dropout_seed =
+        morefusion_data::format::scene_seed(cfg.train.seed ^ DROPOUT_STREAM, it as u32);
+    let step = step_gradients(
+        &net,
+        items,
+        cfg.data.crop,
+        data.sample.grid_dim,
+        symmetric,
+        devices,
+        dropout_seed,
+        if devices.len() == 1 {
+            ShardRun::Sequential
+        } else {
+            ShardRun::Parallel
+        },
+    )?;
+    if !step.loss.is_finite() {
+        return Err(TrainError::Diverged {
+            iteration: it,
+            loss: step.loss,
+            latest: latest.exists().then(|| latest.to_path_buf()),
+        });
+    }
+    let net = optim.step(lr, net, step.grads);
+    net.sync_running_stats();
+    let row = LogRow::Train {
+        iteration: it + 1,
+        epoch: (it + 1) as f64 / data.sched.iterations_per_epoch as f64,
+        loss: step.loss,
+        add_or_add_s: step.add,
+        samples_per_s: items.len() as f64 / ts.elapsed().as_secs_f64(),
+        symmetric_loss: symmetric,
+        lr,
+    };
+    Ok((net, row))
+}
+
+/// Validation after iteration `it`: the AUC on the fixed subset, printed above the bar; its
+/// log row.
+fn validation_row(
+    cfg: &TrainConfig,
+    data: &RunData,
+    net: &PoseNet,
+    it: usize,
+    device: &Device,
+    bar: &indicatif::ProgressBar,
+) -> Result<(LogRow, f64), TrainError> {
+    let v = validate(
+        net,
+        &data.val_ds,
+        &data.val_idx,
+        &data.models,
+        cfg.data.crop,
+        data.sample.grid_dim,
+        device,
+    )?;
+    println_above(
+        bar,
+        format!(
+            "iteration {it}: validation ADD(-S) AUC {:.2}, ADD-S AUC {:.2} ({} instances, {} missed)",
+            v.auc * 100.0,
+            v.auc_add_s * 100.0,
+            v.instances,
+            v.missed
+        ),
+    );
+    let row = LogRow::Val {
+        iteration: it,
+        epoch: it as f64 / data.sched.iterations_per_epoch as f64,
+        auc: v.auc,
+        auc_add_s: v.auc_add_s,
+        instances: v.instances,
+        missed: v.missed,
+    };
+    Ok((row, v.auc))
+}
+
 /// Trains according to `cfg` into `opts.out`.
 pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, TrainError> {
     cfg.validate()?;
-    let models = Arc::new(ModelSet::from_option(cfg.data.models.as_deref())?);
-    let val_list = open_split(cfg.data.format, &cfg.data.dataset, &cfg.data.val_split)?;
-    let sample = cfg.sample_config();
-    let ds_cfg = DatasetConfig {
-        sample: sample.clone(),
-        model_points: cfg.data.model_points,
-        classes: cfg.data.classes.clone(),
-        seed: cfg.train.seed,
-    };
-    let train_ds = Arc::new(TrainingSet::open(
-        cfg,
-        &models,
-        &DrawMode::Train {
-            augmentation: cfg.augmentation(),
-        },
-    )?);
-    if train_ds.parts().len() > 1 {
-        eprintln!("combined training set, {} items per epoch:", train_ds.len());
-        for line in train_ds.describe() {
-            eprintln!("  {line}");
-        }
-    }
-    let case = OccupancyCase::from_eval_name(&cfg.train.val_occupancy)?;
-    let val_ds = SampleDataset::new(
-        val_list.source,
-        val_list.split,
-        models.clone(),
-        DatasetConfig {
-            sample: morefusion_inputs::sample::SampleConfig {
-                full_grids: case.needs_full(),
-                ..sample.clone()
-            },
-            ..ds_cfg.clone()
-        },
-        DrawMode::Eval { case },
-    )
-    .map_err(|error| TrainError::Source {
-        what: format!("{} ({})", cfg.data.dataset.display(), cfg.data.val_split),
-        error,
-    })?;
-    let val_idx = val_subset(val_ds.len(), cfg.train.val_instances);
-    let sched = Schedule::new(cfg, train_ds.len());
-    let warmup = Warmup {
-        iterations: sched.warmup,
-    };
+    let data = RunData::open(cfg)?;
+    let sched = data.sched;
 
-    if cfg.train.batch > train_ds.len() {
-        return Err(TrainError::BatchTooLarge {
-            batch: cfg.train.batch,
-            split: cfg.data.train_split.clone(),
-            dataset: cfg.data.dataset.clone(),
-            instances: train_ds.len(),
-        });
-    }
-
-    // Run folder.
+    // Run folder and devices.
     let latest = opts.out.join(LATEST);
     let log_path = opts.out.join(METRICS);
     check_run_folder(&opts.out, opts.resume)?;
@@ -248,52 +443,12 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
     }
     let ad = device.clone().autodiff();
     let train_devices: Vec<Device> = opts.devices.iter().map(|d| d.clone().autodiff()).collect();
-    let fresh = || -> Result<PoseNet, ModelError> {
-        // Seeded initialisation: the same config gives the same initial weights.
-        ad.seed(cfg.train.seed);
-        let mut net = cfg.network.init(&ad);
-        if let Some(w) = &cfg.train.imagenet {
-            net = net.load_imagenet(w)?;
-        }
-        Ok(net.freeze_pretrained(cfg.train.freeze_stem, cfg.train.freeze_batch_norm))
-    };
-    let (mut net, mut optim, start, mut best) = if opts.resume {
-        let file = NetworkFile::read(&latest)?;
-        let saved = serde_json::to_string(&file.header.network).map_err(TrainError::Json)?;
-        let now = serde_json::to_string(&cfg.network).map_err(TrainError::Json)?;
-        if saved != now {
-            return Err(TrainError::NetworkDiffers { checkpoint: latest });
-        }
-        let Some(record) = file.optimizer_record()? else {
-            return Err(TrainError::NoOptimiserState { checkpoint: latest });
-        };
-        let changed = match &file.header.config {
-            Some(old) => changed_settings(old, cfg)?,
-            None => vec!["(the checkpoint has no training config)".to_string()],
-        };
-        if !changed.is_empty() {
-            if !opts.allow_changed_settings {
-                return Err(TrainError::ChangedSettings {
-                    checkpoint: latest,
-                    changed,
-                    config: opts.out.join(CONFIG),
-                });
-            }
-            eprintln!(
-                "resuming with changed settings (--allow-changed-settings): {}",
-                changed.join(", ")
-            );
-        }
-        let net = file.load_into(fresh()?)?;
-        let optim = adam().load_record(record);
-        truncate_log(&log_path, file.header.iteration)?;
-        (net, optim, file.header.iteration, file.header.best_auc)
-    } else {
-        if log_path.exists() {
-            std::fs::remove_file(&log_path).map_err(RunError::io(&log_path))?;
-        }
-        (fresh()?, adam(), 0, None)
-    };
+    let StartState {
+        mut net,
+        mut optim,
+        iteration: start,
+        mut best,
+    } = start_state(cfg, opts, &ad, &latest, &log_path)?;
     crate::checkpoint::write_atomic(&opts.out.join(CONFIG), cfg.to_toml().as_bytes())?;
 
     let header = |iteration: usize, best: Option<(f64, usize)>| Header {
@@ -301,36 +456,27 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
         network: cfg.network.clone(),
         crop: cfg.data.crop,
         points: cfg.data.points,
-        grid: sample.grid_dim,
-        classes: Header::class_table(&models),
+        grid: data.sample.grid_dim,
+        classes: Header::class_table(&data.models),
         config: Some(cfg.clone()),
         iteration,
         best_auc: best,
         param_ids: Vec::new(),
     };
-
     let end = match opts.stop_after {
         Some(n) => (start + n).min(sched.total),
         None => sched.total,
     };
-    // Prefetch: one thread builds the next batches (items in parallel on the rayon pool the
-    // backend shares; see `[train] workers`) while the network runs.
-    let (tx, rx) = sync_channel::<(usize, Result<Vec<FlatSample>, DataError>)>(2);
-    let producer = {
-        let ds = train_ds.clone();
-        let (seed, batch, ipe) = (cfg.train.seed, cfg.train.batch, sched.iterations_per_epoch);
-        std::thread::spawn(move || {
-            for it in start..end {
-                ds.set_epoch((it / ipe) as u64);
-                let idx = batch_indices(seed, ds.len(), batch, ipe, it);
-                let items: Result<Vec<FlatSample>, DataError> =
-                    idx.par_iter().map(|&i| ds.item(i)).collect();
-                if tx.send((it, items)).is_err() {
-                    return;
-                }
-            }
-        })
-    };
+    let prefetch = Prefetch::start(
+        data.train_ds.clone(),
+        BatchPlan {
+            seed: cfg.train.seed,
+            batch: cfg.train.batch,
+            iterations_per_epoch: sched.iterations_per_epoch,
+        },
+        start,
+        end,
+    );
 
     let bar = crate::progress::bar(sched.total as u64, "it", opts.progress);
     bar.set_position(start as u64);
@@ -341,93 +487,46 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
     let mut it = start;
     let mut interrupted = false;
     let lr_schedule = cfg.lr_schedule(sched.total);
-    let save_latest = |net: &PoseNet, optim: &ModuleOptimizer, it: usize, best| {
-        NetworkFile::pack(header(it, best), net, Some(optim.to_record()))?.write(&latest)
-    };
-    for (k, items) in rx.iter() {
+    for (k, items) in prefetch.batches() {
         debug_assert_eq!(k, it);
         let items = items?;
-        let ts = Instant::now();
-        let symmetric = warmup.symmetric_active(it);
-        // The dropout masks of the PSP decoder come from the backend's generator: seeding it per
-        // iteration (and device) makes a resumed run draw the masks an uninterrupted one would.
-        let dropout_seed =
-            morefusion_data::format::scene_seed(cfg.train.seed ^ DROPOUT_STREAM, it as u32);
-        let step = step_gradients(
-            &net,
-            &items,
-            cfg.data.crop,
-            sample.grid_dim,
-            symmetric,
-            &train_devices,
-            dropout_seed,
-            if train_devices.len() == 1 {
-                ShardRun::Sequential
-            } else {
-                ShardRun::Parallel
-            },
-        )?;
-        let (loss_value, add) = (step.loss, step.add);
-        if !loss_value.is_finite() {
-            return Err(TrainError::Diverged {
-                iteration: it,
-                loss: loss_value,
-                latest: latest.exists().then(|| latest.clone()),
-            });
-        }
         let lr = lr_schedule.lr(it);
-        net = optim.step(lr, net, step.grads);
-        net.sync_running_stats();
+        let (stepped, row) = optimiser_step(
+            cfg,
+            &data,
+            net,
+            &mut optim,
+            lr,
+            &items,
+            it,
+            &train_devices,
+            &latest,
+        )?;
+        net = stepped;
         it += 1;
         samples += items.len();
-        let rate = items.len() as f64 / ts.elapsed().as_secs_f64();
-        first_loss.get_or_insert(loss_value);
-        last_loss = Some(loss_value);
-        let mut rows = vec![LogRow::Train {
-            iteration: it,
-            epoch: it as f64 / sched.iterations_per_epoch as f64,
-            loss: loss_value,
-            add_or_add_s: add,
-            samples_per_s: rate,
-            symmetric_loss: symmetric,
-            lr,
-        }];
-        bar.set_position(it as u64);
-        bar.set_message(format!(
-            "loss {loss_value:.4}  ADD(-S) {:.1} mm  {rate:.1} samples/s",
-            add * 1000.0
-        ));
+        if let LogRow::Train {
+            loss,
+            add_or_add_s,
+            samples_per_s,
+            ..
+        } = row
+        {
+            first_loss.get_or_insert(loss);
+            last_loss = Some(loss);
+            bar.set_position(it as u64);
+            bar.set_message(format!(
+                "loss {loss:.4}  ADD(-S) {:.1} mm  {samples_per_s:.1} samples/s",
+                add_or_add_s * 1000.0
+            ));
+        }
+        let mut rows = vec![row];
         let validate_now = it % sched.val_every == 0 || it == sched.total;
         if validate_now {
-            let v = validate(
-                &net,
-                &val_ds,
-                &val_idx,
-                &models,
-                cfg.data.crop,
-                sample.grid_dim,
-                &device,
-            )?;
-            rows.push(LogRow::Val {
-                iteration: it,
-                epoch: it as f64 / sched.iterations_per_epoch as f64,
-                auc: v.auc,
-                auc_add_s: v.auc_add_s,
-                instances: v.instances,
-                missed: v.missed,
-            });
-            println_above(
-                &bar,
-                format!(
-                    "iteration {it}: validation ADD(-S) AUC {:.2}, ADD-S AUC {:.2} ({} instances, {} missed)",
-                    v.auc * 100.0,
-                    v.auc_add_s * 100.0,
-                    v.instances,
-                    v.missed
-                ),
-            );
-            if best.is_none_or(|(b, _)| v.auc > b) {
-                best = Some((v.auc, it));
+            let (val_row, auc) = validation_row(cfg, &data, &net, it, &device, &bar)?;
+            rows.push(val_row);
+            if best.is_none_or(|(b, _)| auc > b) {
+                best = Some((auc, it));
                 NetworkFile::pack(header(it, best), &net, None)?.write(&opts.out.join(BEST))?;
             }
         }
@@ -437,15 +536,14 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
             .as_ref()
             .is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst));
         if validate_now || it % cfg.train.checkpoint_every == 0 || it == end || stop {
-            save_latest(&net, &optim, it, best)?;
+            NetworkFile::pack(header(it, best), &net, Some(optim.to_record()))?.write(&latest)?;
         }
         if stop && it < end {
             interrupted = true;
             break;
         }
     }
-    drop(rx);
-    let _ = producer.join();
+    drop(prefetch);
     bar.finish_and_clear();
     if interrupted {
         return Err(TrainError::Interrupted {
