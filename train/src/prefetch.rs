@@ -8,9 +8,11 @@ use std::thread::JoinHandle;
 
 use morefusion_data::DataError;
 use morefusion_model::input::FlatSample;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use crate::trainer::batch_indices;
 use crate::training_set::TrainingSet;
 
 /// Batches built ahead of the step that needs them.
@@ -74,4 +76,16 @@ impl Drop for Prefetch {
             let _ = t.join();
         }
     }
+}
+
+/// The dataset indices of training iteration `it`: position `it % ipe` of epoch `it / ipe`'s
+/// permutation (seeded by the run seed and the epoch), wrapping at the end.
+pub fn batch_indices(seed: u64, len: usize, batch: usize, ipe: usize, it: usize) -> Vec<usize> {
+    let epoch = it / ipe;
+    let pos = it % ipe;
+    let mut perm: Vec<usize> = (0..len).collect();
+    let mut rng =
+        ChaCha8Rng::seed_from_u64(seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    perm.shuffle(&mut rng);
+    (0..batch).map(|j| perm[(pos * batch + j) % len]).collect()
 }

@@ -25,9 +25,6 @@ use morefusion_model::ModelError;
 use morefusion_model::input::FlatSample;
 use morefusion_model::loss::Warmup;
 use morefusion_model::network::PoseNet;
-use rand::SeedableRng;
-use rand::seq::SliceRandom;
-use rand_chacha::ChaCha8Rng;
 
 use crate::checkpoint::{Header, NetworkFile};
 use crate::config::TrainConfig;
@@ -35,6 +32,7 @@ use crate::data::{DatasetConfig, DrawMode, SampleDataset};
 use crate::data_parallel::{ShardRun, step_gradients};
 use crate::error::RunError;
 pub use crate::error::TrainError;
+pub use crate::prefetch::batch_indices;
 use crate::prefetch::{BatchPlan, Prefetch};
 pub use crate::run_folder::{BEST, CONFIG, LATEST, METRICS, changed_settings};
 use crate::run_folder::{check_run_folder, remove_stale_temporaries};
@@ -158,18 +156,6 @@ impl Schedule {
                 .max(1),
         }
     }
-}
-
-/// The dataset indices of training iteration `it`: position `it % ipe` of epoch `it / ipe`'s
-/// permutation (seeded by the run seed and the epoch), wrapping at the end.
-pub fn batch_indices(seed: u64, len: usize, batch: usize, ipe: usize, it: usize) -> Vec<usize> {
-    let epoch = it / ipe;
-    let pos = it % ipe;
-    let mut perm: Vec<usize> = (0..len).collect();
-    let mut rng =
-        ChaCha8Rng::seed_from_u64(seed ^ (epoch as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-    perm.shuffle(&mut rng);
-    (0..batch).map(|j| perm[(pos * batch + j) % len]).collect()
 }
 
 fn adam() -> ModuleOptimizer {
