@@ -577,7 +577,7 @@ pub fn read_results_csv(path: &Path) -> Result<Vec<BopResult>> {
             )));
         }
         let id = |k: usize, name: &str| {
-            cols[k].trim().parse::<u32>().map_err(|_| {
+            cols[k].parse::<u32>().map_err(|_| {
                 at(format!(
                     "`{name}` = {:?}: expected a whole number",
                     &cols[k]
@@ -586,7 +586,6 @@ pub fn read_results_csv(path: &Path) -> Result<Vec<BopResult>> {
         };
         let real = |k: usize, name: &str| {
             cols[k]
-                .trim()
                 .parse::<f64>()
                 .ok()
                 .filter(|v| v.is_finite())

@@ -309,9 +309,22 @@ fn start_state(
     })
 }
 
+/// What one optimiser step measured.
+#[derive(Debug, Clone, Copy)]
+struct StepStats {
+    /// The batch loss (paper eq. 3).
+    loss: f64,
+    /// The batch's ADD(-S) of the most confident point, metres.
+    add_or_add_s: f64,
+    /// Items per second of the step.
+    samples_per_s: f64,
+    /// Whether symmetric classes used ADD-S (after the warm-up).
+    symmetric: bool,
+}
+
 /// One optimiser step on `items` at iteration `it`: the gradients (the batch split over
 /// `devices`), the divergence check, Adam at the scheduled rate. Returns the updated network
-/// and the step's log row (iteration counted after the step).
+/// and what the step measured.
 #[allow(clippy::too_many_arguments)]
 fn optimiser_step(
     cfg: &TrainConfig,
@@ -323,7 +336,7 @@ fn optimiser_step(
     it: usize,
     devices: &[Device],
     latest: &std::path::Path,
-) -> Result<(PoseNet, LogRow), TrainError> {
+) -> Result<(PoseNet, StepStats), TrainError> {
     let ts = Instant::now();
     let symmetric = Warmup {
         iterations: data.sched.warmup,
@@ -356,16 +369,13 @@ fn optimiser_step(
     }
     let net = optim.step(lr, net, step.grads);
     net.sync_running_stats();
-    let row = LogRow::Train {
-        iteration: it + 1,
-        epoch: (it + 1) as f64 / data.sched.iterations_per_epoch as f64,
+    let stats = StepStats {
         loss: step.loss,
         add_or_add_s: step.add,
         samples_per_s: items.len() as f64 / ts.elapsed().as_secs_f64(),
-        symmetric_loss: symmetric,
-        lr,
+        symmetric,
     };
-    Ok((net, row))
+    Ok((net, stats))
 }
 
 /// Validation after iteration `it`: the AUC on the fixed subset, printed above the bar; its
@@ -477,7 +487,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
         debug_assert_eq!(k, it);
         let items = items?;
         let lr = lr_schedule.lr(it);
-        let (stepped, row) = optimiser_step(
+        let (stepped, step) = optimiser_step(
             cfg,
             &data,
             net,
@@ -491,22 +501,24 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
         net = stepped;
         it += 1;
         samples += items.len();
-        if let LogRow::Train {
-            loss,
-            add_or_add_s,
-            samples_per_s,
-            ..
-        } = row
-        {
-            first_loss.get_or_insert(loss);
-            last_loss = Some(loss);
-            bar.set_position(it as u64);
-            bar.set_message(format!(
-                "loss {loss:.4}  ADD(-S) {:.1} mm  {samples_per_s:.1} samples/s",
-                add_or_add_s * 1000.0
-            ));
-        }
-        let mut rows = vec![row];
+        first_loss.get_or_insert(step.loss);
+        last_loss = Some(step.loss);
+        bar.set_position(it as u64);
+        bar.set_message(format!(
+            "loss {:.4}  ADD(-S) {:.1} mm  {:.1} samples/s",
+            step.loss,
+            step.add_or_add_s * 1000.0,
+            step.samples_per_s
+        ));
+        let mut rows = vec![LogRow::Train {
+            iteration: it,
+            epoch: it as f64 / sched.iterations_per_epoch as f64,
+            loss: step.loss,
+            add_or_add_s: step.add_or_add_s,
+            samples_per_s: step.samples_per_s,
+            symmetric_loss: step.symmetric,
+            lr,
+        }];
         let validate_now = it % sched.val_every == 0 || it == sched.total;
         if validate_now {
             let (val_row, auc) = validation_row(cfg, &data, &net, it, &device, &bar)?;
