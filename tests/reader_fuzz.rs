@@ -211,6 +211,7 @@ fn damaged_files_never_panic_and_checked_files_never_load() {
         iteration: 0,
         best_auc: None,
         param_ids: vec![],
+        data_identity: None,
     };
     let model = tmp.path().join("model.mfpose");
     NetworkFile::pack(header, &net_cfg.init(&device), None)

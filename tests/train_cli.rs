@@ -96,6 +96,7 @@ fn train_eval_export_predict_round_trip() {
         checked += 1;
     }
     assert!(checked > 0);
+    check_auc_independently(&tmp.path().join("eval"), &results);
     // A spread subset of the training split.
     let o = morefusion(&[
         "eval",
@@ -315,6 +316,7 @@ fn train_eval_export_predict_round_trip() {
             .unwrap();
     let poses = doc["poses"].as_array().unwrap();
     assert!(!poses.is_empty());
+    check_scene_glb(&tmp.path().join("pred/scene.glb"), poses);
 
     let device = Device::flex();
     let ckpt = NetworkFile::read(&tmp.path().join("run/best.mfpose")).unwrap();
@@ -591,4 +593,149 @@ fn a_terminated_training_run_checkpoints_and_resumes() {
         stdout.contains(&format!("iterations {done}..{target}")),
         "{stdout}"
     );
+}
+
+/// `predict`'s `scene.glb` read back (and validated) by the gltf crate: the root, the point
+/// cloud, the camera with its frustum and one node per pose, each node's matrix the pose's
+/// `T_cad2cam` of `poses.json` (column-major f32).
+fn check_scene_glb(path: &std::path::Path, poses: &[serde_json::Value]) {
+    let g = gltf::Gltf::from_slice(&std::fs::read(path).unwrap()).expect("a valid .glb");
+    assert_eq!(g.nodes().count(), 1 + 1 + 2 + poses.len());
+    for p in poses {
+        let name = format!(
+            "instance {} {}",
+            p["instance_id"].as_u64().unwrap(),
+            p["class"].as_str().unwrap()
+        );
+        let node = g
+            .nodes()
+            .find(|n| n.name() == Some(name.as_str()))
+            .unwrap_or_else(|| panic!("no node {name}"));
+        let gltf::scene::Transform::Matrix { matrix } = node.transform() else {
+            panic!("{name}: no matrix");
+        };
+        let rows = p["T_cad2cam"].as_array().unwrap();
+        for (r, row) in rows.iter().enumerate() {
+            for (c, v) in row.as_array().unwrap().iter().enumerate() {
+                let v = v.as_f64().unwrap();
+                assert!((matrix[c][r] as f64 - v).abs() < 1e-6, "{name} [{r}][{c}]");
+            }
+        }
+    }
+    let cloud = g.nodes().find(|n| n.name() == Some("point cloud")).unwrap();
+    let points = cloud.mesh().unwrap().primitives().next().unwrap();
+    assert_eq!(points.mode(), gltf::mesh::Mode::Points);
+    assert!(points.get(&gltf::Semantic::Positions).unwrap().count() > 1000);
+}
+
+/// ADD (paper eq. 1) or ADD-S (eq. 2) of one instance, written out here from the definitions
+/// with the procedural model's points (brute-force nearest neighbours), metres.
+fn add_or_add_s(
+    points: &[nalgebra::Point3<f32>],
+    truth: &nalgebra::Matrix4<f64>,
+    pred: &nalgebra::Matrix4<f64>,
+    symmetric: bool,
+) -> f64 {
+    let moved = |m: &nalgebra::Matrix4<f64>| -> Vec<nalgebra::Vector3<f64>> {
+        points
+            .iter()
+            .map(|p| (m * nalgebra::Vector4::new(p.x as f64, p.y as f64, p.z as f64, 1.0)).xyz())
+            .collect()
+    };
+    let (a, b) = (moved(pred), moved(truth));
+    let n = a.len() as f64;
+    if symmetric {
+        a.iter()
+            .map(|x| {
+                b.iter()
+                    .map(|y| (x - y).norm())
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .sum::<f64>()
+            / n
+    } else {
+        a.iter().zip(&b).map(|(x, y)| (x - y).norm()).sum::<f64>() / n
+    }
+}
+
+/// The VOCap area under the accuracy-threshold curve up to 0.1 m (PoseCNN's and DenseFusion's
+/// evaluation code, written out again here), in percent: errors sorted, recall k/n at the k-th,
+/// errors beyond 0.1 m dropped, the precision envelope made monotone, rectangles summed.
+fn vocap_auc(errors: &[f64]) -> f64 {
+    const MAX: f64 = 0.1;
+    let n = errors.len() as f64;
+    let mut e: Vec<f64> = errors.to_vec();
+    e.sort_by(f64::total_cmp);
+    let kept: Vec<(f64, f64)> = e
+        .iter()
+        .enumerate()
+        .filter(|&(_, &x)| x <= MAX)
+        .map(|(k, &x)| (x, (k + 1) as f64 / n))
+        .collect();
+    if kept.is_empty() {
+        return 0.0;
+    }
+    let mut mrec = vec![0.0];
+    let mut mpre = vec![0.0];
+    for &(r, p) in &kept {
+        mrec.push(r);
+        mpre.push(p);
+    }
+    mrec.push(MAX);
+    mpre.push(kept.last().unwrap().1);
+    for i in 1..mpre.len() {
+        mpre[i] = mpre[i].max(mpre[i - 1]);
+    }
+    let mut ap = 0.0;
+    for i in 1..mrec.len() {
+        if mrec[i] != mrec[i - 1] {
+            ap += (mrec[i] - mrec[i - 1]) * mpre[i];
+        }
+    }
+    ap / MAX * 100.0
+}
+
+/// `eval`'s class AUCs against the ADD / ADD-S definitions and the VOCap formula computed here
+/// from the poses in `results.json` alone (issue: eval's AUC was never checked against an
+/// independent computation end to end). A missed instance counts as an infinite error.
+fn check_auc_independently(eval: &std::path::Path, results: &serde_json::Value) {
+    let models = ModelSet::procedural();
+    let mut by_class: std::collections::BTreeMap<u64, Vec<f64>> = Default::default();
+    for r in results.as_array().unwrap() {
+        let class = r["class_id"].as_u64().unwrap();
+        let m = models.get(class as u32).unwrap();
+        let matrix = |v: &serde_json::Value| {
+            let rows: [[f64; 4]; 4] = serde_json::from_value(v.clone()).unwrap();
+            nalgebra::Matrix4::from_fn(|i, j| rows[i][j])
+        };
+        let e = if r["prediction"].is_null() {
+            f64::INFINITY
+        } else {
+            add_or_add_s(
+                &m.points,
+                &matrix(&r["truth"]),
+                &matrix(&r["prediction"]),
+                m.class.symmetric,
+            )
+        };
+        by_class.entry(class).or_default().push(e);
+    }
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(eval.join("summary.json")).unwrap()).unwrap();
+    let rows = summary[0]["rows"].as_array().unwrap();
+    let mut checked = 0;
+    for (class, errors) in &by_class {
+        let row = rows
+            .iter()
+            .find(|r| r["class_id"].as_u64() == Some(*class))
+            .unwrap_or_else(|| panic!("class {class} not in summary.json"));
+        let mine = vocap_auc(errors);
+        let theirs = row["auc_add_or_add_s"].as_f64().unwrap();
+        assert!(
+            (mine - theirs).abs() < 1e-3,
+            "class {class}: eval {theirs}, independent {mine}"
+        );
+        checked += 1;
+    }
+    assert!(checked > 0);
 }

@@ -272,6 +272,7 @@ impl Bop {
             color.height,
         )
         .map_err(|e| DataError::format(&cam_path, format!("image {image}: {e}")))?;
+        // BOP's depth_scale is millimetres per unit: units per metre = 1000 / depth_scale.
         if !(cam.depth_scale > 0.0 && cam.depth_scale.is_finite()) {
             return Err(DataError::format(
                 &cam_path,
@@ -282,10 +283,25 @@ impl Bop {
                 ),
             ));
         }
+        crate::format::check_depth_scale_named(
+            "units per metre (1000 / `depth_scale`)",
+            MM_PER_M / cam.depth_scale,
+        )
+        .map_err(|e| DataError::format(&cam_path, format!("image {image}: {e}")))?;
         let cam_to_world = match (&cam.r_w2c, &cam.t_w2c) {
             (Some(r), Some(t)) => {
                 let r = rotation(numbers(r, 9, "cam_R_w2c", image, &cam_path)?);
                 let t = Vector3::from_column_slice(numbers(t, 3, "cam_t_w2c", image, &cam_path)?);
+                if !(t.norm() / MM_PER_M <= MAX_TRANSLATION_M) {
+                    return Err(DataError::format(
+                        &cam_path,
+                        format!(
+                            "image {image}: `cam_t_w2c` is {:.0} m from the world origin: \
+                             expected millimetres (BOP) within {MAX_TRANSLATION_M} m",
+                            t.norm() / MM_PER_M
+                        ),
+                    ));
+                }
                 let w2c = pose_from_rt(&r, &(t / MM_PER_M))
                     .map_err(|e| DataError::format(&cam_path, format!("image {image}: {e}")))?;
                 Some(w2c.inverse())

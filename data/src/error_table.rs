@@ -128,13 +128,18 @@ impl ErrorTable {
             .filter(|e| e.predicted)
             .map(|e| &e.errors)
             .collect();
-        let share = |f: &dyn Fn(&PoseErrors) -> bool| {
+        let share_of = |made: &[&PoseErrors], f: &dyn Fn(&PoseErrors) -> bool| {
             if made.is_empty() {
                 f64::NAN
             } else {
                 100.0 * made.iter().filter(|e| f(e)).count() as f64 / made.len() as f64
             }
         };
+        let share = |f: &dyn Fn(&PoseErrors) -> bool| share_of(&made, f);
+        // A symmetric object's rotation is defined only up to its symmetry: its geodesic error
+        // says nothing (a foam brick turned by 180 degrees is the same brick), so the rotation
+        // columns count asymmetric objects only (not applicable, NaN, for a symmetric class).
+        let asymmetric: Vec<&PoseErrors> = made.iter().copied().filter(|e| !e.symmetric).collect();
         GroupSummary {
             instances: self.entries.len(),
             missed: self.entries.iter().filter(|e| !e.predicted).count(),
@@ -143,8 +148,8 @@ impl ErrorTable {
             auc_add: 100.0 * vocap_auc(&self.distances(|e| e.add), AUC_MAX_THRESHOLD),
             below_2cm: 100.0 * success_rate(&a, SUCCESS_THRESHOLD),
             below_2cm_count: a.iter().filter(|&&e| e < SUCCESS_THRESHOLD).count(),
-            rotation_deg_median: median(made.iter().map(|e| e.rotation_deg).collect()),
-            rotation_below_15deg: share(&|e| e.rotation_deg < GOOD_ROTATION_DEG),
+            rotation_deg_median: median(asymmetric.iter().map(|e| e.rotation_deg).collect()),
+            rotation_below_15deg: share_of(&asymmetric, &|e| e.rotation_deg < GOOD_ROTATION_DEG),
             translation_mm_median: median(made.iter().map(|e| 1000.0 * e.translation).collect()),
             flips: share(&|e| e.is_near_symmetry_flip()),
         }
@@ -228,6 +233,7 @@ mod tests {
             add_or_add_s: if symmetric { add_s } else { add },
             rotation_deg,
             translation: add,
+            symmetric,
         }
     }
 
@@ -261,6 +267,13 @@ mod tests {
         let (c2, s2) = rows[1];
         assert_eq!((c2, s2.instances, s2.missed), (2, 1, 0));
         assert_eq!(s2.auc_add_or_add_s, 0.0);
+        // Class 2 is symmetric: its rotation error (10 deg) means nothing and is not reported;
+        // its flips still are.
+        assert!(
+            s2.rotation_deg_median.is_nan() && s2.rotation_below_15deg.is_nan(),
+            "{s2:?}"
+        );
+        assert_eq!(s2.flips, 0.0);
 
         // Class mean: (66.7 + 0) / 2; counts are totals.
         let m = t.class_mean();
@@ -269,6 +282,10 @@ mod tests {
         // Pooled: {0, 0.05, inf, 0.2} -> (0.05 * 2/4 + 0.05 * 2/4) / 0.1 = 50%.
         let p = t.summary();
         assert!((p.auc_add_or_add_s - 50.0).abs() < 1e-9, "{p:?}");
+        // The pooled rotation columns over the asymmetric predictions only (1 and 170 deg).
+        assert!((p.rotation_deg_median - 85.5).abs() < 1e-9, "{p:?}");
+        // The class mean of the rotation median over the classes where it applies (class 1).
+        assert!((m.rotation_deg_median - 85.5).abs() < 1e-9, "{m:?}");
         assert_ne!(p.auc_add_or_add_s, m.auc_add_or_add_s);
     }
 

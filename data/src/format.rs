@@ -166,13 +166,24 @@ fn scene_set(name: &str, list: &[u32], scenes: u32) -> Result<std::collections::
 /// Largest translation accepted in a meta file, metres: anything beyond is a damaged value.
 pub const MAX_TRANSLATION_M: f64 = 100.0;
 
-fn check_depth_scale(scale: f64) -> Result<()> {
-    if !(scale > 0.0 && scale.is_finite()) {
+/// Depth units per metre accepted: 1 (metres) to 10^6 (micrometres). YCB-Video writes 10,000,
+/// most sensors' millimetre PNGs 1,000, TUM 5,000; a value outside is a wrong unit or a damaged
+/// file (a tiny scale puts every pixel kilometres away).
+pub const DEPTH_SCALE_RANGE: (f64, f64) = (1.0, 1e6);
+
+/// `scale` (depth units per metre) within [`DEPTH_SCALE_RANGE`]; `what` names it in the message.
+pub fn check_depth_scale_named(what: &str, scale: f64) -> Result<()> {
+    let (lo, hi) = DEPTH_SCALE_RANGE;
+    if !(scale.is_finite() && (lo..=hi).contains(&scale)) {
         return Err(DataError::invalid(format!(
-            "depth_scale = {scale}: expected a positive number (depth units per metre)"
+            "{what} = {scale}: expected {lo}..={hi} depth units per metre (1000 for millimetres)"
         )));
     }
     Ok(())
+}
+
+fn check_depth_scale(scale: f64) -> Result<()> {
+    check_depth_scale_named("depth_scale", scale)
 }
 
 /// One instance in a frame's `meta.json`.
@@ -264,6 +275,15 @@ impl FrameMeta {
                 )));
             }
         }
+        if let Some(c) = &self.cam_to_world {
+            let t = c.translation.vector;
+            if !t.norm().is_finite() || t.norm() > MAX_TRANSLATION_M {
+                return Err(DataError::invalid(format!(
+                    "cam_to_world: translation ({}, {}, {}) m is not finite or beyond {} m",
+                    t.x, t.y, t.z, MAX_TRANSLATION_M
+                )));
+            }
+        }
         Ok(())
     }
 }
@@ -314,13 +334,36 @@ impl Default for GeneratorConfig {
     }
 }
 
+/// The most frames per scene the generator makes (the authors: 15).
+pub const MAX_FRAMES_PER_SCENE: u32 = 1000;
+/// The most scenes of one dataset (the paper: 1,200).
+pub const MAX_SCENES: u32 = 100_000;
+/// The largest generated image side, pixels (the authors: 640 x 480).
+pub const MAX_IMAGE_SIDE: u32 = 4096;
+/// The most objects in one generated scene (the authors: 8-13).
+pub const MAX_OBJECTS_PER_SCENE: usize = 100;
+
 impl GeneratorConfig {
     /// Checks the values a type cannot express.
     pub fn validate(&self) -> Result<()> {
-        if self.frames == 0 {
-            return Err(DataError::invalid(
-                "frames = 0: expected at least one frame per scene".to_string(),
-            ));
+        if !(1..=MAX_FRAMES_PER_SCENE).contains(&self.frames) {
+            return Err(DataError::invalid(format!(
+                "frames = {}: expected 1..={MAX_FRAMES_PER_SCENE} frames per scene",
+                self.frames
+            )));
+        }
+        let c = &self.camera;
+        if c.width > MAX_IMAGE_SIDE || c.height > MAX_IMAGE_SIDE {
+            return Err(DataError::invalid(format!(
+                "camera {}x{} px: expected each side at most {MAX_IMAGE_SIDE} pixels",
+                c.width, c.height
+            )));
+        }
+        if self.scene.objects[1] > MAX_OBJECTS_PER_SCENE {
+            return Err(DataError::invalid(format!(
+                "scene.objects = {:?}: expected at most {MAX_OBJECTS_PER_SCENE} objects per scene",
+                self.scene.objects
+            )));
         }
         self.camera.validate()?;
         self.scene.validate()?;

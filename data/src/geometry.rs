@@ -34,6 +34,12 @@ pub struct Intrinsics {
     pub height: u32,
 }
 
+/// Focal lengths accepted, as multiples of the image's longer side (a 640 x 480 image: 32 to
+/// 64,000 px; the YCB-Video camera is 1.67, the Cluttered-YCB one 0.91).
+pub const FOCAL_RANGE_PER_SIDE: (f64, f64) = (0.05, 100.0);
+/// How far outside the image the principal point may lie, as a fraction of the image side.
+pub const PRINCIPAL_POINT_MARGIN: f64 = 0.5;
+
 /// Focal length of the Cluttered-YCB camera (fovy 45 degrees at 480 rows), pixels.
 pub const CLUTTERED_YCB_FOCAL_PX: f64 = 579.411_228_1;
 
@@ -52,23 +58,40 @@ impl Default for Intrinsics {
 }
 
 impl Intrinsics {
-    /// Checks that the focal lengths are positive and finite and the image is not empty.
+    /// Checks that the image is not empty, the focal lengths are within
+    /// `FOCAL_RANGE_PER_SIDE` times the image's longer side (a 640-pixel image: 32 to 64,000
+    /// pixels; anything outside is a wrong unit or a damaged file, and a tiny focal length
+    /// back-projects every pixel metres apart) and the principal point within half an image
+    /// of the image (`PRINCIPAL_POINT_MARGIN`).
     pub fn validate(&self) -> Result<(), DataError> {
-        let ok = self.fx.is_finite()
-            && self.fy.is_finite()
-            && self.cx.is_finite()
-            && self.cy.is_finite()
-            && self.fx > 0.0
-            && self.fy > 0.0
-            && self.width > 0
-            && self.height > 0;
+        let side = self.width.max(self.height) as f64;
+        let (lo, hi) = (FOCAL_RANGE_PER_SIDE.0 * side, FOCAL_RANGE_PER_SIDE.1 * side);
+        let inside = |c: f64, n: u32| {
+            let m = PRINCIPAL_POINT_MARGIN * n as f64;
+            c.is_finite() && c >= -m && c <= n as f64 + m
+        };
+        let focal = |f: f64| f.is_finite() && f >= lo && f <= hi;
+        let ok = self.width > 0
+            && self.height > 0
+            && focal(self.fx)
+            && focal(self.fy)
+            && inside(self.cx, self.width)
+            && inside(self.cy, self.height);
         if ok {
             Ok(())
         } else {
             Err(DataError::invalid(format!(
-                "camera intrinsics fx = {}, fy = {}, cx = {}, cy = {}, {}x{} px: expected \
-                 positive finite fx, fy, finite cx, cy and a non-empty image",
-                self.fx, self.fy, self.cx, self.cy, self.width, self.height
+                "camera intrinsics fx = {}, fy = {}, cx = {}, cy = {}, {}x{} px: expected a \
+                 non-empty image, fx and fy in {lo:.0}..={hi:.0} px ({} to {} times the longer \
+                 side) and the principal point within half an image of the image",
+                self.fx,
+                self.fy,
+                self.cx,
+                self.cy,
+                self.width,
+                self.height,
+                FOCAL_RANGE_PER_SIDE.0,
+                FOCAL_RANGE_PER_SIDE.1
             )))
         }
     }
@@ -89,6 +112,18 @@ impl Intrinsics {
 
     /// Builds intrinsics from a row-major `K` and an image size.
     pub fn from_rows(k: &[[f64; 3]; 3], width: u32, height: u32) -> Result<Self, DataError> {
+        // A pinhole K: no skew, and the last row (0, 0, 1). A skewed or unnormalised K (a
+        // projection matrix scaled by its depth, say) would be read as another camera.
+        let tol = 1e-6;
+        let zero = |v: f64| v.abs() <= tol * (1.0 + k[0][0].abs());
+        if !(zero(k[0][1]) && zero(k[1][0]) && zero(k[2][0]) && zero(k[2][1]))
+            || (k[2][2] - 1.0).abs() > tol
+        {
+            return Err(DataError::invalid(format!(
+                "camera matrix K = {k:?}: expected a pinhole [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] \
+                 (no skew, last row 0 0 1)"
+            )));
+        }
         let intr = Self {
             fx: k[0][0],
             fy: k[1][1],

@@ -31,6 +31,10 @@ pub struct PoseErrors {
     /// Distance between the two translations (the CAD origins), metres.
     #[serde(default = "unknown", deserialize_with = "null_as_nan")]
     pub translation: f64,
+    /// Whether the class is symmetric (its ADD(-S) is ADD-S, its rotation error is not
+    /// reported); false in files written before it was recorded.
+    #[serde(default)]
+    pub symmetric: bool,
 }
 
 fn unknown() -> f64 {
@@ -72,6 +76,7 @@ impl PoseErrors {
         add_or_add_s: f64::INFINITY,
         rotation_deg: f64::INFINITY,
         translation: f64::INFINITY,
+        symmetric: false,
     };
 
     /// ADD, ADD-S and ADD(-S) of `pred` against `truth` on the model `points` (CAD frame).
@@ -84,6 +89,7 @@ impl PoseErrors {
             add_or_add_s: if symmetric { add_s } else { add },
             rotation_deg: rotation_error_deg(truth, pred),
             translation: translation_error(truth, pred),
+            symmetric,
         }
     }
 

@@ -298,6 +298,24 @@ impl ModelSet {
             .iter()
             .filter(|c| dir.join(&c.name).join("textured.obj").exists())
             .collect();
+        // A class the folder's own objects.json lists must be there (without the table, the
+        // YCB-Video classes a folder holds are taken, any subset).
+        if table.exists()
+            && let Some(missing) = classes
+                .iter()
+                .find(|c| !dir.join(&c.name).join("textured.obj").exists())
+        {
+            return Err(DataError::format(
+                &table,
+                format!(
+                    "lists class {} ({}) but {} does not exist (expected <class>/textured.obj \
+                     for every class of the table; remove the entry or add the mesh)",
+                    missing.id,
+                    missing.name,
+                    dir.join(&missing.name).join("textured.obj").display()
+                ),
+            ));
+        }
         if present.is_empty() {
             return Err(DataError::format(
                 dir,
@@ -453,6 +471,38 @@ struct BopModelInfo {
     symmetries_continuous: Option<Vec<serde_json::Value>>,
 }
 
+/// The most triangles an object mesh may have: the renderer and the physics' convex hulls scale
+/// with it (YCB-Video's largest, the pitcher, has about 50,000; decimate a scanned mesh first).
+pub const MAX_MODEL_TRIANGLES: usize = 2_000_000;
+
+/// A mesh read in `units` is 5 mm to 5 m across, finite, and has at most
+/// [`MAX_MODEL_TRIANGLES`] triangles: a mesh in other units, with a stray vertex (1e30), or a
+/// raw scan is refused naming the file, before anything is built from it.
+fn check_mesh_size(path: &Path, mesh: &Mesh, units: &str) -> Result<()> {
+    if mesh.triangles.len() > MAX_MODEL_TRIANGLES {
+        return Err(DataError::format(
+            path,
+            format!(
+                "{} triangles: expected at most {MAX_MODEL_TRIANGLES} (decimate the mesh, e.g. \
+                 with MeshLab's quadric edge collapse)",
+                mesh.triangles.len()
+            ),
+        ));
+    }
+    let d = mesh.aabb().diagonal();
+    let (lo, hi) = BOP_DIAGONAL_RANGE_M;
+    if !(d.is_finite() && (lo..=hi).contains(&d)) {
+        return Err(DataError::format(
+            path,
+            format!(
+                "read in {units} the model is {d:.4} m across: expected {lo}-{hi} m (another \
+                 unit, or a vertex far from the others?)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// `obj_<id:06>.ply` of a BOP models folder, checked for millimetre units.
 fn load_bop_model(dir: &Path, class: ClassInfo, diameter_mm: f64) -> Result<ObjectModel> {
     let path = dir.join(format!("obj_{:06}.ply", class.id));
@@ -472,6 +522,7 @@ fn load_bop_model(dir: &Path, class: ClassInfo, diameter_mm: f64) -> Result<Obje
             ),
         ));
     }
+    check_mesh_size(&path, &mesh, "millimetres (BOP)")?;
     let collision = vec![mesh.positions.clone()];
     ObjectModel::new(class, mesh, collision, Vec::new())
         .map_err(|e| DataError::format(&path, e.to_string()))
@@ -481,6 +532,7 @@ fn load_bop_model(dir: &Path, class: ClassInfo, diameter_mm: f64) -> Result<Obje
 pub fn load_model(dir: &Path, class: ClassInfo) -> Result<ObjectModel> {
     let obj = dir.join("textured.obj");
     let mesh = load_obj(&obj)?;
+    check_mesh_size(&obj, &mesh, "metres (YCB-Video models)")?;
     let xyz = dir.join("points.xyz");
     let points = if xyz.exists() {
         read_xyz(&xyz)?

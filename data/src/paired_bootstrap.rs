@@ -161,6 +161,7 @@ mod tests {
                 add_or_add_s: add,
                 rotation_deg: 0.0,
                 translation: 0.0,
+                symmetric: false,
             },
             predicted: true,
         }

@@ -56,8 +56,17 @@ impl YcbVideoMeta {
         };
         let cls: Vec<u32> = numbers(get("cls_indexes")?)
             .iter()
-            .map(|&v| v as u32)
-            .collect();
+            .map(|&v| {
+                if v.fract() == 0.0 && (1.0..=f64::from(u16::MAX)).contains(&v) {
+                    Ok(v as u32)
+                } else {
+                    Err(DataError::format(
+                        path,
+                        format!("`cls_indexes` holds {v}: expected whole class ids 1, 2, ..."),
+                    ))
+                }
+            })
+            .collect::<Result<_>>()?;
         let poses_arr = get("poses")?;
         let size = poses_arr.size().clone();
         let n = if size.len() == 2 {
@@ -105,12 +114,8 @@ impl YcbVideoMeta {
             .first()
             .copied()
             .unwrap_or(0.0);
-        if factor_depth.is_nan() || factor_depth <= 0.0 {
-            return Err(DataError::format(
-                path,
-                format!("`factor_depth` = {factor_depth}: expected a positive number"),
-            ));
-        }
+        crate::format::check_depth_scale_named("`factor_depth`", factor_depth)
+            .map_err(|e| DataError::format(path, e.to_string()))?;
         Ok(Self {
             class_ids: cls,
             poses,

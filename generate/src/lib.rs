@@ -350,6 +350,17 @@ pub struct GenerateOptions {
     pub jobs: usize,
 }
 
+/// Whether `out` holds a scene folder (`000000`, ...), finished or not.
+fn holds_scenes(out: &Path) -> bool {
+    std::fs::read_dir(out).is_ok_and(|entries| {
+        entries.flatten().any(|e| {
+            let name = e.file_name();
+            let name = name.to_string_lossy();
+            name.len() == 6 && name.bytes().all(|b| b.is_ascii_digit()) && e.path().is_dir()
+        })
+    })
+}
+
 /// Creates `dataset.json` (or checks that an existing one was made with the same settings, and
 /// extends its scene count) before any scene is written.
 fn prepare_root(models: &ModelSet, cfg: &GeneratorConfig, opts: &GenerateOptions) -> Result<()> {
@@ -379,13 +390,20 @@ fn prepare_root(models: &ModelSet, cfg: &GeneratorConfig, opts: &GenerateOptions
             && old.seed == info.seed
             && old.generator == info.generator
             && old.classes == info.classes;
-        if !same {
+        if !same && !holds_scenes(out) {
+            // A run stopped before its first scene: nothing was made with the old settings,
+            // so a corrected re-run starts the dataset afresh.
+            eprintln!(
+                "{}: made with other settings but holds no scene yet: written again",
+                info_path.display()
+            );
+        } else if !same {
             return Err(DataError::format(
                 &info_path,
                 "this folder holds a dataset generated with other settings (models, seed or generator config); choose another --out or delete it",
             ));
         }
-        if old.scenes > info.scenes {
+        if same && old.scenes > info.scenes {
             info.scenes = old.scenes;
             info.split = old.split;
         }

@@ -367,6 +367,11 @@ impl Problem {
             penalty
         };
         let value: f32 = loss.clone().into_scalar();
+        if !loss.is_tracked() {
+            // No point of any object reaches any grid (a pose tens of centimetres from its
+            // object): the loss is a constant and every gradient zero.
+            return (value as f64, vec![0.0; n * 7]);
+        }
         let grads = loss.backward();
         let host = |g: Option<Tensor<2>>, len: usize| -> Vec<f64> {
             g.map(|g| {

@@ -47,6 +47,9 @@ const MAX_DENSE_CELLS: usize = 1 << 26;
 /// Integer voxel coordinates.
 pub type Key = [i32; 3];
 
+/// The largest voxel coordinate a key holds (2^24).
+const KEY_LIMIT: i32 = 1 << 24;
+
 /// Side of a voxel block, voxels: the map hashes 8^3 blocks and indexes voxels inside them.
 const BLOCK: i32 = 8;
 const BLOCK_CELLS: usize = (BLOCK * BLOCK * BLOCK) as usize;
@@ -90,13 +93,18 @@ impl OccupancyMap {
         }
     }
 
-    /// The voxel holding `p`.
+    /// The voxel holding `p`; coordinates beyond `KEY_LIMIT` voxels (167 km at 1 cm) are held
+    /// at the limit, so that key arithmetic cannot overflow whatever pose a caller passes.
     pub fn key(&self, p: &Point3<f64>) -> Key {
-        [
-            (p.x / self.resolution).floor() as i32,
-            (p.y / self.resolution).floor() as i32,
-            (p.z / self.resolution).floor() as i32,
-        ]
+        let k = |v: f64| {
+            let v = (v / self.resolution).floor();
+            if v.is_nan() {
+                0
+            } else {
+                v.clamp(-KEY_LIMIT as f64, KEY_LIMIT as f64) as i32
+            }
+        };
+        [k(p.x), k(p.y), k(p.z)]
     }
 
     /// The centre of voxel `k`.
@@ -198,9 +206,23 @@ impl OccupancyMap {
         rays: &[Point3<f64>],
         band: Option<f64>,
     ) {
-        let hits: HashSet<Key, Build> = occupied.iter().map(|p| self.key(p)).collect();
+        // Points (and origins) beyond the keys' range are left out: their keys are held at the
+        // limit, and a ray cast between held keys would leave the box of its endpoints.
+        let in_range = |p: &Point3<f64>| {
+            p.iter()
+                .all(|c| (c / self.resolution).abs() < f64::from(KEY_LIMIT - 2))
+        };
+        if !in_range(origin) {
+            return;
+        }
+        let hits: HashSet<Key, Build> = occupied
+            .iter()
+            .filter(|p| in_range(p))
+            .map(|p| self.key(p))
+            .collect();
         let segments: Vec<(Point3<f64>, Point3<f64>)> = rays
             .iter()
+            .filter(|p| in_range(p))
             .map(|p| {
                 let d = p - origin;
                 let len = d.norm();
@@ -334,6 +356,26 @@ impl OccupancyMap {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A camera placed absurdly far away (a damaged pose: 10^12 m) once indexed the ray bitmap
+    /// out of bounds (keys saturated at i32::MAX, then wrapped): now keys are held at the limit
+    /// and the rays are integrated without a panic.
+    #[test]
+    fn an_absurd_camera_translation_does_not_panic() {
+        let mut m = OccupancyMap::new(0.01);
+        let origin = Point3::new(1e12, -1e12, 0.0);
+        let points = [
+            Point3::new(1e12, -1e12, 0.5),
+            Point3::new(1e12 + 0.1, -1e12, 0.6),
+        ];
+        m.insert_rays(&origin, &points, &points, Some(0.2));
+        m.insert_scan(&origin, &points, true);
+        assert!(!m.is_empty());
+        assert_eq!(
+            m.key(&Point3::new(f64::NAN, 1e300, -1e300)),
+            [0, KEY_LIMIT, -KEY_LIMIT]
+        );
+    }
 
     #[test]
     fn hits_free_and_clamping_follow_the_sensor_model() {

@@ -465,6 +465,7 @@ mod tests {
             add_or_add_s: add,
             rotation_deg: 0.0,
             translation: add,
+            symmetric: false,
         }
     }
 

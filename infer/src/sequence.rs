@@ -112,6 +112,12 @@ pub struct SequenceSummary {
     pub background: Vec<Point3<f64>>,
 }
 
+/// Odometry drift (largest camera position error against the dataset's poses) beyond which a
+/// run's tracking is reported as failed, metres: 5 cm, two grid voxels of a large object.
+const DRIFT_FAILED_M: f64 = 0.05;
+/// The same for the orientation, degrees.
+const DRIFT_FAILED_DEG: f64 = 10.0;
+
 /// Occupancy probability above which a background voxel counts as occupied.
 const OCCUPIED_PROBABILITY: f64 = 0.5;
 
@@ -381,6 +387,21 @@ impl SequenceSummary {
                     d.rpe_translation * 1e3,
                     d.rpe_rotation_deg
                 );
+                // Frames registered with a residual the checks accept can still carry the
+                // camera far off: say so instead of leaving "0 lost" as the verdict.
+                if d.max_translation > DRIFT_FAILED_M || d.max_rotation_deg > DRIFT_FAILED_DEG {
+                    let _ = writeln!(
+                        r,
+                        "odometry FAILED: the tracked camera strayed up to {:.0} mm / {:.0} deg \
+                         from the dataset's poses (beyond {:.0} mm / {:.0} deg): the fused map \
+                         and the spawned poses of this run are not to be trusted; use --poses \
+                         dataset where the frames have camera poses",
+                        d.max_translation * 1e3,
+                        d.max_rotation_deg,
+                        DRIFT_FAILED_M * 1e3,
+                        DRIFT_FAILED_DEG
+                    );
+                }
             }
         }
         r.push_str("seconds per frame:");

@@ -274,6 +274,28 @@ fn bad_input_leaves_objects_unrefined_and_never_yields_nan() {
     assert!(icc(&[wrong], &IccConfig::default(), &device).is_err());
 }
 
+/// A hypothesis tens of centimetres from its object (a weak estimator's, or another method's
+/// BOP file): none of its points reaches its grid, the objective is a constant, and ICC leaves
+/// the pose where it is instead of panicking in `backward` (second bad-input probe).
+#[test]
+fn a_pose_far_from_its_grid_is_left_unmoved_without_a_panic() {
+    let models = ModelSet::procedural();
+    let m = models.require(BOX_CLASS).unwrap();
+    let icc_model = IccModel::from_object(m);
+    let frame = view(&[(m, Pose::identity())]);
+    let mut far = frame.instances[0].cad_to_cam;
+    far.translation.vector.x += 0.4;
+    let objects = [object(&frame, 0, m, &icc_model, far)];
+    let device = Device::flex().autodiff();
+    let (loss, grad) =
+        morefusion_infer::icc::icc_objective(&objects, &IccConfig::default(), &device);
+    assert!(loss.is_finite());
+    assert!(grad.iter().all(|&g| g == 0.0), "{grad:?}");
+    let r = icc(&objects, &IccConfig::default(), &device).unwrap();
+    let moved = (r.poses[0].translation.vector - far.translation.vector).norm();
+    assert!(moved < 1e-9, "moved {moved} m");
+}
+
 /// The gradient of the ICC objective in q and t, from autodiff, against central finite
 /// differences on the interpenetrating-boxes set-up (rotated as well as shifted, so that the
 /// quaternion components matter). A detached graph would give zeros; a wrong chain rule through
@@ -330,6 +352,74 @@ fn the_icc_gradient_matches_finite_differences_in_q_and_t() {
     assert!(
         norm_t > 0.0 && norm_q > 0.0,
         "a zero gradient: q {norm_q}, t {norm_t}"
+    );
+}
+
+/// The ICC objective's gradient on every parameter of both objects (14: quaternion and
+/// translation of each) against central differences, tight enough to catch a wrong chain rule.
+///
+/// The default objective is not smooth enough for that: each voxel's interior / surface weight
+/// comes from its nearest point (piecewise constant in the pose), and with `delta_t = 2` voxels
+/// a point reaches cells outside the 3x3x3 neighbourhood the voxelisation visits, so cells
+/// jump in and out as points cross voxel faces. Both make the objective discontinuous, and a
+/// finite difference across a jump is wrong by jump / 2h however small h is. With the weights
+/// off and `delta_t = 1` voxel (every cell within reach is in the neighbourhood) the objective
+/// is continuous and piecewise smooth: its derivative only kinks where a voxel's nearest point
+/// changes, and over ~1,000 points such a kink inside one step moves the difference by far less
+/// than the tolerance. Steps: 1e-4 m in t (1/60 of a ~6 mm voxel: no point moves far enough to
+/// cross many kinks) and 1e-3 in q (a comparable motion at the objects' ~5 cm radius); the f32
+/// objective (~1) rounds at ~1e-7, so differences carry ~1e-3 of round-off in t, 1e-4 in q.
+/// Tolerance: 5% of the slope plus 0.02.
+#[test]
+fn the_smooth_icc_objective_matches_central_differences_on_every_parameter() {
+    let set_up = TwoBoxes::new(0.012, UnitQuaternion::from_euler_angles(0.05, -0.08, 0.1));
+    let objects = set_up.objects();
+    let device = Device::flex().autodiff();
+    let cfg = IccConfig {
+        threshold_voxels: 1.0,
+        sdf_weighting: false,
+        ..IccConfig::default()
+    };
+    let (loss, grad) = morefusion_infer::icc::icc_objective(&objects, &cfg, &device);
+    assert!(loss.is_finite());
+    let params = |o: &IccObject| {
+        let q = o.pose.rotation.quaternion();
+        let t = o.pose.translation.vector;
+        [q.w, q.i, q.j, q.k, t.x, t.y, t.z]
+    };
+    let mut worst = 0f64;
+    for obj in 0..2 {
+        let base = params(&objects[obj]);
+        for i in 0..7 {
+            let h = if i < 4 { 1e-3 } else { 1e-4 };
+            let at = |d: f64| {
+                let mut v = base;
+                v[i] += d;
+                let mut o = objects.clone();
+                o[obj].pose = Pose::from_parts(
+                    Translation3::new(v[4], v[5], v[6]),
+                    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                        v[0], v[1], v[2], v[3],
+                    )),
+                );
+                morefusion_infer::icc::icc_objective(&o, &cfg, &device).0
+            };
+            let fd = (at(h) - at(-h)) / (2.0 * h);
+            let g = grad[obj * 7 + i];
+            let err = (g - fd).abs() / (0.05 * fd.abs() + 0.02);
+            eprintln!("object {obj} param {i}: autodiff {g:+.5}, central difference {fd:+.5}");
+            worst = worst.max(err);
+            assert!(
+                err <= 1.0,
+                "object {obj} param {i}: autodiff {g} vs central difference {fd}"
+            );
+        }
+    }
+    eprintln!("worst error / tolerance: {worst:.3}");
+    let norm: f64 = grad.iter().map(|g| g * g).sum::<f64>().sqrt();
+    assert!(
+        norm > 0.1,
+        "the set-up has a slope to check: |grad| = {norm}"
     );
 }
 

@@ -17,8 +17,9 @@
 //! convolution (already near forward speed on flex), the forward is Burn's own kernel.
 //!
 //! The custom backward is registered through Burn's backend extension (`#[backend_extension]`)
-//! for flex under autodiff; on any other device (wgpu, or no autodiff) [`conv2d`] and [`conv3d`]
-//! are exactly Burn's `conv2d` / `conv3d`.
+//! under autodiff for flex and for the cubecl GPU backends (wgpu, cuda), where it also routes
+//! around Burn 0.22.1's wrong 3D convolution weight gradient (see [`conv3d`]); without autodiff
+//! [`conv2d`] and [`conv3d`] are exactly Burn's `conv2d` / `conv3d`.
 
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;

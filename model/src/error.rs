@@ -65,6 +65,16 @@ pub enum ModelError {
     /// A network configuration that is not valid TOML of the network table.
     #[error(transparent)]
     NetworkConfig(#[from] toml::de::Error),
+    /// A network size out of the range the layers can be built with.
+    #[error("[network] {key} = {value}: expected {expected}")]
+    NetworkValue {
+        /// The key, as the TOML table spells it.
+        key: String,
+        /// What was given.
+        value: String,
+        /// The range or value accepted.
+        expected: String,
+    },
     /// An ImageNet weights file that does not exist.
     #[error("{}: ImageNet weights file not found", path.display())]
     WeightsNotFound {
@@ -139,8 +149,11 @@ pub enum ModelError {
         /// Its sizes and the expected ones.
         detail: String,
     },
-    /// A sample whose class id is out of the YCB-Video range.
-    #[error("sample {sample} of the batch has class id {class}: expected 1..=21")]
+    /// A sample whose class id is out of range.
+    #[error(
+        "sample {sample} of the batch has class id {class}: expected 1..={}",
+        crate::network::MAX_CLASSES
+    )]
     BatchClass {
         /// Index of the sample in the batch.
         sample: usize,

@@ -22,7 +22,7 @@ pub struct PoseBatch {
     pub origin: Tensor<2>,
     /// Voxel pitch, metres: `[batch]`.
     pub pitch: Tensor<1>,
-    /// Class ids 1..=21: `[batch]`.
+    /// Class ids 1..=`[network] classes`: `[batch]`.
     pub class_ids: Tensor<1, Int>,
     /// Occupancy of the surroundings (self, other, free, unknown): `[batch, 4, D, D, D]`.
     pub occupancy: Tensor<5>,
@@ -50,7 +50,7 @@ pub struct FlatSample {
     pub origin: [f32; 3],
     /// Voxel pitch, metres.
     pub pitch: f32,
-    /// Class id, 1..=21.
+    /// Class id, 1..=`[network] classes` (checked by the training set-up and the network file).
     pub class_id: i64,
     /// Occupancy of the surroundings, channel-major: `4 * D^3`.
     pub occupancy: Vec<f32>,
@@ -103,7 +103,7 @@ impl PoseBatch {
                     ),
                 });
             }
-            if !(1..=21).contains(&it.class_id) {
+            if !(1..=crate::network::MAX_CLASSES as i64).contains(&it.class_id) {
                 return Err(crate::ModelError::BatchClass {
                     sample: k,
                     class: it.class_id,

@@ -376,6 +376,69 @@ mod tests {
         assert!(!w.symmetric_active(9) && w.symmetric_active(10));
     }
 
+    /// `pose_loss` takes each sample's ADD-S flag from `batch.symmetric` (after the warm-up)
+    /// and ADD before it: a symmetric and an asymmetric ring, both predicted half a turn about
+    /// z at the true position, confidence 0.5 everywhere. By hand (eq. 1-3, r = 3 cm): ADD of
+    /// a half turn moves every point to its antipode, D = 2r = 0.06 m; ADD-S finds every turned
+    /// point on the set, D = 1e-6 (the 1e-12 under the root). Loss = mean(D c) - lambda ln c:
+    /// after the warm-up (0.06 + 1e-6) / 2 x 0.5 + lambda ln 2 (the symmetric sample costs
+    /// nothing), during it 0.06 x 0.5 + lambda ln 2.
+    #[test]
+    fn pose_loss_uses_add_s_for_the_symmetric_sample_only_after_the_warm_up() {
+        let device = Device::flex();
+        let ring: Vec<f32> = (0..2)
+            .flat_map(|_| {
+                (0..40).flat_map(|i| {
+                    let a = i as f32 * std::f32::consts::TAU / 40.0;
+                    [0.03 * a.cos(), 0.03 * a.sin(), 0.0]
+                })
+            })
+            .collect();
+        let mut batch = crate::input::synthetic_batch(2, 16, 40, 32, 40, 0, &device);
+        batch.model_points = Tensor::<3>::from_data(TensorData::new(ring, [2, 40, 3]), &device);
+        batch.quaternion = Tensor::<2>::from_data(
+            TensorData::new(vec![1.0f32, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], [2, 4]),
+            &device,
+        );
+        batch.translation = Tensor::<2>::from_data(
+            TensorData::new(vec![0.0f32, 0.0, 0.6, 0.1, 0.0, 0.7], [2, 3]),
+            &device,
+        );
+        // Sample 0 symmetric, sample 1 not.
+        batch.symmetric = Tensor::<1>::from_data(TensorData::new(vec![1.0f32, 0.0], [2]), &device);
+        let p = 40;
+        let half: Vec<f32> = (0..2 * p).flat_map(|_| [0.0f32, 0.0, 0.0, 1.0]).collect();
+        let out = crate::heads::PoseOutput {
+            rotation: to_rot(Tensor::<3>::from_data(
+                TensorData::new(half, [2, p, 4]),
+                &device,
+            )),
+            translation: batch
+                .translation
+                .clone()
+                .reshape([2, 1, 3])
+                .repeat_dim(1, p),
+            confidence: Tensor::<2>::full([2, p], 0.5, &device),
+            coordinates: None,
+            fit_translation: crate::heads::FitTranslation::BestPoint,
+        };
+        let lambda = CONFIDENCE_LAMBDA;
+        let ln2 = std::f64::consts::LN_2;
+        let value = |sym: bool| pose_loss(&out, &batch, sym, lambda).into_scalar::<f32>() as f64;
+        let after = 0.5 * (0.06 + 1e-6) / 2.0 + lambda * ln2;
+        let during = 0.5 * 0.06 + lambda * ln2;
+        assert!(
+            (value(true) - after).abs() < 2e-6,
+            "after the warm-up {} vs {after}",
+            value(true)
+        );
+        assert!(
+            (value(false) - during).abs() < 2e-6,
+            "during it {} vs {during}",
+            value(false)
+        );
+    }
+
     #[test]
     fn a_half_turn_of_a_symmetric_object_costs_add_but_not_add_s() {
         let device = Device::flex();

@@ -15,6 +15,26 @@ use crate::morefusion::{MoreFusion, MoreFusionConfig, OccupancyMode};
 use crate::pixel_features::PixelFeaturesConfig;
 use crate::resnet::ResNetConfig;
 
+/// The voxel grid's side the network inputs are made for (`morefusion_data::models::GRID_DIM`;
+/// paper: 32), voxels.
+pub const GRID: usize = 32;
+/// The most object classes a network may have (YCB-Video 21, the BOP datasets up to 30).
+pub const MAX_CLASSES: usize = 1000;
+/// The widest layer a network table may ask for (the paper's widest is 1,024).
+pub const MAX_WIDTH: usize = 8192;
+
+/// Every entry of `values` (the sizes under `key`) in `1..=MAX_WIDTH`.
+fn widths(key: &str, values: &[usize]) -> Result<(), ModelError> {
+    match values.iter().find(|&&w| !(1..=MAX_WIDTH).contains(&w)) {
+        Some(w) => Err(ModelError::NetworkValue {
+            key: key.into(),
+            value: format!("{values:?} (entry {w})"),
+            expected: format!("every entry in 1..={MAX_WIDTH}"),
+        }),
+        None => Ok(()),
+    }
+}
+
 /// Which network, with its sizes.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
@@ -116,6 +136,14 @@ impl NetworkConfig {
         }
     }
 
+    /// Object classes: one output set per class, for class ids `1..=classes`.
+    pub fn classes(&self) -> usize {
+        match self {
+            Self::MoreFusion(c) => c.classes,
+            Self::DenseFusion(c) => c.classes,
+        }
+    }
+
     /// Whether the network has the coordinate head.
     pub fn has_coordinates(&self) -> bool {
         match self {
@@ -132,9 +160,58 @@ impl NetworkConfig {
         }
     }
 
-    /// Parses a TOML table (`kind = "more_fusion" | "dense_fusion"` and the sizes).
+    /// Parses a TOML table (`kind = "more_fusion" | "dense_fusion"` and the sizes) and checks
+    /// the sizes ([`Self::validate`]).
     pub fn from_toml(text: &str) -> Result<Self, ModelError> {
-        Ok(toml::from_str(text)?)
+        let cfg: Self = toml::from_str(text)?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Checks the sizes a type cannot express, so that no layer is built with zero channels
+    /// and no allocation is sized by an absurd value: every width and channel count in
+    /// `1..=MAX_WIDTH`, classes in `1..=MAX_CLASSES`, the grid the inputs are made for
+    /// (`GRID`), the PSP's 1-3 upsampling stages.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let (pixel, classes, grid) = match self {
+            Self::MoreFusion(c) => {
+                widths("rgb_encoder", &c.rgb_encoder)?;
+                widths("pcd_encoder", &c.pcd_encoder)?;
+                widths("occupancy_encoder", &c.occupancy_encoder)?;
+                widths("conv3d", &c.conv3d)?;
+                widths("heads", &c.heads)?;
+                (&c.pixel, c.classes, c.grid)
+            }
+            Self::DenseFusion(c) => {
+                widths("fused", &c.fused)?;
+                widths("global", &c.global)?;
+                widths("heads", &c.heads)?;
+                (&c.pixel, c.classes, c.grid)
+            }
+        };
+        widths("pixel.resnet.widths", &pixel.resnet.widths)?;
+        widths("pixel.up", &pixel.up)?;
+        widths("pixel.bottleneck", &[pixel.bottleneck])?;
+        widths("pixel.channels", &[pixel.channels])?;
+        let bad = |key: &str, value: usize, expected: String| ModelError::NetworkValue {
+            key: key.into(),
+            value: value.to_string(),
+            expected,
+        };
+        if !(1..=3).contains(&pixel.stages) {
+            return Err(bad("pixel.stages", pixel.stages, "1, 2 or 3".into()));
+        }
+        if !(1..=MAX_CLASSES).contains(&classes) {
+            return Err(bad("classes", classes, format!("1..={MAX_CLASSES}")));
+        }
+        if grid != GRID {
+            return Err(bad(
+                "grid",
+                grid,
+                format!("{GRID} (the side of the inputs' voxel grids)"),
+            ));
+        }
+        Ok(())
     }
 }
 

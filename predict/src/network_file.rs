@@ -114,6 +114,10 @@ pub struct Header<C> {
     /// load so that the Adam moments find their parameters again.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub param_ids: Vec<(String, u64)>,
+    /// What the training and validation data were (checkpoints; `train::data_identity`): a
+    /// resume on other data is refused. Absent in files written before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub data_identity: Option<String>,
 }
 
 /// Float parameter ids by module path.
@@ -213,8 +217,19 @@ impl<C> Header<C> {
                 "header: the class table is empty".into(),
             ));
         }
+        self.network
+            .validate()
+            .map_err(|e| NetworkFileError::InvalidHeader(format!("header: {e}")))?;
+        let heads = self.network.classes();
         let mut seen = std::collections::HashSet::new();
         for c in &self.classes {
+            if c.id == 0 || c.id as usize > heads {
+                return Err(NetworkFileError::InvalidHeader(format!(
+                    "header: class {} ({}) has no output of the network's {heads} classes \
+                     (expected ids 1..={heads})",
+                    c.id, c.name
+                )));
+            }
             if !seen.insert(c.id) {
                 return Err(NetworkFileError::InvalidHeader(format!(
                     "header: class {} appears twice",

@@ -60,9 +60,76 @@ pub fn writable_file(flag: &str, path: &std::path::Path) -> anyhow::Result<()> {
     writable_dir(flag, dir)
 }
 
+/// Refuses an output file that is one of the command's inputs, whatever the spelling (hard or
+/// symbolic links, `..`): an input file itself, or an existing file inside an input folder (a
+/// dataset, an eval folder). A file that does not exist yet cannot be an input.
+pub fn not_an_input(
+    flag: &str,
+    out: &std::path::Path,
+    inputs: &[&std::path::Path],
+) -> anyhow::Result<()> {
+    if !out.exists() {
+        return Ok(());
+    }
+    for input in inputs {
+        let clash = if input.is_dir() {
+            matches!(
+                (out.canonicalize(), input.canonicalize()),
+                (Ok(o), Ok(d)) if o.starts_with(&d)
+            )
+        } else {
+            same_file::is_same_file(out, input).unwrap_or(false)
+        };
+        if clash {
+            anyhow::bail!(
+                "{flag} {}: is {} {}, an input of this command; writing there would destroy \
+                 it. Choose another {flag}",
+                out.display(),
+                if input.is_dir() {
+                    "a file inside"
+                } else {
+                    "the same file as"
+                },
+                input.display()
+            );
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The second bad-input probe: `compare`, `refine`, `bench-learning --json` and `inspect
+    /// --out` wrote over their own inputs when pointed at them, through links and `..` too.
+    #[test]
+    fn an_output_that_is_an_input_is_refused_whatever_its_spelling() {
+        let dir = tempfile::tempdir().unwrap();
+        let data = dir.path().join("data");
+        std::fs::create_dir_all(data.join("scene")).unwrap();
+        let input = dir.path().join("poses.json");
+        std::fs::write(&input, "[]").unwrap();
+        let inside = data.join("scene").join("meta.json");
+        std::fs::write(&inside, "{}").unwrap();
+        let fresh = dir.path().join("refined.json");
+        assert!(not_an_input("--out", &fresh, &[&input, &data]).is_ok());
+        std::fs::write(&fresh, "{}").unwrap();
+        assert!(not_an_input("--out", &fresh, &[&input, &data]).is_ok());
+        let dotted = data.join("scene").join("..").join("..").join("poses.json");
+        let link = dir.path().join("link.json");
+        std::os::unix::fs::symlink(&input, &link).unwrap();
+        let hard = dir.path().join("hard.json");
+        std::fs::hard_link(&input, &hard).unwrap();
+        for out in [&input, &dotted, &link, &hard, &inside] {
+            let e = not_an_input("--out", out, &[&input, &data])
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("--out") && e.contains("an input"), "{e}");
+        }
+        // Nothing was written.
+        assert_eq!(std::fs::read_to_string(&input).unwrap(), "[]");
+    }
 
     #[test]
     fn amounts_must_be_finite_and_non_negative() {

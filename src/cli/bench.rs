@@ -75,17 +75,22 @@ pub fn run(mut a: Args) -> anyhow::Result<()> {
     let crop = a.crop.unwrap_or(if paper { 256 } else { 128 });
     let points = a.points.unwrap_or(if paper { 1000 } else { 500 });
     let batch_size = a.batch.unwrap_or(16);
-    if batch_size == 0 {
-        anyhow::bail!("--batch 0: expected a batch of 1 or more");
+    use morefusion_train::config::{MAX_BATCH, MAX_POINTS};
+    if !(1..=MAX_BATCH).contains(&batch_size) {
+        anyhow::bail!("--batch {batch_size}: expected 1..={MAX_BATCH}");
     }
     if !(16..=1024).contains(&crop) {
         anyhow::bail!("--crop {crop}: expected 16..=1024 pixels");
     }
-    if points == 0 {
-        anyhow::bail!("--points 0: expected 1 or more points");
+    if !(1..=MAX_POINTS).contains(&points) {
+        anyhow::bail!("--points {points}: expected 1..={MAX_POINTS}");
     }
+    if a.iters == 0 {
+        anyhow::bail!("--iters 0: expected 1 or more timed iterations");
+    }
+    cfg.validate()?;
     let device = super::device(a.device)?;
-    let iters = a.iters.max(1);
+    let iters = a.iters;
     let net = cfg.init(&device);
     println!(
         "{} (preset {}), {} parameters, batch {}, crop {crop}, {points} points, device {:?}",

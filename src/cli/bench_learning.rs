@@ -58,6 +58,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         cfg.train.val_instances = n;
     }
     cfg.validate().map_err(|e| anyhow!(e))?;
+    if let Some(path) = &a.json {
+        super::writable_file("--json", path)?;
+        let mut inputs = vec![a.config.as_path(), cfg.data.dataset.as_path()];
+        if let Some(m) = &cfg.data.models {
+            inputs.push(m.as_path());
+        }
+        super::not_an_input("--json", path, &inputs)?;
+    }
     let scratch = tempfile::tempdir()?;
     let out = a.out.clone().unwrap_or_else(|| scratch.path().join("run"));
     println!(

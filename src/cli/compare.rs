@@ -60,12 +60,19 @@ fn group_json(g: &GroupComparison) -> serde_json::Value {
     })
 }
 
+/// The most bootstrap resamples `compare` takes (each resample is a pass over the instances).
+const MAX_RESAMPLES: usize = 1_000_000;
+
 pub fn run(a: Args) -> anyhow::Result<()> {
-    if a.resamples == 0 {
-        bail!("--resamples 0: expected at least 1 (2000 gives stable 95% intervals)");
+    if !(1..=MAX_RESAMPLES).contains(&a.resamples) {
+        bail!(
+            "--resamples {}: expected 1..={MAX_RESAMPLES} (2000 gives stable 95% intervals)",
+            a.resamples
+        );
     }
     if let Some(out) = &a.out {
         super::writable_file("--out", out)?;
+        super::not_an_input("--out", out, &[&a.a, &a.b])?;
     }
     let (ra, rb) = (read_results(&a.a)?, read_results(&a.b)?);
     let pairs = pair(&ra, &rb, (&a.a, &a.b))?;

@@ -32,6 +32,53 @@ fn step(args: &[&str]) -> anyhow::Result<()> {
     run_command(Cli::try_parse_from(&argv)?)
 }
 
+/// The files a demo's training run holds: the trainer's and `plot`'s.
+const DEMO_RUN_FILES: [&str; 7] = [
+    morefusion_train::run_files::LATEST,
+    morefusion_train::run_files::BEST,
+    morefusion_train::run_files::METRICS,
+    morefusion_train::run_files::CONFIG,
+    "loss.png",
+    "add.png",
+    "val_auc.png",
+];
+
+/// Removes `run_dir` for a fresh demo run, but only when it is an earlier demo's: nothing in it
+/// but the files a demo writes, and its config trains on this demo's dataset `data`. Anything
+/// else (a user's run, a checkpoint trained on other data) is refused, never deleted.
+fn remove_earlier_demo_run(
+    run_dir: &std::path::Path,
+    data: &std::path::Path,
+) -> anyhow::Result<()> {
+    let refuse = |why: String| {
+        anyhow::anyhow!(
+            "{}: holds a training run that is not an earlier demo's ({why}); move it away or \
+             choose another --out",
+            run_dir.display()
+        )
+    };
+    for entry in std::fs::read_dir(run_dir).with_context(|| run_dir.display().to_string())? {
+        let name = entry?.file_name();
+        let name = name.to_string_lossy();
+        if !DEMO_RUN_FILES.contains(&name.as_ref()) {
+            return Err(refuse(format!("`{name}` is not a file the demo writes")));
+        }
+    }
+    let config = run_dir.join(morefusion_train::run_files::CONFIG);
+    let trained_on = morefusion_train::config::TrainConfig::read(&config)
+        .map(|c| c.data.dataset)
+        .map_err(|e| refuse(format!("its config: {e}")))?;
+    let same = same_file::is_same_file(&trained_on, data).unwrap_or(false);
+    if !same {
+        return Err(refuse(format!(
+            "trained on {}, not {}",
+            trained_on.display(),
+            data.display()
+        )));
+    }
+    std::fs::remove_dir_all(run_dir).with_context(|| run_dir.display().to_string())
+}
+
 pub fn run(a: Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
     let path = |s: &str| a.out.join(s).to_string_lossy().into_owned();
@@ -41,7 +88,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     step(&["generate", "--out", &path("cy"), "--scenes", &scenes])?;
     let run_dir = a.out.join("run");
     if run_dir.join(morefusion_train::trainer::LATEST).exists() {
-        std::fs::remove_dir_all(&run_dir).with_context(|| run_dir.display().to_string())?;
+        remove_earlier_demo_run(&run_dir, &a.out.join("cy"))?;
     }
     let iterations = a.iterations.to_string();
     step(&[

@@ -44,7 +44,8 @@ pub struct Args {
     /// Evaluate only the first N frames (after `--every`).
     #[arg(long)]
     max_frames: Option<usize>,
-    /// Output folder (default: <checkpoint folder>/eval-<split>-<occupancy>).
+    /// Output folder (default: beside the checkpoint,
+    /// eval-<dataset>-<split>[-every<K>][-first<N>]-<occupancy>[-<translation>]).
     #[arg(long)]
     out: Option<PathBuf>,
     /// cpu (burn-flex), wgpu or cuda.
@@ -52,19 +53,39 @@ pub struct Args {
     device: DeviceArg,
 }
 
+/// `eval`'s folder without `--out`: beside the checkpoint, named by everything that selects
+/// the instances and their poses (dataset folder, split, frame stride and count, occupancy,
+/// translation), so that evaluating another dataset or subset never replaces earlier results:
+/// `eval-<dataset>-<split>[-every<K>][-first<N>]-<occupancy>[-<translation>]`.
+fn default_out(a: &Args, dataset: &std::path::Path) -> PathBuf {
+    let name = dataset
+        .canonicalize()
+        .ok()
+        .as_deref()
+        .unwrap_or(dataset)
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "dataset".into());
+    let mut folder = format!("eval-{name}-{}", a.split.replace('/', "_"));
+    if a.every > 1 {
+        folder += &format!("-every{}", a.every);
+    }
+    if let Some(n) = a.max_frames {
+        folder += &format!("-first{n}");
+    }
+    folder += &format!(
+        "-{}{}",
+        a.occupancy.name().replace('+', "_"),
+        a.translation.suffix("-")
+    );
+    a.checkpoint
+        .parent()
+        .unwrap_or(std::path::Path::new("."))
+        .join(folder)
+}
+
 pub fn run(a: Args) -> anyhow::Result<()> {
     let translation = a.translation.source()?;
-    let out = a.out.clone().unwrap_or_else(|| {
-        a.checkpoint
-            .parent()
-            .unwrap_or(std::path::Path::new("."))
-            .join(format!(
-                "eval-{}-{}{}",
-                a.split,
-                a.occupancy.name().replace('+', "_"),
-                a.translation.suffix("-")
-            ))
-    });
     let file = NetworkFile::read(&a.checkpoint).map_err(|e| anyhow!(e))?;
     let device = super::device(a.device)?;
     let net = file
@@ -78,6 +99,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .or_else(|| trained.map(|c| c.data.dataset.clone()))
         .ok_or_else(|| anyhow!("--dataset: this model file names no dataset; pass one"))?;
     let format = super::dataset_format(a.format, &dataset, trained.map(|c| c.data.format))?;
+    let out = a.out.clone().unwrap_or_else(|| default_out(&a, &dataset));
     let case = a.occupancy.case();
     let every = super::frame_stride(a.every)?;
     let list = open_split(format, &dataset, &a.split)

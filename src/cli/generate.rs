@@ -45,6 +45,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if let Some(frames) = a.frames {
         cfg.frames = frames;
     }
+    use morefusion_data::format::MAX_SCENES;
+    if !(1..=MAX_SCENES).contains(&a.scenes) {
+        anyhow::bail!("--scenes {}: expected 1..={MAX_SCENES}", a.scenes);
+    }
+    cfg.validate()?;
     let models = ModelSet::from_option(a.models.as_deref())?;
     let opts = GenerateOptions {
         out: a.out.clone(),

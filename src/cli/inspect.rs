@@ -43,6 +43,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| a.dir.join(format!("inspect-{:06}.png", a.scene)));
     super::writable_file("--out", &out)?;
+    // The preview sheets `generate` and `inspect` write into the dataset folder are outputs.
+    let own_sheet = out
+        .file_name()
+        .and_then(|n| n.to_str())
+        .is_some_and(|n| n.starts_with("inspect-") && n.ends_with(".png"));
+    if !own_sheet {
+        super::not_an_input("--out", &out, &[&a.dir])?;
+    }
     if format == DatasetFormat::ClutteredYcb {
         let info = DatasetInfo::read(&a.dir.join("dataset.json"))?;
         // Axis length: 0.4 x the class's bounding-box diagonal when its models can be loaded.

@@ -23,7 +23,9 @@ mod run_outputs;
 mod train;
 mod translation_args;
 
-use arg_checks::{frame_stride, non_negative, worker_threads, writable_dir, writable_file};
+use arg_checks::{
+    frame_stride, non_negative, not_an_input, worker_threads, writable_dir, writable_file,
+};
 use clap::{Parser, Subcommand};
 
 /// MoreFusion (Wada et al., CVPR 2020) in Rust.

@@ -74,7 +74,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         });
     }
     let out = a.out.unwrap_or_else(|| a.runs[0].clone());
-    std::fs::create_dir_all(&out)?;
+    super::writable_dir("--out", &out)?;
     let charts = [
         ("loss.png", "training loss (eq. 3)", "loss", loss, None),
         (

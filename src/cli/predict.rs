@@ -1,22 +1,28 @@
-//! `morefusion predict`: single-view poses of the labelled objects of one RGB-D frame, as JSON
-//! and as an overlay PNG with each predicted model drawn on the image.
+//! `morefusion predict`: single-view poses of the labelled objects of one RGB-D frame,
+//! optionally refined jointly (`--refine icc+icp`), printed one line per object and written
+//! as `poses.json`, an overlay PNG with each model drawn on the image, and a 3D scene
+//! (`scene.glb`: the coloured point cloud, the models at their poses, the camera).
 
-use super::choices::{DeviceArg, OccupancyArg};
+use super::choices::{DeviceArg, MethodArg, OccupancyArg};
 use super::predict_frame::FrameArgs;
 use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::{Context, anyhow};
-use morefusion_data::geometry::{pose_to_rows, quat_to_wxyz};
+use morefusion_data::frame::Frame;
+use morefusion_data::geometry::{Pose, pose_to_rows, quat_to_wxyz};
 use morefusion_data::metrics::PoseErrors;
+use morefusion_data::models::ModelSet;
+use morefusion_infer::refine::{Hypothesis, IccModels, Method, RefineConfig, refine_frame};
 use morefusion_predict::network_file::ModelFile as NetworkFile;
 use morefusion_predict::{Outcome, Predictor};
+use morefusion_viz::scene3d::{Scene3d, SceneCamera, SceneFrame, SceneObject, write_glb};
 use morefusion_viz::visualize::{label_color, pose_overlay};
 use serde_json::json;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// A model file from `morefusion export` (or a checkpoint).
+    /// A model file from `morefusion export` (or a checkpoint), e.g. models/ycb21.mfpose.
     #[arg(long)]
     model: PathBuf,
     #[command(flatten)]
@@ -27,12 +33,113 @@ pub struct Args {
     /// Occupancy input: none or observed.
     #[arg(long, value_enum, default_value_t = OccupancyArg::Observed)]
     occupancy: OccupancyArg,
-    /// Output folder for poses.json and overlay.png.
+    /// Refine the network's poses jointly: none, icp, icc (collision checks, paper §3.3) or
+    /// icc+icp.
+    #[arg(long, value_enum, default_value_t = MethodArg::None)]
+    refine: MethodArg,
+    /// Output folder for poses.json, overlay.png and scene.glb.
     #[arg(long, default_value = "predict-out")]
     out: PathBuf,
     /// cpu (burn-flex), wgpu or cuda.
     #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
     device: DeviceArg,
+}
+
+/// One object's estimate (and refinement).
+struct Estimate {
+    instance_id: u16,
+    class_id: u32,
+    name: String,
+    confidence: f32,
+    pose: Pose,
+    refined: Option<Pose>,
+}
+
+/// A pose as poses.json writes it, with its errors against the truth where the frame has it.
+fn pose_json(
+    frame: &Frame,
+    models: &ModelSet,
+    e: &Estimate,
+    pose: &Pose,
+    truth: bool,
+) -> serde_json::Value {
+    let t = pose.translation.vector;
+    let errors = frame
+        .instances
+        .iter()
+        .find(|i| i.id == e.instance_id)
+        .zip(models.get(e.class_id))
+        .filter(|_| truth)
+        .map(|(inst, m)| {
+            let x = PoseErrors::compute(&m.points, &inst.cad_to_cam, pose, m.class.symmetric);
+            json!({"add": x.add, "add_s": x.add_s, "add_or_add_s": x.add_or_add_s})
+        });
+    json!({
+        "quaternion_wxyz": quat_to_wxyz(&pose.rotation),
+        "translation": [t.x, t.y, t.z],
+        "T_cad2cam": pose_to_rows(pose),
+        "errors": errors,
+    })
+}
+
+/// The line printed for a pose: translation (m) and quaternion (w, x, y, z).
+fn pose_line(p: &Pose) -> String {
+    let t = p.translation.vector;
+    let q = quat_to_wxyz(&p.rotation);
+    format!(
+        "t = ({:+.3}, {:+.3}, {:+.3}) m  q = ({:+.3}, {:+.3}, {:+.3}, {:+.3})",
+        t.x, t.y, t.z, q[0], q[1], q[2], q[3]
+    )
+}
+
+/// The 3D scene of the frame: its coloured cloud, the camera at the origin, each estimate
+/// (see-through where a refinement is drawn beside it).
+fn scene_glb(frame: &Frame, models: &ModelSet, estimates: &[Estimate]) -> Vec<u8> {
+    let cloud = frame.cloud();
+    let points = cloud
+        .points
+        .iter()
+        .enumerate()
+        .filter_map(|(i, p)| {
+            let p = (*p)?;
+            let c = [frame.rgb[3 * i], frame.rgb[3 * i + 1], frame.rgb[3 * i + 2]];
+            Some(([p.x, p.y, p.z], c))
+        })
+        .collect();
+    let mut objects = Vec::new();
+    for e in estimates {
+        let base = format!("instance {} {}", e.instance_id, e.name);
+        objects.push(SceneObject {
+            name: if e.refined.is_some() {
+                format!("{base} estimate")
+            } else {
+                base.clone()
+            },
+            class_id: e.class_id,
+            pose: e.pose,
+            ghost: e.refined.is_some(),
+        });
+        if let Some(r) = e.refined {
+            objects.push(SceneObject {
+                name: format!("{base} refined"),
+                class_id: e.class_id,
+                pose: r,
+                ghost: false,
+            });
+        }
+    }
+    write_glb(&Scene3d {
+        models,
+        frame: SceneFrame::Camera,
+        points,
+        cameras: vec![SceneCamera {
+            name: "camera".into(),
+            intrinsics: frame.intrinsics,
+            cam_to_scene: Pose::identity(),
+        }],
+        objects,
+        voxels: (Vec::new(), 0.0),
+    })
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -50,58 +157,32 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             a.occupancy.name()
         );
     }
-    let (frame, source) = a.input.read(&models)?;
-    let has_truth = a.input.has_truth();
-    let predictor = Predictor::new(&net, device, file.sample_config(), case, models.clone());
+    let (frame, source, has_truth) = a.input.read(&models)?;
+    let predictor = Predictor::new(
+        &net,
+        device.clone(),
+        file.sample_config(),
+        case,
+        models.clone(),
+    );
     let t = std::time::Instant::now();
     let outcomes = predictor.predict_frame(&frame);
     let secs = t.elapsed().as_secs_f64();
-    let mut poses = Vec::new();
+    let mut estimates = Vec::new();
     let mut skipped = Vec::new();
-    let mut drawn = Vec::new();
-    let mut colors = Vec::new();
     for o in &outcomes {
         match o {
-            Outcome::Predicted(p) => {
-                let name = models
+            Outcome::Predicted(p) => estimates.push(Estimate {
+                instance_id: p.instance_id,
+                class_id: p.class_id,
+                name: models
                     .get(p.class_id)
                     .map(|m| m.class.name.clone())
-                    .unwrap_or_default();
-                let t = p.pose.translation.vector;
-                let errors = frame
-                    .instances
-                    .iter()
-                    .find(|i| i.id == p.instance_id)
-                    .zip(models.get(p.class_id))
-                    .filter(|_| has_truth)
-                    .map(|(inst, m)| {
-                        let e = PoseErrors::compute(
-                            &m.points,
-                            &inst.cad_to_cam,
-                            &p.pose,
-                            m.class.symmetric,
-                        );
-                        json!({"add": e.add, "add_s": e.add_s, "add_or_add_s": e.add_or_add_s})
-                    });
-                poses.push(json!({
-                    "instance_id": p.instance_id,
-                    "class_id": p.class_id,
-                    "class": name,
-                    "confidence": p.confidence,
-                    "quaternion_wxyz": quat_to_wxyz(&p.pose.rotation),
-                    "translation": [t.x, t.y, t.z],
-                    "T_cad2cam": pose_to_rows(&p.pose),
-                    "errors": errors,
-                }));
-                if let Some(m) = models.get(p.class_id) {
-                    drawn.push((&m.mesh, p.pose));
-                    colors.push(label_color(p.instance_id));
-                }
-                println!(
-                    "instance {:>3} {:<24} confidence {:.3}  t = ({:+.3}, {:+.3}, {:+.3}) m",
-                    p.instance_id, name, p.confidence, t.x, t.y, t.z
-                );
-            }
+                    .unwrap_or_default(),
+                confidence: p.confidence,
+                pose: p.pose,
+                refined: None,
+            }),
             Outcome::Skipped {
                 instance_id,
                 reason,
@@ -111,11 +192,67 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             }
         }
     }
+    let method = Method::from(a.refine);
+    let mut refine_secs = 0.0;
+    if method != Method::None && !estimates.is_empty() {
+        let hyps: Vec<Hypothesis> = estimates
+            .iter()
+            .map(|e| Hypothesis {
+                instance_id: e.instance_id,
+                class_id: e.class_id,
+                pose: e.pose,
+            })
+            .collect();
+        let t = std::time::Instant::now();
+        let (poses, warnings) = refine_frame(
+            &frame,
+            &hyps,
+            &models,
+            &mut IccModels::default(),
+            method,
+            &RefineConfig::default(),
+            &device.clone().autodiff(),
+        );
+        refine_secs = t.elapsed().as_secs_f64();
+        for w in warnings {
+            println!("refinement: {w}");
+        }
+        for (e, p) in estimates.iter_mut().zip(poses) {
+            e.refined = Some(p);
+        }
+    }
+    let mut poses = Vec::new();
+    for e in &estimates {
+        println!(
+            "instance {:>3} {:<24} confidence {:.3}  {}",
+            e.instance_id,
+            e.name,
+            e.confidence,
+            pose_line(&e.pose)
+        );
+        let mut entry = json!({
+            "instance_id": e.instance_id,
+            "class_id": e.class_id,
+            "class": e.name,
+            "confidence": e.confidence,
+        });
+        let est = pose_json(&frame, &models, e, &e.pose, has_truth);
+        for (k, v) in est.as_object().into_iter().flatten() {
+            entry[k] = v.clone();
+        }
+        if let Some(r) = &e.refined {
+            println!("    refined ({}){:<22}{}", method.name(), "", pose_line(r));
+            entry["refined"] = pose_json(&frame, &models, e, r, has_truth);
+        }
+        poses.push(entry);
+    }
     std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
     let doc = json!({
         "model": a.model.display().to_string(),
         "frame": source,
+        "refine": method.name(),
         "seconds": secs,
+        "refine_seconds": refine_secs,
         "poses": poses,
         "skipped": skipped,
     });
@@ -125,15 +262,33 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         serde_json::to_string_pretty(&doc)?.as_bytes(),
     )
     .map_err(|e| anyhow!(e))?;
+    // The overlay shows the final poses: refined where refined.
+    let mut drawn = Vec::new();
+    let mut colors = Vec::new();
+    for e in &estimates {
+        if let Some(m) = models.get(e.class_id) {
+            drawn.push((&m.mesh, e.refined.unwrap_or(e.pose)));
+            colors.push(label_color(e.instance_id));
+        }
+    }
     let overlay = pose_overlay(&frame.intrinsics, &frame.rgb, &drawn, &colors);
     let png = a.out.join("overlay.png");
     overlay.save_png(&png).map_err(|e| anyhow!(e))?;
+    let glb = a.out.join("scene.glb");
+    morefusion_data::atomic::write_atomic(&glb, &scene_glb(&frame, &models, &estimates))
+        .map_err(|e| anyhow!(e))?;
     println!(
-        "{} poses, {} skipped, {secs:.2} s; wrote {} and {}",
-        poses.len(),
+        "{} poses, {} skipped, {secs:.2} s{}; wrote {}, {} and {}",
+        estimates.len(),
         skipped.len(),
+        if method == Method::None {
+            String::new()
+        } else {
+            format!(" + {refine_secs:.2} s {}", method.name())
+        },
         json_path.display(),
-        png.display()
+        png.display(),
+        glb.display()
     );
     Ok(())
 }

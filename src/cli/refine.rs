@@ -61,6 +61,7 @@ pub fn run_refine(a: RefineArgs) -> anyhow::Result<()> {
     let format = super::dataset_format(a.format, &a.dataset, None)?;
     let list = open_split(format, &a.dataset, &a.split).map_err(|e| anyhow!(e))?;
     super::writable_file("--out", &a.out)?;
+    super::not_an_input("--out", &a.out, &[&a.poses, &a.dataset])?;
     let rows = read_pose_rows(&a.poses)?;
     let frames = rows_by_frame(&rows);
     let index: BTreeMap<(u32, u32), usize> = list
@@ -114,12 +115,27 @@ pub fn run_refine(a: RefineArgs) -> anyhow::Result<()> {
         serde_json::to_string_pretty(&refined_json(&rows, &refined, method))?
     };
     write_atomic(&a.out, text.as_bytes()).map_err(|e| anyhow!(e))?;
+    // A row the method could not refine (no observed points, a pose far from its object) comes
+    // back as it went in: count those apart instead of calling every returned row refined.
+    let unchanged = refined
+        .iter()
+        .zip(&rows)
+        .filter(|(r, row)| {
+            matches!((r, row.pose), (Some(r), Some(p)) if r.pose == p) && method != Method::None
+        })
+        .count();
+    let returned = refined.iter().flatten().count();
     println!(
-        "refined {} of {} poses in {} frames with {}{}; wrote {}",
-        refined.iter().flatten().count(),
+        "refined {} of {} poses in {} frames with {}{}{}; wrote {}",
+        returned - unchanged,
         rows.len(),
         frames.len(),
         method.name(),
+        if unchanged > 0 {
+            format!(" ({unchanged} left as they were: see the warnings above)")
+        } else {
+            String::new()
+        },
         if unassigned > 0 {
             format!(
                 " ({unassigned} class-level rows matched no labelled instance of their class \

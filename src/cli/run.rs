@@ -109,7 +109,14 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let poses_path = a.out.join("poses.jsonl");
     let mut poses_file =
         std::fs::File::create(&poses_path).with_context(|| poses_path.display().to_string())?;
+    if a.max_frames == Some(0) {
+        anyhow::bail!("--max-frames 0: expected at least one frame");
+    }
     let n = a.max_frames.unwrap_or(ds.len()).min(ds.len());
+    let mut last: Option<(
+        morefusion_data::frame::Frame,
+        morefusion_data::geometry::Pose,
+    )> = None;
     let bar = progress::bar(n as u64, "frames", true);
     let t0 = std::time::Instant::now();
     for f in 0..n {
@@ -133,16 +140,18 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             }
         };
         write_frame(&a.out, &mut poses_file, f, &frame, &done, &models)?;
+        let cam_to_world = done.cam_to_world;
         let spawned = done.report.objects.iter().filter(|o| o.spawned).count();
         bar.set_message(format!(
             "{} instances, {spawned} spawned",
             runner.instances()
         ));
+        last = Some((frame, cam_to_world));
     }
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
     let summary = runner.finish();
-    write_summary(&a.out, &summary, &models, secs)?;
+    write_summary(&a.out, &summary, &models, secs, last.as_ref())?;
     print!("{}", summary.report(&models, secs));
     Ok(())
 }

@@ -1,5 +1,6 @@
 //! The files of `morefusion run`: per frame a line of `poses.jsonl`, an overlay and
-//! `spawned.json`; at the end `trajectory.txt`, `reconstruction.ply` and `summary.json`.
+//! `spawned.json`; at the end `trajectory.txt`, `reconstruction.ply`, `scene.glb` (glTF 2.0
+//! binary) and `summary.json`.
 
 use std::io::Write;
 use std::path::Path;
@@ -9,9 +10,11 @@ use morefusion_data::atomic::write_atomic;
 use morefusion_data::frame::Frame;
 use morefusion_data::geometry::{Pose, pose_to_rows};
 use morefusion_data::models::ModelSet;
+use morefusion_infer::fusion::BACKGROUND_RESOLUTION as BACKGROUND_RESOLUTION_M;
 use morefusion_infer::odometry::tum_trajectory;
-use morefusion_infer::sequence::{Processed, SequenceSummary};
+use morefusion_infer::sequence::{CameraPoses, Processed, SequenceSummary};
 use morefusion_viz::reconstruction::reconstruction_ply;
+use morefusion_viz::scene3d::{Scene3d, SceneCamera, SceneFrame, SceneObject, write_glb};
 use morefusion_viz::visualize::{label_color, pose_overlay};
 use serde_json::json;
 
@@ -56,13 +59,83 @@ pub(super) fn write_frame(
     .map_err(|e| anyhow!(e))
 }
 
-/// `trajectory.txt` (TUM format), `reconstruction.ply` and `summary.json`, then the line that
-/// names the files.
+/// The most cameras of the trajectory drawn in `scene.glb` (evenly spaced; the last one always).
+const SCENE_CAMERAS: usize = 30;
+
+/// The world-frame 3D scene of a run: the last processed frame's coloured cloud, the cameras of
+/// the trajectory, the spawned models (nodes `spawned <map id> <class>`, matrix = `T_cad2world`)
+/// and the fused background map's occupied voxels.
+fn run_scene(s: &SequenceSummary, models: &ModelSet, last: Option<&(Frame, Pose)>) -> Vec<u8> {
+    let points = last
+        .map(|(frame, cam_to_world)| {
+            let cloud = frame.cloud();
+            cloud
+                .points
+                .iter()
+                .enumerate()
+                .filter_map(|(i, p)| {
+                    let w = cam_to_world * p.as_ref()?.cast::<f64>();
+                    let c = [frame.rgb[3 * i], frame.rgb[3 * i + 1], frame.rgb[3 * i + 2]];
+                    Some(([w.x as f32, w.y as f32, w.z as f32], c))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let cameras = match last {
+        Some((frame, _)) => {
+            let step = s.trajectory.len().div_ceil(SCENE_CAMERAS).max(1);
+            let n = s.trajectory.len();
+            s.trajectory
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| k % step == 0 || k + 1 == n)
+                .map(|(_, (f, pose))| SceneCamera {
+                    name: format!("camera frame {f}"),
+                    intrinsics: frame.intrinsics,
+                    cam_to_scene: *pose,
+                })
+                .collect()
+        }
+        None => Vec::new(),
+    };
+    let objects = s
+        .spawned
+        .iter()
+        .map(|o| SceneObject {
+            name: format!(
+                "spawned {} {}",
+                o.map_id,
+                models
+                    .get(o.class_id)
+                    .map(|m| m.class.name.as_str())
+                    .unwrap_or("?")
+            ),
+            class_id: o.class_id,
+            pose: o.world_pose,
+            ghost: false,
+        })
+        .collect();
+    write_glb(&Scene3d {
+        models,
+        frame: match s.camera_poses {
+            CameraPoses::Odometry => SceneFrame::Camera,
+            _ => SceneFrame::ZUp,
+        },
+        points,
+        cameras,
+        objects,
+        voxels: (s.background.clone(), BACKGROUND_RESOLUTION_M),
+    })
+}
+
+/// `trajectory.txt` (TUM format), `reconstruction.ply`, `scene.glb` and `summary.json`, then
+/// the line that names the files.
 pub(super) fn write_summary(
     out: &Path,
     s: &SequenceSummary,
     models: &ModelSet,
     secs: f64,
+    last: Option<&(Frame, Pose)>,
 ) -> anyhow::Result<()> {
     write_atomic(
         &out.join("trajectory.txt"),
@@ -79,13 +152,14 @@ pub(super) fn write_summary(
         &reconstruction_ply(models, &spawned, &s.background),
     )
     .map_err(|e| anyhow!(e))?;
+    write_atomic(&out.join("scene.glb"), &run_scene(s, models, last)).map_err(|e| anyhow!(e))?;
     write_atomic(
         &out.join("summary.json"),
         serde_json::to_string_pretty(&s.to_json(secs))?.as_bytes(),
     )
     .map_err(|e| anyhow!(e))?;
     println!(
-        "wrote {}/{{poses.jsonl (per frame), trajectory.txt, spawned.json, reconstruction.ply, summary.json, overlays/}}",
+        "wrote {}/{{poses.jsonl (per frame), trajectory.txt, spawned.json, reconstruction.ply, scene.glb, summary.json, overlays/}}",
         out.display()
     );
     Ok(())

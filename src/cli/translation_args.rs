@@ -36,15 +36,25 @@ pub struct TranslationArgs {
     /// --fit-residual-mm). For comparing them on one checkpoint.
     #[arg(long, value_enum, default_value_t = TranslationArg::Network)]
     pub translation: TranslationArg,
-    /// The residual bound of `--translation fit-within`, millimetres (default: MoreFusion's).
-    #[arg(long, default_value_t = 1000.0 * morefusion_model::morefusion::FIT_RESIDUAL_BOUND_M)]
-    pub fit_residual_mm: f64,
+    /// The residual bound of `--translation fit-within`, millimetres (default: MoreFusion's,
+    /// 10); only with `--translation fit-within`.
+    #[arg(long)]
+    pub fit_residual_mm: Option<f64>,
 }
 
 impl TranslationArgs {
     /// The predictor's setting; a negative or non-finite `--fit-residual-mm` is an error.
     pub fn source(&self) -> anyhow::Result<TranslationSource> {
-        let mm = super::non_negative("--fit-residual-mm", self.fit_residual_mm)?;
+        if let (Some(mm), false) = (
+            self.fit_residual_mm,
+            self.translation == TranslationArg::FitWithin,
+        ) {
+            anyhow::bail!(
+                "--fit-residual-mm {mm} without --translation fit-within: the bound is only used \
+                 by fit-within (it would be ignored)"
+            );
+        }
+        let mm = super::non_negative("--fit-residual-mm", self.residual_mm())?;
         Ok(match self.translation {
             TranslationArg::Network => TranslationSource::Network,
             TranslationArg::BestPoint => TranslationSource::Set(FitTranslation::BestPoint),
@@ -55,13 +65,19 @@ impl TranslationArgs {
         })
     }
 
+    /// The bound of fit-within, millimetres.
+    fn residual_mm(&self) -> f64 {
+        self.fit_residual_mm
+            .unwrap_or(1000.0 * morefusion_model::morefusion::FIT_RESIDUAL_BOUND_M)
+    }
+
     /// `""` for the network's own translation, else `sep` and the option's value (`-fit`,
     /// `-fit-within-5mm`): for output folder names and titles.
     pub fn suffix(&self, sep: &str) -> String {
         let name = value_name(&self.translation);
         match self.translation {
             TranslationArg::Network => String::new(),
-            TranslationArg::FitWithin => format!("{sep}{name}-{}mm", self.fit_residual_mm),
+            TranslationArg::FitWithin => format!("{sep}{name}-{}mm", self.residual_mm()),
             _ => format!("{sep}{name}"),
         }
     }
@@ -87,10 +103,11 @@ pub fn single_view_predictor(
 mod tests {
     use super::*;
 
+    /// The bound given only with fit-within (elsewhere it is refused, tested below).
     fn args(translation: TranslationArg, fit_residual_mm: f64) -> TranslationArgs {
         TranslationArgs {
             translation,
-            fit_residual_mm,
+            fit_residual_mm: (translation == TranslationArg::FitWithin).then_some(fit_residual_mm),
         }
     }
 
@@ -116,6 +133,21 @@ mod tests {
         );
         let err = args(TranslationArg::FitWithin, -1.0).source().unwrap_err();
         assert!(err.to_string().contains("--fit-residual-mm -1"), "{err}");
+        // The bound without fit-within was ignored silently (second probe): now refused.
+        let ignored = TranslationArgs {
+            translation: TranslationArg::Fit,
+            fit_residual_mm: Some(5.0),
+        };
+        let err = ignored.source().unwrap_err().to_string();
+        assert!(err.contains("without --translation fit-within"), "{err}");
+        let default = TranslationArgs {
+            translation: TranslationArg::FitWithin,
+            fit_residual_mm: None,
+        };
+        assert_eq!(
+            default.source().unwrap(),
+            TranslationSource::Set(FitTranslation::FitWithin(0.01))
+        );
         assert_eq!(args(TranslationArg::Network, 10.0).suffix("-"), "");
         assert_eq!(args(TranslationArg::Fit, 10.0).suffix("-"), "-fit");
         assert_eq!(

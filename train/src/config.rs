@@ -411,8 +411,16 @@ pub fn parse_network(value: toml::Value) -> Result<NetworkConfig, ConfigError> {
     if !unknown.is_empty() {
         return Err(ConfigError::UnknownKeys(unknown));
     }
+    cfg.validate()
+        .map_err(|e| ConfigError::value(e.to_string()))?;
     Ok(cfg)
 }
+
+/// The most points (and model points) per instance a config may ask for (the paper: 1,000):
+/// beyond, a batch does not fit in memory.
+pub const MAX_POINTS: usize = 20_000;
+/// The largest batch a config may ask for (the paper: 16).
+pub const MAX_BATCH: usize = 1024;
 
 impl TrainConfig {
     /// Parses a config's text; `origin` names it in messages.
@@ -468,19 +476,48 @@ impl TrainConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         let d = &self.data;
         let t = &self.train;
+        // Every path is stored in the run's config.toml and the checkpoints' headers, which
+        // are UTF-8 text.
+        let paths = [
+            ("[data] dataset", Some(&d.dataset)),
+            ("[data] models", d.models.as_ref()),
+        ]
+        .into_iter()
+        .chain([("[train] imagenet", t.imagenet.as_ref())])
+        .chain(
+            d.extra
+                .iter()
+                .map(|x| ("[[data.extra]] dataset", Some(&x.dataset))),
+        );
+        for (key, path) in paths {
+            if let Some(p) = path
+                && p.to_str().is_none()
+            {
+                return Err(ConfigError::value(format!(
+                    "{key} = {}: expected a path that is valid UTF-8 (it is stored in the run's \
+                     config.toml and checkpoints)",
+                    p.display()
+                )));
+            }
+        }
         if d.crop < 16 || d.crop > 1024 {
             return Err(ConfigError::value(format!(
                 "[data] crop = {}: expected 16..=1024 pixels",
                 d.crop
             )));
         }
-        if d.points == 0 || d.model_points == 0 {
-            return Err(ConfigError::value(
-                "[data] points and model_points must be positive",
-            ));
+        for (key, v) in [("points", d.points), ("model_points", d.model_points)] {
+            if !(1..=MAX_POINTS).contains(&v) {
+                return Err(ConfigError::value(format!(
+                    "[data] {key} = {v}: expected 1..={MAX_POINTS} (the paper: 1000 and 500)"
+                )));
+            }
         }
-        if t.batch == 0 {
-            return Err(ConfigError::value("[train] batch must be positive"));
+        if !(1..=MAX_BATCH).contains(&t.batch) {
+            return Err(ConfigError::value(format!(
+                "[train] batch = {}: expected 1..={MAX_BATCH} (the paper: 16)",
+                t.batch
+            )));
         }
         if !(t.lr > 0.0 && t.lr.is_finite()) {
             return Err(ConfigError::value(format!(
@@ -504,10 +541,17 @@ impl TrainConfig {
                 "[train] val_every = 0: expected a positive number of iterations",
             ));
         }
-        if t.warmup_epochs < 0.0 || t.val_every_epochs <= 0.0 {
-            return Err(ConfigError::value(
-                "[train] warmup_epochs must be >= 0 and val_every_epochs > 0",
-            ));
+        if !(t.warmup_epochs >= 0.0 && t.warmup_epochs.is_finite()) {
+            return Err(ConfigError::value(format!(
+                "[train] warmup_epochs = {}: expected a finite number >= 0",
+                t.warmup_epochs
+            )));
+        }
+        if !(t.val_every_epochs > 0.0 && t.val_every_epochs.is_finite()) {
+            return Err(ConfigError::value(format!(
+                "[train] val_every_epochs = {}: expected a finite positive number",
+                t.val_every_epochs
+            )));
         }
         LrSchedule::validate(t.lr_final_fraction, &t.lr_milestones, t.lr_gamma)?;
         if (t.freeze_stem || t.freeze_batch_norm) && t.imagenet.is_none() {
@@ -544,6 +588,30 @@ impl TrainConfig {
                      every instance once)"
                 )));
             }
+        }
+        if d.train_split == d.val_split {
+            return Err(ConfigError::value(format!(
+                "[data] train_split = val_split = \"{}\": validation would measure training \
+                 frames (expected two different splits)",
+                d.val_split
+            )));
+        }
+        let same_folder = |a: &Path, b: &Path| {
+            a == b || matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
+        };
+        if let Some((i, x)) = d
+            .extra
+            .iter()
+            .enumerate()
+            .find(|(_, x)| x.split == d.val_split && same_folder(&x.dataset, &d.dataset))
+        {
+            return Err(ConfigError::value(format!(
+                "[[data.extra]] {} ({}): split \"{}\" is the validation split of the main \
+                 dataset (validation would measure training frames)",
+                i + 1,
+                x.dataset.display(),
+                x.split
+            )));
         }
         if t.checkpoint_every == 0 {
             return Err(ConfigError::value(

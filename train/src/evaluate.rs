@@ -283,7 +283,12 @@ impl Table {
             };
             s.push_str(&format!("| {name} | {} | {} |", r.instances, r.missed));
             for v in r.metrics() {
-                s.push_str(&format!(" {v:.1} |"));
+                // Not applicable: the rotation columns of a symmetric class (no instance).
+                if v.is_nan() {
+                    s.push_str(" n/a |");
+                } else {
+                    s.push_str(&format!(" {v:.1} |"));
+                }
             }
             s.push('\n');
         }
@@ -324,7 +329,13 @@ impl Table {
                     r.missed.to_string(),
                 ]
                 .into_iter()
-                .chain(r.metrics().into_iter().map(|v| format!("{v:.4}")))
+                .chain(r.metrics().into_iter().map(|v| {
+                    if v.is_nan() {
+                        String::new()
+                    } else {
+                        format!("{v:.4}")
+                    }
+                }))
                 .collect::<Vec<_>>()
             }),
         )
@@ -437,6 +448,7 @@ pub fn write_outputs(
     occluded: &Table,
 ) -> Result<(), DataError> {
     std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
+    remove_stale_scratch(dir);
     // Everything is written into a scratch folder inside `dir` first and moved into place only
     // once all of it is written: a full disk or a failure midway leaves `dir` as it was (no
     // folder that looks finished with half of the outputs), and the scratch folder is removed.
@@ -451,6 +463,38 @@ pub fn write_outputs(
     });
     let _ = std::fs::remove_dir_all(&scratch);
     moved
+}
+
+/// Removes the scratch folders (`.partial-<pid>`) that an evaluation killed while writing left
+/// in `dir`: those whose process is gone (Linux: no `/proc/<pid>`; elsewhere: older than an
+/// hour). A running evaluation's folder is kept.
+fn remove_stale_scratch(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(pid) = name
+            .to_str()
+            .and_then(|n| n.strip_prefix(".partial-"))
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        let gone = if cfg!(target_os = "linux") {
+            !Path::new(&format!("/proc/{pid}")).exists()
+        } else {
+            entry
+                .metadata()
+                .and_then(|m| m.modified())
+                .ok()
+                .and_then(|t| t.elapsed().ok())
+                .is_some_and(|age| age.as_secs() > 3600)
+        };
+        if pid != std::process::id() && gone {
+            let _ = std::fs::remove_dir_all(entry.path());
+        }
+    }
 }
 
 /// Writes every evaluation output into `dir`; returns their names.
@@ -534,6 +578,7 @@ mod tests {
             add_or_add_s: if symmetric { add_s } else { add },
             rotation_deg: 10.0,
             translation: 0.001,
+            symmetric,
         }
     }
 

@@ -18,6 +18,7 @@
 pub mod checkpoint;
 pub mod config;
 pub mod data;
+pub mod data_identity;
 pub mod data_parallel;
 pub mod error;
 pub mod eval_results;

@@ -18,6 +18,16 @@ pub(crate) fn check_run_folder(out: &Path, resume: bool) -> Result<(), RunError>
         .filter(|f| out.join(f).exists())
         .collect();
     if !resume {
+        // A run killed before its first checkpoint (a log and nothing to resume from) is
+        // started over: refusing both a restart and a resume left a folder only deleting
+        // files by hand could free.
+        if present == [METRICS] {
+            eprintln!(
+                "{}: the run there wrote no checkpoint before it stopped; starting it again",
+                out.display()
+            );
+            return Ok(());
+        }
         if !present.is_empty() {
             return Err(RunError::RunExists {
                 out: out.to_path_buf(),

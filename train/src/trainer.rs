@@ -17,6 +17,7 @@ use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use crate::progress::println_above;
+use burn::module::Module;
 use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::tensor::Device;
 use morefusion_data::models::ModelSet;
@@ -109,10 +110,17 @@ impl TrainSummary {
             lines.push(format!("loss: first {a:.4}, last {b:.4}"));
         }
         if let Some((auc, it)) = self.best_auc {
+            // A resume can carry a best AUC whose file was moved away since: name the file only
+            // where it is.
+            let best = out.join(BEST);
+            let file = if best.exists() {
+                format!(" -> {}", best.display())
+            } else {
+                format!(" ({} is not there: moved away or deleted)", best.display())
+            };
             lines.push(format!(
-                "best validation ADD(-S) AUC {:.2} at iteration {it} -> {}",
-                auc * 100.0,
-                out.join(BEST).display()
+                "best validation ADD(-S) AUC {:.2} at iteration {it}{file}",
+                auc * 100.0
             ));
         }
         lines.push(format!(
@@ -172,12 +180,15 @@ struct RunData {
     val_idx: Vec<usize>,
     sample: morefusion_inputs::sample::SampleConfig,
     sched: Schedule,
+    /// `data_identity` of the training and validation data, stored in every checkpoint.
+    identity: String,
 }
 
 impl RunData {
     /// Opens the models and both splits of `cfg`; refuses a batch larger than the training set.
     fn open(cfg: &TrainConfig) -> Result<Self, TrainError> {
         let models = Arc::new(ModelSet::from_option(cfg.data.models.as_deref())?);
+        check_class_heads(cfg, &models)?;
         let val_list = open_split(cfg.data.format, &cfg.data.dataset, &cfg.data.val_split)?;
         let sample = cfg.sample_config();
         let train_ds = Arc::new(TrainingSet::open(
@@ -214,6 +225,7 @@ impl RunData {
             error,
         })?;
         let val_idx = val_subset(val_ds.len(), cfg.train.val_instances);
+        let identity = crate::data_identity::data_identity(cfg, &train_ds, val_ds.len());
         let sched = Schedule::new(cfg, train_ds.len());
         if cfg.train.batch > train_ds.len() {
             return Err(TrainError::BatchTooLarge {
@@ -230,7 +242,28 @@ impl RunData {
             val_idx,
             sample,
             sched,
+            identity,
         })
+    }
+}
+
+/// Every class trained on (`[data] classes`, else every class of the models) has an output
+/// of the network: ids `1..=[network] classes`. Without this check, ids beyond were clamped to
+/// the last head and trained and evaluated through it.
+fn check_class_heads(cfg: &TrainConfig, models: &ModelSet) -> Result<(), TrainError> {
+    let heads = cfg.network.classes();
+    let ids = if cfg.data.classes.is_empty() {
+        models.class_ids()
+    } else {
+        cfg.data.classes.clone()
+    };
+    match ids.iter().find(|&&id| id == 0 || id as usize > heads) {
+        Some(id) => Err(crate::error::ConfigError::value(format!(
+            "class {id} is trained on but [network] classes = {heads} (expected class ids \
+             1..={heads}; raise [network] classes or leave the class out of [data] classes)"
+        ))
+        .into()),
+        None => Ok(()),
     }
 }
 
@@ -252,10 +285,15 @@ fn start_state(
     ad: &Device,
     latest: &std::path::Path,
     log_path: &std::path::Path,
+    identity: &str,
 ) -> Result<StartState, TrainError> {
     let fresh = || -> Result<PoseNet, ModelError> {
-        ad.seed(cfg.train.seed);
-        let mut net = cfg.network.init(ad);
+        // Initialised on the host's generator and moved to the training device, so that a seed
+        // gives the same initial weights on every device (each backend's generator draws other
+        // numbers from the same seed).
+        let host = Device::flex().autodiff();
+        host.seed(cfg.train.seed);
+        let mut net = cfg.network.init(&host).to_device(ad);
         if let Some(w) = &cfg.train.imagenet {
             net = net.load_imagenet(w)?;
         }
@@ -282,10 +320,22 @@ fn start_state(
     let Some(record) = file.optimizer_record()? else {
         return Err(TrainError::NoOptimiserState { checkpoint: latest });
     };
-    let changed = match &file.header.config {
+    let mut changed = match &file.header.config {
         Some(old) => changed_settings(old, cfg)?,
         None => vec!["(the checkpoint has no training config)".to_string()],
     };
+    // Checkpoints written before the identity was recorded have none: nothing to compare.
+    let data_changed = file
+        .header
+        .data_identity
+        .as_deref()
+        .is_some_and(|old| old != identity);
+    if data_changed {
+        changed.push(format!(
+            "the data ({} -> {identity})",
+            file.header.data_identity.as_deref().unwrap_or_default()
+        ));
+    }
     if !changed.is_empty() {
         if !opts.allow_changed_settings {
             return Err(TrainError::ChangedSettings {
@@ -301,11 +351,21 @@ fn start_state(
     }
     let net = file.load_into(fresh()?)?;
     truncate_log(log_path, file.header.iteration)?;
+    if data_changed && file.header.best_auc.is_some() {
+        eprintln!(
+            "the data changed: the best validation AUC so far was measured on other data and is \
+             forgotten (best.mfpose is replaced at the next validation)"
+        );
+    }
     Ok(StartState {
         net,
         optim: adam().load_record(record),
         iteration: file.header.iteration,
-        best: file.header.best_auc,
+        best: if data_changed {
+            None
+        } else {
+            file.header.best_auc
+        },
     })
 }
 
@@ -444,7 +504,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
         mut optim,
         iteration: start,
         mut best,
-    } = start_state(cfg, opts, &ad, &latest, &log_path)?;
+    } = start_state(cfg, opts, &ad, &latest, &log_path, &data.identity)?;
     crate::checkpoint::write_atomic(&opts.out.join(CONFIG), cfg.to_toml().as_bytes())?;
 
     let header = |iteration: usize, best: Option<(f64, usize)>| Header {
@@ -458,6 +518,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
         iteration,
         best_auc: best,
         param_ids: Vec::new(),
+        data_identity: Some(data.identity.clone()),
     };
     let end = match opts.stop_after {
         Some(n) => (start + n).min(sched.total),
@@ -581,12 +642,26 @@ mod tests {
             samples_per_s: 4.96,
             seconds: 967.6,
         };
+        let dir = tempfile::tempdir().unwrap();
+        let a = dir.path().join("a");
+        std::fs::create_dir_all(&a).unwrap();
+        std::fs::write(a.join(BEST), b"").unwrap();
+        let d = a.display();
         assert_eq!(
-            s.report(std::path::Path::new("runs/a")),
-            "done: iterations 100..400 of 400 (358 per epoch) in 968 s, 5.0 samples/s\n\
-             loss: first 0.1000, last 0.0432\n\
-             best validation ADD(-S) AUC 53.12 at iteration 300 -> runs/a/best.mfpose\n\
-             checkpoint: runs/a/latest.mfpose; metrics: runs/a/metrics.jsonl\n"
+            s.report(&a),
+            format!(
+                "done: iterations 100..400 of 400 (358 per epoch) in 968 s, 5.0 samples/s\n\
+                 loss: first 0.1000, last 0.0432\n\
+                 best validation ADD(-S) AUC 53.12 at iteration 300 -> {d}/best.mfpose\n\
+                 checkpoint: {d}/latest.mfpose; metrics: {d}/metrics.jsonl\n"
+            )
+        );
+        // A resumed run whose best.mfpose was moved away does not point at it (second probe).
+        std::fs::remove_file(a.join(BEST)).unwrap();
+        let report = s.report(&a);
+        assert!(
+            report.contains("53.12 at iteration 300 (") && report.contains("is not there"),
+            "{report}"
         );
         let none_run = TrainSummary {
             last_loss: None,

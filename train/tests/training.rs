@@ -55,6 +55,7 @@ fn model_header(
         iteration: 0,
         best_auc: None,
         param_ids: vec![],
+        data_identity: None,
     }
 }
 
@@ -603,4 +604,73 @@ fn runs_are_not_damaged_by_resume_mistakes() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("iterations = 0"), "{e}");
+}
+
+/// The second bad-input probe: `--resume` on a dataset regenerated with other settings went on
+/// silently, mixing two datasets and choosing `best.mfpose` across two validation sets; a run
+/// killed before its first checkpoint could be neither resumed nor started again.
+#[test]
+fn a_resume_on_regenerated_data_is_refused_and_a_run_without_checkpoint_restarts() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("cy");
+    dataset(&data);
+    let mut cfg = config(&data, 4, 1e-3);
+    cfg.train.val_every = Some(2);
+    let run = tmp.path().join("run");
+    train(&cfg, &opts(&run, false, Some(2))).unwrap();
+    let before = NetworkFile::read(&run.join(LATEST)).unwrap();
+    let identity = before.header.data_identity.clone().expect("recorded");
+    assert!(identity.contains("dataset.json xxh3"), "{identity}");
+
+    // The same folder regenerated with another seed: same size, other content.
+    std::fs::remove_dir_all(&data).unwrap();
+    let cfg_gen = GeneratorConfig {
+        frames: 3,
+        ..GeneratorConfig::default()
+    };
+    generate(
+        &ModelSet::procedural(),
+        &cfg_gen,
+        &GenerateOptions {
+            out: data.clone(),
+            scenes: 6,
+            seed: 6,
+            jobs: 0,
+        },
+        &|_, _, _| {},
+    )
+    .unwrap();
+    let e = train(&cfg, &opts(&run, true, None))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("the data (") && e.contains("--allow-changed-settings"),
+        "{e}"
+    );
+    assert_eq!(
+        NetworkFile::read(&run.join(LATEST))
+            .unwrap()
+            .header
+            .iteration,
+        2,
+        "nothing trained"
+    );
+    // Allowed on purpose: the best AUC of the other validation set is forgotten.
+    let mut o = opts(&run, true, None);
+    o.allow_changed_settings = true;
+    let s = train(&cfg, &o).unwrap();
+    assert_eq!((s.start_iteration, s.end_iteration), (2, 4));
+    let after = NetworkFile::read(&run.join(LATEST)).unwrap();
+    assert_ne!(
+        after.header.data_identity.as_deref(),
+        Some(identity.as_str())
+    );
+    assert_eq!(after.header.best_auc.map(|(_, it)| it), Some(4));
+
+    // A run killed before its first checkpoint: a log and nothing else. A fresh start goes.
+    let early = tmp.path().join("early");
+    std::fs::create_dir_all(&early).unwrap();
+    std::fs::write(early.join(METRICS), b"").unwrap();
+    let s = train(&cfg, &opts(&early, false, Some(1))).unwrap();
+    assert_eq!(s.end_iteration, 1);
 }

@@ -4,4 +4,5 @@
 
 pub mod plot;
 pub mod reconstruction;
+pub mod scene3d;
 pub mod visualize;
