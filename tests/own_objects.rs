@@ -137,7 +137,7 @@ fn a_bop_models_folder_runs_generate_train_eval_export_and_predict() {
         "--out",
         &p("eval"),
     ]);
-    assert!(e.contains("class mean"), "{e}");
+    assert!(e.contains("| **mean** |"), "{e}");
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(tmp.path().join("eval/summary.json")).unwrap())
             .unwrap();

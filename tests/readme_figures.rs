@@ -108,8 +108,9 @@ fn a_figure_missing_from_its_source_is_caught() {
     std::fs::write(&doc, "| x | 57.9 | [t](results/a/table.md) |\n").unwrap();
     let caught = std::panic::catch_unwind(|| check(&doc));
     assert!(caught.is_err());
+    // Code spans and link targets are not figures; link text is.
     assert_eq!(
         figures("| a 1.5 `2.5` [3.5](results/4.5.md) 6.25 |"),
-        vec!["1.5", "6.25"]
+        vec!["1.5", "3.5", "6.25"]
     );
 }

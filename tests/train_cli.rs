@@ -628,8 +628,9 @@ fn check_scene_glb(path: &std::path::Path, poses: &[serde_json::Value]) {
     assert!(points.get(&gltf::Semantic::Positions).unwrap().count() > 1000);
 }
 
-/// ADD (paper eq. 1) or ADD-S (eq. 2) of one instance, written out here from the definitions
-/// with the procedural model's points (brute-force nearest neighbours), metres.
+/// ADD (paper eq. 1) or ADD-S (eq. 2: each true point's nearest estimated point, as the
+/// YCB-Video toolbox's `knnsearch`) of one instance, written out here from the definitions with
+/// the procedural model's points (brute-force nearest neighbours), metres.
 fn add_or_add_s(
     points: &[nalgebra::Point3<f32>],
     truth: &nalgebra::Matrix4<f64>,
@@ -642,7 +643,8 @@ fn add_or_add_s(
             .map(|p| (m * nalgebra::Vector4::new(p.x as f64, p.y as f64, p.z as f64, 1.0)).xyz())
             .collect()
     };
-    let (a, b) = (moved(pred), moved(truth));
+    // Eq. 2: for each model point at the true pose, the nearest model point at the estimate.
+    let (a, b) = (moved(truth), moved(pred));
     let n = a.len() as f64;
     if symmetric {
         a.iter()

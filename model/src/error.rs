@@ -150,15 +150,14 @@ pub enum ModelError {
         detail: String,
     },
     /// A sample whose class id is out of range.
-    #[error(
-        "sample {sample} of the batch has class id {class}: expected 1..={}",
-        crate::network::MAX_CLASSES
-    )]
+    #[error("sample {sample} of the batch has class id {class}: expected 1..={max}")]
     BatchClass {
         /// Index of the sample in the batch.
         sample: usize,
         /// Its class id.
         class: i64,
+        /// The largest class id a network may have.
+        max: usize,
     },
 }
 

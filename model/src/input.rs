@@ -2,6 +2,9 @@
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
+/// The most object classes a network may have (YCB-Video 21, the BOP datasets up to 30).
+pub const MAX_CLASSES: usize = 1000;
+
 /// ImageNet normalisation of the RGB crop (notes §1.2), in RGB order.
 pub const RGB_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
 /// ImageNet standard deviations of the RGB crop (notes §1.2), in RGB order.
@@ -103,10 +106,11 @@ impl PoseBatch {
                     ),
                 });
             }
-            if !(1..=crate::network::MAX_CLASSES as i64).contains(&it.class_id) {
+            if !(1..=MAX_CLASSES as i64).contains(&it.class_id) {
                 return Err(crate::ModelError::BatchClass {
                     sample: k,
                     class: it.class_id,
+                    max: MAX_CLASSES,
                 });
             }
         }

@@ -18,8 +18,7 @@ use crate::resnet::ResNetConfig;
 /// The voxel grid's side the network inputs are made for (`morefusion_data::models::GRID_DIM`;
 /// paper: 32), voxels.
 pub const GRID: usize = 32;
-/// The most object classes a network may have (YCB-Video 21, the BOP datasets up to 30).
-pub const MAX_CLASSES: usize = 1000;
+pub use crate::input::MAX_CLASSES;
 /// The widest layer a network table may ask for (the paper's widest is 1,024).
 pub const MAX_WIDTH: usize = 8192;
 

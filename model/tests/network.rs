@@ -254,19 +254,22 @@ fn bad_batches_are_errors() {
         "{err}"
     );
     let mut unknown = ok;
-    unknown.class_id = 40;
+    // Beyond the most classes a network may have (the network's own count is checked where
+    // it is known: the training set-up and the network file's class table).
+    unknown.class_id = 1001;
     let err = PoseBatch::stack(&[unknown], 8, 32, &device).unwrap_err();
     assert!(
         matches!(
             err,
             ModelError::BatchClass {
                 sample: 0,
-                class: 40
+                class: 1001,
+                ..
             }
         ),
         "{err:?}"
     );
-    assert!(err.to_string().contains("class id 40"), "{err}");
+    assert!(err.to_string().contains("class id 1001"), "{err}");
 }
 
 #[test]

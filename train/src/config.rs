@@ -589,30 +589,6 @@ impl TrainConfig {
                 )));
             }
         }
-        if d.train_split == d.val_split {
-            return Err(ConfigError::value(format!(
-                "[data] train_split = val_split = \"{}\": validation would measure training \
-                 frames (expected two different splits)",
-                d.val_split
-            )));
-        }
-        let same_folder = |a: &Path, b: &Path| {
-            a == b || matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
-        };
-        if let Some((i, x)) = d
-            .extra
-            .iter()
-            .enumerate()
-            .find(|(_, x)| x.split == d.val_split && same_folder(&x.dataset, &d.dataset))
-        {
-            return Err(ConfigError::value(format!(
-                "[[data.extra]] {} ({}): split \"{}\" is the validation split of the main \
-                 dataset (validation would measure training frames)",
-                i + 1,
-                x.dataset.display(),
-                x.split
-            )));
-        }
         if t.checkpoint_every == 0 {
             return Err(ConfigError::value(
                 "[train] checkpoint_every must be positive",

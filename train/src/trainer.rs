@@ -189,6 +189,7 @@ impl RunData {
     fn open(cfg: &TrainConfig) -> Result<Self, TrainError> {
         let models = Arc::new(ModelSet::from_option(cfg.data.models.as_deref())?);
         check_class_heads(cfg, &models)?;
+        warn_validation_on_training_data(cfg);
         let val_list = open_split(cfg.data.format, &cfg.data.dataset, &cfg.data.val_split)?;
         let sample = cfg.sample_config();
         let train_ds = Arc::new(TrainingSet::open(
@@ -264,6 +265,34 @@ fn check_class_heads(cfg: &TrainConfig, models: &ModelSet) -> Result<(), TrainEr
         ))
         .into()),
         None => Ok(()),
+    }
+}
+
+/// Says so when validation measures training frames (the same split for both, or a
+/// `[[data.extra]]` source of the validation split): right for a memorisation check, wrong for
+/// choosing `best.mfpose`; `dataset.json` refuses such an overlap between its own splits.
+fn warn_validation_on_training_data(cfg: &TrainConfig) {
+    let d = &cfg.data;
+    if d.train_split == d.val_split {
+        eprintln!(
+            "warning: [data] train_split = val_split = \"{}\": validation measures training \
+             frames (best.mfpose is then the best fit to them, not the best on new scenes)",
+            d.val_split
+        );
+    }
+    let same = |a: &std::path::Path, b: &std::path::Path| {
+        a == b || matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
+    };
+    for (i, x) in d.extra.iter().enumerate() {
+        if x.split == d.val_split && same(&x.dataset, &d.dataset) {
+            eprintln!(
+                "warning: [[data.extra]] {} ({}): split \"{}\" is the validation split: \
+                 validation measures training frames",
+                i + 1,
+                x.dataset.display(),
+                x.split
+            );
+        }
     }
 }
 

@@ -587,15 +587,15 @@ fn runs_are_not_damaged_by_resume_mistakes() {
 
     // A batch larger than the training split, and zero iterations.
     let mut big = cfg.clone();
-    big.train.batch = 10_000;
+    big.train.batch = 1000;
     let e = train(&big, &opts(&tmp.path().join("big"), false, None)).unwrap_err();
     assert!(
-        matches!(e, TrainError::BatchTooLarge { batch: 10_000, .. }),
+        matches!(e, TrainError::BatchTooLarge { batch: 1000, .. }),
         "{e:?}"
     );
     let e = e.to_string();
     assert!(
-        e.contains("train.batch = 10000") && e.contains("instances"),
+        e.contains("train.batch = 1000") && e.contains("instances"),
         "{e}"
     );
     let mut zero = cfg.clone();
