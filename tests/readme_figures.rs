@@ -10,8 +10,7 @@ fn figures(row: &str) -> Vec<String> {
     let mut text = String::new();
     let mut depth = 0usize;
     let mut in_code = false;
-    let mut chars = row.chars().peekable();
-    while let Some(c) = chars.next() {
+    for c in row.chars() {
         match c {
             '`' => in_code = !in_code,
             '(' if text.ends_with(']') => depth += 1,

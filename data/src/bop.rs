@@ -292,7 +292,7 @@ impl Bop {
             (Some(r), Some(t)) => {
                 let r = rotation(numbers(r, 9, "cam_R_w2c", image, &cam_path)?);
                 let t = Vector3::from_column_slice(numbers(t, 3, "cam_t_w2c", image, &cam_path)?);
-                if !(t.norm() / MM_PER_M <= MAX_TRANSLATION_M) {
+                if !t.norm().is_finite() || t.norm() / MM_PER_M > MAX_TRANSLATION_M {
                     return Err(DataError::format(
                         &cam_path,
                         format!(
