@@ -17,6 +17,11 @@ use morefusion_train::trainer::{
 };
 
 fn dataset(dir: &Path) {
+    dataset_with_seed(dir, 5);
+}
+
+/// Six 3-frame scenes of the procedural objects generated with `seed` into `dir`.
+fn dataset_with_seed(dir: &Path, seed: u64) {
     let cfg = GeneratorConfig {
         frames: 3,
         ..GeneratorConfig::default()
@@ -27,7 +32,7 @@ fn dataset(dir: &Path) {
         &GenerateOptions {
             out: dir.into(),
             scenes: 6,
-            seed: 5,
+            seed,
             jobs: 0,
         },
         &|_, _, _| {},
@@ -624,22 +629,7 @@ fn a_resume_on_regenerated_data_is_refused_and_a_run_without_checkpoint_restarts
 
     // The same folder regenerated with another seed: same size, other content.
     std::fs::remove_dir_all(&data).unwrap();
-    let cfg_gen = GeneratorConfig {
-        frames: 3,
-        ..GeneratorConfig::default()
-    };
-    generate(
-        &ModelSet::procedural(),
-        &cfg_gen,
-        &GenerateOptions {
-            out: data.clone(),
-            scenes: 6,
-            seed: 6,
-            jobs: 0,
-        },
-        &|_, _, _| {},
-    )
-    .unwrap();
+    dataset_with_seed(&data, 6);
     let e = train(&cfg, &opts(&run, true, None))
         .unwrap_err()
         .to_string();
