@@ -16,7 +16,9 @@ use morefusion_data::models::ModelSet;
 use morefusion_infer::refine::{Hypothesis, IccModels, Method, RefineConfig, refine_frame};
 use morefusion_predict::network_file::ModelFile as NetworkFile;
 use morefusion_predict::{Outcome, Predictor};
-use morefusion_viz::scene3d::{Scene3d, SceneCamera, SceneFrame, SceneObject, write_glb};
+use morefusion_viz::scene3d::{
+    Scene3d, SceneCamera, SceneFrame, SceneObject, frame_points, write_glb,
+};
 use morefusion_viz::visualize::{label_color, pose_overlay};
 use serde_json::json;
 
@@ -95,17 +97,7 @@ fn pose_line(p: &Pose) -> String {
 /// The 3D scene of the frame: its coloured cloud, the camera at the origin, each estimate
 /// (see-through where a refinement is drawn beside it).
 fn scene_glb(frame: &Frame, models: &ModelSet, estimates: &[Estimate]) -> Vec<u8> {
-    let cloud = frame.cloud();
-    let points = cloud
-        .points
-        .iter()
-        .enumerate()
-        .filter_map(|(i, p)| {
-            let p = (*p)?;
-            let c = [frame.rgb[3 * i], frame.rgb[3 * i + 1], frame.rgb[3 * i + 2]];
-            Some(([p.x, p.y, p.z], c))
-        })
-        .collect();
+    let points = frame_points(frame, &Pose::identity());
     let mut objects = Vec::new();
     for e in estimates {
         let base = format!("instance {} {}", e.instance_id, e.name);

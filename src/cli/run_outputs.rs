@@ -14,7 +14,9 @@ use morefusion_infer::fusion::BACKGROUND_RESOLUTION as BACKGROUND_RESOLUTION_M;
 use morefusion_infer::odometry::tum_trajectory;
 use morefusion_infer::sequence::{CameraPoses, Processed, SequenceSummary};
 use morefusion_viz::reconstruction::reconstruction_ply;
-use morefusion_viz::scene3d::{Scene3d, SceneCamera, SceneFrame, SceneObject, write_glb};
+use morefusion_viz::scene3d::{
+    Scene3d, SceneCamera, SceneFrame, SceneObject, frame_points, write_glb,
+};
 use morefusion_viz::visualize::{label_color, pose_overlay};
 use serde_json::json;
 
@@ -67,19 +69,7 @@ const SCENE_CAMERAS: usize = 30;
 /// and the fused background map's occupied voxels.
 fn run_scene(s: &SequenceSummary, models: &ModelSet, last: Option<&(Frame, Pose)>) -> Vec<u8> {
     let points = last
-        .map(|(frame, cam_to_world)| {
-            let cloud = frame.cloud();
-            cloud
-                .points
-                .iter()
-                .enumerate()
-                .filter_map(|(i, p)| {
-                    let w = cam_to_world * p.as_ref()?.cast::<f64>();
-                    let c = [frame.rgb[3 * i], frame.rgb[3 * i + 1], frame.rgb[3 * i + 2]];
-                    Some(([w.x as f32, w.y as f32, w.z as f32], c))
-                })
-                .collect()
-        })
+        .map(|(frame, cam_to_world)| frame_points(frame, cam_to_world))
         .unwrap_or_default();
     let cameras = match last {
         Some((frame, _)) => {

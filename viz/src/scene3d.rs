@@ -66,6 +66,24 @@ pub struct Scene3d<'a> {
     pub voxels: (Vec<Point3<f64>>, f64),
 }
 
+/// The coloured points of `frame`'s depth image, moved into the scene frame by `to_scene`.
+pub fn frame_points(
+    frame: &morefusion_data::frame::Frame,
+    to_scene: &Pose,
+) -> Vec<([f32; 3], [u8; 3])> {
+    frame
+        .cloud()
+        .points
+        .iter()
+        .enumerate()
+        .filter_map(|(i, p)| {
+            let w = to_scene * p.as_ref()?.cast::<f64>();
+            let c = [frame.rgb[3 * i], frame.rgb[3 * i + 1], frame.rgb[3 * i + 2]];
+            Some(([w.x as f32, w.y as f32, w.z as f32], c))
+        })
+        .collect()
+}
+
 /// The most points written (a 640 x 480 frame has 307,200; beyond, every k-th is kept).
 pub const MAX_SCENE_POINTS: usize = 200_000;
 /// The most voxels written as cubes (beyond, every k-th is kept).
