@@ -71,32 +71,44 @@ fn train_eval_export_predict_round_trip() {
     let results: serde_json::Value =
         serde_json::from_slice(&std::fs::read(tmp.path().join("eval/results.json")).unwrap())
             .unwrap();
-    let pose = |v: &serde_json::Value| {
-        let rows: [[f64; 4]; 4] = serde_json::from_value(v.clone()).unwrap();
-        morefusion_data::geometry::pose_from_rows(&rows).unwrap()
-    };
-    let mut checked = 0;
-    for r in results.as_array().unwrap() {
-        if r["prediction"].is_null() {
-            continue;
-        }
-        let (truth, pred) = (pose(&r["truth"]), pose(&r["prediction"]));
-        let angle = truth.rotation.angle_to(&pred.rotation).to_degrees();
-        let dist = (truth.translation.vector - pred.translation.vector).norm();
-        let e = &r["errors"];
-        assert!(
-            (e["rotation_deg"].as_f64().unwrap() - angle).abs() < 1e-6,
-            "{r}"
-        );
-        assert!(
-            (e["translation"].as_f64().unwrap() - dist).abs() < 1e-9,
-            "{r}"
-        );
-        assert!((0.0..=180.0).contains(&angle));
-        checked += 1;
-    }
-    assert!(checked > 0);
+    assert!(check_errors_match_poses(&results) > 0);
     check_auc_independently(&tmp.path().join("eval"), &results);
+    // eval --refine: the table of the refined poses, whose errors are the refined poses'.
+    let o = morefusion(&[
+        "eval",
+        "--checkpoint",
+        &p("run/best.mfpose"),
+        "--dataset",
+        &p("cy"),
+        "--max-frames",
+        "1",
+        "--refine",
+        "icp",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let refined_dir = tmp.path().join("run/eval-cy-val-first1-observed-icp");
+    let table = std::fs::read_to_string(refined_dir.join("table.md")).unwrap();
+    assert!(
+        table.contains("occupancy observed, refined icp)"),
+        "{table}"
+    );
+    let refined: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(refined_dir.join("results.json")).unwrap()).unwrap();
+    assert!(check_errors_match_poses(&refined) > 0);
+    let moved = refined
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| {
+            let before = results.as_array().unwrap().iter().find(|b| {
+                b["scene_id"] == r["scene_id"]
+                    && b["image_id"] == r["image_id"]
+                    && b["instance_id"] == r["instance_id"]
+            });
+            before.is_some_and(|b| b["prediction"] != r["prediction"])
+        })
+        .count();
+    assert!(moved > 0, "ICP moved none of the poses");
     // A spread subset of the training split.
     let o = morefusion(&[
         "eval",
@@ -169,6 +181,47 @@ fn train_eval_export_predict_round_trip() {
     .unwrap();
     assert_eq!(summary["every"], 2);
     assert!(summary["classes"].as_array().is_some_and(|c| c.len() >= 3));
+
+    // A model for others records a placeholder models folder; without --models it asks for
+    // one, naming the placeholder; with --models it predicts.
+    let o = morefusion(&[
+        "export",
+        "--checkpoint",
+        &p("run/best.mfpose"),
+        "--out",
+        &p("portable.mfpose"),
+        "--models-as",
+        "path/to/YCB_Video_Models",
+        "--dataset-as",
+        "cy-ycb21",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let bytes = std::fs::read(tmp.path().join("portable.mfpose")).unwrap();
+    assert!(!String::from_utf8_lossy(&bytes).contains(tmp.path().to_str().unwrap()));
+    let frame = |k: &str| p(&format!("cy/000005/000001-{k}"));
+    let (model, out) = (p("portable.mfpose"), p("pred-portable"));
+    let files = ["color.png", "depth.png", "label.png", "meta.json"].map(frame);
+    let predict_portable = |extra: &[&str]| {
+        let mut args = vec!["predict", "--model", &model, "--out", &out];
+        for (flag, f) in ["--color", "--depth", "--labels", "--camera"]
+            .iter()
+            .zip(&files)
+        {
+            args.extend([*flag, f.as_str()]);
+        }
+        args.extend_from_slice(extra);
+        morefusion(&args)
+    };
+    let o = predict_portable(&[]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("path/to/YCB_Video_Models") && stderr(&o).contains("pass --models"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!tmp.path().join("pred-portable/poses.json").exists());
+    let o = predict_portable(&["--models", "procedural"]);
+    assert!(o.status.success(), "{}", stderr(&o));
 
     // Exporting onto the checkpoint itself (by another spelling of its path) is refused and
     // leaves it as it was, optimiser state included.
@@ -317,6 +370,8 @@ fn train_eval_export_predict_round_trip() {
     let poses = doc["poses"].as_array().unwrap();
     assert!(!poses.is_empty());
     check_scene_glb(&tmp.path().join("pred/scene.glb"), poses);
+    // The exported model through `predict` gives the poses `eval` gave with the checkpoint.
+    check_predict_matches_eval(&results, (5, 1), poses);
 
     let device = Device::flex();
     let ckpt = NetworkFile::read(&tmp.path().join("run/best.mfpose")).unwrap();
@@ -597,6 +652,64 @@ fn a_terminated_training_run_checkpoints_and_resumes() {
 
 /// `predict`'s `scene.glb` read back (and validated) by the gltf crate: the root, the point
 /// cloud, the camera with its frustum and one node per pose, each node's matrix the pose's
+/// Each instance's rotation and translation errors agree with its truth and prediction;
+/// returns how many instances had a prediction.
+fn check_errors_match_poses(results: &serde_json::Value) -> usize {
+    let pose = |v: &serde_json::Value| {
+        let rows: [[f64; 4]; 4] = serde_json::from_value(v.clone()).unwrap();
+        morefusion_data::geometry::pose_from_rows(&rows).unwrap()
+    };
+    let mut checked = 0;
+    for r in results.as_array().unwrap() {
+        if r["prediction"].is_null() {
+            continue;
+        }
+        let (truth, pred) = (pose(&r["truth"]), pose(&r["prediction"]));
+        let angle = truth.rotation.angle_to(&pred.rotation).to_degrees();
+        let dist = (truth.translation.vector - pred.translation.vector).norm();
+        let e = &r["errors"];
+        assert!(
+            (e["rotation_deg"].as_f64().unwrap() - angle).abs() < 1e-6,
+            "{r}"
+        );
+        assert!(
+            (e["translation"].as_f64().unwrap() - dist).abs() < 1e-9,
+            "{r}"
+        );
+        assert!((0.0..=180.0).contains(&angle));
+        checked += 1;
+    }
+    checked
+}
+
+/// Each pose of a `predict` (`poses.json`) equals the prediction of the same instance in an
+/// `eval`'s `results.json` for frame `(scene, image)`, to 1e-6 (both f64 from the same f32s).
+fn check_predict_matches_eval(
+    results: &serde_json::Value,
+    (scene, image): (u64, u64),
+    poses: &[serde_json::Value],
+) {
+    for pose in poses {
+        let id = pose["instance_id"].as_u64().unwrap();
+        let row = results
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["scene_id"] == scene && r["image_id"] == image && r["instance_id"] == id)
+            .unwrap_or_else(|| panic!("eval has no instance {id} of frame {scene}/{image}"));
+        let (a, b) = (&pose["T_cad2cam"], &row["prediction"]);
+        for i in 0..3 {
+            for j in 0..4 {
+                let (x, y) = (a[i][j].as_f64().unwrap(), b[i][j].as_f64().unwrap());
+                assert!(
+                    (x - y).abs() < 1e-6,
+                    "instance {id} [{i}][{j}]: predict {x}, eval {y}"
+                );
+            }
+        }
+    }
+}
+
 /// `T_cad2cam` of `poses.json` (column-major f32).
 fn check_scene_glb(path: &std::path::Path, poses: &[serde_json::Value]) {
     let g = gltf::Gltf::from_slice(&std::fs::read(path).unwrap()).expect("a valid .glb");

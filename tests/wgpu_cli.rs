@@ -1,25 +1,25 @@
-//! The commands on `--device wgpu` (Mesa's software Vulkan in CI): `train` 2 iterations of
-//! `configs/test_tiny.toml`, `eval`, `predict`, `refine-eval` with the trained network and ICC
-//! on wgpu, `run` with ICC on wgpu; and a missing adapter is a clear error, not a panic.
+//! The commands on `--device wgpu` (Mesa's software Vulkan in CI): `train` one iteration of
+//! `configs/test_tiny.toml`, then `eval` and `predict` with that network; `refine-eval` (ICC,
+//! ICP on the true poses perturbed) and `run` with ICC on wgpu; and a missing adapter is a clear
+//! error, not a panic.
 //!
-//! Software Vulkan is slow (a tiny training step takes about 25 s there, ICC about 0.4 s per
-//! instance and iteration), so the chain runs on scenes of 3-4 objects, batch 2: the same code
-//! paths as the default scenes of 8-13, in about 100 s instead of 250 s.
+//! Software Vulkan is slow (a tiny training step takes about 30 s there, ICC about 0.4 s per
+//! instance and iteration), so the chain runs on scenes of 3-4 objects, batch 2 of 32-pixel crops
+//! with 64 points: the same code paths as the default scenes of 8-13 and crops of 64. The network's chain and the refinement's are two tests
+//! (about 45 s each, 2026-12-19), which the test runner runs side by side.
 
 #![cfg(feature = "wgpu")]
 
 mod common;
 
+use std::path::Path;
+
 use common::{morefusion, stderr};
 
-#[test]
-fn train_eval_predict_refine_eval_and_run_on_wgpu() {
-    if morefusion_model::device::test_wgpu_device().is_none() {
-        return;
-    }
-    let tmp = tempfile::tempdir().unwrap();
-    let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
-    std::fs::write(tmp.path().join("few.toml"), "[scene]\nobjects = [3, 4]\n").unwrap();
+/// Six one-frame scenes of 3-4 objects in `dir/cy`.
+fn few_object_scenes(dir: &Path) {
+    std::fs::write(dir.join("few.toml"), "[scene]\nobjects = [3, 4]\n").unwrap();
+    let p = |s: &str| dir.join(s).to_str().unwrap().to_string();
     let o = morefusion(&[
         "generate",
         "--out",
@@ -34,14 +34,31 @@ fn train_eval_predict_refine_eval_and_run_on_wgpu() {
         &p("few.toml"),
     ]);
     assert!(o.status.success(), "generate: {}", stderr(&o));
+}
+
+#[test]
+fn train_eval_and_predict_on_wgpu() {
+    if morefusion_model::device::test_wgpu_device().is_none() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
+    few_object_scenes(tmp.path());
     let tiny = std::fs::read_to_string(common::TINY_CONFIG).unwrap();
-    let small = tiny
-        .replace("batch = 4", "batch = 2")
-        .replace("val_instances = 16", "val_instances = 4");
-    assert_ne!(
-        small, tiny,
-        "configs/test_tiny.toml no longer sets batch 4 / val_instances 16"
-    );
+    // Batch 2 of 32-pixel crops and 64 points (the GPU model tests' sizes).
+    let mut small = tiny.clone();
+    for (from, to) in [
+        ("batch = 4\n", "batch = 2\n"),
+        ("val_instances = 16\n", "val_instances = 4\n"),
+        ("crop = 64\n", "crop = 32\n"),
+        ("\npoints = 200\n", "\npoints = 64\n"),
+    ] {
+        assert!(
+            tiny.contains(from),
+            "configs/test_tiny.toml no longer has {from:?}"
+        );
+        small = small.replace(from, to);
+    }
     std::fs::write(tmp.path().join("tiny.toml"), small).unwrap();
     let config = p("tiny.toml");
     let o = morefusion(&[
@@ -53,7 +70,7 @@ fn train_eval_predict_refine_eval_and_run_on_wgpu() {
         "--out",
         &p("run"),
         "--iterations",
-        "2",
+        "1",
         "--device",
         "wgpu",
     ]);
@@ -64,7 +81,7 @@ fn train_eval_predict_refine_eval_and_run_on_wgpu() {
         .map(|l| serde_json::from_str(l).unwrap())
         .filter(|v: &serde_json::Value| v["kind"] == "train")
         .collect();
-    assert_eq!(train_rows.len(), 2, "{log}");
+    assert_eq!(train_rows.len(), 1, "{log}");
     assert!(
         train_rows
             .iter()
@@ -109,13 +126,25 @@ fn train_eval_predict_refine_eval_and_run_on_wgpu() {
         "wgpu",
     ]);
     assert!(o.status.success(), "predict: {}", stderr(&o));
+    let poses: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tmp.path().join("pred/poses.json")).unwrap())
+            .unwrap();
+    assert!(!poses["poses"].as_array().unwrap().is_empty(), "{poses}");
+}
 
+#[test]
+fn refine_eval_and_run_with_icc_on_wgpu() {
+    if morefusion_model::device::test_wgpu_device().is_none() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
+    few_object_scenes(tmp.path());
+    // The true poses perturbed (no network): ICP, ICC and ICC+ICP on wgpu.
     let o = morefusion(&[
         "refine-eval",
         "--dataset",
         &p("cy"),
-        "--checkpoint",
-        &p("run/latest.mfpose"),
         "--max-frames",
         "1",
         "--out",
@@ -124,7 +153,17 @@ fn train_eval_predict_refine_eval_and_run_on_wgpu() {
         "wgpu",
     ]);
     assert!(o.status.success(), "refine-eval: {}", stderr(&o));
-    assert!(tmp.path().join("refine/refine.md").exists());
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tmp.path().join("refine/summary.json")).unwrap())
+            .unwrap();
+    let methods: Vec<&str> = summary["methods"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|m| m["instances"].as_u64() > Some(0) && m["auc"].as_f64().is_some())
+        .map(|m| m["method"].as_str().unwrap())
+        .collect();
+    assert_eq!(methods, ["none", "icp", "icc", "icc+icp"], "{summary}");
 
     let o = morefusion(&[
         "run",

@@ -166,8 +166,9 @@ pub fn refined_json(
                 v["instance_id"] = json!(x.instance_id);
                 v["method"] = json!(method.name());
                 if let Some(e) = &x.errors {
-                    v["errors"] =
-                        json!({"add": e.add, "add_s": e.add_s, "add_or_add_s": e.add_or_add_s});
+                    // All of eval's error fields (rotation and translation too), so that the
+                    // refined list reads back as eval's `results.json`.
+                    v["errors"] = json!(e);
                 }
             }
             v

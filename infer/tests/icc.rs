@@ -425,7 +425,7 @@ fn the_smooth_icc_objective_matches_central_differences_on_every_parameter() {
 
 /// ICC on the wgpu backend (Mesa's software Vulkan in CI) gives the poses it gives on flex: the
 /// two-box separation, 30 iterations, within 0.1 mm and 0.1 degree (f32 reductions in another
-/// order over 30 Adam steps; measured: see README "GPU path").
+/// order over 30 Adam steps; measured: see docs/gpu.md).
 #[cfg(feature = "wgpu")]
 #[test]
 fn icc_on_wgpu_gives_the_poses_of_flex() {

@@ -139,7 +139,8 @@ impl PoseOutput {
                     });
                 match fit {
                     // The fit's rotation; the translation of the most confident point or of
-                    // the fit, as the network chose (README "Training within a CPU budget").
+                    // the fit, as the network chose (docs/experiments.md, "Training within a
+                    // CPU budget").
                     Some(fit) => PoseEstimate {
                         rotation: fit.rotation,
                         translation: if self.fit_translation.takes_fit(fit.median_residual) {

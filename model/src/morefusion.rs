@@ -26,7 +26,7 @@ use burn::tensor::ops::ConvOptions;
 /// metres. Chosen on the training split (every 10th frame, the one-schedule 2,400-iteration
 /// checkpoint at 2,000 iterations: 3, 5, 10 and 20 mm tried, 10 best) and then measured on all
 /// 1,176 val instances: ADD(-S) AUC 50.4 -> 51.1 (class mean), 45.0 -> 48.2 below 0.3
-/// visibility (pooled), ADD-S unchanged (README "Training within a CPU budget").
+/// visibility (pooled), ADD-S unchanged (docs/experiments.md, "Training within a CPU budget").
 pub const FIT_RESIDUAL_BOUND_M: f64 = 0.010;
 
 /// With the coordinate head, MoreFusion's asymmetric poses take the rigid fit's translation

@@ -217,8 +217,9 @@ fn check_network(name: &str, cfg: NetworkConfig, gpu: &Device) {
     flex.seed(5);
     let net_flex = cfg.init(&flex).without_dropout();
     let net_gpu = net_flex.clone().fork(&gpu);
-    let mut items = synthetic_samples(3, 32, 48, 32, 30, 21);
-    items[2].symmetric = 1.0;
+    // Two samples: one ADD row, one ADD-S row.
+    let mut items = synthetic_samples(2, 32, 48, 32, 30, 21);
+    items[1].symmetric = 1.0;
     let batch = |d: &Device| PoseBatch::stack(&items, 32, 32, d).unwrap();
     let (b_flex, b_gpu) = (batch(&flex), batch(&gpu));
     let (o_flex, o_gpu) = (net_flex.forward(&b_flex), net_gpu.forward(&b_gpu));

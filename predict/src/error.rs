@@ -133,6 +133,17 @@ pub enum NetworkFileError {
         /// Pitch recorded in the file, millimetres.
         trained_mm: f64,
     },
+    /// The models folder recorded in the file (where the network was trained, or what its
+    /// `export --models-as` wrote) is not a folder here, and none was given.
+    #[error(
+        "{}: the models folder this network was trained with (recorded in its file) is not \
+         here; pass --models DIR with those object models (e.g. path/to/YCB_Video_Models)",
+        dir.display()
+    )]
+    RecordedModelsMissing {
+        /// The recorded folder.
+        dir: PathBuf,
+    },
     /// Loading the object models or writing the file failed.
     #[error(transparent)]
     Data(#[from] DataError),

@@ -493,11 +493,15 @@ impl<C: TrainingRecord> NetworkFile<C> {
         let dir = match override_dir {
             Some(d) if d.as_os_str() == "procedural" => None,
             Some(d) => Some(d.to_path_buf()),
-            None => self
-                .header
-                .config
-                .as_ref()
-                .and_then(|c| c.models_dir().map(Path::to_path_buf)),
+            None => {
+                let recorded = self.header.config.as_ref().and_then(|c| c.models_dir());
+                if let Some(dir) = recorded.filter(|d| !d.is_dir()) {
+                    return Err(NetworkFileError::RecordedModelsMissing {
+                        dir: dir.to_path_buf(),
+                    });
+                }
+                recorded.map(Path::to_path_buf)
+            }
         };
         let models = ModelSet::from_option(dir.as_deref())?;
         for entry in &self.header.classes {

@@ -1,11 +1,13 @@
 //! `morefusion eval`: ADD / ADD-S / ADD(-S) AUC of a checkpoint or exported model on a split.
 
-use super::choices::{DeviceArg, FormatArg, OccupancyArg};
+use super::choices::{DeviceArg, FormatArg, MethodArg, OccupancyArg};
 use super::translation_args::TranslationArgs;
 use std::path::PathBuf;
 use std::sync::Arc;
 
+use super::eval_refine::refine_results;
 use anyhow::anyhow;
+use morefusion_infer::refine::Method;
 use morefusion_predict::Predictor;
 use morefusion_train::checkpoint::NetworkFile;
 use morefusion_train::evaluate::{OCCLUDED_VISIBILITY, evaluate, table, write_outputs};
@@ -31,6 +33,10 @@ pub struct Args {
     occupancy: OccupancyArg,
     #[command(flatten)]
     translation: TranslationArgs,
+    /// Refine each frame's poses jointly before scoring them: none, icp, icc or icc+icp (the
+    /// whole table then describes the refined poses).
+    #[arg(long, value_enum, default_value_t = MethodArg::None)]
+    refine: MethodArg,
     /// Models folder ("procedural" for the embedded objects; default: as in training).
     #[arg(long)]
     models: Option<PathBuf>,
@@ -45,7 +51,7 @@ pub struct Args {
     #[arg(long)]
     max_frames: Option<usize>,
     /// Output folder (default: beside the checkpoint,
-    /// eval-<dataset>-<split>[-every<K>][-first<N>]-<occupancy>[-<translation>]).
+    /// eval-<dataset>-<split>[-every<K>][-first<N>]-<occupancy>[-<translation>][-<refinement>]).
     #[arg(long)]
     out: Option<PathBuf>,
     /// cpu (burn-flex), wgpu or cuda.
@@ -56,7 +62,7 @@ pub struct Args {
 /// `eval`'s folder without `--out`: beside the checkpoint, named by everything that selects
 /// the instances and their poses (dataset folder, split, frame stride and count, occupancy,
 /// translation), so that evaluating another dataset or subset never replaces earlier results:
-/// `eval-<dataset>-<split>[-every<K>][-first<N>]-<occupancy>[-<translation>]`.
+/// `eval-<dataset>-<split>[-every<K>][-first<N>]-<occupancy>[-<translation>][-<refinement>]`.
 fn default_out(a: &Args, dataset: &std::path::Path) -> PathBuf {
     let name = dataset
         .canonicalize()
@@ -78,6 +84,10 @@ fn default_out(a: &Args, dataset: &std::path::Path) -> PathBuf {
         a.occupancy.name().replace('+', "_"),
         a.translation.suffix("-")
     );
+    let method = Method::from(a.refine);
+    if method != Method::None {
+        folder += &format!("-{}", method.name().replace('+', "_"));
+    }
     a.checkpoint
         .parent()
         .unwrap_or(std::path::Path::new("."))
@@ -111,7 +121,13 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     } else {
         a.classes.clone()
     };
-    let mut predictor = Predictor::new(&net, device, file.sample_config(), case, models.clone());
+    let mut predictor = Predictor::new(
+        &net,
+        device.clone(),
+        file.sample_config(),
+        case,
+        models.clone(),
+    );
     predictor.translation = translation;
     let frames = a.max_frames.unwrap_or(usize::MAX).min(list.len());
     println!(
@@ -122,18 +138,32 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         a.occupancy.name()
     );
     let t = std::time::Instant::now();
-    let results =
+    let mut results =
         evaluate(&predictor, &list, &classes, a.max_frames, true).map_err(|e| anyhow!(e))?;
-    let secs = t.elapsed().as_secs_f64();
     if results.is_empty() {
         anyhow::bail!(
             "no target instances of the chosen classes in {} frames",
             frames
         );
     }
+    let method = Method::from(a.refine);
+    if method != Method::None {
+        let changed = refine_results(&mut results, &list, &models, method, &device)?;
+        println!(
+            "refined {changed} of {} poses with {}",
+            results.len(),
+            method.name()
+        );
+    }
+    let secs = t.elapsed().as_secs_f64();
+    let refined = if method == Method::None {
+        String::new()
+    } else {
+        format!(", refined {}", method.name())
+    };
     let all = table(
         &format!(
-            "All instances ({} split, occupancy {}{})",
+            "All instances ({} split, occupancy {}{}{refined})",
             a.split,
             a.occupancy.name(),
             a.translation.suffix(", translation ")
@@ -143,7 +173,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         |_| true,
     );
     let occluded = table(
-        &format!("Visibility < {OCCLUDED_VISIBILITY}"),
+        &format!("Visibility < {OCCLUDED_VISIBILITY}{refined}"),
         &results,
         &models,
         |r| r.visibility < OCCLUDED_VISIBILITY,

@@ -15,6 +15,16 @@ pub struct Args {
     /// be the checkpoint itself, whose optimiser state a later `--resume` needs.
     #[arg(long)]
     out: PathBuf,
+    /// Record this as the models folder the network was trained with (the default of `--models`
+    /// when the model is used), instead of the training machine's path: for a model handed to
+    /// others, e.g. `--models-as path/to/YCB_Video_Models`. Without `--models`, a recorded
+    /// folder that does not exist is an error that asks for one.
+    #[arg(long)]
+    models_as: Option<PathBuf>,
+    /// Record this as the training dataset instead of the training machine's path (the default
+    /// `--dataset` of `eval`).
+    #[arg(long)]
+    dataset_as: Option<PathBuf>,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -29,6 +39,20 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     // Prove the weights load into their network (and are finite) before writing anything.
     file.network(&burn::tensor::Device::flex())
         .map_err(|e| anyhow!("{}: {e}", a.checkpoint.display()))?;
+    if let Some(config) = file.header.config.as_mut() {
+        if let Some(m) = a.models_as {
+            config.data.models = Some(m);
+        }
+        if let Some(d) = a.dataset_as {
+            config.data.dataset = d;
+        }
+    } else if a.models_as.is_some() || a.dataset_as.is_some() {
+        bail!(
+            "{}: the file records no training config, so --models-as / --dataset-as have \
+             nothing to replace",
+            a.checkpoint.display()
+        );
+    }
     file.header.kind = KIND_MODEL.into();
     file.header.param_ids.clear();
     file.optimizer.clear();

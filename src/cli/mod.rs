@@ -7,6 +7,7 @@ mod choices;
 mod compare;
 mod demo;
 mod eval;
+mod eval_refine;
 mod export;
 mod generate;
 mod inspect;

@@ -1,6 +1,6 @@
 //! `--translation` and `--fit-residual-mm` of `eval`, `refine-eval` and `run`: which
 //! translation the poses whose rotation is the coordinate fit's take, for comparing the choices
-//! on one checkpoint (README "The fit's translation where the fit is consistent").
+//! on one checkpoint (docs/experiments.md, "The fit's translation where the fit is consistent").
 
 use std::sync::Arc;
 

@@ -352,12 +352,13 @@ mod tests {
         let flex = Device::flex().autodiff();
         flex.seed(8);
         let net = NetworkConfig::tiny().init(&flex).without_dropout();
-        let mut items = synthetic_samples(5, 64, 40, 32, 30, 15);
-        items[3].symmetric = 1.0;
+        // Three samples of 32-pixel crops: shards of 2 and 1, ADD and ADD-S rows.
+        let mut items = synthetic_samples(3, 32, 40, 32, 30, 15);
+        items[2].symmetric = 1.0;
         let on_flex = step_gradients(
             &net,
             &items,
-            64,
+            32,
             32,
             true,
             &[flex.clone(), flex.clone()],
@@ -371,7 +372,7 @@ mod tests {
         let on_gpus = step_gradients(
             &on_first,
             &items,
-            64,
+            32,
             32,
             true,
             &gpus,
