@@ -48,6 +48,12 @@ fn links(row: &str) -> Vec<String> {
 fn check(doc: &Path) -> usize {
     let text = std::fs::read_to_string(doc).unwrap();
     let dir = doc.parent().unwrap();
+    // The results folder of the tree the document is in (a test's temporary tree, or the
+    // repository: the document's folder or the one above it).
+    let results = [dir.join("results"), dir.join("../results")]
+        .into_iter()
+        .find_map(|r| r.canonicalize().ok())
+        .unwrap_or_else(|| dir.join("results"));
     let mut checked = 0;
     for (n, row) in text.lines().enumerate() {
         if !row.starts_with('|') || row.starts_with("|---") {
@@ -55,11 +61,9 @@ fn check(doc: &Path) -> usize {
         }
         let targets: Vec<PathBuf> = links(row)
             .iter()
-            .map(|l| dir.join(l))
-            .filter(|p| {
-                p.is_file()
-                    && (p.starts_with(dir.join("results")) || p.ends_with("models/README.md"))
-            })
+            // Normalised, so that the model card's `../results/...` links count as results.
+            .filter_map(|l| dir.join(l).canonicalize().ok())
+            .filter(|p| p.is_file() && (p.starts_with(&results) || p.ends_with("models/README.md")))
             .collect();
         if targets.is_empty() {
             continue;
@@ -89,10 +93,10 @@ fn every_figure_of_the_readme_tables_is_in_the_file_it_cites() {
         check(&root.join("README.md")) >= 3,
         "the README's table of what to expect"
     );
-    let card = root.join("models/README.md");
-    if card.exists() {
-        check(&card);
-    }
+    assert!(
+        check(&root.join("models/README.md")) >= 10,
+        "the model card's tables"
+    );
 }
 
 /// The check itself fails on a figure the cited file does not hold.

@@ -77,6 +77,10 @@ for r in none icc+icp; do
         --refine "$r" --out "$OUT/real-frame-$r"
 done
 
+# The scene files are large (the JSON and the refined overlay stay); the BOP CSVs can be
+# written again from results.json.
+rm -f "$OUT"/real-frame-*/scene.glb "$OUT"/real-frame-none/overlay.png "$OUT"/*/bop.csv
+
 # The regression set of tests/released_model.rs (keep the two in step): 3 scenes of seed 7,
 # every 3rd frame, every class.
 log "regression set"
@@ -84,6 +88,6 @@ reg=$mv/regression
 "$BIN" generate --out "$reg/cy" --scenes 3 --seed 7 --models "$MODELS"
 "$BIN" eval --checkpoint "$MODEL" --dataset "$reg/cy" --models "$MODELS" --split all --every 3 \
     --out "$OUT/regression"
-rm -f "$OUT/regression/results.json"
+rm -f "$OUT/regression/results.json" "$OUT/regression/bop.csv"
 python3 "$(dirname "$0")/card_summaries.py" "$OUT"
 log "done: $OUT"
