@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
 /// The workspace crates by folder (`.` is the binary), in layer order.
-const CRATES: [(&str, &str); 9] = [
+const CRATES: [(&str, &str); 10] = [
     ("data", "morefusion-data"),
     ("inputs", "morefusion-inputs"),
     ("generate", "morefusion-generate"),
@@ -20,6 +20,7 @@ const CRATES: [(&str, &str); 9] = [
     ("predict", "morefusion-predict"),
     ("train", "morefusion-train"),
     ("infer", "morefusion-infer"),
+    ("test-support", "morefusion-test-support"),
     (".", "morefusion"),
 ];
 
@@ -46,6 +47,9 @@ fn allowed(name: &str) -> &'static [&'static str] {
             "morefusion-model",
             "morefusion-predict",
         ],
+        // The GPU test helpers: a dev-dependency of the crates with GPU tests, nothing's
+        // normal dependency (checked below).
+        "morefusion-test-support" => &["morefusion-model"],
         "morefusion" => &[
             "morefusion-data",
             "morefusion-inputs",
@@ -118,6 +122,12 @@ fn crates_depend_only_downwards_and_only_the_generator_links_physics() {
         ) && deps.iter().any(|d| d.starts_with("burn"))
         {
             wrong.push(format!("{name} -> burn (data knows nothing of Burn)"));
+        }
+        // The panicking GPU test helpers reach no library or the binary.
+        if deps.contains("morefusion-test-support") {
+            wrong.push(format!(
+                "{name} -> morefusion-test-support (a dev-dependency only)"
+            ));
         }
         // Pictures and charts are the viz crate's job.
         if name != "morefusion-viz" && deps.contains("plotters") {

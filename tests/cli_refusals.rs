@@ -61,3 +61,65 @@ fn generate_caps_jobs_at_the_cores() {
     );
     assert!(out.join("dataset.json").exists());
 }
+
+/// A dataset is read only with the models it was generated with: the procedural dataset with
+/// the YCB folder (or the reverse) is refused by `train`, `eval`'s siblings and `predict`,
+/// naming `dataset.json` and both sources, before any work.
+#[test]
+fn a_dataset_with_other_models_than_its_own_is_refused() {
+    let Some(ycb) = common::ycb_models() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let cy = tmp.path().join("cy");
+    common::generate(&cy, 6, 1, 4);
+    let (cy, ycb) = (cy.to_str().unwrap(), ycb.to_str().unwrap());
+    let out = tmp.path().join("out");
+    let out = out.to_str().unwrap();
+    for args in [
+        vec![
+            "train",
+            "--config",
+            common::TINY_CONFIG,
+            "--dataset",
+            cy,
+            "--models",
+            ycb,
+        ],
+        vec![
+            "refine-eval",
+            "--dataset",
+            cy,
+            "--models",
+            ycb,
+            "--max-frames",
+            "1",
+        ],
+    ] {
+        let mut args = args;
+        args.extend(["--out", out]);
+        let o = morefusion(&args);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
+        let err = stderr(&o);
+        assert!(
+            err.contains("dataset.json")
+                && err.contains("embedded procedural objects")
+                && err.contains(ycb),
+            "{args:?}: {err}"
+        );
+        assert!(!tmp.path().join("out/latest.mfpose").exists());
+    }
+    // With its own models it runs.
+    let o = morefusion(&[
+        "refine-eval",
+        "--dataset",
+        cy,
+        "--models",
+        "procedural",
+        "--max-frames",
+        "1",
+        "--out",
+        out,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}

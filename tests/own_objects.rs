@@ -223,3 +223,76 @@ fn bad_own_models_are_refused_naming_the_file() {
         assert!(!e.contains("panicked"), "{name}: {e}");
     }
 }
+
+/// A 5 cm cube as an OBJ (metres, as YCB-Video style folders are).
+fn cube_obj() -> String {
+    let mut s = String::new();
+    for z in [-0.025, 0.025] {
+        for (x, y) in [
+            (-0.025, -0.025),
+            (0.025, -0.025),
+            (0.025, 0.025),
+            (-0.025, 0.025),
+        ] {
+            s += &format!("v {x} {y} {z}\n");
+        }
+    }
+    for f in [
+        [1, 3, 2],
+        [1, 4, 3],
+        [5, 6, 7],
+        [5, 7, 8],
+        [1, 2, 6],
+        [1, 6, 5],
+        [2, 3, 7],
+        [2, 7, 6],
+        [3, 4, 8],
+        [3, 8, 7],
+        [4, 1, 5],
+        [4, 5, 8],
+    ] {
+        s += &format!("f {} {} {}\n", f[0], f[1], f[2]);
+    }
+    s
+}
+
+/// A YCB-Video style folder whose `objects.json` disagrees with its files is refused naming
+/// `objects.json` and what it expected: a class without its mesh, a collision-piece count
+/// other than the `collision_*.stl` files there.
+#[test]
+fn an_objects_table_that_disagrees_with_the_folder_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("mine");
+    std::fs::create_dir_all(dir.join("cube")).unwrap();
+    std::fs::write(dir.join("cube/textured.obj"), cube_obj()).unwrap();
+    let stl = "solid p\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 0.02 0 0\n\
+               vertex 0 0.02 0\nendloop\nendfacet\nfacet normal 0 0 1\nouter loop\n\
+               vertex 0 0 0\nvertex 0 0.02 0\nvertex 0 0 0.02\nendloop\nendfacet\nendsolid p\n";
+    std::fs::write(dir.join("cube/collision_0.stl"), stl).unwrap();
+    let models = |table: serde_json::Value| {
+        std::fs::write(dir.join("objects.json"), table.to_string()).unwrap();
+        morefusion(&[
+            "models",
+            "--models",
+            dir.to_str().unwrap(),
+            "--out",
+            tmp.path().join("models.png").to_str().unwrap(),
+        ])
+    };
+    let cube = serde_json::json!({"id": 1, "name": "cube", "mass_kg": 0.1, "collision_pieces": 1});
+    let o = models(serde_json::json!([cube]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let two = serde_json::json!([{"id": 1, "name": "cube", "mass_kg": 0.1, "collision_pieces": 2}]);
+    let o = models(two);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("objects.json") && e.contains("collision_pieces 2") && e.contains("holds 1"),
+        "{e}"
+    );
+    let missing = serde_json::json!([cube, {"id": 2, "name": "sphere", "mass_kg": 0.1}]);
+    let o = models(missing);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("objects.json") && e.contains("sphere"), "{e}");
+}

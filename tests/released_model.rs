@@ -291,7 +291,7 @@ fn same_poses(a: &Value, b: &Value) -> Result<(), String> {
 #[cfg(feature = "wgpu")]
 #[test]
 fn flex_and_wgpu_give_the_same_poses_from_the_released_model() {
-    if morefusion_model::device::test_wgpu_device().is_none() {
+    if morefusion_test_support::wgpu_device().is_none() {
         return;
     }
     let Some(models) = common::ycb_models() else {

@@ -38,7 +38,7 @@ fn few_object_scenes(dir: &Path) {
 
 #[test]
 fn train_eval_and_predict_on_wgpu() {
-    if morefusion_model::device::test_wgpu_device().is_none() {
+    if morefusion_test_support::wgpu_device().is_none() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
@@ -134,7 +134,7 @@ fn train_eval_and_predict_on_wgpu() {
 
 #[test]
 fn refine_eval_and_run_with_icc_on_wgpu() {
-    if morefusion_model::device::test_wgpu_device().is_none() {
+    if morefusion_test_support::wgpu_device().is_none() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();

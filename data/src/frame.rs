@@ -233,6 +233,50 @@ impl ClutteredYcb {
         Ok(())
     }
 
+    /// Checks that `models` are the object models the dataset was generated with: the same
+    /// kind (the embedded procedural shapes, which carry the YCB names, or a folder) and, for
+    /// folders, the same class names. A dataset rendered from the YCB meshes read with the
+    /// procedural shapes would train and score against the wrong geometry. A folder at another
+    /// path with the same classes is accepted (data moves between machines); classes without a
+    /// model here are left to the caller (a network may cover a subset).
+    pub fn check_models(&self, models: &ModelSet) -> Result<()> {
+        use crate::models::ModelSource;
+        let describe = |m: &ModelSource| match m {
+            ModelSource::Folder { path } => format!("the models folder {}", path.display()),
+            ModelSource::Procedural => "the embedded procedural objects".to_string(),
+        };
+        let kinds_differ = matches!(
+            (&self.info.models, &models.source),
+            (ModelSource::Procedural, ModelSource::Folder { .. })
+                | (ModelSource::Folder { .. }, ModelSource::Procedural)
+        );
+        let renamed: Vec<String> = self
+            .info
+            .classes
+            .iter()
+            .filter_map(|c| {
+                let m = models.get(c.id)?;
+                (m.class.name != c.name).then(|| format!("{} {} is {}", c.id, c.name, m.class.name))
+            })
+            .collect();
+        if !kinds_differ && renamed.is_empty() {
+            return Ok(());
+        }
+        let why = if kinds_differ {
+            format!("the models given are {}", describe(&models.source))
+        } else {
+            format!("in the models given class {}", renamed.join(", "))
+        };
+        Err(DataError::format(
+            self.root.join("dataset.json"),
+            format!(
+                "generated with {}, but {why}; pass the models it was generated with (--models \
+                 DIR, or --models procedural)",
+                describe(&self.info.models)
+            ),
+        ))
+    }
+
     /// Reads one frame.
     pub fn read_frame(&self, scene: u32, frame: u32) -> Result<Frame> {
         let dir = format::scene_dir(&self.root, scene);
@@ -318,12 +362,26 @@ impl YcbVideo {
             return Ok(ids);
         }
         let text = std::fs::read_to_string(&path).map_err(|e| DataError::io(&path, e))?;
-        Ok(text
-            .lines()
-            .map(str::trim)
-            .filter(|l| !l.is_empty())
-            .map(String::from)
-            .collect())
+        // A frame listed twice would be evaluated (and weigh in the AUC) twice.
+        let mut first_line = std::collections::HashMap::new();
+        let mut ids = Vec::new();
+        for (n, line) in text.lines().enumerate() {
+            let id = line.trim();
+            if id.is_empty() {
+                continue;
+            }
+            if let Some(first) = first_line.insert(id.to_string(), n + 1) {
+                return Err(DataError::format(
+                    &path,
+                    format!(
+                        "line {}: frame {id} is listed twice (also line {first})",
+                        n + 1
+                    ),
+                ));
+            }
+            ids.push(id.to_string());
+        }
+        Ok(ids)
     }
 
     /// Path prefix of frame `id`: `data/<seq>/<frame>`, or `data_syn/<frame>` for synthetic ids.
@@ -489,4 +547,31 @@ pub fn read_loose_frame(
     };
     f.validate(color)?;
     Ok(f)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An image set that lists a frame twice is refused naming both lines; blank lines and
+    /// surrounding spaces are not frames.
+    #[test]
+    fn an_image_set_listing_a_frame_twice_is_refused() {
+        let tmp = tempfile::tempdir().unwrap();
+        std::fs::create_dir_all(tmp.path().join("data")).unwrap();
+        std::fs::create_dir_all(tmp.path().join("image_sets")).unwrap();
+        let set = tmp.path().join("image_sets/keyframe.txt");
+        std::fs::write(&set, "0048/000001\n\n 0048/000002 \n").unwrap();
+        let ds = YcbVideo::open(tmp.path()).unwrap();
+        assert_eq!(
+            ds.image_set("keyframe").unwrap(),
+            ["0048/000001", "0048/000002"]
+        );
+        std::fs::write(&set, "0048/000001\n0048/000002\n0048/000001\n").unwrap();
+        let err = ds.image_set("keyframe").unwrap_err().to_string();
+        assert!(
+            err.contains("keyframe.txt") && err.contains("line 3") && err.contains("line 1"),
+            "{err}"
+        );
+    }
 }

@@ -316,6 +316,9 @@ impl ModelSet {
                 ),
             ));
         }
+        if table.exists() {
+            check_collision_pieces(dir, &table)?;
+        }
         if present.is_empty() {
             return Err(DataError::format(
                 dir,
@@ -414,6 +417,51 @@ struct ClassEntry {
     symmetric: bool,
     #[serde(default = "default_mass")]
     mass_kg: f64,
+    /// The number of `collision_*.stl` pieces the class folder holds, where stated.
+    #[serde(default)]
+    collision_pieces: Option<usize>,
+}
+
+/// The `collision_*.stl` files of a class folder, sorted.
+fn collision_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut stls: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| DataError::io(dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+            name.starts_with("collision_") && name.ends_with(".stl")
+        })
+        .collect();
+    stls.sort();
+    Ok(stls)
+}
+
+/// Checks each class's `collision_pieces` of `objects.json` (where stated) against the
+/// `collision_*.stl` files in its folder: a piece missing (or one too many) would change the
+/// physics of every generated scene without a word.
+fn check_collision_pieces(dir: &Path, table: &Path) -> Result<()> {
+    let text = std::fs::read_to_string(table).map_err(|e| DataError::io(table, e))?;
+    let entries: Vec<ClassEntry> =
+        serde_json::from_str(&text).map_err(|e| DataError::format(table, e.to_string()))?;
+    for e in entries {
+        let Some(stated) = e.collision_pieces else {
+            continue;
+        };
+        let found = collision_files(&dir.join(&e.name))?.len();
+        if found != stated {
+            return Err(DataError::format(
+                table,
+                format!(
+                    "class {} ({}) states collision_pieces {stated}, but {} holds {found} \
+                     collision_*.stl files",
+                    e.id,
+                    e.name,
+                    dir.join(&e.name).display()
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Reads `objects.json`: a list of `{id, name, symmetric, mass_kg}`.
@@ -540,16 +588,7 @@ pub fn load_model(dir: &Path, class: ClassInfo) -> Result<ObjectModel> {
         Vec::new()
     };
     let mut collision = Vec::new();
-    let mut stls: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|e| DataError::io(dir, e))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
-            name.starts_with("collision_") && name.ends_with(".stl")
-        })
-        .collect();
-    stls.sort();
-    for stl in &stls {
+    for stl in &collision_files(dir)? {
         collision.push(crate::stl::read_stl(stl)?);
     }
     if collision.is_empty() {

@@ -429,7 +429,7 @@ fn the_smooth_icc_objective_matches_central_differences_on_every_parameter() {
 #[cfg(feature = "wgpu")]
 #[test]
 fn icc_on_wgpu_gives_the_poses_of_flex() {
-    let Some(gpu) = morefusion_model::device::test_wgpu_device() else {
+    let Some(gpu) = morefusion_test_support::wgpu_device() else {
         return;
     };
     let set_up = TwoBoxes::new(0.0125, UnitQuaternion::identity());

@@ -387,16 +387,17 @@ pub fn conv3d(
     }
     if options.stride.iter().any(|&s| s > 1) {
         // Strided 3D convolutions keep Burn's backward on flex: its weight gradient beats one
-        // GEMM per tap there (`examples/conv3d_probe.rs`, batch 16: the `cpu_small` conv3
-        // occupancy part 16 -> 32, k4 s2 at 32^3, backward 0.32 s against 0.66 s; conv4
-        // 0.06 s against 0.14 s), where the 64 strided tap copies dominate.
+        // GEMM per tap there (measured with the probe that is now the `conv3d` group of
+        // `benches/layers.rs`, batch 16: the `cpu_small` conv3 occupancy part 16 -> 32, k4 s2
+        // at 32^3, backward 0.32 s against 0.66 s; conv4 0.06 s against 0.14 s), where the 64
+        // strided tap copies dominate.
         return burn::tensor::module::conv3d(x, weight, bias, options);
     }
     conv3d_tap_gemm(x, weight, bias, options)
 }
 
 /// [`conv3d`] with the one-GEMM-per-tap weight gradient at any stride (where
-/// [`uses_gemm_grad`] allows it; `examples/conv3d_probe.rs` compares it with Burn's).
+/// [`uses_gemm_grad`] allows it; `benches/layers.rs` (`conv3d`) compares it with Burn's).
 pub fn conv3d_tap_gemm(
     x: Tensor<5>,
     weight: Tensor<5>,

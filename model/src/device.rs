@@ -44,6 +44,15 @@ impl DeviceChoice {
         }
     }
 
+    /// Whether this build has the backend (its cargo feature is on; the CPU always).
+    pub const fn is_built(self) -> bool {
+        match self {
+            Self::Cpu => true,
+            Self::Wgpu => cfg!(feature = "wgpu"),
+            Self::Cuda => cfg!(feature = "cuda"),
+        }
+    }
+
     /// The Burn device (GPU 0 for the GPU backends), checked to run, or an error naming the
     /// missing cargo feature or driver.
     pub fn device(self) -> Result<Device, ModelError> {
@@ -185,45 +194,6 @@ fn silently<T>(f: impl FnOnce() -> T + std::panic::UnwindSafe) -> Result<T, Stri
             .take()
             .unwrap_or_default()
     })
-}
-
-/// For the wgpu tests: the wgpu device, or None (with a note on stderr) where this machine has no
-/// adapter; under `CI=true` a missing adapter is a failure, not a skip (CI installs Mesa's
-/// software Vulkan, so the wgpu code path is executed there).
-#[cfg(feature = "wgpu")]
-pub fn test_wgpu_device() -> Option<Device> {
-    match DeviceChoice::Wgpu.device() {
-        Ok(d) => Some(d),
-        Err(e) if std::env::var("CI").as_deref() == Ok("true") => {
-            panic!("CI=true but the wgpu device is not usable: {e}")
-        }
-        Err(e) => {
-            eprintln!("wgpu test skipped (no adapter; CI=true makes this a failure): {e}");
-            None
-        }
-    }
-}
-
-/// For the GPU equivalence tests: every GPU backend of this build that can run here — wgpu
-/// (as [`test_wgpu_device`]: required under `CI=true`) and CUDA (skipped without a driver,
-/// required under `MOREFUSION_REQUIRE_CUDA=1`, which `tools/gpu_check.sh` sets on an NVIDIA
-/// machine).
-pub fn test_gpu_devices() -> Vec<(DeviceChoice, Device)> {
-    #[allow(unused_mut)]
-    let mut out = Vec::new();
-    #[cfg(feature = "wgpu")]
-    if let Some(d) = test_wgpu_device() {
-        out.push((DeviceChoice::Wgpu, d));
-    }
-    #[cfg(feature = "cuda")]
-    match DeviceChoice::Cuda.device() {
-        Ok(d) => out.push((DeviceChoice::Cuda, d)),
-        Err(e) if std::env::var("MOREFUSION_REQUIRE_CUDA").as_deref() == Ok("1") => {
-            panic!("MOREFUSION_REQUIRE_CUDA=1 but {e}")
-        }
-        Err(e) => eprintln!("CUDA test skipped: {e}"),
-    }
-    out
 }
 
 #[cfg(test)]

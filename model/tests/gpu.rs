@@ -15,7 +15,7 @@
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Distribution, Tensor, TensorData};
-use morefusion_model::device::test_gpu_devices;
+use morefusion_test_support::gpu_devices;
 
 /// The tests of this file take turns on the GPU. Run side by side on one wgpu device of wgpu's
 /// GL fallback (llvmpipe through EGL, where no Vulkan driver is installed), the 7x7/2
@@ -115,7 +115,7 @@ fn check_op<const D: usize, const N: usize>(
 #[test]
 fn custom_ops_on_the_gpu_equal_flex_with_gradients() {
     let _turn = gpu_turn();
-    for (choice, gpu) in test_gpu_devices() {
+    for (choice, gpu) in gpu_devices() {
         eprintln!("custom ops on {}", choice.name());
         custom_ops(&gpu);
     }
@@ -291,7 +291,7 @@ fn check_network(name: &str, cfg: NetworkConfig, gpu: &Device) {
 #[test]
 fn tiny_morefusion_on_the_gpu_equals_flex() {
     let _turn = gpu_turn();
-    for (choice, gpu) in test_gpu_devices() {
+    for (choice, gpu) in gpu_devices() {
         check_network(
             &format!("MoreFusion tiny on {}", choice.name()),
             NetworkConfig::tiny(),
@@ -303,7 +303,7 @@ fn tiny_morefusion_on_the_gpu_equals_flex() {
 #[test]
 fn tiny_densefusion_on_the_gpu_equals_flex() {
     let _turn = gpu_turn();
-    for (choice, gpu) in test_gpu_devices() {
+    for (choice, gpu) in gpu_devices() {
         let name = format!("DenseFusion* tiny on {}", choice.name());
         check_network(&name, NetworkConfig::tiny_densefusion(), &gpu);
     }
@@ -318,7 +318,7 @@ fn conv2d_weight_gradients_on_the_gpu_equal_flex_every_time() {
     let _turn = gpu_turn();
     use burn::tensor::ops::ConvOptions;
     use morefusion_model::conv::conv2d;
-    for (choice, gpu) in test_gpu_devices() {
+    for (choice, gpu) in gpu_devices() {
         // (batch, c_in, c_out, size, kernel, stride, padding): the stem 7x7/2 on the 32-pixel
         // crop, a 3x3 block conv, a 1x1 projection.
         for (b, ci, co, n, k, s, p) in [

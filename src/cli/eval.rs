@@ -115,6 +115,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let list = open_split(format, &dataset, &a.split)
         .map_err(|e| anyhow!(e))?
         .every(every);
+    list.check_models(&models).map_err(|e| anyhow!(e))?;
     super::writable_dir("--out", &out)?;
     let classes = if a.classes.is_empty() {
         file.trained_classes()

@@ -181,6 +181,7 @@ impl FrameArgs {
         })?;
         let format = super::dataset_format(a.format, dataset, None)?;
         let list = open_split(format, dataset, &a.split).map_err(|e| anyhow!(e))?;
+        list.check_models(models).map_err(|e| anyhow!(e))?;
         let what = format!("the `{}` split of {}", a.split, dataset.display());
         let k = list.position(key, &what).map_err(|e| anyhow!(e))?;
         let frame = list.read(k, models).map_err(|e| anyhow!(e))?;

@@ -79,6 +79,7 @@ pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {
     let list = open_split(format, &a.dataset, &a.split)
         .map_err(|e| anyhow!(e))?
         .every(every);
+    list.check_models(&models).map_err(|e| anyhow!(e))?;
     super::writable_dir("--out", &a.out)?;
     let base_device = super::device(a.device)?;
     let predictor = network

@@ -128,6 +128,7 @@ impl SampleDataset {
         let mut targets = Vec::new();
         match &source {
             FrameSource::Cluttered(ds) => {
+                ds.check_models(&models)?;
                 let unmodelled: Vec<String> = ds
                     .info
                     .classes

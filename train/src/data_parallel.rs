@@ -334,7 +334,7 @@ mod tests {
     #[cfg(feature = "wgpu")]
     #[test]
     fn two_wgpu_devices_give_the_accumulated_gradient() {
-        let Some(first) = morefusion_model::device::test_wgpu_device() else {
+        let Some(first) = morefusion_test_support::wgpu_device() else {
             return;
         };
         let second = Device::wgpu(burn::tensor::DeviceKind::Cpu);

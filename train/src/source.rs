@@ -108,6 +108,15 @@ pub fn open_split(
 }
 
 impl FrameList {
+    /// Checks that `models` are those a generated dataset was made with (by class name;
+    /// [`ClutteredYcb::check_models`]); YCB-Video and BOP frames carry no such record.
+    pub fn check_models(&self, models: &ModelSet) -> Result<(), DataError> {
+        match &self.source {
+            FrameSource::Cluttered(ds) => ds.check_models(models),
+            FrameSource::YcbVideo(..) | FrameSource::Bop(..) => Ok(()),
+        }
+    }
+
     /// Number of frames.
     pub fn len(&self) -> usize {
         self.ids.len()
