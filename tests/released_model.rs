@@ -145,29 +145,7 @@ fn released_model_keeps_its_card_accuracy_and_predict_agrees_with_eval() {
             .filter(|r| !r["prediction"].is_null())
             .count();
         assert_eq!(poses.len(), in_eval, "frame {frame}");
-        for p in poses {
-            let id = p["instance_id"].as_u64().unwrap();
-            let r = results
-                .as_array()
-                .unwrap()
-                .iter()
-                .find(|r| {
-                    r["scene_id"] == scene && r["image_id"] == image && r["instance_id"] == id
-                })
-                .unwrap();
-            for i in 0..3 {
-                for j in 0..4 {
-                    let (a, b) = (
-                        p["T_cad2cam"][i][j].as_f64().unwrap(),
-                        r["prediction"][i][j].as_f64().unwrap(),
-                    );
-                    assert!(
-                        (a - b).abs() < 1e-6,
-                        "{frame} instance {id} [{i}][{j}]: {a} {b}"
-                    );
-                }
-            }
-        }
+        common::check_predict_matches_eval(&results, (scene, image), poses);
     }
 }
 

@@ -57,3 +57,31 @@ pub fn generate(out: &std::path::Path, scenes: u32, frames: u32, seed: u64) {
     ]);
     assert!(o.status.success(), "generate: {}", stderr(&o));
 }
+
+/// Each pose of a `predict` (`poses.json`) equals the prediction of the same instance in an
+/// `eval`'s `results.json` for frame `(scene, image)`, to 1e-6 (both f64 from the same f32s).
+pub fn check_predict_matches_eval(
+    results: &serde_json::Value,
+    (scene, image): (u64, u64),
+    poses: &[serde_json::Value],
+) {
+    for pose in poses {
+        let id = pose["instance_id"].as_u64().unwrap();
+        let row = results
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["scene_id"] == scene && r["image_id"] == image && r["instance_id"] == id)
+            .unwrap_or_else(|| panic!("eval has no instance {id} of frame {scene}/{image}"));
+        let (a, b) = (&pose["T_cad2cam"], &row["prediction"]);
+        for i in 0..3 {
+            for j in 0..4 {
+                let (x, y) = (a[i][j].as_f64().unwrap(), b[i][j].as_f64().unwrap());
+                assert!(
+                    (x - y).abs() < 1e-6,
+                    "instance {id} [{i}][{j}]: predict {x}, eval {y}"
+                );
+            }
+        }
+    }
+}
