@@ -11,7 +11,8 @@ use std::path::{Path, PathBuf};
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
 /// The workspace crates by folder (`.` is the binary), in layer order.
-const CRATES: [(&str, &str); 10] = [
+const CRATES: [(&str, &str); 11] = [
+    ("choice", "morefusion-choice"),
     ("data", "morefusion-data"),
     ("inputs", "morefusion-inputs"),
     ("generate", "morefusion-generate"),
@@ -28,13 +29,21 @@ const CRATES: [(&str, &str); 10] = [
 /// wrong-way edge.
 fn allowed(name: &str) -> &'static [&'static str] {
     match name {
-        "morefusion-data" => &[],
-        "morefusion-inputs" => &["morefusion-data"],
-        "morefusion-generate" => &["morefusion-data"],
-        "morefusion-viz" => &["morefusion-data", "morefusion-inputs"],
-        "morefusion-model" => &[],
-        "morefusion-predict" => &["morefusion-data", "morefusion-inputs", "morefusion-model"],
+        // The `choice!` macro, below everything (every crate may use it; it uses none).
+        "morefusion-choice" => &[],
+        "morefusion-data" => &["morefusion-choice"],
+        "morefusion-inputs" => &["morefusion-choice", "morefusion-data"],
+        "morefusion-generate" => &["morefusion-choice", "morefusion-data"],
+        "morefusion-viz" => &["morefusion-choice", "morefusion-data", "morefusion-inputs"],
+        "morefusion-model" => &["morefusion-choice"],
+        "morefusion-predict" => &[
+            "morefusion-choice",
+            "morefusion-data",
+            "morefusion-inputs",
+            "morefusion-model",
+        ],
         "morefusion-train" => &[
+            "morefusion-choice",
             "morefusion-data",
             "morefusion-inputs",
             "morefusion-model",
@@ -42,6 +51,7 @@ fn allowed(name: &str) -> &'static [&'static str] {
             "morefusion-viz",
         ],
         "morefusion-infer" => &[
+            "morefusion-choice",
             "morefusion-data",
             "morefusion-inputs",
             "morefusion-model",
@@ -51,6 +61,7 @@ fn allowed(name: &str) -> &'static [&'static str] {
         // normal dependency (checked below).
         "morefusion-test-support" => &["morefusion-model"],
         "morefusion" => &[
+            "morefusion-choice",
             "morefusion-data",
             "morefusion-inputs",
             "morefusion-generate",

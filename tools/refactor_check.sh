@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # Behaviour fingerprint for refactors that must not change outputs: runs generate, train, eval
-# (generated and BOP layouts), refine with ICC, run with the dataset's camera poses and with
+# (generated and BOP layouts), predict with ICC+ICP, refine with ICC, run with the dataset's camera poses and with
 # odometry, on a small procedural dataset, then lists the sha256 of every output file that does
 # not hold timings. Run it before and after a change and diff the two lists:
 #
 #   tools/refactor_check.sh /tmp/before > before.txt
-#   (change, cargo build --release --workspace --examples)
+#   (change, cargo build --release --workspace --bins --examples)
 #   tools/refactor_check.sh /tmp/after > after.txt && diff before.txt after.txt
 #
 # BIN (default target/release/morefusion) and TO_BOP (target/release/examples/to_bop) name the
@@ -29,6 +29,8 @@ q "$BIN" eval --checkpoint "$CK" --dataset "$OUT/cy" --split val --out "$OUT/eva
 q "$BIN" eval --checkpoint "$CK" --dataset "$OUT/bop" --format bop --split test --models procedural --out "$OUT/eval-bop"
 # icc::Problem::evaluate
 q "$BIN" refine --dataset "$OUT/cy" --split val --method icc --poses "$OUT/eval/results.json" --out "$OUT/refine"
+# predict (network, then ICC + ICP) on a generated frame
+q "$BIN" predict --model "$CK" --dataset "$OUT/cy" --frame 5/0 --refine icc+icp --out "$OUT/predict"
 # Pipeline::process, association::associate (dataset poses); odometry::track
 q "$BIN" run --sequence "$OUT/cy/000000" --poses dataset --out "$OUT/run-dataset"
 q "$BIN" generate --config configs/generate_sequence.toml --out "$OUT/seq" --scenes 1 --frames 8 --seed 4

@@ -256,107 +256,9 @@ impl Bop {
         let depth_path = s.dir.join("depth").join(format!("{image:06}.png"));
         let depth = imageio::read_u16(&depth_path)?;
         same_size(&depth_path, &depth, color.width, color.height, &color_path)?;
-        let k = numbers(&cam.k, 9, "cam_K", image, &cam_path)?;
-        if k[1] != 0.0 || k[3] != 0.0 || k[6] != 0.0 || k[7] != 0.0 || k[8] != 1.0 {
-            return Err(DataError::format(
-                &cam_path,
-                format!(
-                    "image {image}: `cam_K` = {k:?} is not a pinhole matrix [fx, 0, cx, 0, fy, \
-                     cy, 0, 0, 1]"
-                ),
-            ));
-        }
-        let intrinsics = Intrinsics::from_rows(
-            &[[k[0], k[1], k[2]], [k[3], k[4], k[5]], [k[6], k[7], k[8]]],
-            color.width,
-            color.height,
-        )
-        .map_err(|e| DataError::format(&cam_path, format!("image {image}: {e}")))?;
-        // BOP's depth_scale is millimetres per unit: units per metre = 1000 / depth_scale.
-        if !(cam.depth_scale > 0.0 && cam.depth_scale.is_finite()) {
-            return Err(DataError::format(
-                &cam_path,
-                format!(
-                    "image {image}: `depth_scale` = {}: expected a positive number (mm per \
-                     depth unit)",
-                    cam.depth_scale
-                ),
-            ));
-        }
-        crate::format::check_depth_scale_named(
-            "units per metre (1000 / `depth_scale`)",
-            MM_PER_M / cam.depth_scale,
-        )
-        .map_err(|e| DataError::format(&cam_path, format!("image {image}: {e}")))?;
-        let cam_to_world = match (&cam.r_w2c, &cam.t_w2c) {
-            (Some(r), Some(t)) => {
-                let r = rotation(numbers(r, 9, "cam_R_w2c", image, &cam_path)?);
-                let t = Vector3::from_column_slice(numbers(t, 3, "cam_t_w2c", image, &cam_path)?);
-                if !t.norm().is_finite() || t.norm() / MM_PER_M > MAX_TRANSLATION_M {
-                    return Err(DataError::format(
-                        &cam_path,
-                        format!(
-                            "image {image}: `cam_t_w2c` is {:.0} m from the world origin: \
-                             expected millimetres (BOP) within {MAX_TRANSLATION_M} m",
-                            t.norm() / MM_PER_M
-                        ),
-                    ));
-                }
-                let w2c = pose_from_rt(&r, &(t / MM_PER_M))
-                    .map_err(|e| DataError::format(&cam_path, format!("image {image}: {e}")))?;
-                Some(w2c.inverse())
-            }
-            _ => None,
-        };
-        let gt_path = s.dir.join("scene_gt.json");
-        let info = s.info.as_ref().and_then(|i| i.get(&image));
-        let n = (color.width * color.height) as usize;
-        let mut label = vec![0u16; n];
-        let mut instances = Vec::with_capacity(gts.len());
-        for (k, g) in gts.iter().enumerate() {
-            let id = u16::try_from(k + 1).map_err(|_| {
-                DataError::format(&gt_path, format!("image {image}: more than 65535 objects"))
-            })?;
-            if g.obj_id == 0 {
-                return Err(DataError::format(
-                    &gt_path,
-                    format!("image {image}, object {k}: `obj_id` 0 (BOP object ids start at 1)"),
-                ));
-            }
-            let r = rotation(numbers(&g.r, 9, "cam_R_m2c", image, &gt_path)?);
-            let t = Vector3::from_column_slice(numbers(&g.t, 3, "cam_t_m2c", image, &gt_path)?)
-                / MM_PER_M;
-            if t.norm() > MAX_TRANSLATION_M {
-                return Err(DataError::format(
-                    &gt_path,
-                    format!(
-                        "image {image}, object {k}: `cam_t_m2c` is {:.0} m from the camera: \
-                         expected millimetres (BOP) of an object in view",
-                        t.norm()
-                    ),
-                ));
-            }
-            let cad_to_cam = pose_from_rt(&r, &t).map_err(|e| {
-                DataError::format(&gt_path, format!("image {image}, object {k}: {e}"))
-            })?;
-            let mask_path = s
-                .dir
-                .join("mask_visib")
-                .join(format!("{image:06}_{k:06}.png"));
-            let mask = imageio::read_label(&mask_path)?;
-            same_size(&mask_path, &mask, color.width, color.height, &color_path)?;
-            for (l, &m) in label.iter_mut().zip(&mask.data) {
-                if m > 0 && *l == 0 {
-                    *l = id;
-                }
-            }
-            instances.push(Instance {
-                id,
-                class_id: g.obj_id,
-                cad_to_cam,
-                visibility: info.and_then(|i| i.get(k)).map(|i| i.visib_fract),
-            });
-        }
+        let intrinsics = cam.intrinsics(image, &cam_path, color.width, color.height)?;
+        let cam_to_world = cam.cam_to_world(image, &cam_path)?;
+        let (label, instances) = s.instances(gts, image, color.width, color.height, &color_path)?;
         let metres = cam.depth_scale / MM_PER_M;
         let frame = Frame {
             id: format!("{}/{scene:06}/{image:06}", self.split),
@@ -373,6 +275,144 @@ impl Bop {
             layout: None,
         };
         Ok(frame)
+    }
+}
+
+impl CameraEntry {
+    /// The pinhole intrinsics of image `image` (`cam_K` checked to be one) at the colour
+    /// image's size, with its depth scale checked.
+    fn intrinsics(
+        &self,
+        image: u32,
+        cam_path: &Path,
+        width: u32,
+        height: u32,
+    ) -> Result<Intrinsics> {
+        let k = numbers(&self.k, 9, "cam_K", image, cam_path)?;
+        if k[1] != 0.0 || k[3] != 0.0 || k[6] != 0.0 || k[7] != 0.0 || k[8] != 1.0 {
+            return Err(DataError::format(
+                cam_path,
+                format!(
+                    "image {image}: `cam_K` = {k:?} is not a pinhole matrix [fx, 0, cx, 0, fy, \
+                     cy, 0, 0, 1]"
+                ),
+            ));
+        }
+        let intrinsics = Intrinsics::from_rows(
+            &[[k[0], k[1], k[2]], [k[3], k[4], k[5]], [k[6], k[7], k[8]]],
+            width,
+            height,
+        )
+        .map_err(|e| DataError::format(cam_path, format!("image {image}: {e}")))?;
+        // BOP's depth_scale is millimetres per unit: units per metre = 1000 / depth_scale.
+        if !(self.depth_scale > 0.0 && self.depth_scale.is_finite()) {
+            return Err(DataError::format(
+                cam_path,
+                format!(
+                    "image {image}: `depth_scale` = {}: expected a positive number (mm per \
+                     depth unit)",
+                    self.depth_scale
+                ),
+            ));
+        }
+        crate::format::check_depth_scale_named(
+            "units per metre (1000 / `depth_scale`)",
+            MM_PER_M / self.depth_scale,
+        )
+        .map_err(|e| DataError::format(cam_path, format!("image {image}: {e}")))?;
+        Ok(intrinsics)
+    }
+
+    /// The camera pose of image `image` from `cam_R_w2c` / `cam_t_w2c` (millimetres), when
+    /// the file has both.
+    fn cam_to_world(&self, image: u32, cam_path: &Path) -> Result<Option<Pose>> {
+        let (Some(r), Some(t)) = (&self.r_w2c, &self.t_w2c) else {
+            return Ok(None);
+        };
+        let r = rotation(numbers(r, 9, "cam_R_w2c", image, cam_path)?);
+        let t = Vector3::from_column_slice(numbers(t, 3, "cam_t_w2c", image, cam_path)?);
+        if !t.norm().is_finite() || t.norm() / MM_PER_M > MAX_TRANSLATION_M {
+            return Err(DataError::format(
+                cam_path,
+                format!(
+                    "image {image}: `cam_t_w2c` is {:.0} m from the world origin: \
+                     expected millimetres (BOP) within {MAX_TRANSLATION_M} m",
+                    t.norm() / MM_PER_M
+                ),
+            ));
+        }
+        let w2c = pose_from_rt(&r, &(t / MM_PER_M))
+            .map_err(|e| DataError::format(cam_path, format!("image {image}: {e}")))?;
+        Ok(Some(w2c.inverse()))
+    }
+}
+
+impl GtEntry {
+    /// Object `k`'s pose in the camera (`cam_R_m2c`, `cam_t_m2c` in millimetres), checked.
+    fn cad_to_cam(&self, k: usize, image: u32, gt_path: &Path) -> Result<Pose> {
+        if self.obj_id == 0 {
+            return Err(DataError::format(
+                gt_path,
+                format!("image {image}, object {k}: `obj_id` 0 (BOP object ids start at 1)"),
+            ));
+        }
+        let r = rotation(numbers(&self.r, 9, "cam_R_m2c", image, gt_path)?);
+        let t = Vector3::from_column_slice(numbers(&self.t, 3, "cam_t_m2c", image, gt_path)?)
+            / MM_PER_M;
+        if t.norm() > MAX_TRANSLATION_M {
+            return Err(DataError::format(
+                gt_path,
+                format!(
+                    "image {image}, object {k}: `cam_t_m2c` is {:.0} m from the camera: \
+                     expected millimetres (BOP) of an object in view",
+                    t.norm()
+                ),
+            ));
+        }
+        pose_from_rt(&r, &t)
+            .map_err(|e| DataError::format(gt_path, format!("image {image}, object {k}: {e}")))
+    }
+}
+
+impl Scene {
+    /// The label image of `image` from its visible masks (instance id = ground-truth index +
+    /// 1; where masks overlap, the first wins) and its instances.
+    fn instances(
+        &self,
+        gts: &[GtEntry],
+        image: u32,
+        width: u32,
+        height: u32,
+        color_path: &Path,
+    ) -> Result<(Vec<u16>, Vec<Instance>)> {
+        let gt_path = self.dir.join("scene_gt.json");
+        let info = self.info.as_ref().and_then(|i| i.get(&image));
+        let mut label = vec![0u16; (width * height) as usize];
+        let mut instances = Vec::with_capacity(gts.len());
+        for (k, g) in gts.iter().enumerate() {
+            let id = u16::try_from(k + 1).map_err(|_| {
+                DataError::format(&gt_path, format!("image {image}: more than 65535 objects"))
+            })?;
+            let cad_to_cam = g.cad_to_cam(k, image, &gt_path)?;
+            let mask_path = self
+                .dir
+                .join("mask_visib")
+                .join(format!("{image:06}_{k:06}.png"));
+            let mask = imageio::read_label(&mask_path)?;
+            same_size(&mask_path, &mask, width, height, color_path)?;
+            for (l, &m) in label.iter_mut().zip(&mask.data) {
+                if m > 0 && *l == 0 {
+                    *l = id;
+                }
+            }
+            instances.push(Instance {
+                id,
+                class_id: g.obj_id,
+                cad_to_cam,
+                visibility: info.and_then(|i| i.get(k)).map(|i| i.visib_fract),
+            });
+        }
+        Ok((label, instances))
     }
 }
 

@@ -61,6 +61,13 @@ impl From<DataError> for String {
     }
 }
 
+/// A name that is none of a choice's values (a split, ...).
+impl From<morefusion_choice::UnknownChoice> for DataError {
+    fn from(e: morefusion_choice::UnknownChoice) -> Self {
+        Self::Invalid(e.to_string())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

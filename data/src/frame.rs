@@ -143,28 +143,15 @@ pub struct ClutteredYcb {
     pub info: DatasetInfo,
 }
 
-/// Which split of a dataset.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SplitName {
-    /// The training scenes.
-    Train,
-    /// The validation scenes.
-    Val,
-    /// Every scene.
-    All,
-}
-
-impl std::str::FromStr for SplitName {
-    type Err = DataError;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "train" => Ok(Self::Train),
-            "val" => Ok(Self::Val),
-            "all" => Ok(Self::All),
-            _ => Err(DataError::invalid(format!(
-                "split `{s}`: expected train, val or all"
-            ))),
-        }
+morefusion_choice::choice! {
+    /// Which split of a generated dataset.
+    pub enum SplitName ("split") {
+        /// The training scenes.
+        Train = "train",
+        /// The validation scenes.
+        Val = "val",
+        /// Every scene.
+        All = "all",
     }
 }
 

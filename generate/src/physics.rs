@@ -10,7 +10,7 @@ use rapier3d::prelude::*;
 use morefusion_data::error::{DataError, Result};
 use morefusion_data::geometry::Pose;
 use morefusion_data::mesh::Aabb;
-use morefusion_data::models::ModelSet;
+use morefusion_data::models::{ModelSet, ObjectModel};
 use morefusion_data::scene::{Bin, PlacedObject, SceneConfig, SceneLayout};
 
 fn to_rapier(p: &Pose) -> RPose {
@@ -112,7 +112,35 @@ pub fn generate_scene(
         wall: cfg.wall,
     };
     let n_objects = rng.random_range(cfg.objects[0]..=cfg.objects[1]);
+    let (mut world, ground) = bin_world(&bin, cfg);
+    let mut dropped: Vec<Dropped> = Vec::new();
+    for _ in 0..n_objects {
+        let class_id = class_ids[rng.random_range(0..class_ids.len())];
+        let model = models.require(class_id)?.clone();
+        let (shapes, density) = collision_shapes(&model)?;
+        for _try in 0..cfg.max_tries {
+            if let Some(body) = drop_once(
+                &mut world, ground, &bin, &model, &shapes, density, &dropped, cfg, rng,
+            ) {
+                dropped.push(Dropped { class_id, body });
+                break;
+            }
+        }
+    }
+    let dropped = settle(&mut world, dropped, models, &bin, cfg)?;
+    let objects = dropped
+        .iter()
+        .map(|d| PlacedObject {
+            class_id: d.class_id,
+            pose: from_rapier(world.bodies[d.body].position()),
+        })
+        .collect();
+    Ok(SceneLayout { bin, objects })
+}
 
+/// A world with gravity, the ground and the bin's walls: fixed bodies. Returns the world and
+/// the ground's body.
+fn bin_world(bin: &Bin, cfg: &SceneConfig) -> (PhysicsWorld, RigidBodyHandle) {
     let mut world = PhysicsWorld::new();
     world.gravity = RVec::new(0.0, 0.0, -9.81);
     world.integration_parameters.dt = cfg.dt as f32;
@@ -128,71 +156,95 @@ pub fn generate_scene(
             .friction(0.6);
         world.insert_collider(col, Some(bin_body));
     }
+    (world, ground)
+}
 
+/// The convex hulls of a model's collision pieces and the density that gives the model its
+/// mass (kg / m^3, kept within 1..1e5).
+fn collision_shapes(model: &ObjectModel) -> Result<(Vec<SharedShape>, f32)> {
+    let shapes: Vec<SharedShape> = model
+        .collision
+        .iter()
+        .filter_map(|piece| SharedShape::convex_hull(&piece.iter().map(rvec).collect::<Vec<_>>()))
+        .collect();
+    if shapes.is_empty() {
+        return Err(DataError::invalid(format!(
+            "class {}: no valid convex collision piece",
+            model.class.name
+        )));
+    }
+    let volume: f32 = shapes.iter().map(|s| s.mass_properties(1.0).mass()).sum();
+    let density = (model.class.mass_kg as f32 / volume.max(1e-9)).clamp(1.0, 1e5);
+    Ok((shapes, density))
+}
+
+/// One try at dropping `model` at a random pose in the spawn region (the interior shrunk by
+/// 10% per side, up to 1.1x the rim) onto the objects `dropped` so far, held fixed: its body
+/// when it starts clear of the ground and settles with at least `min_inside` of its box in
+/// the bin, else `None` (the body removed).
+#[allow(clippy::too_many_arguments)]
+fn drop_once(
+    world: &mut PhysicsWorld,
+    ground: RigidBodyHandle,
+    bin: &Bin,
+    model: &ObjectModel,
+    shapes: &[SharedShape],
+    density: f32,
+    dropped: &[Dropped],
+    cfg: &SceneConfig,
+    rng: &mut impl Rng,
+) -> Option<RigidBodyHandle> {
     let interior = bin.interior();
     let ie = interior.extents();
-    let mut dropped: Vec<Dropped> = Vec::new();
-    for _ in 0..n_objects {
-        let class_id = class_ids[rng.random_range(0..class_ids.len())];
-        let model = models.require(class_id)?.clone();
-        let shapes: Vec<SharedShape> = model
-            .collision
-            .iter()
-            .filter_map(|piece| {
-                SharedShape::convex_hull(&piece.iter().map(rvec).collect::<Vec<_>>())
-            })
-            .collect();
-        if shapes.is_empty() {
-            return Err(DataError::invalid(format!(
-                "class {}: no valid convex collision piece",
-                model.class.name
-            )));
-        }
-        let volume: f32 = shapes.iter().map(|s| s.mass_properties(1.0).mass()).sum();
-        let density = (model.class.mass_kg as f32 / volume.max(1e-9)).clamp(1.0, 1e5);
-        for _try in 0..cfg.max_tries {
-            // Random pose in the spawn region: the interior shrunk by 10% per side, up to 1.1x the rim.
-            let pos = Vector3::new(
-                interior.min.x + ie.x * rng.random_range(0.1..0.9),
-                interior.min.y + ie.y * rng.random_range(0.1..0.9),
-                interior.min.z + ie.z * rng.random_range(0.1..1.1),
-            );
-            let pose = Pose::from_parts(Translation3::from(pos), random_rotation(rng));
-            let body = world.insert_body(
-                RigidBodyBuilder::dynamic()
-                    .pose(to_rapier(&pose))
-                    .can_sleep(true),
-            );
-            for s in &shapes {
-                world.insert_collider(
-                    ColliderBuilder::new(s.clone())
-                        .density(density)
-                        .friction(0.5),
-                    Some(body),
-                );
-            }
-            if penetrates(&world, body, ground) {
-                world.remove_body_with_colliders(body, true);
-                continue;
-            }
-            for d in &dropped {
-                world.bodies[d.body].set_body_type(RigidBodyType::Fixed, false);
-            }
-            for _ in 0..cfg.drop_steps {
-                world.step();
-                if world.bodies[body].is_sleeping() {
-                    break;
-                }
-            }
-            let settled = from_rapier(world.bodies[body].position());
-            if inside_fraction(&model.aabb(), &settled, &bin) >= cfg.min_inside {
-                dropped.push(Dropped { class_id, body });
-                break;
-            }
-            world.remove_body_with_colliders(body, true);
+    let pos = Vector3::new(
+        interior.min.x + ie.x * rng.random_range(0.1..0.9),
+        interior.min.y + ie.y * rng.random_range(0.1..0.9),
+        interior.min.z + ie.z * rng.random_range(0.1..1.1),
+    );
+    let pose = Pose::from_parts(Translation3::from(pos), random_rotation(rng));
+    let body = world.insert_body(
+        RigidBodyBuilder::dynamic()
+            .pose(to_rapier(&pose))
+            .can_sleep(true),
+    );
+    for s in shapes {
+        world.insert_collider(
+            ColliderBuilder::new(s.clone())
+                .density(density)
+                .friction(0.5),
+            Some(body),
+        );
+    }
+    if penetrates(world, body, ground) {
+        world.remove_body_with_colliders(body, true);
+        return None;
+    }
+    for d in dropped {
+        world.bodies[d.body].set_body_type(RigidBodyType::Fixed, false);
+    }
+    for _ in 0..cfg.drop_steps {
+        world.step();
+        if world.bodies[body].is_sleeping() {
+            break;
         }
     }
-    // Release everything and settle; objects that then fall out are removed and the rest settle again.
+    let settled = from_rapier(world.bodies[body].position());
+    if inside_fraction(&model.aabb(), &settled, bin) >= cfg.min_inside {
+        return Some(body);
+    }
+    world.remove_body_with_colliders(body, true);
+    None
+}
+
+/// Releases every dropped object and settles the pile; objects that then fall out are
+/// removed and the rest settle again (up to three rounds). Returns the objects kept.
+fn settle(
+    world: &mut PhysicsWorld,
+    mut dropped: Vec<Dropped>,
+    models: &ModelSet,
+    bin: &Bin,
+    cfg: &SceneConfig,
+) -> Result<Vec<Dropped>> {
     for _round in 0..3 {
         for d in &dropped {
             world.bodies[d.body].set_body_type(RigidBodyType::Dynamic, true);
@@ -208,7 +260,7 @@ pub fn generate_scene(
         for d in dropped {
             let pose = from_rapier(world.bodies[d.body].position());
             let aabb = models.require(d.class_id)?.aabb();
-            if inside_fraction(&aabb, &pose, &bin) >= cfg.min_inside {
+            if inside_fraction(&aabb, &pose, bin) >= cfg.min_inside {
                 kept.push(d);
             } else {
                 world.remove_body_with_colliders(d.body, true);
@@ -219,14 +271,7 @@ pub fn generate_scene(
             break;
         }
     }
-    let objects = dropped
-        .iter()
-        .map(|d| PlacedObject {
-            class_id: d.class_id,
-            pose: from_rapier(world.bodies[d.body].position()),
-        })
-        .collect();
-    Ok(SceneLayout { bin, objects })
+    Ok(dropped)
 }
 
 /// Whether any collider of `body` penetrates a collider of another body (the ground excepted).

@@ -3,6 +3,8 @@
 //! and a new instance is made when IoU < 0.4 and coverage < 0.9. Suspicious masks (mostly in
 //! the image border, or small) are kept out of the map, and mask boundaries are not integrated.
 
+use std::collections::HashMap;
+
 use morefusion_data::geometry::{Intrinsics, OrganizedCloud, Pose};
 use nalgebra::Point3;
 
@@ -156,7 +158,7 @@ pub fn associate(
 ) -> Association {
     let (w, h) = (intr.width, intr.height);
     let rendered = render_instances(map, intr, cam_to_world, Some(cloud));
-    let mut rendered_count: std::collections::HashMap<u32, usize> = Default::default();
+    let mut rendered_count: HashMap<u32, usize> = Default::default();
     for &l in &rendered {
         if l > 0 {
             *rendered_count.entry(l).or_default() += 1;
@@ -166,85 +168,102 @@ pub fn associate(
     let mut ids = Vec::with_capacity(detections.len());
     let mut created = Vec::with_capacity(detections.len());
     for d in detections {
-        let pitch = pitch_of(d.class_id);
-        if suspicious(&d.pixels, w, h) || pitch.is_none() {
-            for &i in &d.pixels {
-                labels[i as usize] = UNCERTAIN;
-            }
-            ids.push(None);
-            created.push(false);
-            continue;
-        }
-        // Overlap with each rendered instance of the same class.
-        let mut overlap: std::collections::HashMap<u32, usize> = Default::default();
-        for &i in &d.pixels {
-            let l = rendered[i as usize];
-            if l > 0 && map.get(l).is_some_and(|m| m.class_id == d.class_id) {
-                *overlap.entry(l).or_default() += 1;
-            }
-        }
-        let best = overlap
-            .iter()
-            .map(|(&id, &inter)| {
-                let r = rendered_count[&id];
-                let iou = inter as f64 / (d.pixels.len() + r - inter) as f64;
-                let coverage = inter as f64 / r as f64;
-                (id, iou, coverage)
-            })
-            .max_by(|a, b| a.1.total_cmp(&b.1));
-        let id = match best {
-            Some((id, iou, coverage)) if !(iou < NEW_IOU && coverage < NEW_COVERAGE) => {
-                created.push(false);
-                Some(id)
-            }
-            _ => {
-                let pts: Vec<Point3<f64>> = d
-                    .pixels
-                    .iter()
-                    .filter_map(|&i| cloud.get(i % w, i / w))
-                    .map(|p| cam_to_world * p.cast::<f64>())
-                    .collect();
-                if pts.is_empty() {
-                    created.push(false);
-                    None
-                } else {
-                    let c = Point3::from(
-                        pts.iter()
-                            .fold(nalgebra::Vector3::zeros(), |a, p| a + p.coords)
-                            / pts.len() as f64,
-                    );
-                    let pitch = pitch.expect("checked");
-                    // A view from another side renders little of a partly seen instance: a
-                    // detection whose centroid is near an instance of its class is that
-                    // instance (within a quarter of the grid, 8 voxels).
-                    let near = map
-                        .instances
-                        .iter()
-                        .filter(|i| i.class_id == d.class_id)
-                        .map(|i| (i.id, (i.centre - c).norm()))
-                        .filter(|&(_, dist)| dist < NEAR_VOXELS * pitch)
-                        .min_by(|a, b| a.1.total_cmp(&b.1));
-                    match near {
-                        Some((id, _)) => {
-                            created.push(false);
-                            Some(id)
-                        }
-                        None => {
-                            created.push(true);
-                            Some(map.add_instance(d.class_id, pitch, c))
-                        }
+        let (id, new) = match pitch_of(d.class_id) {
+            Some(pitch) if !suspicious(&d.pixels, w, h) => {
+                match best_overlap(map, d, &rendered, &rendered_count) {
+                    Some((id, iou, coverage)) if !(iou < NEW_IOU && coverage < NEW_COVERAGE) => {
+                        (Some(id), false)
                     }
+                    _ => near_or_new(map, d, cloud, w, cam_to_world, pitch),
                 }
             }
+            _ => (None, false),
         };
         let value = id.unwrap_or(UNCERTAIN);
         for &i in &d.pixels {
             labels[i as usize] = value;
         }
         ids.push(id);
+        created.push(new);
     }
-    // Mask boundaries are not integrated (depth edges mix surfaces).
-    let src = labels.clone();
+    mark_boundaries(&mut labels, w, h);
+    Association {
+        ids,
+        created,
+        labels,
+    }
+}
+
+/// The rendered instance of the detection's class that it overlaps most by IoU: its id, the
+/// IoU and the share of its rendered pixels the detection covers.
+fn best_overlap(
+    map: &MultiInstanceMap,
+    d: &Detection,
+    rendered: &[u32],
+    rendered_count: &HashMap<u32, usize>,
+) -> Option<(u32, f64, f64)> {
+    let mut overlap: HashMap<u32, usize> = Default::default();
+    for &i in &d.pixels {
+        let l = rendered[i as usize];
+        if l > 0 && map.get(l).is_some_and(|m| m.class_id == d.class_id) {
+            *overlap.entry(l).or_default() += 1;
+        }
+    }
+    overlap
+        .iter()
+        .map(|(&id, &inter)| {
+            let r = rendered_count[&id];
+            let iou = inter as f64 / (d.pixels.len() + r - inter) as f64;
+            let coverage = inter as f64 / r as f64;
+            (id, iou, coverage)
+        })
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+/// A detection that overlaps no instance enough: the instance of its class whose centre is
+/// near the detection's centroid (a view from another side renders little of a partly seen
+/// instance), else a new instance there. Returns the id and whether it is new; `None` for a
+/// detection without valid points.
+fn near_or_new(
+    map: &mut MultiInstanceMap,
+    d: &Detection,
+    cloud: &OrganizedCloud,
+    w: u32,
+    cam_to_world: &Pose,
+    pitch: f64,
+) -> (Option<u32>, bool) {
+    let pts: Vec<Point3<f64>> = d
+        .pixels
+        .iter()
+        .filter_map(|&i| cloud.get(i % w, i / w))
+        .map(|p| cam_to_world * p.cast::<f64>())
+        .collect();
+    if pts.is_empty() {
+        return (None, false);
+    }
+    let c = Point3::from(
+        pts.iter()
+            .fold(nalgebra::Vector3::zeros(), |a, p| a + p.coords)
+            / pts.len() as f64,
+    );
+    // Within a quarter of the grid (8 voxels).
+    let near = map
+        .instances
+        .iter()
+        .filter(|i| i.class_id == d.class_id)
+        .map(|i| (i.id, (i.centre - c).norm()))
+        .filter(|&(_, dist)| dist < NEAR_VOXELS * pitch)
+        .min_by(|a, b| a.1.total_cmp(&b.1));
+    match near {
+        Some((id, _)) => (Some(id), false),
+        None => (Some(map.add_instance(d.class_id, pitch, c)), true),
+    }
+}
+
+/// Marks the pixels within [`BOUNDARY_PIXELS`] of another label [`UNCERTAIN`]: mask
+/// boundaries are not integrated (depth edges mix surfaces).
+fn mark_boundaries(labels: &mut [u32], w: u32, h: u32) {
+    let src = labels.to_vec();
     let (wi, hi) = (w as i64, h as i64);
     for y in 0..hi {
         for x in 0..wi {
@@ -262,10 +281,5 @@ pub fn associate(
                 labels[(y * wi + x) as usize] = UNCERTAIN;
             }
         }
-    }
-    Association {
-        ids,
-        created,
-        labels,
     }
 }

@@ -249,7 +249,9 @@ impl Problem {
         (w_in, w_surf)
     }
 
-    /// Loss and gradient at `params` (`[n * 7]`).
+    /// Loss and gradient at `params` (`[n * 7]`): paper §3.3's `L_c+ - L_c-`, each object's
+    /// occupied space against the impenetrable grid (the others' occupancy and the no-entry
+    /// space), minus its intersection with the observed surface (the target grid).
     fn evaluate(&self, params: &[f64], cfg: &IccConfig, device: &Device) -> (f64, Vec<f64>) {
         let (n, p, dim) = (self.n, self.p, self.dim);
         let cells = dim * dim * dim;
@@ -279,54 +281,9 @@ impl Problem {
         let own = (world.clone() - origins_own.clone()) * inv_pitch_own.clone();
         let (occ, nearest) = occupancy_voxelize_nearest(own, dim, cfg.threshold_voxels);
         let occ = occ.reshape([n, cells]);
-        // The other objects' points in each grid: only objects whose bounding sphere reaches
-        // the grid (plus the truncation) take part, gathered per grid and padded with a NaN
-        // row (skipped by the voxelisation).
-        let lists: Vec<Vec<usize>> = (0..n)
-            .map(|i| {
-                let margin = (0.5 + cfg.threshold_voxels) * self.pitches[i];
-                let lo = self.origins[i].map(|o| o - margin);
-                let hi = self.origins[i].map(|o| o + (dim as f64 - 1.0) * self.pitches[i] + margin);
-                (0..n)
-                    .filter(|&j| {
-                        let c = &params[j * 7 + 4..j * 7 + 7];
-                        let d2: f64 = (0..3)
-                            .map(|a| {
-                                let v = c[a].clamp(lo[a], hi[a]) - c[a];
-                                v * v
-                            })
-                            .sum();
-                        j != i && d2 <= self.radius[j] * self.radius[j]
-                    })
-                    .flat_map(|j| (j * p..(j + 1) * p).collect::<Vec<_>>())
-                    .collect()
-            })
-            .collect();
-        let m = lists.iter().map(Vec::len).max().unwrap_or(0);
-        let (occ_o, nearest_o) = if m == 0 {
-            (
-                Tensor::<2>::zeros([n, cells], device),
-                vec![NO_POINT; n * cells],
-            )
-        } else {
-            let pad = n * p; // index of the NaN row
-            let idx: Vec<i64> = lists
-                .iter()
-                .flat_map(|l| (0..m).map(move |k| l.get(k).copied().unwrap_or(pad) as i64))
-                .collect();
-            let nan = Tensor::<2>::from_data(TensorData::new(vec![f32::NAN; 3], [1, 3]), device);
-            let ext = Tensor::cat(vec![world.reshape([n * p, 3]), nan], 0);
-            let gathered = ext
-                .select(
-                    0,
-                    Tensor::<1, Int>::from_data(TensorData::new(idx, [n * m]), device),
-                )
-                .reshape([n, m, 3]);
-            let others = (gathered - origins.reshape([n, 1, 3])) * inv_pitch.reshape([n, 1, 1]);
-            let (o, near) = occupancy_voxelize_nearest(others, dim, cfg.threshold_voxels);
-            (o.reshape([n, cells]), near)
-        };
-
+        let lists = self.others_in_reach(params, cfg);
+        let (occ_o, nearest_o) =
+            self.others_occupancy(world, &lists, origins, inv_pitch, cfg, device);
         let constant = |v: Vec<f32>| Tensor::<2>::from_data(TensorData::new(v, [n, cells]), device);
         let (interior, surface, other_interior) = if cfg.sdf_weighting {
             let (w_in, w_surf) = self.weights(&nearest, n, cfg, |g, k| self.sdf[g * p + k]);
@@ -350,7 +307,7 @@ impl Problem {
                 device,
             );
             let sw = sp.matmul(rot_t) + t.clone().reshape([n, 1, 3]);
-            let sv = (sw - origins_own.clone()) * inv_pitch_own.clone();
+            let sv = (sw - origins_own) * inv_pitch_own;
             occupancy_voxelize(sv, dim, cfg.threshold_voxels).reshape([n, cells])
         } else {
             surface
@@ -372,28 +329,99 @@ impl Problem {
             // object): the loss is a constant and every gradient zero.
             return (value as f64, vec![0.0; n * 7]);
         }
-        let grads = loss.backward();
-        let host = |g: Option<Tensor<2>>, len: usize| -> Vec<f64> {
-            g.map(|g| {
-                g.into_data()
-                    .convert::<f32>()
-                    .try_into_vec::<f32>()
-                    .unwrap_or_default()
-                    .into_iter()
-                    .map(f64::from)
+        (value as f64, gradient(loss, &q, &t, n))
+    }
+
+    /// Per grid `i`, the point indices (into the `[n * p]` list) of the other objects whose
+    /// bounding sphere at `params` reaches the grid, plus the truncation.
+    fn others_in_reach(&self, params: &[f64], cfg: &IccConfig) -> Vec<Vec<usize>> {
+        let (n, p, dim) = (self.n, self.p, self.dim);
+        (0..n)
+            .map(|i| {
+                let margin = (0.5 + cfg.threshold_voxels) * self.pitches[i];
+                let lo = self.origins[i].map(|o| o - margin);
+                let hi = self.origins[i].map(|o| o + (dim as f64 - 1.0) * self.pitches[i] + margin);
+                (0..n)
+                    .filter(|&j| {
+                        let c = &params[j * 7 + 4..j * 7 + 7];
+                        let d2: f64 = (0..3)
+                            .map(|a| {
+                                let v = c[a].clamp(lo[a], hi[a]) - c[a];
+                                v * v
+                            })
+                            .sum();
+                        j != i && d2 <= self.radius[j] * self.radius[j]
+                    })
+                    .flat_map(|j| (j * p..(j + 1) * p).collect::<Vec<_>>())
                     .collect()
             })
-            .unwrap_or_else(|| vec![0.0; len])
-        };
-        let gq = host(q.grad(&grads), n * 4);
-        let gt = host(t.grad(&grads), n * 3);
-        let mut grad = vec![0.0; n * 7];
-        for i in 0..n {
-            grad[i * 7..i * 7 + 4].copy_from_slice(&gq[i * 4..i * 4 + 4]);
-            grad[i * 7 + 4..i * 7 + 7].copy_from_slice(&gt[i * 3..i * 3 + 3]);
-        }
-        (value as f64, grad)
+            .collect()
     }
+
+    /// The other objects' occupancy of each grid `[n, cells]` and each voxel's nearest point
+    /// (an index into that grid's list): the camera-frame points `world` `[n, p, 3]` of each
+    /// grid's `lists`, gathered and padded with a NaN row (skipped by the voxelisation).
+    fn others_occupancy(
+        &self,
+        world: Tensor<3>,
+        lists: &[Vec<usize>],
+        origins: Tensor<2>,
+        inv_pitch: Tensor<1>,
+        cfg: &IccConfig,
+        device: &Device,
+    ) -> (Tensor<2>, Vec<u32>) {
+        let (n, p, dim) = (self.n, self.p, self.dim);
+        let cells = dim * dim * dim;
+        let m = lists.iter().map(Vec::len).max().unwrap_or(0);
+        if m == 0 {
+            return (
+                Tensor::<2>::zeros([n, cells], device),
+                vec![NO_POINT; n * cells],
+            );
+        }
+        let pad = n * p; // index of the NaN row
+        let idx: Vec<i64> = lists
+            .iter()
+            .flat_map(|l| (0..m).map(move |k| l.get(k).copied().unwrap_or(pad) as i64))
+            .collect();
+        let nan = Tensor::<2>::from_data(TensorData::new(vec![f32::NAN; 3], [1, 3]), device);
+        let ext = Tensor::cat(vec![world.reshape([n * p, 3]), nan], 0);
+        let gathered = ext
+            .select(
+                0,
+                Tensor::<1, Int>::from_data(TensorData::new(idx, [n * m]), device),
+            )
+            .reshape([n, m, 3]);
+        let others = (gathered - origins.reshape([n, 1, 3])) * inv_pitch.reshape([n, 1, 1]);
+        let (o, near) = occupancy_voxelize_nearest(others, dim, cfg.threshold_voxels);
+        (o.reshape([n, cells]), near)
+    }
+}
+
+/// The gradient of `loss` per parameter, `[n * 7]` (each object's quaternion `[w, x, y, z]`
+/// then translation); a leaf the loss does not reach gets zeros.
+fn gradient(loss: Tensor<1>, q: &Tensor<2>, t: &Tensor<2>, n: usize) -> Vec<f64> {
+    let grads = loss.backward();
+    let host = |g: Option<Tensor<2>>, len: usize| -> Vec<f64> {
+        g.map(|g| {
+            g.into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .unwrap_or_default()
+                .into_iter()
+                .map(f64::from)
+                .collect()
+        })
+        .unwrap_or_else(|| vec![0.0; len])
+    };
+    let gq = host(q.grad(&grads), n * 4);
+    let gt = host(t.grad(&grads), n * 3);
+    let mut grad = vec![0.0; n * 7];
+    for i in 0..n {
+        grad[i * 7..i * 7 + 4].copy_from_slice(&gq[i * 4..i * 4 + 4]);
+        grad[i * 7 + 4..i * 7 + 7].copy_from_slice(&gt[i * 3..i * 3 + 3]);
+    }
+    grad
 }
 
 impl Problem {

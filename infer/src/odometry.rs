@@ -370,26 +370,62 @@ impl Odometry {
         first_pose: Option<Pose>,
     ) -> Result<Tracked, OdometryError> {
         let Some(last) = self.pose() else {
-            let pts = points_with_normals(cloud, self.cfg.model_stride, self.cfg.max_depth);
-            let n = pts.len();
-            if n < 100 {
-                return Err(OdometryError::TooFewPoints(n));
-            }
-            let pose = first_pose.unwrap_or_else(Pose::identity);
-            self.fuse(pts, &pose);
-            return Ok(Tracked {
-                cam_to_world: pose,
-                matches: n,
-                residual: 0.0,
-                iterations: 0,
-            });
+            return self.start(cloud, first_pose);
         };
         // Each frame starts at the last pose. (A constant-velocity prediction, tried, made the
         // tracking drift away geometrically on generated orbits wherever the motion changed
         // speed; starting at the last pose converged on every frame measured.)
-        // The model near where the frame can be: the box of its points seen from the last
-        // pose, grown by the coarsest gate plus the largest expected motion.
         let coarse = points_with_normals(cloud, 16, self.cfg.max_depth);
+        let surfels = self.surfels_near(&coarse, &last)?;
+        let coords: Vec<[f64; 3]> = surfels.iter().map(|(p, _)| [p.x, p.y, p.z]).collect();
+        let tree = ImmutableKdTree::<f64, 3>::new_from_slice(&coords).expect("surfels");
+        let reg = Registration {
+            tree: &tree,
+            surfels: &surfels,
+            cos_max: self.cfg.max_normal_angle_deg.to_radians().cos(),
+        };
+        let mut iterations = 0;
+        let start = self.best_roll_start(&reg, &coarse, &last, &mut iterations)?;
+        let fit = self.register_levels(&reg, cloud, start, &mut iterations)?;
+        self.check_fit(&fit)?;
+        let pts = points_with_normals(cloud, self.cfg.model_stride, self.cfg.max_depth);
+        self.fuse(pts, &fit.pose);
+        Ok(Tracked {
+            cam_to_world: fit.pose,
+            matches: fit.matches,
+            residual: fit.residual,
+            iterations,
+        })
+    }
+
+    /// The first frame: placed at `first_pose` (the identity when `None`), it starts the model.
+    fn start(
+        &mut self,
+        cloud: &OrganizedCloud,
+        first_pose: Option<Pose>,
+    ) -> Result<Tracked, OdometryError> {
+        let pts = points_with_normals(cloud, self.cfg.model_stride, self.cfg.max_depth);
+        let n = pts.len();
+        if n < 100 {
+            return Err(OdometryError::TooFewPoints(n));
+        }
+        let pose = first_pose.unwrap_or_else(Pose::identity);
+        self.fuse(pts, &pose);
+        Ok(Tracked {
+            cam_to_world: pose,
+            matches: n,
+            residual: 0.0,
+            iterations: 0,
+        })
+    }
+
+    /// The model near where the frame can be: the box of its `coarse` points seen from the
+    /// last pose, grown by the coarsest gate plus the largest expected motion.
+    fn surfels_near(
+        &self,
+        coarse: &[Oriented],
+        last: &Pose,
+    ) -> Result<Vec<Oriented>, OdometryError> {
         let margin = FRAME_MOTION_MARGIN
             + self
                 .cfg
@@ -401,7 +437,7 @@ impl Odometry {
             Point3::new(f64::INFINITY, f64::INFINITY, f64::INFINITY),
             Point3::new(f64::NEG_INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY),
         );
-        for (p, _) in &coarse {
+        for (p, _) in coarse {
             let q = last * p;
             lo = lo.inf(&q);
             hi = hi.sup(&q);
@@ -411,22 +447,24 @@ impl Odometry {
         if surfels.len() < 100 {
             return Err(OdometryError::TooFewPoints(surfels.len()));
         }
-        let coords: Vec<[f64; 3]> = surfels.iter().map(|(p, _)| [p.x, p.y, p.z]).collect();
-        let tree = ImmutableKdTree::<f64, 3>::new_from_slice(&coords).expect("surfels");
-        let reg = Registration {
-            tree: &tree,
-            surfels: &surfels,
-            cos_max: self.cfg.max_normal_angle_deg.to_radians().cos(),
-        };
-        // Start hypotheses: the last pose turned about its optical axis in steps of
-        // 360 / ROLL_HYPOTHESES degrees, each registered on a sparse grid of pixels at the
-        // coarsest gate; the one leaving the lowest truncated cost goes on. (A camera looking
-        // straight down can spin about its axis between frames, beyond any single start's
-        // basin of convergence; a near-symmetric bin then fits turned by 90 degrees.)
+        Ok(surfels)
+    }
+
+    /// Start hypotheses: the last pose turned about its optical axis in steps of
+    /// 360 / ROLL_HYPOTHESES degrees, each registered on a sparse grid of pixels at the
+    /// coarsest gate; the one leaving the lowest truncated cost goes on. (A camera looking
+    /// straight down can spin about its axis between frames, beyond any single start's basin
+    /// of convergence; a near-symmetric bin then fits turned by 90 degrees.)
+    fn best_roll_start(
+        &self,
+        reg: &Registration,
+        coarse: &[Oriented],
+        last: &Pose,
+        iterations: &mut usize,
+    ) -> Result<Pose, OdometryError> {
         let first = &self.cfg.levels[0];
         let coarse_weights =
             normal_space_weights(&coarse.iter().map(|(_, n)| *n).collect::<Vec<_>>());
-        let mut iterations = 0;
         let mut best: Option<(f64, Pose)> = None;
         for k in 0..ROLL_HYPOTHESES {
             let roll = UnitQuaternion::from_axis_angle(
@@ -436,7 +474,7 @@ impl Odometry {
             let start = last * Pose::from_parts(Translation3::identity(), roll);
             // A start far off may match too little to solve for; it just loses.
             let Ok(r) = reg.run(
-                &coarse,
+                coarse,
                 &coarse_weights,
                 start,
                 first.max_distance,
@@ -444,7 +482,7 @@ impl Odometry {
             ) else {
                 continue;
             };
-            iterations += r.iterations;
+            *iterations += r.iterations;
             let gate2 = first.max_distance.powi(2);
             let cost = (r.squared_residuals + (coarse.len() - r.matches) as f64 * gate2)
                 / coarse.len().max(1) as f64;
@@ -452,8 +490,23 @@ impl Odometry {
                 best = Some((cost, r.pose));
             }
         }
-        let mut pose = best.ok_or(OdometryError::Degenerate)?.1;
-        let (mut matches, mut residual, mut points) = (0, f64::INFINITY, 0);
+        Ok(best.ok_or(OdometryError::Degenerate)?.1)
+    }
+
+    /// Coarse-to-fine registration from `start` through the configured levels.
+    fn register_levels(
+        &self,
+        reg: &Registration,
+        cloud: &OrganizedCloud,
+        start: Pose,
+        iterations: &mut usize,
+    ) -> Result<LevelFit, OdometryError> {
+        let mut fit = LevelFit {
+            pose: start,
+            matches: 0,
+            residual: f64::INFINITY,
+            points: 0,
+        };
         // Source points and weights per stride, computed once (consecutive levels may share one).
         let mut sources: Vec<(u32, Vec<Oriented>, Vec<f64>)> = Vec::new();
         for level in &self.cfg.levels {
@@ -467,43 +520,51 @@ impl Odometry {
                 .iter()
                 .find(|(s, _, _)| *s == level.stride)
                 .expect("just computed");
-            points = src.len();
-            if points < 100 {
-                return Err(OdometryError::TooFewPoints(points));
+            fit.points = src.len();
+            if fit.points < 100 {
+                return Err(OdometryError::TooFewPoints(fit.points));
             }
-            let r = reg.run(src, weights, pose, level.max_distance, level.iterations)?;
-            iterations += r.iterations;
-            pose = r.pose;
-            matches = r.matches;
-            residual = if r.matches > 0 {
+            let r = reg.run(src, weights, fit.pose, level.max_distance, level.iterations)?;
+            *iterations += r.iterations;
+            fit.pose = r.pose;
+            fit.matches = r.matches;
+            fit.residual = if r.matches > 0 {
                 (r.squared_residuals / r.matches as f64).sqrt()
             } else {
                 f64::INFINITY
             };
         }
-        let needed = (self.cfg.min_match_fraction * points as f64).ceil() as usize;
-        if matches < needed {
+        Ok(fit)
+    }
+
+    /// The finest level's fit is accepted only with enough matches and a small residual.
+    fn check_fit(&self, fit: &LevelFit) -> Result<(), OdometryError> {
+        let needed = (self.cfg.min_match_fraction * fit.points as f64).ceil() as usize;
+        if fit.matches < needed {
             return Err(OdometryError::TooFewMatches {
-                matches,
-                points,
+                matches: fit.matches,
+                points: fit.points,
                 needed,
             });
         }
-        if residual > self.cfg.max_residual {
+        if fit.residual > self.cfg.max_residual {
             return Err(OdometryError::LargeResidual {
-                rms_mm: residual * 1e3,
+                rms_mm: fit.residual * 1e3,
                 limit_mm: self.cfg.max_residual * 1e3,
             });
         }
-        let pts = points_with_normals(cloud, self.cfg.model_stride, self.cfg.max_depth);
-        self.fuse(pts, &pose);
-        Ok(Tracked {
-            cam_to_world: pose,
-            matches,
-            residual,
-            iterations,
-        })
+        Ok(())
     }
+}
+
+/// Where the finest registration level ended.
+struct LevelFit {
+    pose: Pose,
+    matches: usize,
+    /// RMS point-to-plane residual of the matches, metres.
+    residual: f64,
+    /// Source points of the level.
+    points: usize,
 }
 
 /// One registration pass's inputs: the model's surfels and their k-d tree.

@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use burn::tensor::Device;
 use morefusion_data::frame::Frame;
-use morefusion_data::geometry::Pose;
+use morefusion_data::geometry::{OrganizedCloud as Cloud, Pose};
 use morefusion_data::models::{GRID_DIM, ModelSet};
 use morefusion_inputs::grids::{GridFrame, ObservedGrids};
 use morefusion_predict::Predictor;
@@ -18,7 +18,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::association::{Detection, associate, detections_from_labels};
+use crate::association::{Association, Detection, associate, detections_from_labels};
 use crate::cad_alignment::Hypotheses;
 use crate::fusion::MultiInstanceMap;
 use crate::refine::{Hypothesis, IccModels, Method, RefineConfig, refine_frame_with};
@@ -174,13 +174,64 @@ impl<'a> Pipeline<'a> {
         self.map.grids(id, gf, cam_to_world, &inside)
     }
 
-    /// Processes one frame with its camera pose.
+    /// Processes one frame with its camera pose: the five stages of paper Figure 2, each
+    /// timed into [`FrameReport::seconds`].
     pub fn process(&mut self, frame: &Frame, cam_to_world: &Pose) -> FrameReport {
         let mut seconds = [0.0; 5];
         let mut warnings = Vec::new();
         let cloud = frame.cloud();
+        let mut timed = |stage: usize, t: Instant| seconds[stage] = t.elapsed().as_secs_f64();
         // 1. Association.
         let t = Instant::now();
+        let (dets, assoc) = self.associate_frame(frame, &cloud, cam_to_world);
+        timed(0, t);
+        // 2. Integration.
+        let t = Instant::now();
+        self.map.integrate(&cloud, &assoc.labels, cam_to_world);
+        timed(1, t);
+        let created: Vec<u32> = assoc
+            .ids
+            .iter()
+            .zip(&assoc.created)
+            .filter_map(|(id, &c)| id.filter(|_| c))
+            .collect();
+        // 3. Single-view estimates of tracked, unspawned instances.
+        let t = Instant::now();
+        let hyps = self.estimate(
+            frame,
+            &cloud,
+            cam_to_world,
+            &dets,
+            &assoc.ids,
+            &mut warnings,
+        );
+        timed(2, t);
+        // 4. Joint refinement with the map's grids.
+        let t = Instant::now();
+        let poses = self.refine_hypotheses(frame, cam_to_world, &hyps, &mut warnings);
+        timed(3, t);
+        // 5. CAD alignment in the world frame.
+        let t = Instant::now();
+        let (spawned_now, updated) = self.align(cam_to_world, &hyps, poses);
+        timed(4, t);
+        FrameReport {
+            frame: frame.id.clone(),
+            objects: self.objects(&updated),
+            created,
+            spawned_now,
+            warnings,
+            seconds,
+        }
+    }
+
+    /// Stage 1: the frame's detections (label image -> instances of known classes; label
+    /// values that are not objects, the bin, stay background) matched with the map.
+    fn associate_frame(
+        &mut self,
+        frame: &Frame,
+        cloud: &Cloud,
+        cam_to_world: &Pose,
+    ) -> (Vec<(u16, Detection)>, Association) {
         let dets: Vec<(u16, Detection)> = detections_from_labels(&frame.label, |l| {
             frame
                 .instances
@@ -194,27 +245,27 @@ impl<'a> Pipeline<'a> {
         let assoc = associate(
             &mut self.map,
             &detections,
-            &cloud,
+            cloud,
             &frame.intrinsics,
             cam_to_world,
             |c| models.get(c).map(|m| m.pitch()),
         );
-        // Pixels of label values that are not objects (the bin) stay background.
-        seconds[0] = t.elapsed().as_secs_f64();
-        // 2. Integration.
-        let t = Instant::now();
-        self.map.integrate(&cloud, &assoc.labels, cam_to_world);
-        seconds[1] = t.elapsed().as_secs_f64();
-        let created: Vec<u32> = assoc
-            .ids
-            .iter()
-            .zip(&assoc.created)
-            .filter_map(|(id, &c)| id.filter(|_| c))
-            .collect();
-        // 3. Single-view estimates of tracked, unspawned instances.
-        let t = Instant::now();
-        let mut hyps: Vec<(u32, Hypothesis)> = Vec::new();
-        for ((label, det), id) in dets.iter().zip(&assoc.ids) {
+        (dets, assoc)
+    }
+
+    /// Stage 3: a pose hypothesis for each tracked, unspawned instance of the estimated
+    /// classes with at least `min_points` valid points, keyed by map id.
+    fn estimate(
+        &mut self,
+        frame: &Frame,
+        cloud: &Cloud,
+        cam_to_world: &Pose,
+        dets: &[(u16, Detection)],
+        ids: &[Option<u32>],
+        warnings: &mut Vec<String>,
+    ) -> Vec<(u32, Hypothesis)> {
+        let mut hyps = Vec::new();
+        for ((label, det), id) in dets.iter().zip(ids) {
             let Some(id) = *id else { continue };
             self.last_label.insert(id, *label);
             if self.map.get(id).is_some_and(|i| i.spawned.is_some())
@@ -233,27 +284,8 @@ impl<'a> Pipeline<'a> {
             let Some(k) = frame.instances.iter().position(|i| i.id == *label) else {
                 continue;
             };
-            let pose = match &self.source {
-                PoseSource::Network(p) => {
-                    let this = &*self;
-                    let grids = |gf: &GridFrame| this.map_grids(id, gf, cam_to_world);
-                    match p.predict_with_grids(frame, &cloud, k, &grids) {
-                        Ok((pose, _)) => pose,
-                        Err(e) => {
-                            warnings.push(format!("instance {id}: no estimate ({e})"));
-                            continue;
-                        }
-                    }
-                }
-                PoseSource::PerturbedTruth {
-                    translation,
-                    rotation_deg,
-                    ..
-                } => {
-                    let (tr, rd) = (*translation, *rotation_deg);
-                    let truth = frame.instances[k].cad_to_cam;
-                    crate::refine::perturb(&truth, tr, rd, &mut self.rng)
-                }
+            let Some(pose) = self.hypothesis(frame, cloud, cam_to_world, id, k, warnings) else {
+                continue;
             };
             hyps.push((
                 id,
@@ -264,9 +296,52 @@ impl<'a> Pipeline<'a> {
                 },
             ));
         }
-        seconds[2] = t.elapsed().as_secs_f64();
-        // 4. Joint refinement with the map's grids.
-        let t = Instant::now();
+        hyps
+    }
+
+    /// The pose source's estimate of instance `k` of the frame (map id `id`), or `None` with
+    /// a warning when the network gives none.
+    fn hypothesis(
+        &mut self,
+        frame: &Frame,
+        cloud: &Cloud,
+        cam_to_world: &Pose,
+        id: u32,
+        k: usize,
+        warnings: &mut Vec<String>,
+    ) -> Option<Pose> {
+        match &self.source {
+            PoseSource::Network(p) => {
+                let this = &*self;
+                let grids = |gf: &GridFrame| this.map_grids(id, gf, cam_to_world);
+                match p.predict_with_grids(frame, cloud, k, &grids) {
+                    Ok((pose, _)) => Some(pose),
+                    Err(e) => {
+                        warnings.push(format!("instance {id}: no estimate ({e})"));
+                        None
+                    }
+                }
+            }
+            PoseSource::PerturbedTruth {
+                translation,
+                rotation_deg,
+                ..
+            } => {
+                let (tr, rd) = (*translation, *rotation_deg);
+                let truth = frame.instances[k].cad_to_cam;
+                Some(crate::refine::perturb(&truth, tr, rd, &mut self.rng))
+            }
+        }
+    }
+
+    /// Stage 4: the hypotheses refined jointly (ICC with the map's grids, ICP), in their order.
+    fn refine_hypotheses(
+        &mut self,
+        frame: &Frame,
+        cam_to_world: &Pose,
+        hyps: &[(u32, Hypothesis)],
+        warnings: &mut Vec<String>,
+    ) -> Vec<Pose> {
         let plain: Vec<Hypothesis> = hyps.iter().map(|(_, h)| *h).collect();
         let ids: HashMap<u16, u32> = hyps.iter().map(|(id, h)| (h.instance_id, *id)).collect();
         let mut icc_models = std::mem::take(&mut self.icc_models);
@@ -290,9 +365,18 @@ impl<'a> Pipeline<'a> {
         };
         self.icc_models = icc_models;
         warnings.extend(w);
-        seconds[3] = t.elapsed().as_secs_f64();
-        // 5. CAD alignment in the world frame.
-        let t = Instant::now();
+        poses
+    }
+
+    /// Stage 5, CAD alignment (paper §3.4): each refined pose into the world and its
+    /// instance's hypotheses; an instance whose hypotheses agree is spawned. Returns the map
+    /// ids spawned now and those updated.
+    fn align(
+        &mut self,
+        cam_to_world: &Pose,
+        hyps: &[(u32, Hypothesis)],
+        poses: Vec<Pose>,
+    ) -> (Vec<u32>, Vec<u32>) {
         let mut spawned_now = Vec::new();
         let mut updated = Vec::new();
         for ((id, h), pose) in hyps.iter().zip(poses) {
@@ -315,9 +399,13 @@ impl<'a> Pipeline<'a> {
                 spawned_now.push(*id);
             }
         }
-        seconds[4] = t.elapsed().as_secs_f64();
-        let objects = self
-            .map
+        (spawned_now, updated)
+    }
+
+    /// Every instance of the map that has a pose: its spawned model's, else its latest
+    /// hypothesis.
+    fn objects(&self, updated: &[u32]) -> Vec<ObjectState> {
+        self.map
             .instances
             .iter()
             .filter_map(|inst| {
@@ -333,14 +421,6 @@ impl<'a> Pipeline<'a> {
                     updated: updated.contains(&inst.id),
                 })
             })
-            .collect();
-        FrameReport {
-            frame: frame.id.clone(),
-            objects,
-            created,
-            spawned_now,
-            warnings,
-            seconds,
-        }
+            .collect()
     }
 }

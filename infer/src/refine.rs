@@ -2,7 +2,6 @@
 //! objects, ICP per object on its observed depth points, or ICC then ICP.
 
 use std::collections::HashMap;
-use std::str::FromStr;
 
 use burn::tensor::Device;
 use morefusion_data::frame::Frame;
@@ -11,52 +10,22 @@ use morefusion_data::models::ModelSet;
 use morefusion_inputs::grids::{GridFrame, ObservedGrids, observed_grids};
 use morefusion_inputs::sample::median;
 use nalgebra::Point3;
-use serde::{Deserialize, Serialize};
 
 use crate::icc::{IccConfig, IccModel, IccObject, icc};
 use crate::icp::{IcpConfig, icp};
 
-/// A refinement method (paper Figure 9).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Method {
-    /// The hypotheses as they are.
-    None,
-    /// ICP of each object alone.
-    Icp,
-    /// ICC: all objects jointly (paper §3.3).
-    Icc,
-    /// ICC, then ICP.
-    IccIcp,
-}
-
-impl Method {
-    /// Every method, in the order of the comparison tables.
-    pub const ALL: [Method; 4] = [Method::None, Method::Icp, Method::Icc, Method::IccIcp];
-
-    /// The method's name, as `--refine` takes it.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Self::None => "none",
-            Self::Icp => "icp",
-            Self::Icc => "icc",
-            Self::IccIcp => "icc+icp",
-        }
-    }
-}
-
-/// A refinement method name that is none of [`Method::ALL`]'s.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("method `{0}`: expected none, icp, icc or icc+icp")]
-pub struct UnknownMethod(pub String);
-
-impl FromStr for Method {
-    type Err = UnknownMethod;
-    fn from_str(s: &str) -> Result<Self, UnknownMethod> {
-        Method::ALL
-            .into_iter()
-            .find(|m| m.name() == s)
-            .ok_or_else(|| UnknownMethod(s.to_string()))
+morefusion_choice::choice! {
+    /// A refinement method (paper Figure 9; `--refine`, `--method`); [`Method::ALL`] is the
+    /// order of the comparison tables.
+    pub enum Method ("method") {
+        /// The poses as given.
+        None = "none",
+        /// Point-to-point then point-to-plane ICP of each object alone.
+        Icp = "icp",
+        /// Iterative collision checking: all objects jointly (paper §3.3).
+        Icc = "icc",
+        /// ICC, then ICP.
+        IccIcp = "icc+icp",
     }
 }
 

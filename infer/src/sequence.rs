@@ -20,16 +20,17 @@ use serde_json::json;
 use crate::odometry::{Odometry, OdometryConfig, OdometryError, TrajectoryErrors};
 use crate::pipeline::{FrameReport, Pipeline, STAGES};
 
-/// Where the camera poses come from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum CameraPoses {
-    /// The frames' camera poses (the robot-arm case).
-    Dataset,
-    /// Track the camera by RGB-D odometry; the dataset's poses, where present, only anchor the
-    /// first frame and measure the drift.
-    Odometry,
-    /// The dataset's when the first frame has one, else odometry.
-    Auto,
+morefusion_choice::choice! {
+    /// Where the camera poses come from (`run --poses`).
+    pub enum CameraPoses ("camera poses") {
+        /// The frames' camera poses (the robot-arm case).
+        Dataset = "dataset",
+        /// Track the camera by RGB-D odometry; the dataset's poses, where present, only anchor
+        /// the first frame and measure the drift.
+        Odometry = "odometry",
+        /// The dataset's when the first frame has one, else odometry.
+        Auto = "auto",
+    }
 }
 
 /// A frame the runner processed.

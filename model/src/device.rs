@@ -8,42 +8,20 @@
 use crate::error::ModelError;
 use burn::tensor::Device;
 
-/// Which backend to run on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum DeviceChoice {
-    /// burn-flex, the pure-Rust CPU backend.
-    Cpu,
-    /// burn-wgpu (needs the `wgpu` cargo feature): Vulkan, Metal or DX12 GPUs, or Mesa's
-    /// software Vulkan (lavapipe).
-    Wgpu,
-    /// burn-cuda (needs the `cuda` cargo feature): NVIDIA GPUs through the CUDA driver.
-    Cuda,
-}
-
-impl std::str::FromStr for DeviceChoice {
-    type Err = ModelError;
-    fn from_str(s: &str) -> Result<Self, ModelError> {
-        match s {
-            "cpu" | "flex" => Ok(Self::Cpu),
-            "wgpu" | "gpu" => Ok(Self::Wgpu),
-            "cuda" => Ok(Self::Cuda),
-            _ => Err(ModelError::UnknownDevice {
-                given: s.to_string(),
-            }),
-        }
+morefusion_choice::choice! {
+    /// Which backend to run on (`--device`).
+    pub enum DeviceChoice ("device") {
+        /// burn-flex, the pure-Rust CPU backend.
+        Cpu = "cpu" | "flex",
+        /// burn-wgpu (needs the `wgpu` cargo feature): Vulkan, Metal or DX12 GPUs, or Mesa's
+        /// software Vulkan (lavapipe).
+        Wgpu = "wgpu" | "gpu",
+        /// burn-cuda (needs the `cuda` cargo feature): NVIDIA GPUs through the CUDA driver.
+        Cuda = "cuda",
     }
 }
 
 impl DeviceChoice {
-    /// The `--device` spelling.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Cpu => "cpu",
-            Self::Wgpu => "wgpu",
-            Self::Cuda => "cuda",
-        }
-    }
-
     /// Whether this build has the backend (its cargo feature is on; the CPU always).
     pub const fn is_built(self) -> bool {
         match self {
@@ -205,11 +183,10 @@ mod tests {
         for c in [DeviceChoice::Cpu, DeviceChoice::Wgpu, DeviceChoice::Cuda] {
             assert_eq!(c.name().parse::<DeviceChoice>().unwrap(), c);
         }
+        assert_eq!("flex".parse::<DeviceChoice>().unwrap(), DeviceChoice::Cpu);
+        assert_eq!("gpu".parse::<DeviceChoice>().unwrap(), DeviceChoice::Wgpu);
         let e = "tpu".parse::<DeviceChoice>().unwrap_err();
-        assert!(
-            matches!(&e, ModelError::UnknownDevice { given } if given == "tpu"),
-            "{e:?}"
-        );
+        assert_eq!(e.given, "tpu");
         let e = e.to_string();
         assert!(e.contains("cpu, wgpu or cuda"), "{e}");
     }

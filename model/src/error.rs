@@ -10,12 +10,6 @@ use std::path::PathBuf;
 /// An error of `morefusion-model`.
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
-    /// A `--device` spelling that is none of the backends.
-    #[error("device `{given}`: expected cpu, wgpu or cuda")]
-    UnknownDevice {
-        /// What was given.
-        given: String,
-    },
     /// The backend is not compiled into this build.
     #[error("{}", not_built(device))]
     NotBuilt {

@@ -1,7 +1,7 @@
 //! `morefusion bench-network`: forward and training-step timings of a network preset on a
 //! synthetic batch, with peak memory.
 
-use super::choices::{DeviceArg, PresetArg};
+use super::choices::{DeviceChoice, PresetArg};
 use std::time::Instant;
 
 use burn::module::Module;
@@ -36,8 +36,8 @@ pub struct Args {
     #[arg(long, default_value_t = 3)]
     iters: usize,
     /// cpu (flex), wgpu or cuda.
-    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
-    device: DeviceArg,
+    #[arg(long, value_enum, default_value_t = DeviceChoice::Cpu)]
+    device: DeviceChoice,
     /// Skip the training step.
     #[arg(long)]
     forward_only: bool,

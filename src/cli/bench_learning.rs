@@ -3,7 +3,7 @@
 //! AUC reached (and when), with the seconds per step. Deterministic for a config, dataset and
 //! seed, so a change that slows learning shows as a lower AUC at the same N.
 
-use super::choices::DeviceArg;
+use super::choices::DeviceChoice;
 use std::path::PathBuf;
 
 use anyhow::anyhow;
@@ -34,8 +34,8 @@ pub struct Args {
     #[arg(long)]
     out: Option<PathBuf>,
     /// cpu (burn-flex), wgpu or cuda.
-    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
-    device: DeviceArg,
+    #[arg(long, value_enum, default_value_t = DeviceChoice::Cpu)]
+    device: DeviceChoice,
     /// Write the result as JSON here too.
     #[arg(long)]
     json: Option<PathBuf>,

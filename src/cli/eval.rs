@@ -1,6 +1,6 @@
 //! `morefusion eval`: ADD / ADD-S / ADD(-S) AUC of a checkpoint or exported model on a split.
 
-use super::choices::{DeviceArg, FormatArg, MethodArg, OccupancyArg};
+use super::choices::{DatasetFormat, DeviceChoice, OccupancyArg};
 use super::translation_args::TranslationArgs;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -23,7 +23,7 @@ pub struct Args {
     dataset: Option<PathBuf>,
     /// cluttered_ycb, ycb_video or bop (default: detected from the folder, else as in training).
     #[arg(long, value_enum)]
-    format: Option<FormatArg>,
+    format: Option<DatasetFormat>,
     /// Split (train / val / all, a YCB-Video image set such as keyframe, or a BOP split folder
     /// such as test).
     #[arg(long, default_value = "val")]
@@ -35,8 +35,8 @@ pub struct Args {
     translation: TranslationArgs,
     /// Refine each frame's poses jointly before scoring them: none, icp, icc or icc+icp (the
     /// whole table then describes the refined poses).
-    #[arg(long, value_enum, default_value_t = MethodArg::None)]
-    refine: MethodArg,
+    #[arg(long, value_enum, default_value_t = Method::None)]
+    refine: Method,
     /// Models folder ("procedural" for the embedded objects; default: as in training).
     #[arg(long)]
     models: Option<PathBuf>,
@@ -55,8 +55,8 @@ pub struct Args {
     #[arg(long)]
     out: Option<PathBuf>,
     /// cpu (burn-flex), wgpu or cuda.
-    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
-    device: DeviceArg,
+    #[arg(long, value_enum, default_value_t = DeviceChoice::Cpu)]
+    device: DeviceChoice,
 }
 
 /// `eval`'s folder without `--out`: beside the checkpoint, named by everything that selects
@@ -84,7 +84,7 @@ fn default_out(a: &Args, dataset: &std::path::Path) -> PathBuf {
         a.occupancy.name().replace('+', "_"),
         a.translation.suffix("-")
     );
-    let method = Method::from(a.refine);
+    let method = a.refine;
     if method != Method::None {
         folder += &format!("-{}", method.name().replace('+', "_"));
     }
@@ -147,7 +147,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             frames
         );
     }
-    let method = Method::from(a.refine);
+    let method = a.refine;
     if method != Method::None {
         let changed = refine_results(&mut results, &list, &models, method, &device)?;
         println!(

@@ -1,6 +1,5 @@
 //! `morefusion inspect`: a contact sheet of a scene of a generated, YCB-Video or BOP dataset.
 
-use super::choices::FormatArg;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow};
@@ -17,7 +16,7 @@ pub struct Args {
     dir: PathBuf,
     /// cluttered_ycb, ycb_video or bop (default: detected from the folder).
     #[arg(long, value_enum)]
-    format: Option<FormatArg>,
+    format: Option<DatasetFormat>,
     /// YCB-Video image set or BOP split folder (required for those layouts).
     #[arg(long)]
     split: Option<String>,

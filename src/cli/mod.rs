@@ -76,13 +76,13 @@ pub enum Command {
 /// The layout of `dataset`: `--format` when given, else what the folder is (see
 /// `DatasetFormat::detect`), else `fallback` (the training config's), else generated.
 fn dataset_format(
-    arg: Option<choices::FormatArg>,
+    arg: Option<choices::DatasetFormat>,
     dataset: &std::path::Path,
     fallback: Option<morefusion_train::config::DatasetFormat>,
 ) -> anyhow::Result<morefusion_train::config::DatasetFormat> {
     use morefusion_train::config::DatasetFormat;
     match arg {
-        Some(f) => Ok(f.into()),
+        Some(f) => Ok(f),
         None => Ok(DatasetFormat::detect(dataset)
             .or(fallback)
             .unwrap_or(DatasetFormat::ClutteredYcb)),
@@ -90,17 +90,13 @@ fn dataset_format(
 }
 
 /// The Burn device of a `--device` option, checked to run.
-fn device(d: choices::DeviceArg) -> anyhow::Result<burn::tensor::Device> {
-    morefusion_model::device::DeviceChoice::from(d)
-        .device()
-        .map_err(anyhow::Error::msg)
+fn device(d: choices::DeviceChoice) -> anyhow::Result<burn::tensor::Device> {
+    d.device().map_err(anyhow::Error::msg)
 }
 
 /// The Burn devices of `--device cpu|wgpu --devices N`.
-fn devices(d: choices::DeviceArg, count: usize) -> anyhow::Result<Vec<burn::tensor::Device>> {
-    morefusion_model::device::DeviceChoice::from(d)
-        .devices(count)
-        .map_err(anyhow::Error::msg)
+fn devices(d: choices::DeviceChoice, count: usize) -> anyhow::Result<Vec<burn::tensor::Device>> {
+    d.devices(count).map_err(anyhow::Error::msg)
 }
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {

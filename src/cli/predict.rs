@@ -3,12 +3,13 @@
 //! as `poses.json`, an overlay PNG with each model drawn on the image, and a 3D scene
 //! (`scene.glb`: the coloured point cloud, the models at their poses, the camera).
 
-use super::choices::{DeviceArg, MethodArg, OccupancyArg};
+use super::choices::{DeviceChoice, OccupancyArg};
 use super::predict_frame::FrameArgs;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{Context, anyhow};
+use burn::tensor::Device;
 use morefusion_data::frame::Frame;
 use morefusion_data::geometry::{Pose, pose_to_rows, quat_to_wxyz};
 use morefusion_data::metrics::PoseErrors;
@@ -20,7 +21,7 @@ use morefusion_viz::scene3d::{
     Scene3d, SceneCamera, SceneFrame, SceneObject, frame_points, write_glb,
 };
 use morefusion_viz::visualize::{label_color, pose_overlay};
-use serde_json::json;
+use serde_json::{Value, json};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -37,14 +38,14 @@ pub struct Args {
     occupancy: OccupancyArg,
     /// Refine the network's poses jointly: none, icp, icc (collision checks, paper §3.3) or
     /// icc+icp.
-    #[arg(long, value_enum, default_value_t = MethodArg::None)]
-    refine: MethodArg,
+    #[arg(long, value_enum, default_value_t = Method::None)]
+    refine: Method,
     /// Output folder for poses.json, overlay.png and scene.glb.
     #[arg(long, default_value = "predict-out")]
     out: PathBuf,
     /// cpu (burn-flex), wgpu or cuda.
-    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
-    device: DeviceArg,
+    #[arg(long, value_enum, default_value_t = DeviceChoice::Cpu)]
+    device: DeviceChoice,
 }
 
 /// One object's estimate (and refinement).
@@ -160,9 +161,48 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let t = std::time::Instant::now();
     let outcomes = predictor.predict_frame(&frame);
     let secs = t.elapsed().as_secs_f64();
+    let (mut estimates, skipped) = estimates_of(&outcomes, &models);
+    let method = a.refine;
+    let refine_secs = refine_estimates(&frame, &models, &mut estimates, method, &device);
+    let poses = print_poses(&frame, &models, &estimates, method, has_truth);
+    std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
+    let doc = json!({
+        "model": a.model.display().to_string(),
+        "frame": source,
+        "refine": method.name(),
+        "seconds": secs,
+        "refine_seconds": refine_secs,
+        "poses": poses,
+        "skipped": skipped,
+    });
+    let json_path = a.out.join("poses.json");
+    morefusion_data::atomic::write_atomic(
+        &json_path,
+        serde_json::to_string_pretty(&doc)?.as_bytes(),
+    )
+    .map_err(|e| anyhow!(e))?;
+    let (png, glb) = write_pictures(&a.out, &frame, &models, &estimates)?;
+    println!(
+        "{} poses, {} skipped, {secs:.2} s{}; wrote {}, {} and {}",
+        estimates.len(),
+        skipped.len(),
+        if method == Method::None {
+            String::new()
+        } else {
+            format!(" + {refine_secs:.2} s {}", method.name())
+        },
+        json_path.display(),
+        png.display(),
+        glb.display()
+    );
+    Ok(())
+}
+
+/// The network's estimates, and the skipped instances (printed) as JSON rows.
+fn estimates_of(outcomes: &[Outcome], models: &ModelSet) -> (Vec<Estimate>, Vec<Value>) {
     let mut estimates = Vec::new();
     let mut skipped = Vec::new();
-    for o in &outcomes {
+    for o in outcomes {
         match o {
             Outcome::Predicted(p) => estimates.push(Estimate {
                 instance_id: p.instance_id,
@@ -184,37 +224,59 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             }
         }
     }
-    let method = Method::from(a.refine);
-    let mut refine_secs = 0.0;
-    if method != Method::None && !estimates.is_empty() {
-        let hyps: Vec<Hypothesis> = estimates
-            .iter()
-            .map(|e| Hypothesis {
-                instance_id: e.instance_id,
-                class_id: e.class_id,
-                pose: e.pose,
-            })
-            .collect();
-        let t = std::time::Instant::now();
-        let (poses, warnings) = refine_frame(
-            &frame,
-            &hyps,
-            &models,
-            &mut IccModels::default(),
-            method,
-            &RefineConfig::default(),
-            &device.clone().autodiff(),
-        );
-        refine_secs = t.elapsed().as_secs_f64();
-        for w in warnings {
-            println!("refinement: {w}");
-        }
-        for (e, p) in estimates.iter_mut().zip(poses) {
-            e.refined = Some(p);
-        }
+    (estimates, skipped)
+}
+
+/// Refines the estimates jointly with `method` (their `refined` poses; warnings printed).
+/// Returns the seconds it took (0 for `none`).
+fn refine_estimates(
+    frame: &Frame,
+    models: &ModelSet,
+    estimates: &mut [Estimate],
+    method: Method,
+    device: &Device,
+) -> f64 {
+    if method == Method::None || estimates.is_empty() {
+        return 0.0;
     }
+    let hyps: Vec<Hypothesis> = estimates
+        .iter()
+        .map(|e| Hypothesis {
+            instance_id: e.instance_id,
+            class_id: e.class_id,
+            pose: e.pose,
+        })
+        .collect();
+    let t = std::time::Instant::now();
+    let (poses, warnings) = refine_frame(
+        frame,
+        &hyps,
+        models,
+        &mut IccModels::default(),
+        method,
+        &RefineConfig::default(),
+        &device.clone().autodiff(),
+    );
+    let refine_secs = t.elapsed().as_secs_f64();
+    for w in warnings {
+        println!("refinement: {w}");
+    }
+    for (e, p) in estimates.iter_mut().zip(poses) {
+        e.refined = Some(p);
+    }
+    refine_secs
+}
+
+/// One printed line per object (and its refined pose), and its `poses.json` row.
+fn print_poses(
+    frame: &Frame,
+    models: &ModelSet,
+    estimates: &[Estimate],
+    method: Method,
+    has_truth: bool,
+) -> Vec<Value> {
     let mut poses = Vec::new();
-    for e in &estimates {
+    for e in estimates {
         println!(
             "instance {:>3} {:<24} confidence {:.3}  {}",
             e.instance_id,
@@ -228,59 +290,40 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             "class": e.name,
             "confidence": e.confidence,
         });
-        let est = pose_json(&frame, &models, e, &e.pose, has_truth);
+        let est = pose_json(frame, models, e, &e.pose, has_truth);
         for (k, v) in est.as_object().into_iter().flatten() {
             entry[k] = v.clone();
         }
         if let Some(r) = &e.refined {
             println!("    refined ({}){:<22}{}", method.name(), "", pose_line(r));
-            entry["refined"] = pose_json(&frame, &models, e, r, has_truth);
+            entry["refined"] = pose_json(frame, models, e, r, has_truth);
         }
         poses.push(entry);
     }
-    std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
-    let doc = json!({
-        "model": a.model.display().to_string(),
-        "frame": source,
-        "refine": method.name(),
-        "seconds": secs,
-        "refine_seconds": refine_secs,
-        "poses": poses,
-        "skipped": skipped,
-    });
-    let json_path = a.out.join("poses.json");
-    morefusion_data::atomic::write_atomic(
-        &json_path,
-        serde_json::to_string_pretty(&doc)?.as_bytes(),
-    )
-    .map_err(|e| anyhow!(e))?;
-    // The overlay shows the final poses: refined where refined.
+    poses
+}
+
+/// The overlay of the final poses (refined where refined) and the 3D scene, into `out`.
+/// Returns their paths.
+fn write_pictures(
+    out: &Path,
+    frame: &Frame,
+    models: &ModelSet,
+    estimates: &[Estimate],
+) -> anyhow::Result<(PathBuf, PathBuf)> {
     let mut drawn = Vec::new();
     let mut colors = Vec::new();
-    for e in &estimates {
+    for e in estimates {
         if let Some(m) = models.get(e.class_id) {
             drawn.push((&m.mesh, e.refined.unwrap_or(e.pose)));
             colors.push(label_color(e.instance_id));
         }
     }
     let overlay = pose_overlay(&frame.intrinsics, &frame.rgb, &drawn, &colors);
-    let png = a.out.join("overlay.png");
+    let png = out.join("overlay.png");
     overlay.save_png(&png).map_err(|e| anyhow!(e))?;
-    let glb = a.out.join("scene.glb");
-    morefusion_data::atomic::write_atomic(&glb, &scene_glb(&frame, &models, &estimates))
+    let glb = out.join("scene.glb");
+    morefusion_data::atomic::write_atomic(&glb, &scene_glb(frame, models, estimates))
         .map_err(|e| anyhow!(e))?;
-    println!(
-        "{} poses, {} skipped, {secs:.2} s{}; wrote {}, {} and {}",
-        estimates.len(),
-        skipped.len(),
-        if method == Method::None {
-            String::new()
-        } else {
-            format!(" + {refine_secs:.2} s {}", method.name())
-        },
-        json_path.display(),
-        png.display(),
-        glb.display()
-    );
-    Ok(())
+    Ok((png, glb))
 }

@@ -1,7 +1,7 @@
 //! The frame `morefusion predict` runs on: four loose files (colour, depth, labels, camera) or
 //! a frame of a dataset, with the camera given as a generated `meta.json` or `fx,fy,cx,cy`.
 
-use super::choices::FormatArg;
+use super::choices::DatasetFormat;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow};
@@ -35,7 +35,7 @@ pub struct FrameArgs {
     dataset: Option<PathBuf>,
     /// With --dataset: cluttered_ycb, ycb_video or bop (default: detected from the folder).
     #[arg(long, value_enum, requires = "dataset")]
-    format: Option<FormatArg>,
+    format: Option<DatasetFormat>,
     /// With --dataset: the split holding the frame (generated: all; YCB-Video: an image set;
     /// BOP: a split folder such as test).
     #[arg(long, default_value = "all", requires = "dataset")]

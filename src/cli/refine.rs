@@ -1,7 +1,7 @@
 //! `morefusion refine`: refine the poses of a poses file (eval's `results.json` or a BOP results
 //! CSV) with none / ICP / ICC / ICC+ICP ([`morefusion_infer::refine_poses`]).
 
-use super::choices::{DeviceArg, FormatArg, MethodArg};
+use super::choices::{DatasetFormat, DeviceChoice};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -21,7 +21,7 @@ pub struct RefineArgs {
     dataset: PathBuf,
     /// cluttered_ycb, ycb_video or bop (default: detected from the folder).
     #[arg(long, value_enum)]
-    format: Option<FormatArg>,
+    format: Option<DatasetFormat>,
     /// Split of the dataset the poses' frames are in (generated data: all; YCB-Video: an image
     /// set; BOP: a split folder such as test).
     #[arg(long, default_value = "all")]
@@ -33,8 +33,8 @@ pub struct RefineArgs {
     #[arg(long)]
     poses: PathBuf,
     /// none, icp, icc or icc+icp.
-    #[arg(long, value_enum, default_value_t = MethodArg::IccIcp)]
-    method: MethodArg,
+    #[arg(long, value_enum, default_value_t = Method::IccIcp)]
+    method: Method,
     /// Models folder (default: the embedded procedural objects).
     #[arg(long)]
     models: Option<PathBuf>,
@@ -43,8 +43,8 @@ pub struct RefineArgs {
     #[arg(long)]
     out: PathBuf,
     /// cpu (flex), wgpu or cuda: ICC runs there.
-    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
-    device: DeviceArg,
+    #[arg(long, value_enum, default_value_t = DeviceChoice::Cpu)]
+    device: DeviceChoice,
 }
 
 /// The models of `--models`: a folder, or the embedded procedural set (`procedural` or none).
@@ -56,7 +56,7 @@ pub(super) fn models_from(path: Option<&std::path::Path>) -> anyhow::Result<Mode
 }
 
 pub fn run_refine(a: RefineArgs) -> anyhow::Result<()> {
-    let method = Method::from(a.method);
+    let method = a.method;
     let models = models_from(a.models.as_deref())?;
     let format = super::dataset_format(a.format, &a.dataset, None)?;
     let list = open_split(format, &a.dataset, &a.split).map_err(|e| anyhow!(e))?;

@@ -1,7 +1,7 @@
 //! `morefusion refine-eval`: the comparison of paper Figure 9, ADD(-S) AUC of none / ICP / ICC /
 //! ICC+ICP by visibility ([`morefusion_infer::refine_eval`]).
 
-use super::choices::{DeviceArg, FormatArg};
+use super::choices::{DatasetFormat, DeviceChoice};
 use super::translation_args::{TranslationArgs, single_view_predictor};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -24,7 +24,7 @@ pub struct RefineEvalArgs {
     dataset: PathBuf,
     /// cluttered_ycb, ycb_video or bop (default: detected from the folder).
     #[arg(long, value_enum)]
-    format: Option<FormatArg>,
+    format: Option<DatasetFormat>,
     /// Split: train / val / all, a YCB-Video image set, or a BOP split folder.
     #[arg(long, default_value = "val")]
     split: String,
@@ -57,8 +57,8 @@ pub struct RefineEvalArgs {
     #[command(flatten)]
     translation: TranslationArgs,
     /// cpu (flex), wgpu or cuda: the network and ICC run there.
-    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
-    device: DeviceArg,
+    #[arg(long, value_enum, default_value_t = DeviceChoice::Cpu)]
+    device: DeviceChoice,
 }
 
 pub fn run_refine_eval(a: RefineEvalArgs) -> anyhow::Result<()> {

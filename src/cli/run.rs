@@ -2,7 +2,7 @@
 //! BOP dataset): fused map, per-frame poses, spawned CAD models, a reconstruction PLY, overlays
 //! and timings.
 
-use super::choices::{DeviceArg, MethodArg, PoseMode};
+use super::choices::{CameraPoses, DeviceChoice};
 use super::run_outputs::{write_frame, write_summary};
 use super::translation_args::{TranslationArgs, single_view_predictor};
 use std::path::PathBuf;
@@ -35,8 +35,8 @@ pub struct Args {
     #[arg(long, default_value_t = 10.0)]
     simulate_rotation: f64,
     /// The refinement of the hypotheses: none, icp, icc or icc+icp.
-    #[arg(long, value_enum, default_value_t = MethodArg::IccIcp)]
-    refine: MethodArg,
+    #[arg(long, value_enum, default_value_t = Method::IccIcp)]
+    refine: Method,
     /// Models folder ("procedural"; default: the model's, else the dataset's (BOP:
     /// `<root>/models`), else procedural).
     #[arg(long)]
@@ -48,23 +48,23 @@ pub struct Args {
     /// Camera poses: "dataset" (the frames' T_cam2world, the robot-arm case), "odometry"
     /// (RGB-D odometry from the depth; the dataset's poses, when present, only anchor the first
     /// frame and measure the drift), or "auto" (the dataset's when the first frame has one).
-    #[arg(long, value_enum, default_value_t = PoseMode::Auto)]
-    poses: PoseMode,
+    #[arg(long, value_enum, default_value_t = CameraPoses::Auto)]
+    poses: CameraPoses,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     // With a network: the translation of its fitted poses (as `eval --translation`).
     #[command(flatten)]
     translation: TranslationArgs,
     /// cpu (flex), wgpu or cuda: the network and ICC run there.
-    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
-    device: DeviceArg,
+    #[arg(long, value_enum, default_value_t = DeviceChoice::Cpu)]
+    device: DeviceChoice,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let translation = a.translation.source()?;
     super::non_negative("--simulate-translation", a.simulate_translation)?;
     super::non_negative("--simulate-rotation", a.simulate_rotation)?;
-    let method = Method::from(a.refine);
+    let method = a.refine;
     let seq = a
         .sequence
         .canonicalize()
@@ -104,7 +104,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         ..PipelineConfig::default()
     };
     let pipe = Pipeline::new(&models, source, cfg).with_device(&device);
-    let mut runner = SequenceRun::new(pipe, &models, a.poses.into());
+    let mut runner = SequenceRun::new(pipe, &models, a.poses);
     std::fs::create_dir_all(a.out.join("overlays")).with_context(|| a.out.display().to_string())?;
     let poses_path = a.out.join("poses.jsonl");
     let mut poses_file =

@@ -1,6 +1,6 @@
 //! `morefusion train`: trains MoreFusion or DenseFusion* as an experiment config says.
 
-use super::choices::{DeviceArg, FormatArg};
+use super::choices::{DatasetFormat, DeviceChoice};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -25,15 +25,15 @@ pub struct Args {
     #[arg(long, requires = "resume")]
     allow_changed_settings: bool,
     /// cpu (burn-flex), wgpu or cuda.
-    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
-    device: DeviceArg,
+    #[arg(long, value_enum, default_value_t = DeviceChoice::Cpu)]
+    device: DeviceChoice,
     /// Override the config's dataset folder.
     #[arg(long)]
     dataset: Option<PathBuf>,
     /// Override the config's dataset format: cluttered_ycb, ycb_video or bop (default: the
     /// config's, or detected from the folder given by --dataset).
     #[arg(long, value_enum)]
-    format: Option<FormatArg>,
+    format: Option<DatasetFormat>,
     /// Override the config's training split (YCB-Video: an image set; BOP: a split folder).
     #[arg(long)]
     train_split: Option<String>,
@@ -75,7 +75,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         cfg.data.dataset = d;
     }
     if let Some(f) = a.format {
-        cfg.data.format = f.into();
+        cfg.data.format = f;
     }
     if let Some(s) = a.train_split {
         cfg.data.train_split = s;

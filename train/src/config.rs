@@ -11,28 +11,16 @@ use serde::{Deserialize, Serialize};
 use crate::error::ConfigError;
 use crate::lr_schedule::{LrDecay, LrSchedule};
 
-/// Where training and validation data come from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum DatasetFormat {
-    /// A dataset written by `morefusion generate`.
-    ClutteredYcb,
-    /// A YCB-Video root (`data/`, `image_sets/`); splits are image-set names.
-    YcbVideo,
-    /// A BOP dataset root (`<split>/<scene>/scene_gt.json`, ...); splits are its split folders
-    /// (`test`, `train_real`, ...).
-    Bop,
-}
-
-impl std::str::FromStr for DatasetFormat {
-    type Err = ConfigError;
-    fn from_str(s: &str) -> Result<Self, ConfigError> {
-        match s {
-            "cluttered_ycb" => Ok(Self::ClutteredYcb),
-            "ycb_video" => Ok(Self::YcbVideo),
-            "bop" => Ok(Self::Bop),
-            _ => Err(ConfigError::UnknownFormat(s.to_string())),
-        }
+morefusion_choice::choice! {
+    /// Where training and validation data come from (`[data] format`, `--format`).
+    pub enum DatasetFormat ("dataset format") {
+        /// A dataset written by `morefusion generate`.
+        ClutteredYcb = "cluttered_ycb",
+        /// A YCB-Video root (`data/`, `image_sets/`); splits are image-set names.
+        YcbVideo = "ycb_video",
+        /// A BOP dataset root (`<split>/<scene>/scene_gt.json`, ...); splits are its split
+        /// folders (`test`, `train_real`, ...).
+        Bop = "bop",
     }
 }
 
@@ -474,8 +462,24 @@ impl TrainConfig {
 
     /// Checks values a type cannot express.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let d = &self.data;
+        self.check_paths()?;
+        self.check_sizes()?;
+        self.check_schedule()?;
+        self.check_sources()?;
         let t = &self.train;
+        if t.checkpoint_every == 0 {
+            return Err(ConfigError::value(
+                "[train] checkpoint_every must be positive",
+            ));
+        }
+        morefusion_inputs::grids::OccupancyCase::from_eval_name(&t.val_occupancy)
+            .map_err(|e| ConfigError::value(format!("[train] val_occupancy: {e}")))?;
+        Ok(())
+    }
+
+    /// Every path is UTF-8.
+    fn check_paths(&self) -> Result<(), ConfigError> {
+        let (d, t) = (&self.data, &self.train);
         // Every path is stored in the run's config.toml and the checkpoints' headers, which
         // are UTF-8 text.
         let paths = [
@@ -500,6 +504,12 @@ impl TrainConfig {
                 )));
             }
         }
+        Ok(())
+    }
+
+    /// Crop, point counts and batch within their bounds.
+    fn check_sizes(&self) -> Result<(), ConfigError> {
+        let (d, t) = (&self.data, &self.train);
         if d.crop < 16 || d.crop > 1024 {
             return Err(ConfigError::value(format!(
                 "[data] crop = {}: expected 16..=1024 pixels",
@@ -519,6 +529,12 @@ impl TrainConfig {
                 t.batch
             )));
         }
+        Ok(())
+    }
+
+    /// Learning rate, run length, validation interval, warm-up, rate schedule and freezing.
+    fn check_schedule(&self) -> Result<(), ConfigError> {
+        let t = &self.train;
         if !(t.lr > 0.0 && t.lr.is_finite()) {
             return Err(ConfigError::value(format!(
                 "[train] lr = {}: expected a positive number",
@@ -565,6 +581,12 @@ impl TrainConfig {
             .collect();
             return Err(ConfigError::FreezeWithoutWeights { keys });
         }
+        Ok(())
+    }
+
+    /// The data's fractions, augmentation and extra sources.
+    fn check_sources(&self) -> Result<(), ConfigError> {
+        let d = &self.data;
         check_fraction("[data]", "min_in_box", d.min_in_box)?;
         if let Some(a) = &d.augmentation {
             check_augmentation(a)?;
@@ -589,13 +611,6 @@ impl TrainConfig {
                 )));
             }
         }
-        if t.checkpoint_every == 0 {
-            return Err(ConfigError::value(
-                "[train] checkpoint_every must be positive",
-            ));
-        }
-        morefusion_inputs::grids::OccupancyCase::from_eval_name(&t.val_occupancy)
-            .map_err(|e| ConfigError::value(format!("[train] val_occupancy: {e}")))?;
         Ok(())
     }
 

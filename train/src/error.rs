@@ -56,9 +56,6 @@ pub enum ConfigError {
     /// Keys of the network table that no field reads, as dotted paths.
     #[error("unknown key(s): {}", .0.join(", "))]
     UnknownKeys(Vec<String>),
-    /// A dataset format name that is none of the formats.
-    #[error("dataset format `{0}`: expected cluttered_ycb, ycb_video or bop")]
-    UnknownFormat(String),
     /// A value outside what it may be; the message names the key, the value and the range.
     #[error("{0}")]
     Value(String),

@@ -512,43 +512,24 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
     cfg.validate()?;
     let data = RunData::open(cfg)?;
     let sched = data.sched;
-
-    // Run folder and devices.
     let latest = opts.out.join(LATEST);
     let log_path = opts.out.join(METRICS);
-    check_run_folder(&opts.out, opts.resume)?;
-    std::fs::create_dir_all(&opts.out).map_err(RunError::io(&opts.out))?;
-    remove_stale_temporaries(&opts.out);
-    let device = opts.devices.first().cloned().ok_or(TrainError::NoDevice)?;
-    if opts.devices.len() > cfg.train.batch {
-        return Err(TrainError::TooManyDevices {
-            devices: opts.devices.len(),
-            batch: cfg.train.batch,
-        });
-    }
-    let ad = device.clone().autodiff();
+    let device = prepare_run_folder(cfg, opts)?;
     let train_devices: Vec<Device> = opts.devices.iter().map(|d| d.clone().autodiff()).collect();
     let StartState {
         mut net,
         mut optim,
         iteration: start,
         mut best,
-    } = start_state(cfg, opts, &ad, &latest, &log_path, &data.identity)?;
+    } = start_state(
+        cfg,
+        opts,
+        &device.clone().autodiff(),
+        &latest,
+        &log_path,
+        &data.identity,
+    )?;
     crate::checkpoint::write_atomic(&opts.out.join(CONFIG), cfg.to_toml().as_bytes())?;
-
-    let header = |iteration: usize, best: Option<(f64, usize)>| Header {
-        kind: crate::checkpoint::KIND_CHECKPOINT.into(),
-        network: cfg.network.clone(),
-        crop: cfg.data.crop,
-        points: cfg.data.points,
-        grid: data.sample.grid_dim,
-        classes: Header::class_table(&data.models),
-        config: Some(cfg.clone()),
-        iteration,
-        best_auc: best,
-        param_ids: Vec::new(),
-        data_identity: Some(data.identity.clone()),
-    };
     let end = match opts.stop_after {
         Some(n) => (start + n).min(sched.total),
         None => sched.total,
@@ -563,10 +544,19 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
         start,
         end,
     );
-
     let bar = crate::progress::bar(sched.total as u64, "it", opts.progress);
     bar.set_position(start as u64);
     bar.reset_eta();
+    let run = Run {
+        cfg,
+        opts,
+        data: &data,
+        device: &device,
+        latest: &latest,
+        log_path: &log_path,
+        bar: &bar,
+        end,
+    };
     let t0 = Instant::now();
     let (mut first_loss, mut last_loss) = (None, None);
     let mut samples = 0usize;
@@ -593,39 +583,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
         samples += items.len();
         first_loss.get_or_insert(step.loss);
         last_loss = Some(step.loss);
-        bar.set_position(it as u64);
-        bar.set_message(format!(
-            "loss {:.4}  ADD(-S) {:.1} mm  {:.1} samples/s",
-            step.loss,
-            step.add_or_add_s * 1000.0,
-            step.samples_per_s
-        ));
-        let mut rows = vec![LogRow::Train {
-            iteration: it,
-            epoch: it as f64 / sched.iterations_per_epoch as f64,
-            loss: step.loss,
-            add_or_add_s: step.add_or_add_s,
-            samples_per_s: step.samples_per_s,
-            symmetric_loss: step.symmetric,
-            lr,
-        }];
-        let validate_now = it % sched.val_every == 0 || it == sched.total;
-        if validate_now {
-            let (val_row, auc) = validation_row(cfg, &data, &net, it, &device, &bar)?;
-            rows.push(val_row);
-            if best.is_none_or(|(b, _)| auc > b) {
-                best = Some((auc, it));
-                NetworkFile::pack(header(it, best), &net, None)?.write(&opts.out.join(BEST))?;
-            }
-        }
-        append_rows(&log_path, &rows)?;
-        let stop = opts
-            .stop
-            .as_ref()
-            .is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst));
-        if validate_now || it % cfg.train.checkpoint_every == 0 || it == end || stop {
-            NetworkFile::pack(header(it, best), &net, Some(optim.to_record()))?.write(&latest)?;
-        }
+        let stop = run.record(&net, &optim, it, lr, &step, &mut best)?;
         if stop && it < end {
             interrupted = true;
             break;
@@ -652,6 +610,108 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
         samples_per_s: samples as f64 / seconds.max(1e-9),
         seconds,
     })
+}
+
+/// Checks the run folder (new, or resumable with `opts.resume`), creates it, clears stale
+/// temporaries and checks the devices against the batch. Returns the first device (the one
+/// validation runs on).
+fn prepare_run_folder(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Device, TrainError> {
+    check_run_folder(&opts.out, opts.resume)?;
+    std::fs::create_dir_all(&opts.out).map_err(RunError::io(&opts.out))?;
+    remove_stale_temporaries(&opts.out);
+    let device = opts.devices.first().cloned().ok_or(TrainError::NoDevice)?;
+    if opts.devices.len() > cfg.train.batch {
+        return Err(TrainError::TooManyDevices {
+            devices: opts.devices.len(),
+            batch: cfg.train.batch,
+        });
+    }
+    Ok(device)
+}
+
+/// What the bookkeeping after each step needs of a run.
+struct Run<'a> {
+    cfg: &'a TrainConfig,
+    opts: &'a TrainOptions,
+    data: &'a RunData,
+    /// Where validation runs.
+    device: &'a Device,
+    latest: &'a std::path::Path,
+    log_path: &'a std::path::Path,
+    bar: &'a indicatif::ProgressBar,
+    /// The iteration this sitting stops at.
+    end: usize,
+}
+
+impl Run<'_> {
+    /// The header of a checkpoint at `iteration` with the best validation so far.
+    fn header(&self, iteration: usize, best: Option<(f64, usize)>) -> Header {
+        Header {
+            kind: crate::checkpoint::KIND_CHECKPOINT.into(),
+            network: self.cfg.network.clone(),
+            crop: self.cfg.data.crop,
+            points: self.cfg.data.points,
+            grid: self.data.sample.grid_dim,
+            classes: Header::class_table(&self.data.models),
+            config: Some(self.cfg.clone()),
+            iteration,
+            best_auc: best,
+            param_ids: Vec::new(),
+            data_identity: Some(self.data.identity.clone()),
+        }
+    }
+
+    /// After iteration `it`: the progress bar, validation when due (a new best written to
+    /// `best.mfpose`), the log rows, and `latest.mfpose` when due or stopping. Returns whether
+    /// a stop was asked for (Ctrl-C).
+    fn record(
+        &self,
+        net: &PoseNet,
+        optim: &ModuleOptimizer,
+        it: usize,
+        lr: f64,
+        step: &StepStats,
+        best: &mut Option<(f64, usize)>,
+    ) -> Result<bool, TrainError> {
+        let (cfg, sched) = (self.cfg, self.data.sched);
+        self.bar.set_position(it as u64);
+        self.bar.set_message(format!(
+            "loss {:.4}  ADD(-S) {:.1} mm  {:.1} samples/s",
+            step.loss,
+            step.add_or_add_s * 1000.0,
+            step.samples_per_s
+        ));
+        let mut rows = vec![LogRow::Train {
+            iteration: it,
+            epoch: it as f64 / sched.iterations_per_epoch as f64,
+            loss: step.loss,
+            add_or_add_s: step.add_or_add_s,
+            samples_per_s: step.samples_per_s,
+            symmetric_loss: step.symmetric,
+            lr,
+        }];
+        let validate_now = it.is_multiple_of(sched.val_every) || it == sched.total;
+        if validate_now {
+            let (val_row, auc) = validation_row(cfg, self.data, net, it, self.device, self.bar)?;
+            rows.push(val_row);
+            if best.is_none_or(|(b, _)| auc > b) {
+                *best = Some((auc, it));
+                NetworkFile::pack(self.header(it, *best), net, None)?
+                    .write(&self.opts.out.join(BEST))?;
+            }
+        }
+        append_rows(self.log_path, &rows)?;
+        let stop = self
+            .opts
+            .stop
+            .as_ref()
+            .is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst));
+        if validate_now || it.is_multiple_of(cfg.train.checkpoint_every) || it == self.end || stop {
+            NetworkFile::pack(self.header(it, *best), net, Some(optim.to_record()))?
+                .write(self.latest)?;
+        }
+        Ok(stop)
+    }
 }
 
 #[cfg(test)]
