@@ -153,10 +153,16 @@ impl NetworkConfig {
 
     /// A network of this configuration with freshly initialised weights on `device`.
     pub fn init(&self, device: &Device) -> PoseNet {
-        match self {
+        let net = match self {
             Self::MoreFusion(c) => PoseNet::MoreFusion(c.init(device)),
             Self::DenseFusion(c) => PoseNet::DenseFusion(c.init(device)),
-        }
+        };
+        // Burn draws a parameter at its first use, on the device it was moved to by then and
+        // from that device's generator as it is then: drawn here, the weights are those of the
+        // generator's state now (a seed gives the same weights whatever happens next, e.g.
+        // the move to a training device and the dropout seeding of its shards' threads).
+        crate::params::materialize(&net);
+        net
     }
 
     /// Parses a TOML table (`kind = "more_fusion" | "dense_fusion"` and the sizes) and checks
@@ -199,6 +205,18 @@ impl NetworkConfig {
         };
         if !(1..=3).contains(&pixel.stages) {
             return Err(bad("pixel.stages", pixel.stages, "1, 2 or 3".into()));
+        }
+        for (key, p) in [
+            ("pixel.dropout", pixel.dropout),
+            ("pixel.up_dropout", pixel.up_dropout),
+        ] {
+            if !(0.0..1.0).contains(&p) {
+                return Err(ModelError::NetworkValue {
+                    key: key.into(),
+                    value: p.to_string(),
+                    expected: "a probability in [0, 1)".into(),
+                });
+            }
         }
         if !(1..=MAX_CLASSES).contains(&classes) {
             return Err(bad("classes", classes, format!("1..={MAX_CLASSES}")));

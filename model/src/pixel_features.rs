@@ -30,6 +30,13 @@ pub struct PixelFeaturesConfig {
     /// Cut the gradient after the stem and stage 1 (the authors freeze them).
     #[config(default = false)]
     pub freeze_stem: bool,
+    /// Dropout probability of the PSP decoder after its bottleneck (the authors: 0.3) ...
+    #[config(default = 0.3)]
+    pub dropout: f64,
+    /// ... and after each upsampling stage but the last (0.15). Both 0: no random masks, a
+    /// training step is a function of the weights and the batch alone.
+    #[config(default = 0.15)]
+    pub up_dropout: f64,
 }
 
 /// The 2D branch: a feature per pixel of the crop.
@@ -48,6 +55,8 @@ impl PixelFeaturesConfig {
             .with_up(self.up)
             .with_out_channels(self.channels)
             .with_stages(self.stages)
+            .with_dropout(self.dropout)
+            .with_up_dropout(self.up_dropout)
             .init(device);
         PixelFeatures {
             resnet: self.resnet.init(device),

@@ -258,6 +258,12 @@ pub struct ScheduleConfig {
     /// Write the `latest` checkpoint every this many iterations.
     #[serde(default = "default_checkpoint_every")]
     pub checkpoint_every: usize,
+    /// On one device, split each batch into this many shards run one after another, their
+    /// gradients accumulated: the same step as training on that many devices (batch norm
+    /// normalises each shard by its own statistics), with the memory of one shard. 1 = the
+    /// whole batch at once.
+    #[serde(default = "default_shards", skip_serializing_if = "is_one")]
+    pub shards: usize,
     /// Seed of the initial weights, the data order, augmentation and dropout.
     #[serde(default)]
     pub seed: u64,
@@ -346,6 +352,12 @@ fn default_val_occupancy() -> String {
 }
 fn default_checkpoint_every() -> usize {
     100
+}
+fn default_shards() -> usize {
+    1
+}
+fn is_one(v: &usize) -> bool {
+    *v == 1
 }
 fn default_workers() -> usize {
     2
@@ -467,6 +479,12 @@ impl TrainConfig {
         self.check_schedule()?;
         self.check_sources()?;
         let t = &self.train;
+        if !(1..=t.batch).contains(&t.shards) {
+            return Err(ConfigError::value(format!(
+                "[train] shards = {}: expected 1..={} (the batch)",
+                t.shards, t.batch
+            )));
+        }
         if t.checkpoint_every == 0 {
             return Err(ConfigError::value(
                 "[train] checkpoint_every must be positive",

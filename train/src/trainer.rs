@@ -319,10 +319,12 @@ fn start_state(
     let fresh = || -> Result<PoseNet, ModelError> {
         // Initialised on the host's generator and moved to the training device, so that a seed
         // gives the same initial weights on every device (each backend's generator draws other
-        // numbers from the same seed).
+        // numbers from the same seed). `fork`, not `to_device`: the moved parameters must be
+        // leaves of the training device's graph, not the outputs of a move that the first
+        // backward pass would consume.
         let host = Device::flex().autodiff();
         host.seed(cfg.train.seed);
-        let mut net = cfg.network.init(&host).to_device(ad);
+        let mut net = cfg.network.init(&host).fork(ad);
         if let Some(w) = &cfg.train.imagenet {
             net = net.load_imagenet(w)?;
         }
@@ -435,19 +437,21 @@ fn optimiser_step(
     // iteration (and device) makes a resumed run draw the masks an uninterrupted one would.
     let dropout_seed =
         morefusion_data::format::scene_seed(cfg.train.seed ^ DROPOUT_STREAM, it as u32);
+    // One device: the batch whole, or in `shards` accumulated one after another; several:
+    // one shard per device, concurrently.
+    let (shards, run) = match devices {
+        [one] => (vec![one.clone(); cfg.train.shards], ShardRun::Sequential),
+        _ => (devices.to_vec(), ShardRun::Parallel),
+    };
     let step = step_gradients(
         &net,
         items,
         cfg.data.crop,
         data.sample.grid_dim,
         symmetric,
-        devices,
+        &shards,
         dropout_seed,
-        if devices.len() == 1 {
-            ShardRun::Sequential
-        } else {
-            ShardRun::Parallel
-        },
+        run,
     )?;
     if !step.loss.is_finite() {
         return Err(TrainError::Diverged {
@@ -625,6 +629,15 @@ fn prepare_run_folder(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Device, 
             devices: opts.devices.len(),
             batch: cfg.train.batch,
         });
+    }
+    if opts.devices.len() > 1 && cfg.train.shards > 1 {
+        return Err(crate::error::ConfigError::value(format!(
+            "[train] shards = {} with {} devices: shards split the batch on one device (with \
+             several, each device runs one shard)",
+            cfg.train.shards,
+            opts.devices.len()
+        ))
+        .into());
     }
     Ok(device)
 }
