@@ -57,6 +57,8 @@ fn train_eval_export_predict_round_trip() {
     ] {
         assert!(tmp.path().join("eval").join(f).exists(), "{f}");
     }
+    common::check_picture(&tmp.path().join("eval/auc.png"), 720, 480);
+    common::check_picture(&tmp.path().join("eval/rotation_error.png"), 720, 520);
     // The diagnosis columns, and per-instance rotation / translation errors that agree with
     // the poses written beside them.
     let table = std::fs::read_to_string(tmp.path().join("eval/table.md")).unwrap();
@@ -336,7 +338,9 @@ fn train_eval_export_predict_round_trip() {
 
     let o = morefusion(&["plot", &p("run")]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(tmp.path().join("run/loss.png").exists());
+    for chart in ["loss.png", "add.png", "val_auc.png"] {
+        common::check_picture(&tmp.path().join("run").join(chart), 800, 480);
+    }
 
     // predict on a val frame = the in-memory network on the same frame.
     let frame_dir = tmp.path().join("cy/000005");
@@ -363,12 +367,20 @@ fn train_eval_export_predict_round_trip() {
         &p("pred"),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(tmp.path().join("pred/overlay.png").exists());
     let doc: serde_json::Value =
         serde_json::from_slice(&std::fs::read(tmp.path().join("pred/poses.json")).unwrap())
             .unwrap();
     let poses = doc["poses"].as_array().unwrap();
     assert!(!poses.is_empty());
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(file("meta.json")).unwrap()).unwrap();
+    let k: [[f64; 3]; 3] = serde_json::from_value(meta["K"].clone()).unwrap();
+    let (w, h) = (
+        meta["width"].as_u64().unwrap() as u32,
+        meta["height"].as_u64().unwrap() as u32,
+    );
+    let overlay = common::check_picture(&tmp.path().join("pred/overlay.png"), w, h);
+    common::check_overlay_axes(&overlay, poses, k);
     check_scene_glb(&tmp.path().join("pred/scene.glb"), poses);
     // The exported model through `predict` gives the poses `eval` gave with the checkpoint.
     common::check_predict_matches_eval(&results, (5, 1), poses);

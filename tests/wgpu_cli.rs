@@ -130,6 +130,73 @@ fn train_eval_and_predict_on_wgpu() {
         serde_json::from_slice(&std::fs::read(tmp.path().join("pred/poses.json")).unwrap())
             .unwrap();
     assert!(!poses["poses"].as_array().unwrap().is_empty(), "{poses}");
+
+    // eval and predict on flex give the poses they gave on wgpu from the wgpu-trained network,
+    // within f32 reductions in another order: translations within 0.5 mm, rotation-matrix
+    // entries within 0.005 (about 0.3 degrees). (A training step is not compared: its dropout
+    // masks come from each device's own generator.)
+    let json = |f: &str| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(tmp.path().join(f)).unwrap()).unwrap()
+    };
+    let o = morefusion(&[
+        "eval",
+        "--checkpoint",
+        &p("run/latest.mfpose"),
+        "--dataset",
+        &p("cy"),
+        "--out",
+        &p("eval-flex"),
+    ]);
+    assert!(o.status.success(), "eval on flex: {}", stderr(&o));
+    let o = morefusion(&[
+        "predict",
+        "--model",
+        &p("run/latest.mfpose"),
+        "--color",
+        &file("color.png"),
+        "--depth",
+        &file("depth.png"),
+        "--labels",
+        &file("label.png"),
+        "--camera",
+        &file("meta.json"),
+        "--out",
+        &p("pred-flex"),
+    ]);
+    assert!(o.status.success(), "predict on flex: {}", stderr(&o));
+    let mut pairs: Vec<(serde_json::Value, serde_json::Value)> = Vec::new();
+    let (ew, ef) = (json("eval/results.json"), json("eval-flex/results.json"));
+    assert_eq!(ew.as_array().unwrap().len(), ef.as_array().unwrap().len());
+    for (a, b) in ew.as_array().unwrap().iter().zip(ef.as_array().unwrap()) {
+        assert_eq!(a["instance_id"], b["instance_id"]);
+        pairs.push((a["prediction"].clone(), b["prediction"].clone()));
+    }
+    let pf = json("pred-flex/poses.json");
+    for (a, b) in poses["poses"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(pf["poses"].as_array().unwrap())
+    {
+        assert_eq!(a["instance_id"], b["instance_id"]);
+        pairs.push((a["T_cad2cam"].clone(), b["T_cad2cam"].clone()));
+    }
+    let (mut dt, mut dr) = (0f64, 0f64);
+    for (a, b) in &pairs {
+        let (t, r) = common::pose_gap(a, b);
+        dt = dt.max(t);
+        dr = dr.max(r);
+    }
+    eprintln!(
+        "{} poses: wgpu vs flex within {:.4} mm, {dr:.2e} (rotation)",
+        pairs.len(),
+        dt * 1e3
+    );
+    assert!(
+        dt <= 5e-4 && dr <= 5e-3,
+        "wgpu vs flex: {:.3} mm, {dr:.2e}",
+        dt * 1e3
+    );
 }
 
 #[test]

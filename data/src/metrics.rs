@@ -174,7 +174,7 @@ pub fn vocap_auc(errors: &[f64], max: f64) -> f64 {
     // rec = [0, d_1..d_m, max], prec = [0, 1/n..m/n, m/n]
     let m = finite.len();
     let mut rec = Vec::with_capacity(m + 2);
-    let mut prec = Vec::with_capacity(m + 2);
+    let mut prec: Vec<f64> = Vec::with_capacity(m + 2);
     rec.push(0.0);
     prec.push(0.0);
     for (k, &e) in finite.iter().enumerate() {
@@ -183,10 +183,8 @@ pub fn vocap_auc(errors: &[f64], max: f64) -> f64 {
     }
     rec.push(max);
     prec.push(m as f64 / n as f64);
-    // Running max of the precision.
-    for i in 1..prec.len() {
-        prec[i] = prec[i].max(prec[i - 1]);
-    }
+    // (The toolbox then takes the running maximum of the precision: a no-op here, where the
+    // precision is non-decreasing by construction.)
     // Right-endpoint sum where rec changes.
     let mut area = 0.0;
     for i in 1..rec.len() {
@@ -301,6 +299,47 @@ mod tests {
             let p = truth * Pose::rotation(Vector3::new(0.3, 0.5, 0.8).normalize() * angle);
             assert!(add_s(&pts, &truth, &p) <= add(&pts, &truth, &p) + 1e-12);
         }
+    }
+
+    #[test]
+    fn add_s_of_a_shift_along_the_grid_is_the_hand_computed_nearest_distance() {
+        // The box's points lie 2 cm apart in x (5 columns), 1 cm in y, 0.5 cm in z. Shifted
+        // 1.5 cm along x, each truth point's nearest shifted point is the next column's, 0.5 cm
+        // away, except the first column's (its nearest is its own shift, 1.5 cm): ADD-S =
+        // 4/5 x 0.5 cm + 1/5 x 1.5 cm = 0.7 cm, ADD = 1.5 cm.
+        let pts = box_points();
+        let truth = Pose::from_parts(
+            Translation3::new(0.1, -0.05, 0.7),
+            UnitQuaternion::from_euler_angles(0.3, -0.2, 1.0),
+        );
+        let shifted = truth * Pose::translation(0.015, 0.0, 0.0);
+        let e = PoseErrors::compute(&pts, &truth, &shifted, true);
+        assert!((e.add_s - 0.007).abs() < 1e-7, "{e:?}");
+        assert!((e.add - 0.015).abs() < 1e-7, "{e:?}");
+        assert_eq!(e.add_or_add_s, e.add_s);
+        let e = PoseErrors::compute(&pts, &truth, &shifted, false);
+        assert_eq!(e.add_or_add_s, e.add);
+    }
+
+    #[test]
+    fn an_error_equal_to_the_maximum_counts_and_a_flip_is_strictly_beyond_both_bounds() {
+        // The toolbox keeps errors equal to the maximum (`D(D > max) = inf`): errors 0.05 and
+        // 0.1 of n = 2, rec [0, .05, .1, .1], prec [0, .5, 1, 1]: .05*.5 + .05*1 -> 0.75
+        // (0.5 if the error of 0.1 were dropped).
+        assert!((vocap_auc(&[0.05, 0.1], 0.1) - 0.75).abs() < 1e-12);
+        let flip = |rotation_deg: f64, add_s: f64| {
+            PoseErrors {
+                rotation_deg,
+                add_s,
+                ..PoseErrors::MISSED
+            }
+            .is_near_symmetry_flip()
+        };
+        assert!(flip(FLIP_ROTATION_DEG + 1e-9, FLIP_ADD_S - 1e-9));
+        assert!(!flip(FLIP_ROTATION_DEG, 0.0), "at the rotation bound");
+        assert!(!flip(179.0, FLIP_ADD_S), "at the ADD-S bound");
+        // A success is an error below the threshold, not at it.
+        assert_eq!(success_rate(&[0.02, 0.03, 0.04], 0.03), 1.0 / 3.0);
     }
 
     #[test]

@@ -85,3 +85,81 @@ pub fn check_predict_matches_eval(
         }
     }
 }
+
+/// Decodes a PNG the program wrote and checks that it is a picture: `width` x `height`, not
+/// blank or uniform (16 colours or more, the commonest under 97% of the pixels).
+pub fn check_picture(path: &std::path::Path, width: u32, height: u32) -> image::RgbImage {
+    let img = image::open(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .to_rgb8();
+    assert_eq!(img.dimensions(), (width, height), "{}", path.display());
+    let mut counts = std::collections::HashMap::new();
+    for p in img.pixels() {
+        *counts.entry(p.0).or_insert(0usize) += 1;
+    }
+    let commonest = counts.values().copied().max().unwrap_or(0);
+    let total = (width * height) as usize;
+    assert!(
+        counts.len() >= 16 && (commonest as f64) < 0.97 * total as f64,
+        "{}: {} colours, the commonest on {commonest} of {total} pixels",
+        path.display(),
+        counts.len()
+    );
+    img
+}
+
+/// Whether `img` has `color` within `r` pixels of `(x, y)`.
+pub fn color_near(img: &image::RgbImage, (x, y): (f64, f64), color: [u8; 3], r: i64) -> bool {
+    (-r..=r).any(|dy| {
+        (-r..=r).any(|dx| {
+            let (u, v) = (x.round() as i64 + dx, y.round() as i64 + dy);
+            u >= 0
+                && v >= 0
+                && u < img.width() as i64
+                && v < img.height() as i64
+                && img.get_pixel(u as u32, v as u32).0 == color
+        })
+    })
+}
+
+/// Checks `predict`'s overlay against its `poses.json`: every object's x axis (red, 5 cm) is
+/// drawn where its final pose (refined where refined) projects with `k` (row-major).
+pub fn check_overlay_axes(img: &image::RgbImage, poses: &[serde_json::Value], k: [[f64; 3]; 3]) {
+    let mut inside = 0;
+    for p in poses {
+        let pose = p.get("refined").filter(|r| !r.is_null()).unwrap_or(p);
+        let m: Vec<Vec<f64>> = serde_json::from_value(pose["T_cad2cam"].clone()).unwrap();
+        let tip: Vec<f64> = (0..3).map(|r| m[r][0] * 0.05 + m[r][3]).collect();
+        let (u, v) = (
+            k[0][0] * tip[0] / tip[2] + k[0][2],
+            k[1][1] * tip[1] / tip[2] + k[1][2],
+        );
+        if u < 2.0 || v < 2.0 || u > img.width() as f64 - 3.0 || v > img.height() as f64 - 3.0 {
+            continue;
+        }
+        inside += 1;
+        assert!(
+            color_near(img, (u, v), [255, 40, 40], 2),
+            "instance {}: no x axis drawn at ({u:.1}, {v:.1})",
+            p["instance_id"]
+        );
+    }
+    assert!(inside > 0, "no axis tip inside the image to check");
+}
+
+/// The largest translation difference (metres) and rotation-matrix entry difference of two
+/// `T_cad2cam`-style 4x4 (or 3x4) row matrices in JSON.
+pub fn pose_gap(a: &serde_json::Value, b: &serde_json::Value) -> (f64, f64) {
+    let (mut dt, mut dr) = (0f64, 0f64);
+    for i in 0..3 {
+        for j in 0..4 {
+            let d = (a[i][j].as_f64().unwrap() - b[i][j].as_f64().unwrap()).abs();
+            if j == 3 {
+                dt = dt.max(d);
+            } else {
+                dr = dr.max(d);
+            }
+        }
+    }
+    (dt, dr)
+}

@@ -244,6 +244,64 @@ mod tests {
     }
 
     #[test]
+    fn a_png_curve_rises_where_its_data_rises() {
+        // Data up from x = 0 to 4, then down to x = 8: decoded from the PNG, the curve's
+        // topmost pixel per column climbs (smaller rows) over the first half and falls over
+        // the second, and its peak column is near x = 4.
+        let plot = LinePlot {
+            title: "rise and fall".into(),
+            x_label: "x".into(),
+            y_label: "y".into(),
+            series: vec![Series {
+                name: "a".into(),
+                color: PALETTE[2],
+                points: (0..=8)
+                    .map(|i| (i as f64, 4.0 - (i as f64 - 4.0).abs()))
+                    .collect(),
+            }],
+            legend_at_bottom: true,
+            ..Default::default()
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("curve.png");
+        plot.render(480, 320).save_png(&path).unwrap();
+        let image = morefusion_data::imageio::read_rgb(&path).unwrap();
+        assert_eq!((image.width, image.height), (480, 320));
+        let top: Vec<(u32, u32)> = (0..image.width)
+            .filter_map(|x| {
+                (0..image.height)
+                    .find(|&y| {
+                        let i = ((y * image.width + x) * 3) as usize;
+                        image.data[i..i + 3] == PALETTE[2]
+                    })
+                    .map(|y| (x, y))
+            })
+            .collect();
+        assert!(
+            top.len() > 200,
+            "the curve spans the plot: {} columns",
+            top.len()
+        );
+        let (first, last) = (top[0].0, top[top.len() - 1].0);
+        let row_at = |f: f64| {
+            let x = first + ((last - first) as f64 * f) as u32;
+            top.iter().find(|(c, _)| *c >= x).unwrap().1
+        };
+        assert!(
+            row_at(0.05) > row_at(0.25) + 20,
+            "rises over the first half"
+        );
+        assert!(row_at(0.25) > row_at(0.45) + 20, "still rising");
+        assert!(
+            row_at(0.95) > row_at(0.75) + 20,
+            "falls over the second half"
+        );
+        let peak = top.iter().min_by_key(|(_, y)| *y).unwrap().0;
+        let peak_at = (peak - first) as f64 / (last - first) as f64;
+        assert!((peak_at - 0.5).abs() < 0.05, "peak at {peak_at}");
+    }
+
+    #[test]
     fn tick_labels_share_their_decimals() {
         let step = tick_step(0.065 - 0.055, 6) / 2.0;
         let labels: Vec<String> = [0.055, 0.06, 0.065]

@@ -438,3 +438,88 @@ pub fn pose_overlay(
     }
     canvas
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use morefusion_data::geometry::Intrinsics;
+    use morefusion_data::imageio::read_rgb;
+    use morefusion_data::models::ModelSet;
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    const GREY: [u8; 3] = [90, 90, 90];
+
+    /// Whether `image` has `color` within `r` pixels of `(x, y)`.
+    fn near(
+        image: &morefusion_data::imageio::Image<u8>,
+        (x, y): (f64, f64),
+        color: [u8; 3],
+        r: i64,
+    ) -> bool {
+        (-r..=r).any(|dy| {
+            (-r..=r).any(|dx| {
+                let (u, v) = (x.round() as i64 + dx, y.round() as i64 + dy);
+                u >= 0
+                    && v >= 0
+                    && (u as u32) < image.width
+                    && (v as u32) < image.height
+                    && image.data[((v as u32 * image.width + u as u32) * 3) as usize..][..3]
+                        == color
+            })
+        })
+    }
+
+    #[test]
+    fn an_overlay_png_draws_the_model_and_its_axes_where_the_pose_projects() {
+        let intr = Intrinsics::from_rows(
+            &[[300.0, 0.0, 160.0], [0.0, 300.0, 120.0], [0.0, 0.0, 1.0]],
+            320,
+            240,
+        )
+        .unwrap();
+        let models = ModelSet::from_option(None).unwrap();
+        let model = models.iter().next().unwrap();
+        let pose = Pose::from_parts(
+            Translation3::new(0.03, -0.02, 0.6),
+            UnitQuaternion::from_euler_angles(0.4, -0.3, 0.8),
+        );
+        let background: Vec<u8> = GREY.repeat(320 * 240);
+        let canvas = pose_overlay(&intr, &background, &[(&model.mesh, pose)], &[[250, 200, 0]]);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("overlay.png");
+        canvas.save_png(&path).unwrap();
+        let image = read_rgb(&path).unwrap();
+        assert_eq!((image.width, image.height), (320, 240));
+        // Each axis tip (5 cm along the object's x, y, z) drawn in its colour where it projects.
+        for (axis, color) in [(0, [255, 40, 40]), (1, [40, 230, 40]), (2, [60, 90, 255])] {
+            let mut tip = Point3::origin();
+            tip[axis] = 0.05;
+            let at = intr.project(&(pose * tip)).unwrap();
+            assert!(
+                near(&image, at, color, 2),
+                "axis {axis} not drawn at {at:?}"
+            );
+            // ... and not somewhere else: the tip of the mirrored axis is not that colour.
+            let mut back = Point3::origin();
+            back[axis] = -0.05;
+            let away = intr.project(&(pose * back)).unwrap();
+            assert!(
+                !near(&image, away, color, 1),
+                "axis {axis} drawn at {away:?}"
+            );
+        }
+        // The model is blended over the background around its origin's projection, the
+        // silhouette outlined, the corners left as they were.
+        let centre = intr.project(&(pose * Point3::origin())).unwrap();
+        let changed = |(x, y): (f64, f64)| {
+            let i = ((y as u32 * 320 + x as u32) * 3) as usize;
+            image.data[i..i + 3] != GREY
+        };
+        assert!(changed((centre.0 + 3.0, centre.1 + 3.0)));
+        assert!(!changed((2.0, 2.0)) && !changed((317.0, 237.0)));
+        assert!(
+            image.data.chunks_exact(3).any(|p| p == [250, 200, 0]),
+            "no outline"
+        );
+    }
+}
