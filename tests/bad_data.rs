@@ -282,15 +282,19 @@ fn damaged_datasets_are_refused_by_every_command_and_predict_ignores_the_path() 
         }
     }
 
-    // The same bytes at two paths give the same poses (the sampling is seeded from content).
+    // The same bytes at two paths, one short and one long and nested, give the same poses
+    // (the sampling is seeded from content, not from the path predict reads).
+    let here = tmp.path().join("here");
     let there = tmp.path().join("elsewhere/a/much/longer/path");
-    copy_dir(&clean.join("000005"), &there);
     let mut poses = Vec::new();
-    for (dir, out) in [(clean.join("000005"), "pred-here"), (there, "pred-there")] {
-        let files = tmp.path().join(format!("{out}-files"));
+    for (files, out) in [(here, "pred-here"), (there, "pred-there")] {
         std::fs::create_dir_all(&files).unwrap();
         for kind in ["color.png", "depth.png", "label.png", "meta.json"] {
-            std::fs::copy(dir.join(format!("000000-{kind}")), files.join(kind)).unwrap();
+            std::fs::copy(
+                clean.join("000005").join(format!("000000-{kind}")),
+                files.join(kind),
+            )
+            .unwrap();
         }
         let o = predict(&files, out);
         assert!(o.status.success(), "{}", stderr(&o));

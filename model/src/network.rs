@@ -210,7 +210,9 @@ impl NetworkConfig {
             ("pixel.dropout", pixel.dropout),
             ("pixel.up_dropout", pixel.up_dropout),
         ] {
-            if !(0.0..1.0).contains(&p) {
+            if let Some(p) = p
+                && !(0.0..1.0).contains(&p)
+            {
                 return Err(ModelError::NetworkValue {
                     key: key.into(),
                     value: p.to_string(),

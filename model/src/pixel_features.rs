@@ -30,14 +30,20 @@ pub struct PixelFeaturesConfig {
     /// Cut the gradient after the stem and stage 1 (the authors freeze them).
     #[config(default = false)]
     pub freeze_stem: bool,
-    /// Dropout probability of the PSP decoder after its bottleneck (the authors: 0.3) ...
-    #[config(default = 0.3)]
-    pub dropout: f64,
-    /// ... and after each upsampling stage but the last (0.15). Both 0: no random masks, a
-    /// training step is a function of the weights and the batch alone.
-    #[config(default = 0.15)]
-    pub up_dropout: f64,
+    /// Dropout probability of the PSP decoder after its bottleneck (unset: the authors'
+    /// [`DROPOUT`]) ...
+    pub dropout: Option<f64>,
+    /// ... and after each upsampling stage but the last (unset: [`UP_DROPOUT`]). Both 0: no
+    /// random masks, a training step is a function of the weights and the batch alone. (Unset
+    /// rather than defaulted: network files and configs written before the keys existed leave
+    /// them out.)
+    pub up_dropout: Option<f64>,
 }
+
+/// The authors' PSP dropout after the bottleneck.
+pub const DROPOUT: f64 = 0.3;
+/// The authors' PSP dropout after the upsampling stages.
+pub const UP_DROPOUT: f64 = 0.15;
 
 /// The 2D branch: a feature per pixel of the crop.
 #[derive(Module, Debug)]
@@ -55,8 +61,8 @@ impl PixelFeaturesConfig {
             .with_up(self.up)
             .with_out_channels(self.channels)
             .with_stages(self.stages)
-            .with_dropout(self.dropout)
-            .with_up_dropout(self.up_dropout)
+            .with_dropout(self.dropout.unwrap_or(DROPOUT))
+            .with_up_dropout(self.up_dropout.unwrap_or(UP_DROPOUT))
             .init(device);
         PixelFeatures {
             resnet: self.resnet.init(device),

@@ -10,14 +10,19 @@ pub fn bar(len: u64, unit: &str, visible: bool) -> ProgressBar {
         return ProgressBar::hidden();
     }
     let b = ProgressBar::new(len);
-    let template = format!(
-        "{{spinner}} [{{elapsed_precise}}] {{bar:30}} {{pos}}/{{len}} {unit}  {{msg}}  ETA {{eta}}"
-    );
-    // The template is built from fixed text and a unit name without braces.
-    if let Ok(style) = ProgressStyle::with_template(&template) {
+    // The template is built from fixed text and a unit name (tested to parse): a template
+    // indicatif refused would leave the bar in its default style.
+    if let Ok(style) = ProgressStyle::with_template(&template(unit)) {
         b.set_style(style);
     }
     b
+}
+
+/// The bar's indicatif template for steps named `unit`.
+fn template(unit: &str) -> String {
+    format!(
+        "{{spinner}} [{{elapsed_precise}}] {{bar:30}} {{pos}}/{{len}} {unit}  {{msg}}  ETA {{eta}}"
+    )
 }
 
 /// Prints a line above the progress bar (on stderr, also when the bar is hidden because the
@@ -31,11 +36,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn bars_count_their_steps_and_hidden_ones_stay_hidden() {
-        let b = bar(5, "frames", true);
-        assert_eq!(b.length(), Some(5));
-        b.inc(2);
-        assert_eq!(b.position(), 2);
+    fn the_template_parses_for_every_unit_and_names_it() {
+        for unit in ["it", "frames", "instances", "scenes"] {
+            let t = template(unit);
+            assert!(ProgressStyle::with_template(&t).is_ok(), "{t}");
+            assert!(t.contains(&format!("{{pos}}/{{len}} {unit} ")), "{t}");
+        }
         assert!(bar(5, "frames", false).is_hidden());
     }
 }

@@ -251,8 +251,8 @@ fn tiny_training_lowers_the_loss_and_resume_continues_exactly() {
     // in whatever order they run (GPUs have a generator each).
     let mut cfg = config(&data, 3, 1e-3);
     if let NetworkConfig::MoreFusion(c) = &mut cfg.network {
-        c.pixel.dropout = 0.0;
-        c.pixel.up_dropout = 0.0;
+        c.pixel.dropout = Some(0.0);
+        c.pixel.up_dropout = Some(0.0);
     }
     let two = tmp.path().join("two");
     let mut o = opts(&two, false, None);
