@@ -1,45 +1,18 @@
 //! Training, resume, checkpoints, evaluation and bad input, on a tiny generated dataset.
 
-use std::path::Path;
 use std::sync::Arc;
 
 use burn::tensor::Device;
 use morefusion_data::models::ModelSet;
-use morefusion_generate::{GenerateOptions, GeneratorConfig, generate};
 use morefusion_inputs::grids::OccupancyCase;
-use morefusion_model::network::NetworkConfig;
 use morefusion_predict::{NetworkFileError, Predictor};
 use morefusion_train::checkpoint::NetworkFile;
-use morefusion_train::config::TrainConfig;
 use morefusion_train::evaluate::{evaluate, table};
 use morefusion_train::source::open_split;
-use morefusion_train::trainer::{
-    LATEST, LogRow, METRICS, TrainError, TrainOptions, read_log, train,
-};
+use morefusion_train::trainer::{LATEST, METRICS, TrainError, train};
 
-fn dataset(dir: &Path) {
-    dataset_with_seed(dir, 5);
-}
-
-/// Six 3-frame scenes of the procedural objects generated with `seed` into `dir`.
-fn dataset_with_seed(dir: &Path, seed: u64) {
-    let cfg = GeneratorConfig {
-        frames: 3,
-        ..GeneratorConfig::default()
-    };
-    generate(
-        &ModelSet::procedural(),
-        &cfg,
-        &GenerateOptions {
-            out: dir.into(),
-            scenes: 6,
-            seed,
-            jobs: 0,
-        },
-        &|_, _, _| {},
-    )
-    .unwrap();
-}
+mod common;
+use common::{config, dataset, dataset_with_seed, losses, opts, weights};
 
 /// The header of an exported model of `network` with one class.
 fn model_header(
@@ -63,71 +36,6 @@ fn model_header(
         param_ids: vec![],
         data_identity: None,
     }
-}
-
-fn config(dataset: &Path, iterations: usize, lr: f64) -> TrainConfig {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/test_tiny.toml"),
-    )
-    .unwrap();
-    let mut cfg = TrainConfig::from_toml(&text, "test_tiny.toml").unwrap();
-    cfg.data.dataset = dataset.to_path_buf();
-    cfg.train.iterations = Some(iterations);
-    cfg.train.lr = lr;
-    cfg.train.val_every = Some(1000);
-    cfg.train.val_instances = 8;
-    cfg.train.checkpoint_every = 2;
-    cfg
-}
-
-fn opts(out: &Path, resume: bool, stop_after: Option<usize>) -> TrainOptions {
-    TrainOptions {
-        out: out.into(),
-        resume,
-        devices: vec![Device::flex()],
-        progress: false,
-        stop_after,
-        allow_changed_settings: false,
-        stop: None,
-    }
-}
-
-fn losses(run: &Path) -> Vec<f64> {
-    read_log(&run.join(METRICS))
-        .unwrap()
-        .into_iter()
-        .filter_map(|r| match r {
-            LogRow::Train { loss, .. } => Some(loss),
-            LogRow::Val { .. } => None,
-        })
-        .collect()
-}
-
-/// Every float tensor of a network file's weights, by module path.
-fn weights(f: &NetworkFile) -> Vec<(String, Vec<f32>)> {
-    use burn::module::{Module, ModuleVisitor, Param};
-    #[derive(Default)]
-    struct V(Vec<String>, Vec<(String, Vec<f32>)>);
-    impl ModuleVisitor for V {
-        fn enter_module(&mut self, n: &str, _: &str) {
-            self.0.push(n.into());
-        }
-        fn exit_module(&mut self, _: &str, _: &str) {
-            self.0.pop();
-        }
-        fn visit_float<const D: usize>(&mut self, p: &Param<burn::tensor::Tensor<D>>) {
-            let v = p
-                .val()
-                .into_data()
-                .convert::<f32>()
-                .try_into_vec::<f32>()
-                .unwrap();
-            self.1.push((self.0.join("."), v));
-        }
-    }
-    let mut v = V::default();
-    f.network(&Device::flex()).unwrap().visit(&mut v);
-    v.1
 }
 
 #[test]
@@ -245,72 +153,9 @@ fn tiny_training_lowers_the_loss_and_resume_continues_exactly() {
         "ADD-S <= ADD per instance, so its AUC is at least ADD's"
     );
 
-    // Data-parallel over two devices (both flex here; CI has no GPU): the batch of 4 is split
-    // 2 + 2 over two threads, checkpoints and the log are written as for one device. Dropout
-    // is off: two threads on the one flex device would draw their masks from its one generator
-    // in whatever order they run (GPUs have a generator each).
-    let mut cfg = config(&data, 3, 1e-3);
-    if let NetworkConfig::MoreFusion(c) = &mut cfg.network {
-        c.pixel.dropout = Some(0.0);
-        c.pixel.up_dropout = Some(0.0);
-    }
-    let two = tmp.path().join("two");
-    let mut o = opts(&two, false, None);
-    o.devices = vec![Device::flex(), Device::flex()];
-    let s = train(&cfg, &o).unwrap();
-    assert_eq!(s.end_iteration, 3);
-    let l2 = losses(&two);
-    assert_eq!(l2.len(), 3);
-    assert!(l2.iter().all(|l| l.is_finite()), "{l2:?}");
-    let two_file = NetworkFile::read(&two.join(LATEST)).unwrap();
-    assert_eq!(two_file.header.iteration, 3);
-    // The same batches on one device in two accumulated shards (`shards = 2`) must give the
-    // same weights after 3 Adam steps, and the whole batch at once must not (batch norm
-    // normalises per shard): the weights of the two runs agree to 1e-5 + 1e-4 x |w| (room for
-    // another summation order; measured 2026-12-20 on flex: identical, largest difference 0),
-    // while the unsharded run is off by more somewhere (measured: 6.0e-3). Planted: the
-    // trainer giving the parallel step only its first device fails here (off by 5.9e-3).
+    let cfg = config(&data, 3, 1e-3);
     let mut sharded_cfg = cfg.clone();
     sharded_cfg.train.shards = 2;
-    let one = tmp.path().join("one-sharded");
-    train(&sharded_cfg, &opts(&one, false, None)).unwrap();
-    let whole = tmp.path().join("one-whole");
-    train(&cfg, &opts(&whole, false, None)).unwrap();
-    let max_gap = |a: &Path| {
-        let (wa, wb) = (
-            weights(&NetworkFile::read(&a.join(LATEST)).unwrap()),
-            weights(&two_file),
-        );
-        assert_eq!(wa.len(), wb.len());
-        let (mut worst, mut largest) = ((0f32, String::new()), 0f32);
-        // Parameters only: the batch-norm running statistics are folded differently (two
-        // threads' updates averaged, two shards' applied one after the other).
-        let params = wa
-            .iter()
-            .zip(&wb)
-            .filter(|((name, _), _)| !name.contains("running_"));
-        for ((name, a), (_, b)) in params {
-            for (x, y) in a.iter().zip(b) {
-                largest = largest.max((x - y).abs());
-                let excess = (x - y).abs() - (1e-5 + 1e-4 * y.abs());
-                if excess > worst.0 {
-                    worst = (excess, name.clone());
-                }
-            }
-        }
-        eprintln!("{}: largest weight difference {largest:e}", a.display());
-        worst
-    };
-    let (excess, name) = max_gap(&one);
-    assert!(
-        excess <= 0.0,
-        "two devices vs two shards on one device: {name} off by {excess} beyond the tolerance"
-    );
-    let (excess, _) = max_gap(&whole);
-    assert!(
-        excess > 0.0,
-        "the unsharded single-device run matches the two-device one: the test cannot tell"
-    );
     let mut o = opts(&tmp.path().join("five"), false, None);
     o.devices = vec![Device::flex(); 5];
     let e = train(&cfg, &o).unwrap_err().to_string();
