@@ -89,43 +89,50 @@ fn train_eval_and_predict_on_wgpu() {
         "{log}"
     );
 
-    let o = morefusion(&[
-        "eval",
-        "--checkpoint",
-        &p("run/latest.mfpose"),
-        "--dataset",
-        &p("cy"),
-        "--out",
-        &p("eval"),
-        "--device",
-        "wgpu",
-    ]);
-    assert!(o.status.success(), "eval: {}", stderr(&o));
+    // eval and predict of the trained network into `out` on `device`.
+    let eval_on = |out: &str, device: &str| {
+        let o = morefusion(&[
+            "eval",
+            "--checkpoint",
+            &p("run/latest.mfpose"),
+            "--dataset",
+            &p("cy"),
+            "--out",
+            &p(out),
+            "--device",
+            device,
+        ]);
+        assert!(o.status.success(), "eval on {device}: {}", stderr(&o));
+    };
+    let file = |k: &str| p(&format!("cy/000001/000000-{k}"));
+    let predict_on = |out: &str, device: &str| {
+        let o = morefusion(&[
+            "predict",
+            "--model",
+            &p("run/latest.mfpose"),
+            "--color",
+            &file("color.png"),
+            "--depth",
+            &file("depth.png"),
+            "--labels",
+            &file("label.png"),
+            "--camera",
+            &file("meta.json"),
+            "--out",
+            &p(out),
+            "--device",
+            device,
+        ]);
+        assert!(o.status.success(), "predict on {device}: {}", stderr(&o));
+    };
+    eval_on("eval", "wgpu");
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(tmp.path().join("eval/summary.json")).unwrap())
             .unwrap();
     let instances = summary[0]["mean"]["instances"].as_u64().unwrap_or(0);
     assert!(instances > 0, "{summary}");
 
-    let file = |k: &str| p(&format!("cy/000001/000000-{k}"));
-    let o = morefusion(&[
-        "predict",
-        "--model",
-        &p("run/latest.mfpose"),
-        "--color",
-        &file("color.png"),
-        "--depth",
-        &file("depth.png"),
-        "--labels",
-        &file("label.png"),
-        "--camera",
-        &file("meta.json"),
-        "--out",
-        &p("pred"),
-        "--device",
-        "wgpu",
-    ]);
-    assert!(o.status.success(), "predict: {}", stderr(&o));
+    predict_on("pred", "wgpu");
     let poses: serde_json::Value =
         serde_json::from_slice(&std::fs::read(tmp.path().join("pred/poses.json")).unwrap())
             .unwrap();
@@ -138,32 +145,8 @@ fn train_eval_and_predict_on_wgpu() {
     let json = |f: &str| -> serde_json::Value {
         serde_json::from_slice(&std::fs::read(tmp.path().join(f)).unwrap()).unwrap()
     };
-    let o = morefusion(&[
-        "eval",
-        "--checkpoint",
-        &p("run/latest.mfpose"),
-        "--dataset",
-        &p("cy"),
-        "--out",
-        &p("eval-flex"),
-    ]);
-    assert!(o.status.success(), "eval on flex: {}", stderr(&o));
-    let o = morefusion(&[
-        "predict",
-        "--model",
-        &p("run/latest.mfpose"),
-        "--color",
-        &file("color.png"),
-        "--depth",
-        &file("depth.png"),
-        "--labels",
-        &file("label.png"),
-        "--camera",
-        &file("meta.json"),
-        "--out",
-        &p("pred-flex"),
-    ]);
-    assert!(o.status.success(), "predict on flex: {}", stderr(&o));
+    eval_on("eval-flex", "cpu");
+    predict_on("pred-flex", "cpu");
     let mut pairs: Vec<(serde_json::Value, serde_json::Value)> = Vec::new();
     let (ew, ef) = (json("eval/results.json"), json("eval-flex/results.json"));
     assert_eq!(ew.as_array().unwrap().len(), ef.as_array().unwrap().len());
