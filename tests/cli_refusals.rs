@@ -1,5 +1,6 @@
 //! Bad command-line amounts are refused with a message naming the flag (exit 1, not a panic's
-//! 101), and `generate --jobs` far above the cores is capped.
+//! 101), and `generate --jobs` far above the cores is capped; a backend this build lacks is
+//! refused naming its cargo feature; `bench-icc` times its problem.
 
 mod common;
 
@@ -25,6 +26,8 @@ fn bad_amounts_are_errors_that_name_the_flag() {
         &["bench-network", "--preset", "tiny", "--points", "0"],
         "--points 0",
     );
+    refused(&["bench-icc", "--iterations", "0"], "--iterations 0");
+    refused(&["bench-icc", "--repeats", "0"], "--repeats 0");
     for v in ["-1", "NaN", "inf"] {
         for (cmd, input, flag) in [
             ("refine-eval", "--dataset", "--perturb-translation"),
@@ -122,4 +125,24 @@ fn a_dataset_with_other_models_than_its_own_is_refused() {
         out,
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// `--device ndarray` in the default build (no `ndarray` feature): an error naming the feature.
+#[test]
+fn a_backend_not_built_is_refused_naming_its_feature() {
+    refused(
+        &["bench-network", "--preset", "tiny", "--device", "ndarray"],
+        "--features ndarray",
+    );
+}
+
+#[test]
+fn bench_icc_times_ten_objects() {
+    let o = morefusion(&["bench-icc", "--iterations", "2", "--repeats", "1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("ICC 2 iterations x 10 objects on cpu: median "),
+        "{stdout}"
+    );
 }

@@ -1,4 +1,4 @@
-"""PyTorch twin of morefusion-rs's pose networks, for speed comparisons on the same CPU only.
+"""PyTorch twin of morefusion-rs's pose networks, for speed comparisons on the same machine.
 
 Same layers and sizes as `NetworkConfig::{paper, small}` in model/src/network.rs (dilated
 ResNet-18, adaptive PSP, point encoders, average voxelisation by index_add, occupancy convs,
@@ -6,6 +6,7 @@ strided 3D convs, trilinear sampling by grid_sample, heads) and the same ADD + c
 500 model points. Not used by the Rust code.
 
     python tools/pytorch_twin.py --preset small --batch 16 --iters 2
+    python tools/pytorch_twin.py --preset paper --device cuda   # on a GPU (tools/gpu_run.sh)
 """
 import argparse, resource, time
 import torch, torch.nn as nn, torch.nn.functional as F
@@ -96,11 +97,12 @@ class MoreFusion(nn.Module):
         r1 = s.rgb1(pix); r2 = s.rgb2(r1); g1 = s.pcd1(D / 2 - 0.5 - vox); g2 = s.pcd2(g1)
         f1, f2 = torch.cat([r1, g1], 2), torch.cat([r2, g2], 2)
         idx = (vox + 0.5).floor().long(); inside = ((idx >= 0) & (idx < D)).all(2)
-        flat = torch.arange(b)[:, None] * D ** 3 + (idx[..., 0] * D + idx[..., 1]) * D + idx[..., 2]
+        dev = points.device
+        flat = torch.arange(b, device=dev)[:, None] * D ** 3 + (idx[..., 0] * D + idx[..., 1]) * D + idx[..., 2]
         flat = torch.where(inside, flat, torch.full_like(flat, b * D ** 3)).reshape(-1)
         c = f2.shape[2]
-        sums = torch.zeros(b * D ** 3 + 1, c).index_add(0, flat, f2.reshape(-1, c))
-        cnt = torch.zeros(b * D ** 3 + 1, 1).index_add(0, flat, torch.ones(b * p, 1))
+        sums = torch.zeros(b * D ** 3 + 1, c, device=dev).index_add(0, flat, f2.reshape(-1, c))
+        cnt = torch.zeros(b * D ** 3 + 1, 1, device=dev).index_add(0, flat, torch.ones(b * p, 1, device=dev))
         grid = (sums / cnt.clamp(min=1))[:-1].reshape(b, D, D, D, c).permute(0, 4, 1, 2, 3)
         grid = torch.cat([grid, s.occ(occ)], 1)
         def sample(g, x):  # x in voxel units of g; grid_sample wants (z, y, x) order in [-1, 1]
@@ -127,30 +129,41 @@ def main():
     ap = argparse.ArgumentParser(); ap.add_argument("--preset", default="small"); ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--iters", type=int, default=2)
     ap.add_argument("--at-points", action="store_true", help="last PSP stage only at the sampled pixels")
+    ap.add_argument("--device", default="cpu", help="cpu, or cuda on a GPU machine")
+    ap.add_argument("--threads", type=int, default=2, help="CPU threads (the 2-core machine's count)")
     global AT_POINTS
     a = ap.parse_args(); AT_POINTS = a.at_points
-    torch.set_num_threads(2); p = PRESETS[a.preset]; crop, pts = p[10], p[11]; b = a.batch
+    torch.set_num_threads(a.threads); p = PRESETS[a.preset]; crop, pts = p[10], p[11]; b = a.batch
+    dev = torch.device(a.device); cuda = dev.type == "cuda"
+    def sync():
+        if cuda: torch.cuda.synchronize()
+    def memory():
+        rss = f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss/1024:.0f} MiB"
+        return rss + (f", GPU peak {torch.cuda.max_memory_allocated() / 2**20:.0f} MiB" if cuda else "")
     net = MoreFusion(p)
     rgb = torch.randn(b, 3, crop, crop); pixels = torch.randint(0, crop * crop, (b, pts))
     centre = torch.tensor([0.0, 0.0, 0.6]).repeat(b, 1); pitch = torch.full((b,), 0.006)
     points = centre[:, None] + (torch.rand(b, pts, 3) - 0.5) * 0.1; origin = centre - 15.5 * 0.006
     cls = torch.arange(b) % 21 + 1; occ = (torch.rand(b, 1, 32, 32, 32) > 0.5).float()
     q_true = F.normalize(torch.randn(b, 4), dim=1); t_true = centre; model_pts = (torch.rand(b, 500, 3) - 0.5) * 0.1
-    print(f"PyTorch {torch.__version__}, {sum(x.numel() for x in net.parameters())} parameters, batch {b}, crop {crop}, {pts} points")
+    net = net.to(dev)
+    rgb, pixels, points, origin, pitch, cls, occ, q_true, t_true, model_pts = (
+        x.to(dev) for x in (rgb, pixels, points, origin, pitch, cls, occ, q_true, t_true, model_pts))
+    print(f"PyTorch {torch.__version__} on {dev}, {sum(x.numel() for x in net.parameters())} parameters, batch {b}, crop {crop}, {pts} points")
     net.eval(); times = []
     with torch.no_grad():
         for i in range(a.iters + 1):
-            t0 = time.time(); net(rgb, pixels, points, origin, pitch, cls, occ)
+            sync(); t0 = time.time(); net(rgb, pixels, points, origin, pitch, cls, occ); sync()
             if i: times.append(time.time() - t0)
-    print(f"forward: median {sorted(times)[len(times)//2]:.3f} s, peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss/1024:.0f} MiB")
+    print(f"forward: median {sorted(times)[len(times)//2]:.3f} s, {memory()}")
     net.train(); opt = torch.optim.Adam(net.parameters(), 1e-4); fb = []
     for i in range(a.iters + 1):
-        t0 = time.time(); q, t, c = net(rgb, pixels, points, origin, pitch, cls, occ)
+        sync(); t0 = time.time(); q, t, c = net(rgb, pixels, points, origin, pitch, cls, occ)
         _, d = loss_fn(q, t, q_true, t_true, model_pts)
-        loss = (d * c - 0.015 * c.clamp(min=1e-6).log()).mean(); opt.zero_grad(); loss.backward()
+        loss = (d * c - 0.015 * c.clamp(min=1e-6).log()).mean(); opt.zero_grad(); loss.backward(); sync()
         if i: fb.append(time.time() - t0)
         opt.step()
-    print(f"forward + backward: median {sorted(fb)[len(fb)//2]:.3f} s, peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss/1024:.0f} MiB")
+    print(f"forward + backward: median {sorted(fb)[len(fb)//2]:.3f} s, {memory()}")
 
 if __name__ == "__main__":
     main()

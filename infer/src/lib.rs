@@ -16,6 +16,7 @@ pub mod association;
 pub mod cad_alignment;
 pub mod fusion;
 pub mod icc;
+pub mod icc_bench;
 pub mod icp;
 pub mod occupancy_map;
 pub mod odometry;

@@ -17,7 +17,7 @@
 //! convolution (already near forward speed on flex), the forward is Burn's own kernel.
 //!
 //! The custom backward is registered through Burn's backend extension (`#[backend_extension]`)
-//! under autodiff for flex and for the cubecl GPU backends (wgpu, cuda), where it also routes
+//! under autodiff for flex, burn-ndarray and the cubecl GPU backends (wgpu, cuda), where it also routes
 //! around Burn 0.22.1's wrong 3D convolution weight gradient (see [`conv3d`]); without autodiff
 //! [`conv2d`] and [`conv3d`] are exactly Burn's `conv2d` / `conv3d`.
 
@@ -39,7 +39,12 @@ const GEMM_MIN_C_IN: usize = 8;
 
 /// The convolutions with a GEMM weight gradient, as a Burn backend extension (flex; and the
 /// cubecl GPU backends, where Burn 0.22.1's own 3D weight gradient is wrong, see [`conv3d`]).
-#[backend_extension(Autodiff, Flex, Cube: cfg(any(feature = "wgpu", feature = "cuda")))]
+#[backend_extension(
+    Autodiff,
+    Flex,
+    NdArray: cfg(feature = "ndarray"),
+    Cube: cfg(any(feature = "wgpu", feature = "cuda"))
+)]
 pub trait GemmGradConv: Backend {
     /// 2D convolution without bias: `x` `[batch, c_in, h, w]`, `weight` `[c_out, c_in, kh, kw]`
     /// -> `[batch, c_out, h_out, w_out]`.
@@ -73,6 +78,27 @@ impl GemmGradConv for Flex {
         options: ConvOptions<3>,
     ) -> FloatTensor<Self> {
         Rank::forward::<Flex>(x, weight, options)
+    }
+}
+
+/// burn-ndarray (`--device ndarray`) takes the per-tap 3D weight gradient as the GPUs do
+/// ([`conv3d`] routes every backend but flex there) and Burn's own 2D one.
+#[cfg(feature = "ndarray")]
+impl GemmGradConv for burn::backend::NdArray {
+    fn conv2d_gemm_grad(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        options: ConvOptions<2>,
+    ) -> FloatTensor<Self> {
+        Rank::forward::<Self>(x, weight, options)
+    }
+
+    fn conv3d_gemm_grad(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        options: ConvOptions<3>,
+    ) -> FloatTensor<Self> {
+        Rank::forward::<Self>(x, weight, options)
     }
 }
 

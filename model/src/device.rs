@@ -1,7 +1,8 @@
-//! Run-time choice of the Burn backend: `--device cpu|wgpu|cuda`.
+//! Run-time choice of the Burn backend: `--device cpu|wgpu|cuda|ndarray`.
 //!
-//! The GPU backends are cargo features (`wgpu`, `cuda`); a build without one names the feature
-//! to rebuild with. A GPU device is probed with one tiny operation before it is handed out, so a
+//! The GPU backends are cargo features (`wgpu`, `cuda`), as is burn-ndarray (`ndarray`, the
+//! CPU backend kept for comparison with flex); a build without one names the feature to
+//! rebuild with. A GPU device is probed with one tiny operation before it is handed out, so a
 //! missing Vulkan / CUDA driver is a clear error at start-up instead of a panic deep inside the
 //! first kernel launch.
 
@@ -18,6 +19,9 @@ morefusion_choice::choice! {
         Wgpu = "wgpu" | "gpu",
         /// burn-cuda (needs the `cuda` cargo feature): NVIDIA GPUs through the CUDA driver.
         Cuda = "cuda",
+        /// burn-ndarray (needs the `ndarray` cargo feature): Burn's older pure-Rust CPU
+        /// backend, deprecated upstream in favour of flex; slower here (README, "Backends").
+        Ndarray = "ndarray",
     }
 }
 
@@ -28,7 +32,13 @@ impl DeviceChoice {
             Self::Cpu => true,
             Self::Wgpu => cfg!(feature = "wgpu"),
             Self::Cuda => cfg!(feature = "cuda"),
+            Self::Ndarray => cfg!(feature = "ndarray"),
         }
+    }
+
+    /// A CPU backend (flex or ndarray): one device that runs every core, nothing to probe.
+    pub const fn is_cpu(self) -> bool {
+        matches!(self, Self::Cpu | Self::Ndarray)
     }
 
     /// The Burn device (GPU 0 for the GPU backends), checked to run, or an error naming the
@@ -60,6 +70,12 @@ impl DeviceChoice {
                 let _ = index;
                 Err(ModelError::NotBuilt { device: "cuda" })
             }
+            #[cfg(feature = "ndarray")]
+            #[allow(deprecated)]
+            // the comparison backend the design card names; see its doc
+            Self::Ndarray => Ok(Device::ndarray()),
+            #[cfg(not(feature = "ndarray"))]
+            Self::Ndarray => Err(ModelError::NotBuilt { device: "ndarray" }),
         }
     }
 
@@ -72,7 +88,7 @@ impl DeviceChoice {
         if count == 1 {
             return Ok(vec![self.device()?]);
         }
-        if self == Self::Cpu {
+        if self.is_cpu() {
             return Err(ModelError::SeveralCpuDevices { count });
         }
         (0..count)
@@ -92,7 +108,7 @@ impl DeviceChoice {
 /// Runs one tiny operation on `device` and turns a backend panic (no adapter, no driver) into
 /// an error that says what to install.
 pub fn probe(choice: DeviceChoice, device: &Device) -> Result<(), ModelError> {
-    if choice == DeviceChoice::Cpu {
+    if choice.is_cpu() {
         return Ok(());
     }
     let d = device.clone();
@@ -109,7 +125,7 @@ pub fn probe(choice: DeviceChoice, device: &Device) -> Result<(), ModelError> {
             "no usable CUDA device: the NVIDIA driver (libcuda.so) and a CUDA GPU are needed; \
              the CUDA toolkit is not"
         }
-        DeviceChoice::Cpu => unreachable!(),
+        DeviceChoice::Cpu | DeviceChoice::Ndarray => unreachable!(),
     };
     match result {
         Ok(v) if (v - 3.0).abs() < 1e-6 => Ok(()),
@@ -180,7 +196,7 @@ mod tests {
 
     #[test]
     fn names_parse_and_unknown_ones_are_refused() {
-        for c in [DeviceChoice::Cpu, DeviceChoice::Wgpu, DeviceChoice::Cuda] {
+        for &c in DeviceChoice::ALL {
             assert_eq!(c.name().parse::<DeviceChoice>().unwrap(), c);
         }
         assert_eq!("flex".parse::<DeviceChoice>().unwrap(), DeviceChoice::Cpu);
@@ -188,7 +204,7 @@ mod tests {
         let e = "tpu".parse::<DeviceChoice>().unwrap_err();
         assert_eq!(e.given, "tpu");
         let e = e.to_string();
-        assert!(e.contains("cpu, wgpu or cuda"), "{e}");
+        assert!(e.contains("cpu, wgpu, cuda or ndarray"), "{e}");
     }
 
     #[test]
@@ -215,6 +231,31 @@ mod tests {
             "{e:?}"
         );
         assert!(e.to_string().contains("--features cuda"), "{e}");
+    }
+
+    #[cfg(not(feature = "ndarray"))]
+    #[test]
+    fn a_build_without_ndarray_names_the_feature() {
+        let e = DeviceChoice::Ndarray.device().unwrap_err();
+        assert!(
+            matches!(e, ModelError::NotBuilt { device: "ndarray" }),
+            "{e:?}"
+        );
+        assert!(e.to_string().contains("--features ndarray"), "{e}");
+        assert!(matches!(
+            DeviceChoice::Ndarray.devices(2),
+            Err(ModelError::SeveralCpuDevices { count: 2 })
+        ));
+    }
+
+    /// With the feature the ndarray device runs Burn's ops (and is one CPU device).
+    #[cfg(feature = "ndarray")]
+    #[test]
+    fn ndarray_is_a_cpu_device() {
+        let d = DeviceChoice::Ndarray.device().unwrap();
+        let t = burn::tensor::Tensor::<1>::from_floats([1.0, 2.0, 4.0], &d);
+        assert_eq!(t.sum().into_scalar::<f32>(), 7.0);
+        assert!(DeviceChoice::Ndarray.devices(2).is_err());
     }
 
     /// On a machine without the NVIDIA driver (this one, CI), `--device cuda` is an error that

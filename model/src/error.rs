@@ -13,7 +13,7 @@ pub enum ModelError {
     /// The backend is not compiled into this build.
     #[error("{}", not_built(device))]
     NotBuilt {
-        /// `wgpu` or `cuda`.
+        /// `wgpu`, `cuda` or `ndarray`.
         device: &'static str,
     },
     /// `--devices 0`.
@@ -31,7 +31,7 @@ pub enum ModelError {
     /// The backend is built but no adapter / driver runs it.
     #[error("--device {device}: {hint}{}", if detail.is_empty() { String::new() } else { format!(" ({detail})") })]
     Unusable {
-        /// `wgpu` or `cuda`.
+        /// `wgpu`, `cuda` or `ndarray`.
         device: &'static str,
         /// What to install.
         hint: &'static str,
@@ -159,6 +159,9 @@ fn not_built(device: &str) -> String {
     match device {
         "wgpu" => "--device wgpu: this build has no wgpu backend (built with \
                    `--no-default-features`); rebuild with the default features or `--features wgpu`"
+            .to_string(),
+        "ndarray" => "--device ndarray: this build has no burn-ndarray backend; rebuild with \
+                      `--features ndarray` (or use --device cpu, burn-flex, the faster one)"
             .to_string(),
         other => format!(
             "--device {other}: this build has no CUDA backend; rebuild with `--features cuda`"

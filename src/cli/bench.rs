@@ -35,7 +35,7 @@ pub struct Args {
     /// Timed iterations after one warm-up.
     #[arg(long, default_value_t = 3)]
     iters: usize,
-    /// cpu (flex), wgpu or cuda.
+    /// cpu (flex), wgpu, cuda or ndarray.
     #[arg(long, value_enum, default_value_t = DeviceChoice::Cpu)]
     device: DeviceChoice,
     /// Skip the training step.
@@ -43,8 +43,15 @@ pub struct Args {
     forward_only: bool,
 }
 
+/// Waits for `device`'s queued work (a no-op on flex).
+pub fn sync(device: &burn::tensor::Device) -> anyhow::Result<()> {
+    device
+        .sync()
+        .map_err(|e| anyhow::anyhow!("{device:?}: the queued work failed: {e:?}"))
+}
+
 /// Peak resident memory of this process so far, MiB (Linux `VmHWM`).
-fn peak_rss_mib() -> Option<f64> {
+pub fn peak_rss_mib() -> Option<f64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
@@ -134,9 +141,12 @@ pub fn run(mut a: Args) -> anyhow::Result<()> {
         // ADD for every sample, so the work matches tools/pytorch_twin.py (ADD-S adds a k-d tree search).
         let loss = pose_loss(&out, &batch, false, CONFIDENCE_LAMBDA);
         let grads = loss.backward();
+        // The GPU backends queue their kernels: wait for them before reading the clock.
+        sync(&ad)?;
         let t_fb = t.elapsed().as_secs_f64();
         let grads = GradientsParams::from_grads(grads, &net);
         net = optim.step(1e-4, net, grads);
+        sync(&ad)?;
         if i > 0 {
             fb.push(t_fb);
             step.push(t.elapsed().as_secs_f64());

@@ -33,7 +33,7 @@ pub struct Args {
     /// Keep the run here instead of a temporary folder.
     #[arg(long)]
     out: Option<PathBuf>,
-    /// cpu (burn-flex), wgpu or cuda.
+    /// cpu (burn-flex), wgpu, cuda or ndarray.
     #[arg(long, value_enum, default_value_t = DeviceChoice::Cpu)]
     device: DeviceChoice,
     /// Write the result as JSON here too.

@@ -54,7 +54,7 @@ pub struct Args {
     /// eval-<dataset>-<split>[-every<K>][-first<N>]-<occupancy>[-<translation>][-<refinement>]).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// cpu (burn-flex), wgpu or cuda.
+    /// cpu (burn-flex), wgpu, cuda or ndarray.
     #[arg(long, value_enum, default_value_t = DeviceChoice::Cpu)]
     device: DeviceChoice,
 }

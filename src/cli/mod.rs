@@ -2,6 +2,7 @@
 
 mod arg_checks;
 mod bench;
+mod bench_icc;
 mod bench_learning;
 mod choices;
 mod compare;
@@ -51,6 +52,8 @@ pub enum Command {
     BenchNetwork(bench::Args),
     /// Learning-speed regression check: validation AUC after N iterations of a config.
     BenchLearning(bench_learning::Args),
+    /// Time ICC's joint refinement (10 procedural objects, 32^3 grids) on a device.
+    BenchIcc(bench_icc::Args),
     /// Train MoreFusion or DenseFusion* (resumable; checkpoints, metrics log, validation AUC).
     Train(train::Args),
     /// Evaluate a checkpoint: ADD / ADD-S / ADD(-S) AUC per class, BOP results, curves.
@@ -107,6 +110,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Models(a) => models::run(a),
         Command::BenchNetwork(a) => bench::run(a),
         Command::BenchLearning(a) => bench_learning::run(a),
+        Command::BenchIcc(a) => bench_icc::run(a),
         Command::InspectSample(a) => inspect_sample::run(a),
         Command::Train(a) => train::run(a),
         Command::Eval(a) => eval::run(a),

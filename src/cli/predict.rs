@@ -43,7 +43,7 @@ pub struct Args {
     /// Output folder for poses.json, overlay.png and scene.glb.
     #[arg(long, default_value = "predict-out")]
     out: PathBuf,
-    /// cpu (burn-flex), wgpu or cuda.
+    /// cpu (burn-flex), wgpu, cuda or ndarray.
     #[arg(long, value_enum, default_value_t = DeviceChoice::Cpu)]
     device: DeviceChoice,
 }

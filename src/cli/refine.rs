@@ -42,7 +42,7 @@ pub struct RefineArgs {
     /// time); otherwise JSON (the input rows with refined poses and their errors).
     #[arg(long)]
     out: PathBuf,
-    /// cpu (flex), wgpu or cuda: ICC runs there.
+    /// cpu (flex), wgpu, cuda or ndarray: ICC runs there.
     #[arg(long, value_enum, default_value_t = DeviceChoice::Cpu)]
     device: DeviceChoice,
 }

@@ -55,7 +55,7 @@ pub struct Args {
     // With a network: the translation of its fitted poses (as `eval --translation`).
     #[command(flatten)]
     translation: TranslationArgs,
-    /// cpu (flex), wgpu or cuda: the network and ICC run there.
+    /// cpu (flex), wgpu, cuda or ndarray: the network and ICC run there.
     #[arg(long, value_enum, default_value_t = DeviceChoice::Cpu)]
     device: DeviceChoice,
 }

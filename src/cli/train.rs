@@ -24,7 +24,7 @@ pub struct Args {
     /// With --resume: accept settings that differ from the run's (they are listed).
     #[arg(long, requires = "resume")]
     allow_changed_settings: bool,
-    /// cpu (burn-flex), wgpu or cuda.
+    /// cpu (burn-flex), wgpu, cuda or ndarray.
     #[arg(long, value_enum, default_value_t = DeviceChoice::Cpu)]
     device: DeviceChoice,
     /// Override the config's dataset folder.
