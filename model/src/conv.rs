@@ -37,87 +37,97 @@ use burn::tensor::{Device, Shape, Slice, Tensor};
 /// 0.47 s for batch 16 at 256x256), and Burn's path is kept.
 const GEMM_MIN_C_IN: usize = 8;
 
-/// The convolutions with a GEMM weight gradient, as a Burn backend extension (flex; and the
-/// cubecl GPU backends, where Burn 0.22.1's own 3D weight gradient is wrong, see [`conv3d`]).
-#[backend_extension(
-    Autodiff,
-    Flex,
-    NdArray: cfg(feature = "ndarray"),
-    Cube: cfg(any(feature = "wgpu", feature = "cuda"))
-)]
-pub trait GemmGradConv: Backend {
-    /// 2D convolution without bias: `x` `[batch, c_in, h, w]`, `weight` `[c_out, c_in, kh, kw]`
-    /// -> `[batch, c_out, h_out, w_out]`.
-    fn conv2d_gemm_grad(
-        x: FloatTensor<Self>,
-        weight: FloatTensor<Self>,
-        options: ConvOptions<2>,
-    ) -> FloatTensor<Self>;
+pub use extension::GemmGradConv;
 
-    /// 3D convolution without bias: `x` `[batch, c_in, d, h, w]`, `weight`
-    /// `[c_out, c_in, kd, kh, kw]` -> `[batch, c_out, d_out, h_out, w_out]`.
-    fn conv3d_gemm_grad(
-        x: FloatTensor<Self>,
-        weight: FloatTensor<Self>,
-        options: ConvOptions<3>,
-    ) -> FloatTensor<Self>;
-}
+/// The backend extension in a module of its own: `allow(deprecated)` covers what
+/// `#[backend_extension]` generates for burn-ndarray, whose backend type Burn deprecates (flex
+/// replaces it); it is registered only for `--device ndarray`, the comparison backend.
+#[allow(deprecated)]
+mod extension {
+    use super::*;
 
-impl GemmGradConv for Flex {
-    fn conv2d_gemm_grad(
-        x: FloatTensor<Self>,
-        weight: FloatTensor<Self>,
-        options: ConvOptions<2>,
-    ) -> FloatTensor<Self> {
-        Rank::forward::<Flex>(x, weight, options)
+    /// The convolutions with a GEMM weight gradient, as a Burn backend extension (flex; and the
+    /// cubecl GPU backends, where Burn 0.22.1's own 3D weight gradient is wrong, see [`conv3d`]).
+    #[backend_extension(
+        Autodiff,
+        Flex,
+        NdArray: cfg(feature = "ndarray"),
+        Cube: cfg(any(feature = "wgpu", feature = "cuda"))
+    )]
+    pub trait GemmGradConv: Backend {
+        /// 2D convolution without bias: `x` `[batch, c_in, h, w]`, `weight` `[c_out, c_in, kh, kw]`
+        /// -> `[batch, c_out, h_out, w_out]`.
+        fn conv2d_gemm_grad(
+            x: FloatTensor<Self>,
+            weight: FloatTensor<Self>,
+            options: ConvOptions<2>,
+        ) -> FloatTensor<Self>;
+
+        /// 3D convolution without bias: `x` `[batch, c_in, d, h, w]`, `weight`
+        /// `[c_out, c_in, kd, kh, kw]` -> `[batch, c_out, d_out, h_out, w_out]`.
+        fn conv3d_gemm_grad(
+            x: FloatTensor<Self>,
+            weight: FloatTensor<Self>,
+            options: ConvOptions<3>,
+        ) -> FloatTensor<Self>;
     }
 
-    fn conv3d_gemm_grad(
-        x: FloatTensor<Self>,
-        weight: FloatTensor<Self>,
-        options: ConvOptions<3>,
-    ) -> FloatTensor<Self> {
-        Rank::forward::<Flex>(x, weight, options)
-    }
-}
+    impl GemmGradConv for Flex {
+        fn conv2d_gemm_grad(
+            x: FloatTensor<Self>,
+            weight: FloatTensor<Self>,
+            options: ConvOptions<2>,
+        ) -> FloatTensor<Self> {
+            Rank::forward::<Flex>(x, weight, options)
+        }
 
-/// burn-ndarray (`--device ndarray`) takes the per-tap 3D weight gradient as the GPUs do
-/// ([`conv3d`] routes every backend but flex there) and Burn's own 2D one.
-#[cfg(feature = "ndarray")]
-impl GemmGradConv for burn::backend::NdArray {
-    fn conv2d_gemm_grad(
-        x: FloatTensor<Self>,
-        weight: FloatTensor<Self>,
-        options: ConvOptions<2>,
-    ) -> FloatTensor<Self> {
-        Rank::forward::<Self>(x, weight, options)
+        fn conv3d_gemm_grad(
+            x: FloatTensor<Self>,
+            weight: FloatTensor<Self>,
+            options: ConvOptions<3>,
+        ) -> FloatTensor<Self> {
+            Rank::forward::<Flex>(x, weight, options)
+        }
     }
 
-    fn conv3d_gemm_grad(
-        x: FloatTensor<Self>,
-        weight: FloatTensor<Self>,
-        options: ConvOptions<3>,
-    ) -> FloatTensor<Self> {
-        Rank::forward::<Self>(x, weight, options)
-    }
-}
+    /// burn-ndarray (`--device ndarray`) takes the per-tap 3D weight gradient as the GPUs do
+    /// ([`conv3d`] routes every backend but flex there) and Burn's own 2D one.
+    #[cfg(feature = "ndarray")]
+    impl GemmGradConv for burn::backend::NdArray {
+        fn conv2d_gemm_grad(
+            x: FloatTensor<Self>,
+            weight: FloatTensor<Self>,
+            options: ConvOptions<2>,
+        ) -> FloatTensor<Self> {
+            Rank::forward::<Self>(x, weight, options)
+        }
 
-#[cfg(any(feature = "wgpu", feature = "cuda"))]
-impl GemmGradConv for burn::backend::Cube {
-    fn conv2d_gemm_grad(
-        x: FloatTensor<Self>,
-        weight: FloatTensor<Self>,
-        options: ConvOptions<2>,
-    ) -> FloatTensor<Self> {
-        Rank::forward::<Self>(x, weight, options)
+        fn conv3d_gemm_grad(
+            x: FloatTensor<Self>,
+            weight: FloatTensor<Self>,
+            options: ConvOptions<3>,
+        ) -> FloatTensor<Self> {
+            Rank::forward::<Self>(x, weight, options)
+        }
     }
 
-    fn conv3d_gemm_grad(
-        x: FloatTensor<Self>,
-        weight: FloatTensor<Self>,
-        options: ConvOptions<3>,
-    ) -> FloatTensor<Self> {
-        Rank::forward::<Self>(x, weight, options)
+    #[cfg(any(feature = "wgpu", feature = "cuda"))]
+    impl GemmGradConv for burn::backend::Cube {
+        fn conv2d_gemm_grad(
+            x: FloatTensor<Self>,
+            weight: FloatTensor<Self>,
+            options: ConvOptions<2>,
+        ) -> FloatTensor<Self> {
+            Rank::forward::<Self>(x, weight, options)
+        }
+
+        fn conv3d_gemm_grad(
+            x: FloatTensor<Self>,
+            weight: FloatTensor<Self>,
+            options: ConvOptions<3>,
+        ) -> FloatTensor<Self> {
+            Rank::forward::<Self>(x, weight, options)
+        }
     }
 }
 
