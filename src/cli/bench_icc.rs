@@ -42,24 +42,30 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         ..IccConfig::default()
     };
     let mut times = Vec::new();
+    let mut last = None;
     for i in 0..=a.repeats {
         let t = Instant::now();
-        icc(&objects, &cfg, &device)?;
+        let result = icc(&objects, &cfg, &device)?;
         sync(&device)?;
         if i > 0 {
             times.push(t.elapsed().as_secs_f64());
         }
+        last = Some(result);
     }
+    let result = last.expect("one refinement at least ran");
     let (lo, hi) = times
         .iter()
         .fold((f64::INFINITY, 0f64), |(lo, hi), &t| (lo.min(t), hi.max(t)));
+    // What ran, from the refinement's own account: the iterations and the objects it moved.
     println!(
-        "ICC {} iterations x {} objects on {}: median {:.3} s over {} (min {lo:.3}, max {hi:.3}); peak RSS {:.0} MiB",
-        a.iterations,
-        objects.len(),
+        "ICC {} iterations x {} objects on {}: median {:.3} s over {} (min {lo:.3}, max {hi:.3}); loss {:.4} -> {:.4}; peak RSS {:.0} MiB",
+        result.iterations,
+        result.refined.iter().filter(|&&r| r).count(),
         a.device.name(),
         median(times),
         a.repeats,
+        result.losses.first().copied().unwrap_or(f64::NAN),
+        result.losses.last().copied().unwrap_or(f64::NAN),
         peak_rss_mib().unwrap_or(f64::NAN)
     );
     Ok(())
