@@ -23,10 +23,8 @@ FEATURES=${FEATURES:-wgpu,cuda} # FEATURES=wgpu where the CUDA backend cannot be
 mkdir -p "$OUT"
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"
 BIN=target/release/morefusion
-HAVE_NVIDIA=0
-if command -v nvidia-smi >/dev/null 2>&1 && nvidia-smi -L >/dev/null 2>&1; then
-    HAVE_NVIDIA=1
-fi
+# HAVE_NVIDIA, gpu_peak, bench_network
+source tools/gpu_lib.sh # (the working directory is the repository root)
 if [ -z "${BACKENDS:-}" ]; then
     BACKENDS="wgpu"
     if [ "$HAVE_NVIDIA" = 1 ]; then BACKENDS="cuda wgpu"; fi
@@ -53,34 +51,13 @@ cargo test --workspace --release --features "$FEATURES" -- --nocapture on_the_gp
     two_wgpu_devices cuda >"$OUT/equivalence.log" 2>&1 || equivalence=FAILED
 stamp "   $equivalence ($OUT/equivalence.log)"
 
-# Peak GPU memory (MiB) used while "$@" runs, sampled by nvidia-smi; "-" without NVIDIA.
-gpu_peak() {
-    local log="$1"; shift
-    if [ "$HAVE_NVIDIA" = 1 ]; then
-        nvidia-smi --query-gpu=memory.used --format=csv,noheader,nounits -lms 200 >"$log.mem" &
-        local pid=$!
-        "$@" >"$log" 2>&1 || echo "FAILED" >>"$log"
-        kill "$pid" 2>/dev/null || true
-        wait "$pid" 2>/dev/null || true
-        sort -n "$log.mem" | tail -n 1
-    else
-        "$@" >"$log" 2>&1 || echo "FAILED" >>"$log"
-        echo "-"
-    fi
-}
-
 stamp "3. bench-network"
 rows=()
 for b in $BACKENDS; do
     for preset in $PRESETS; do
-        log="$OUT/bench-$preset-$b.txt"
-        mem=$(gpu_peak "$log" "$BIN" bench-network --preset "$preset" --device "$b" --iters "$ITERS")
-        fwd=$(grep -oP 'forward: +median \K[0-9.]+ s' "$log" || echo "FAILED")
-        fb=$(grep -oP 'forward \+ backward: median \K[0-9.]+ s' "$log" || echo "FAILED")
-        if [ "$fb" = FAILED ]; then failures=$((failures + 1)); fi
-        rss=$(grep -oP 'with the Adam step .*peak RSS \K[0-9]+ MiB' "$log" || echo "-")
-        rows+=("| bench-network $preset (batch 16) | $b | forward $fwd, forward + backward $fb | host RSS $rss, GPU $mem MiB |")
-        stamp "   $preset on $b: forward $fwd, forward + backward $fb"
+        bench_network "$OUT/bench-$preset-$b.txt" "$preset" "$b" "$ITERS" 16 || failures=$((failures + 1))
+        rows+=("$BENCH_ROW")
+        stamp "   $preset on $b: $BENCH_TIMES"
     done
 done
 

@@ -3,7 +3,7 @@
 # 64 MiB) that tools/gpu_run.sh runs there from alone, with no Rust, no package registry and no
 # network. It holds:
 #   morefusion.gz      the release binary (default features: wgpu), stripped and gzipped
-#   gpu_run.sh         the check (tools/gpu_run.sh)
+#   gpu_run.sh         the check (tools/gpu_run.sh), and gpu_lib.sh that it sources
 #   tools/             pytorch_twin.py (the PyTorch twin, `--device cuda`), compare_poses.py
 #   configs/           the paper config (50 training iterations) and the tiny test config
 #   data/cy-procedural 12 generated scenes of the embedded objects, 2 frames each (training)
@@ -37,7 +37,7 @@ rm -rf "$OUT"
 mkdir -p "$OUT/tools" "$OUT/configs" "$OUT/data" "$OUT/debs"
 strip -o "$OUT/morefusion" "$BIN"
 gzip -9 "$OUT/morefusion"
-cp tools/gpu_run.sh "$OUT/"
+cp tools/gpu_run.sh tools/gpu_lib.sh "$OUT/"
 cp tools/pytorch_twin.py tools/compare_poses.py "$OUT/tools/"
 cp configs/cluttered_ycb.toml configs/test_tiny.toml "$OUT/configs/"
 

@@ -48,8 +48,8 @@ NVIDIA_ICD=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
 if [ -f "$NVIDIA_ICD" ] && ! ls /usr/share/vulkan/icd.d/nvidia* /etc/vulkan/icd.d/nvidia* >/dev/null 2>&1; then
     export VK_ADD_DRIVER_FILES="$NVIDIA_ICD"
 fi
-HAVE_NVIDIA=0
-if command -v nvidia-smi >/dev/null 2>&1 && nvidia-smi -L >/dev/null 2>&1; then HAVE_NVIDIA=1; fi
+# HAVE_NVIDIA, gpu_peak, bench_network
+source "$HERE/gpu_lib.sh"
 stamp "Vulkan loader: $loader; extra driver manifest: ${VK_ADD_DRIVER_FILES:-none}; NVIDIA: $HAVE_NVIDIA"
 
 if [ "$QUICK" = 1 ]; then
@@ -59,23 +59,6 @@ else
     PRESETS="paper small"; ITERS=3; BATCH=16; TRAIN_ITERS=50; TRAIN_CONFIG=configs/cluttered_ycb.toml
     ICC_ITERS=30; ICC_REPEATS=5; TWIN="paper small"; EVERY=3
 fi
-
-# Peak GPU memory (MiB) while "$@" runs, sampled by nvidia-smi; "-" without NVIDIA. The
-# command's output goes to $log; a failure is marked in it.
-gpu_peak() {
-    local log="$1"; shift
-    if [ "$HAVE_NVIDIA" = 1 ]; then
-        nvidia-smi --query-gpu=memory.used --format=csv,noheader,nounits -lms 200 >"$log.mem" &
-        local pid=$!
-        "$@" >"$log" 2>&1 || echo "FAILED" >>"$log"
-        kill "$pid" 2>/dev/null || true
-        wait "$pid" 2>/dev/null || true
-        sort -n "$log.mem" | tail -n 1
-    else
-        "$@" >"$log" 2>&1 || echo "FAILED" >>"$log"
-        echo "-"
-    fi
-}
 
 stamp "1. wgpu against flex on trained weights"
 if [ -f data/regression.tar.gz ] && [ ! -d data/regression ]; then tar xzf data/regression.tar.gz -C data; fi
@@ -114,13 +97,9 @@ stamp "2. bench-network"
 for b in wgpu cpu; do
     for preset in $PRESETS; do
         log="$OUT/bench-$preset-$b.txt"
-        mem=$(gpu_peak "$log" "$BIN" bench-network --preset "$preset" --device "$b" --iters "$ITERS" --batch "$BATCH")
-        fwd=$(grep -oP 'forward: +median \K[0-9.]+ s' "$log" || echo "FAILED")
-        fb=$(grep -oP 'forward \+ backward: median \K[0-9.]+ s' "$log" || echo "FAILED")
-        [ "$fb" = FAILED ] && fail "bench-network $preset on $b ($log)"
-        rss=$(grep -oP 'with the Adam step .*peak RSS \K[0-9]+ MiB' "$log" || echo "-")
-        rows+=("| bench-network $preset (batch $BATCH) | $b | forward $fwd, forward + backward $fb | host RSS $rss, GPU $mem MiB |")
-        stamp "   $preset on $b: forward $fwd, forward + backward $fb"
+        bench_network "$log" "$preset" "$b" "$ITERS" "$BATCH" || fail "bench-network $preset on $b ($log)"
+        rows+=("$BENCH_ROW")
+        stamp "   $preset on $b: $BENCH_TIMES"
     done
 done
 twin_device=cpu

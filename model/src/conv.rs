@@ -72,62 +72,39 @@ mod extension {
         ) -> FloatTensor<Self>;
     }
 
-    impl GemmGradConv for Flex {
-        fn conv2d_gemm_grad(
-            x: FloatTensor<Self>,
-            weight: FloatTensor<Self>,
-            options: ConvOptions<2>,
-        ) -> FloatTensor<Self> {
-            Rank::forward::<Flex>(x, weight, options)
-        }
+    /// On every registered backend the extension's ops without autodiff are Burn's own
+    /// convolution forward; the GEMM weight gradient is the autodiff side's.
+    macro_rules! forward_is_burns {
+        ($($(#[$attr:meta])* $backend:ty;)+) => {$(
+            $(#[$attr])*
+            impl GemmGradConv for $backend {
+                fn conv2d_gemm_grad(
+                    x: FloatTensor<Self>,
+                    weight: FloatTensor<Self>,
+                    options: ConvOptions<2>,
+                ) -> FloatTensor<Self> {
+                    Rank::forward::<Self>(x, weight, options)
+                }
 
-        fn conv3d_gemm_grad(
-            x: FloatTensor<Self>,
-            weight: FloatTensor<Self>,
-            options: ConvOptions<3>,
-        ) -> FloatTensor<Self> {
-            Rank::forward::<Flex>(x, weight, options)
-        }
+                fn conv3d_gemm_grad(
+                    x: FloatTensor<Self>,
+                    weight: FloatTensor<Self>,
+                    options: ConvOptions<3>,
+                ) -> FloatTensor<Self> {
+                    Rank::forward::<Self>(x, weight, options)
+                }
+            }
+        )+};
     }
 
-    /// burn-ndarray (`--device ndarray`) takes the per-tap 3D weight gradient as the GPUs do
-    /// ([`conv3d`] routes every backend but flex there) and Burn's own 2D one.
-    #[cfg(feature = "ndarray")]
-    impl GemmGradConv for burn::backend::NdArray {
-        fn conv2d_gemm_grad(
-            x: FloatTensor<Self>,
-            weight: FloatTensor<Self>,
-            options: ConvOptions<2>,
-        ) -> FloatTensor<Self> {
-            Rank::forward::<Self>(x, weight, options)
-        }
-
-        fn conv3d_gemm_grad(
-            x: FloatTensor<Self>,
-            weight: FloatTensor<Self>,
-            options: ConvOptions<3>,
-        ) -> FloatTensor<Self> {
-            Rank::forward::<Self>(x, weight, options)
-        }
-    }
-
-    #[cfg(any(feature = "wgpu", feature = "cuda"))]
-    impl GemmGradConv for burn::backend::Cube {
-        fn conv2d_gemm_grad(
-            x: FloatTensor<Self>,
-            weight: FloatTensor<Self>,
-            options: ConvOptions<2>,
-        ) -> FloatTensor<Self> {
-            Rank::forward::<Self>(x, weight, options)
-        }
-
-        fn conv3d_gemm_grad(
-            x: FloatTensor<Self>,
-            weight: FloatTensor<Self>,
-            options: ConvOptions<3>,
-        ) -> FloatTensor<Self> {
-            Rank::forward::<Self>(x, weight, options)
-        }
+    forward_is_burns! {
+        Flex;
+        /// burn-ndarray (`--device ndarray`) takes the per-tap 3D weight gradient as the GPUs
+        /// do ([`conv3d`] routes every backend but flex there) and Burn's own 2D one.
+        #[cfg(feature = "ndarray")]
+        burn::backend::NdArray;
+        #[cfg(any(feature = "wgpu", feature = "cuda"))]
+        burn::backend::Cube;
     }
 }
 
