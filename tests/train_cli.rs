@@ -149,6 +149,33 @@ fn train_eval_export_predict_round_trip() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
 
+    // A new run from the exported weights (`--init`): recorded in the run's config.
+    let init_run = |init: &str, out: &str| {
+        morefusion(&[
+            "train",
+            "--config",
+            config,
+            "--dataset",
+            &p("cy"),
+            "--out",
+            &p(out),
+            "--iterations",
+            "1",
+            "--init",
+            init,
+        ])
+    };
+    let o = init_run(&p("model.mfpose"), "run-init");
+    assert!(o.status.success(), "{}", stderr(&o));
+    let recorded = std::fs::read_to_string(tmp.path().join("run-init/config.toml")).unwrap();
+    assert!(
+        recorded.contains(&format!("init = \"{}\"", p("model.mfpose"))),
+        "{recorded}"
+    );
+    let o = init_run(&p("no-such.mfpose"), "run-init-missing");
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("no-such.mfpose"), "{}", stderr(&o));
+
     // refine-eval with the trained network: the per-class table beside the visibility bins,
     // on a spread subset of frames, with a chosen translation of the fitted poses.
     let o = morefusion(&[

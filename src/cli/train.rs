@@ -47,6 +47,11 @@ pub struct Args {
     /// (overrides train.imagenet; nothing is downloaded).
     #[arg(long)]
     imagenet: Option<PathBuf>,
+    /// Start a new run from the weights of this network file (an exported model such as
+    /// models/ycb21.mfpose, or a run's checkpoint) of the same [network] and classes, instead of
+    /// the seeded initial weights: iteration 0, fresh Adam state (overrides train.init).
+    #[arg(long, conflicts_with = "resume")]
+    init: Option<PathBuf>,
     /// Override the number of iterations.
     #[arg(long)]
     iterations: Option<usize>,
@@ -85,6 +90,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     if let Some(m) = a.models {
         cfg.data.models = (m.as_os_str() != "procedural").then_some(m);
+    }
+    if let Some(p) = a.init {
+        cfg.train.init = Some(p);
+        cfg.validate().map_err(|e| anyhow!("--init: {e}"))?;
     }
     if let Some(n) = a.iterations {
         cfg.train.iterations = Some(n);

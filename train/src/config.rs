@@ -52,8 +52,8 @@ impl DatasetFormat {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DataConfig {
-    /// Dataset root; a relative path is taken from the config file's folder's parent when it
-    /// exists there, else from the working directory (see [`TrainConfig::resolve_paths`]).
+    /// Dataset root; a relative path is taken from the working directory (as every path of the
+    /// config).
     pub dataset: PathBuf,
     /// Layout of `dataset` (default: generated Cluttered YCB).
     #[serde(default = "default_format")]
@@ -270,6 +270,11 @@ pub struct ScheduleConfig {
     /// torchvision ResNet-18 ImageNet weights (`.pth` or `.safetensors`) for the 2D branch.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub imagenet: Option<PathBuf>,
+    /// Start from the weights of this network file (an exported `.mfpose` model or a run's
+    /// checkpoint, of the same `[network]` and classes) instead of the seeded initial weights:
+    /// a new run (iteration 0, fresh Adam state, this config's schedule), unlike `--resume`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init: Option<PathBuf>,
     /// Freeze the ResNet stem and stage 1 (the authors, with ImageNet weights).
     #[serde(default)]
     pub freeze_stem: bool,
@@ -505,7 +510,10 @@ impl TrainConfig {
             ("[data] models", d.models.as_ref()),
         ]
         .into_iter()
-        .chain([("[train] imagenet", t.imagenet.as_ref())])
+        .chain([
+            ("[train] imagenet", t.imagenet.as_ref()),
+            ("[train] init", t.init.as_ref()),
+        ])
         .chain(
             d.extra
                 .iter()
@@ -588,7 +596,14 @@ impl TrainConfig {
             )));
         }
         LrSchedule::validate(t.lr_final_fraction, &t.lr_milestones, t.lr_gamma)?;
-        if (t.freeze_stem || t.freeze_batch_norm) && t.imagenet.is_none() {
+        if t.imagenet.is_some() && t.init.is_some() {
+            return Err(ConfigError::value(
+                "[train] imagenet and init are both set: the init file's weights would replace \
+                 the ImageNet ones; give one of them",
+            ));
+        }
+        // Weights from `init` may be pretrained ones (a run started from ImageNet weights).
+        if (t.freeze_stem || t.freeze_batch_norm) && t.imagenet.is_none() && t.init.is_none() {
             let keys: Vec<&'static str> = [
                 (t.freeze_stem, "train.freeze_stem"),
                 (t.freeze_batch_norm, "train.freeze_batch_norm"),

@@ -280,6 +280,18 @@ pub enum TrainError {
         /// The run's `latest.mfpose`.
         checkpoint: PathBuf,
     },
+    /// `train.init` names a network file of another network or other classes.
+    #[error(
+        "{}: train.init (--init) needs a network file of this config's [network] and classes; \
+         this one differs: {reason}",
+        path.display()
+    )]
+    InitDiffers {
+        /// The `train.init` file.
+        path: PathBuf,
+        /// What differs.
+        reason: String,
+    },
     /// `--resume` from a file without the optimiser state.
     #[error(
         "{}: has no optimiser state (an exported model or a best-only file), so training cannot \

@@ -27,7 +27,7 @@ use morefusion_model::input::FlatSample;
 use morefusion_model::loss::Warmup;
 use morefusion_model::network::PoseNet;
 
-use crate::checkpoint::{Header, NetworkFile};
+use crate::checkpoint::{ClassEntry, Header, NetworkFile};
 use crate::config::TrainConfig;
 use crate::data::{DatasetConfig, DrawMode, SampleDataset};
 use crate::data_parallel::{ShardRun, step_gradients};
@@ -315,6 +315,7 @@ fn start_state(
     latest: &std::path::Path,
     log_path: &std::path::Path,
     identity: &str,
+    classes: &[ClassEntry],
 ) -> Result<StartState, TrainError> {
     let fresh = || -> Result<PoseNet, ModelError> {
         // Initialised on the host's generator and moved to the training device, so that a seed
@@ -334,8 +335,12 @@ fn start_state(
         if log_path.exists() {
             std::fs::remove_file(log_path).map_err(RunError::io(log_path))?;
         }
+        let net = match &cfg.train.init {
+            Some(path) => init_from(path, cfg, classes, fresh()?)?,
+            None => fresh()?,
+        };
         return Ok(StartState {
-            net: fresh()?,
+            net,
             optim: adam(),
             iteration: 0,
             best: None,
@@ -398,6 +403,39 @@ fn start_state(
             file.header.best_auc
         },
     })
+}
+
+/// `net` (the config's network) with the weights of the network file `path` (`train.init`),
+/// which must hold the same network for the same classes (ids and names, in order).
+fn init_from(
+    path: &std::path::Path,
+    cfg: &TrainConfig,
+    classes: &[ClassEntry],
+    net: PoseNet,
+) -> Result<PoseNet, TrainError> {
+    let file = NetworkFile::read(path)?;
+    let differs = |reason: String| TrainError::InitDiffers {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let saved = serde_json::to_string(&file.header.network).map_err(TrainError::Json)?;
+    let now = serde_json::to_string(&cfg.network).map_err(TrainError::Json)?;
+    if saved != now {
+        return Err(differs(format!(
+            "its [network] is {saved}, the config's {now}"
+        )));
+    }
+    let names = |c: &[ClassEntry]| -> Vec<String> {
+        c.iter().map(|c| format!("{} {}", c.id, c.name)).collect()
+    };
+    if names(&file.header.classes) != names(classes) {
+        return Err(differs(format!(
+            "its classes are [{}], the dataset's [{}]",
+            names(&file.header.classes).join(", "),
+            names(classes).join(", ")
+        )));
+    }
+    Ok(file.load_into(net)?)
 }
 
 /// What one optimiser step measured.
@@ -532,6 +570,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
         &latest,
         &log_path,
         &data.identity,
+        &Header::class_table(&data.models),
     )?;
     crate::checkpoint::write_atomic(&opts.out.join(CONFIG), cfg.to_toml().as_bytes())?;
     let end = match opts.stop_after {

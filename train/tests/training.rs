@@ -560,3 +560,78 @@ fn a_resume_on_regenerated_data_is_refused_and_a_run_without_checkpoint_restarts
     let s = train(&cfg, &opts(&early, false, Some(1))).unwrap();
     assert_eq!(s.end_iteration, 1);
 }
+
+/// `train.init`: a new run starts from a network file's weights (not the seeded ones), and a
+/// file of another network or other classes is refused naming it.
+#[test]
+fn a_run_initialised_from_a_network_file_starts_from_its_weights() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("cy");
+    dataset(&data);
+    let source = tmp.path().join("source");
+    train(&config(&data, 4, 2e-3), &opts(&source, false, None)).unwrap();
+    let source_file = NetworkFile::read(&source.join(LATEST)).unwrap();
+
+    // One step at a negligible rate: the parameters stay the file's.
+    let distance = |init: Option<&std::path::Path>, out: &str| {
+        let mut cfg = config(&data, 1, 1e-12);
+        cfg.train.init = init.map(|p| p.to_path_buf());
+        let run = tmp.path().join(out);
+        train(&cfg, &opts(&run, false, None)).unwrap();
+        let after = NetworkFile::read(&run.join(LATEST)).unwrap();
+        assert_eq!(after.header.iteration, 1, "a new run, not a resume");
+        weights(&after)
+            .iter()
+            .zip(weights(&source_file))
+            .flat_map(|((na, a), (nb, b))| {
+                assert_eq!(na, &nb);
+                // Batch norm's running statistics move with the step's forward pass.
+                let moved = na.contains("running_");
+                a.iter()
+                    .zip(b)
+                    .filter(|_| !moved)
+                    .map(|(x, y)| (x - y).abs())
+                    .collect::<Vec<_>>()
+            })
+            .fold(0f32, f32::max)
+    };
+    let from_file = distance(Some(&source.join(LATEST)), "from-file");
+    let seeded = distance(None, "seeded");
+    assert!(
+        from_file < 1e-6,
+        "initialised run is {from_file} from the file"
+    );
+    assert!(seeded > 1e-3, "the seeded run is {seeded} from the file");
+
+    // Another network: refused, naming the file and what differs.
+    let mut other = config(&data, 1, 1e-3);
+    other.network = morefusion_model::network::NetworkConfig::small();
+    other.train.init = Some(source.join(LATEST));
+    let e = train(&other, &opts(&tmp.path().join("other-net"), false, None))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("latest.mfpose") && e.contains("[network]") && e.contains("differs"),
+        "{e}"
+    );
+    // Other classes (the same network; the header names other classes): refused.
+    let mut renamed = NetworkFile::read(&source.join(LATEST)).unwrap();
+    renamed.header.classes[0].name = "not_this_class".into();
+    let renamed_path = tmp.path().join("renamed.mfpose");
+    renamed.write(&renamed_path).unwrap();
+    let mut cfg = config(&data, 1, 1e-3);
+    cfg.train.init = Some(renamed_path);
+    let e = train(&cfg, &opts(&tmp.path().join("other-classes"), false, None))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("renamed.mfpose") && e.contains("not_this_class"),
+        "{e}"
+    );
+    // With ImageNet weights as well: refused by the config check.
+    let mut both = config(&data, 1, 1e-3);
+    both.train.init = Some(source.join(LATEST));
+    both.train.imagenet = Some("resnet18.pth".into());
+    let e = both.validate().unwrap_err().to_string();
+    assert!(e.contains("imagenet and init"), "{e}");
+}
