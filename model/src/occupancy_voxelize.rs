@@ -41,11 +41,15 @@ pub fn occupancy_voxelize_nearest(
         .expect("f32 coordinates");
     let cells = dim * dim * dim;
     let n = g * cells;
-    // Per voxel the nearest candidate: (distance, point). Dense arrays: grids are small.
-    let mut dist = vec![f32::INFINITY; n];
+    // Per voxel the nearest candidate: (squared distance, point). Dense arrays: grids are
+    // small. Squared distances (no root per candidate) pick the same nearest point and the
+    // same voxels within `delta_t` as distances do (the root is monotonic).
+    let mut dist2 = vec![f32::INFINITY; n];
     let mut nearest = vec![NO_POINT; n];
     let th = threshold as f32;
+    let th2 = th * th;
     let hi = dim as f32 - 0.5 + 1.0;
+    let dim_i = dim as i64;
     for gi in 0..g {
         for pi in 0..p {
             let o = (gi * p + pi) * 3;
@@ -54,33 +58,34 @@ pub fn occupancy_voxelize_nearest(
             if !q.iter().all(|&c| c >= -1.5 && c < hi) {
                 continue;
             }
-            let base = q.map(|c| (c + 0.5).floor() as i64);
-            for dx in -1..=1 {
-                let x = base[0] + dx;
-                if x < 0 || x >= dim as i64 {
+            // Per axis, the three neighbouring voxel centres and the squared offset to each
+            // (the sum below adds them in the order x, y, z).
+            let axis = |a: usize| -> [(i64, f32); 3] {
+                let base = (q[a] + 0.5).floor() as i64;
+                std::array::from_fn(|k| {
+                    let c = base + k as i64 - 1;
+                    (c, (q[a] - c as f32).powi(2))
+                })
+            };
+            let (ax, ay, az) = (axis(0), axis(1), axis(2));
+            for &(x, dx2) in &ax {
+                if x < 0 || x >= dim_i || dx2 >= th2 {
                     continue;
                 }
-                for dy in -1..=1 {
-                    let y = base[1] + dy;
-                    if y < 0 || y >= dim as i64 {
+                for &(y, dy2) in &ay {
+                    let dxy2 = dx2 + dy2;
+                    if y < 0 || y >= dim_i || dxy2 >= th2 {
                         continue;
                     }
-                    for dz in -1..=1 {
-                        let z = base[2] + dz;
-                        if z < 0 || z >= dim as i64 {
+                    let row = gi * cells + ((x as usize) * dim + y as usize) * dim;
+                    for &(z, dz2) in &az {
+                        let d2 = dxy2 + dz2;
+                        if z < 0 || z >= dim_i || d2 >= th2 {
                             continue;
                         }
-                        let d = ((q[0] - x as f32).powi(2)
-                            + (q[1] - y as f32).powi(2)
-                            + (q[2] - z as f32).powi(2))
-                        .sqrt();
-                        if d >= th {
-                            continue;
-                        }
-                        let flat =
-                            gi * cells + ((x as usize) * dim + y as usize) * dim + z as usize;
-                        if d < dist[flat] {
-                            dist[flat] = d;
+                        let flat = row + z as usize;
+                        if d2 < dist2[flat] {
+                            dist2[flat] = d2;
                             nearest[flat] = pi as u32;
                         }
                     }
@@ -209,5 +214,49 @@ mod tests {
                 g[i]
             );
         }
+    }
+
+    /// The pruned search (per-axis squared offsets, three planes) against a brute force over
+    /// every voxel of every grid: each voxel's nearest point among those whose 3x3x3
+    /// neighbourhood holds it, within `delta_t`, and the occupancy `1 - d / delta_t` there.
+    #[test]
+    fn the_neighbourhood_search_finds_the_brute_force_nearest_points() {
+        let (g, p, dim, th) = (2usize, 60usize, 6usize, 2.0f32);
+        // Points spread over and around the grid (a few outside it), deterministic.
+        let coords: Vec<f32> = (0..g * p * 3)
+            .map(|i| ((i * 7919 % 1009) as f32 / 1009.0) * (dim as f32 + 2.0) - 1.4)
+            .collect();
+        let vox =
+            Tensor::<3>::from_data(TensorData::new(coords.clone(), [g, p, 3]), &Device::flex());
+        let (grid, nearest) = occupancy_voxelize_nearest(vox, dim, th as f64);
+        let grid = grid.into_data().try_to_vec::<f32>().unwrap();
+        let cells = dim * dim * dim;
+        let mut reached = 0;
+        for gi in 0..g {
+            for v in 0..cells {
+                let c = [v / (dim * dim), (v / dim) % dim, v % dim].map(|x| x as f32);
+                let best = (0..p)
+                    .filter_map(|pi| {
+                        let q = &coords[(gi * p + pi) * 3..(gi * p + pi) * 3 + 3];
+                        let near = (0..3).all(|a| ((q[a] + 0.5).floor() - c[a]).abs() <= 1.0);
+                        let d = (0..3).map(|a| (q[a] - c[a]).powi(2)).sum::<f32>().sqrt();
+                        (near && d < th).then_some((d, pi))
+                    })
+                    .min_by(|a, b| a.0.total_cmp(&b.0));
+                let flat = gi * cells + v;
+                match best {
+                    None => {
+                        assert_eq!(nearest[flat], NO_POINT, "grid {gi} voxel {v}");
+                        assert_eq!(grid[flat], 0.0);
+                    }
+                    Some((d, pi)) => {
+                        reached += 1;
+                        assert_eq!(nearest[flat], pi as u32, "grid {gi} voxel {v}");
+                        assert!((grid[flat] - (1.0 - d / th)).abs() < 1e-5, "voxel {v}");
+                    }
+                }
+            }
+        }
+        assert!(reached > cells / 2, "the points reach {reached} voxels");
     }
 }
