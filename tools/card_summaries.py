@@ -18,24 +18,36 @@ from pathlib import Path
 WITHIN_M = 0.02
 
 
-def real_frame(out: Path) -> str:
+def real_frame_errors(out: Path) -> list:
+    """Per object of the real frame: (class, confidence, [ADD-S, ADD-S after ICC+ICP, ADD(-S),
+    ADD(-S) after ICC+ICP] in metres), from real-frame-icc+icp/poses.json."""
     doc = json.loads((out / "real-frame-icc+icp" / "poses.json").read_text())
+    rows = []
+    for p in doc["poses"]:
+        e, r = p["errors"], p["refined"]["errors"]
+        rows.append((p["class"], p["confidence"], [e["add_s"], r["add_s"], e["add_or_add_s"], r["add_or_add_s"]]))
+    return rows
+
+
+def mm_cells(vals: list) -> str:
+    return " | ".join(f"{v * 1000:.1f}" for v in vals)
+
+
+def column_means(rows: list) -> list:
+    return [sum(r[2][k] for r in rows) / len(rows) for k in range(4)]
+
+
+def real_frame(out: Path) -> str:
+    rows = real_frame_errors(out)
     lines = [
         "Real YCB-Video frame: ADD-S / ADD(-S) in mm against its ground truth",
         "",
         "| object | confidence | ADD-S | ADD-S after ICC+ICP | ADD(-S) | ADD(-S) after ICC+ICP |",
         "|---|---:|---:|---:|---:|---:|",
     ]
-    sums = [0.0] * 4
-    for p in doc["poses"]:
-        e, r = p["errors"], p["refined"]["errors"]
-        vals = [e["add_s"], r["add_s"], e["add_or_add_s"], r["add_or_add_s"]]
-        sums = [s + v for s, v in zip(sums, vals)]
-        cells = " | ".join(f"{v * 1000:.1f}" for v in vals)
-        lines.append(f"| {p['class']} | {p['confidence']:.2f} | {cells} |")
-    n = len(doc["poses"])
-    cells = " | ".join(f"{s / n * 1000:.1f}" for s in sums)
-    lines.append(f"| **mean** ({n} objects) | | {cells} |")
+    for name, confidence, vals in rows:
+        lines.append(f"| {name} | {confidence:.2f} | {mm_cells(vals)} |")
+    lines.append(f"| **mean** ({len(rows)} objects) | | {mm_cells(column_means(rows))} |")
     return "\n".join(lines) + "\n"
 
 

@@ -14,25 +14,25 @@ import json
 import sys
 from pathlib import Path
 
+from card_summaries import column_means, mm_cells, real_frame_errors
+
 VAL, TEST, REF = "eval-val-every5", "eval-test-every3", "eval-val-every25-icc+icp"
+
+
+KEYS = ("auc_add_or_add_s", "auc_add_s", "rotation_deg_median", "translation_mm_median")
 
 
 def tables(out: Path, name: str) -> list:
     return json.loads((out / name / "summary.json").read_text())
 
 
-def mean_row(table: dict) -> dict:
-    """The class-mean row: the mean of the per-class figures (n/a classes left out)."""
-    rows = table["rows"]
-
-    def mean(key):
-        v = [r[key] for r in rows if r.get(key) is not None]
-        return sum(v) / len(v) if v else None
-
-    return {
-        "instances": sum(r["instances"] for r in rows),
-        **{k: mean(k) for k in ("auc_add_or_add_s", "auc_add_s", "rotation_deg_median", "translation_mm_median")},
-    }
+def md_row(out: Path, name: str, label: str, nth: int = 0) -> dict:
+    """The `label` row (`mean`, `pooled`) of the nth table of NAME/table.md, as the binary wrote
+    it (summary.json has the classes only): instances and the KEYS figures."""
+    rows = [l for l in (out / name / "table.md").read_text().splitlines() if l.startswith(f"| **{label}** |")]
+    c = [x.strip() for x in rows[nth].strip("|").split("|")]
+    num = lambda x: None if x == "n/a" else float(x)
+    return {"instances": int(c[1]), **dict(zip(KEYS, (num(c[3]), num(c[4]), num(c[7]), num(c[9]))))}
 
 
 def fmt(v) -> str:
@@ -44,23 +44,19 @@ def link(name: str, file: str = "table.md", label: str = "table") -> str:
 
 
 def summary(out: Path) -> str:
-    val, test, ref = tables(out, VAL), tables(out, TEST), tables(out, REF)
     lines = [
         "| what | instances | ADD(-S) | ADD-S | rot. err. median (deg) | trans. err. median (mm) | source |",
         "|---|---:|---:|---:|---:|---:|---|",
     ]
-    for what, t, name in [
-        ("single view, val", val[0], VAL),
-        ("single view, held-out test", test[0], TEST),
-        ("single view + ICC+ICP, val", ref[0], REF),
-        ("single view, val, visibility < 0.3", val[1], VAL),
-        ("single view + ICC+ICP, val, visibility < 0.3", ref[1], REF),
+    for what, name, nth in [
+        ("single view, val", VAL, 0),
+        ("single view, held-out test", TEST, 0),
+        ("single view + ICC+ICP, val", REF, 0),
+        ("single view, val, visibility < 0.3", VAL, 1),
+        ("single view + ICC+ICP, val, visibility < 0.3", REF, 1),
     ]:
-        m = mean_row(t)
-        cells = " | ".join(
-            fmt(m[k]) for k in ("auc_add_or_add_s", "auc_add_s", "rotation_deg_median", "translation_mm_median")
-        )
-        lines.append(f"| {what} | {m['instances']} | {cells} | {link(name)} |")
+        m = md_row(out, name, "mean", nth)
+        lines.append(f"| {what} | {m['instances']} | {' | '.join(fmt(m[k]) for k in KEYS)} | {link(name)} |")
     return "\n".join(lines)
 
 
@@ -88,21 +84,9 @@ def per_class(out: Path) -> str:
 
     for cid in sorted(v):
         lines.append(f"| {cid:02} {v[cid]['name']} | {cells(v[cid], te[cid], r[cid])} | {src} |")
-    lines.append(f"| mean | {cells(mean_row(val), mean_row(test), mean_row(ref))} | {src} |")
-    pooled = [pooled_row(out, name) for name in (VAL, TEST, REF)]
-    lines.append(f"| pooled | {cells(*pooled)} | {src} |")
+    for label in ("mean", "pooled"):
+        lines.append(f"| {label} | {cells(*(md_row(out, n, label) for n in (VAL, TEST, REF)))} | {src} |")
     return "\n".join(lines)
-
-
-def pooled_row(out: Path, name: str) -> dict:
-    """The pooled row of the first table of NAME/table.md (summary.json has classes only)."""
-    line = next(l for l in (out / name / "table.md").read_text().splitlines() if l.startswith("| **pooled** |"))
-    c = [x.strip() for x in line.strip("|").split("|")]
-    num = lambda x: None if x == "n/a" else float(x)
-    return {
-        "auc_add_or_add_s": num(c[3]), "auc_add_s": num(c[4]),
-        "rotation_deg_median": num(c[7]), "translation_mm_median": num(c[9]),
-    }
 
 
 def refine(out: Path) -> str:
@@ -123,25 +107,19 @@ def refine(out: Path) -> str:
 
 
 def real_frame(out: Path) -> str:
-    doc = json.loads((out / "real-frame-icc+icp" / "poses.json").read_text())
+    rows = real_frame_errors(out)
     src = "[real-frame.md](../results/ycb21/real-frame.md)"
     lines = [
         "| object | ADD-S (mm) | after ICC+ICP | ADD(-S) (mm) | after ICC+ICP | source |",
         "|---|---:|---:|---:|---:|---|",
     ]
-    sums = [0.0] * 4
-    for p in doc["poses"]:
-        e, r = p["errors"], p["refined"]["errors"]
-        vals = [e["add_s"], r["add_s"], e["add_or_add_s"], r["add_or_add_s"]]
-        sums = [s + x for s, x in zip(sums, vals)]
-        lines.append(f"| {p['class']} | {' | '.join(f'{x * 1000:.1f}' for x in vals)} | {src} |")
-    n = len(doc["poses"])
-    lines.append(f"| mean | {' | '.join(f'{s / n * 1000:.1f}' for s in sums)} | {src} |")
+    lines += [f"| {name} | {mm_cells(vals)} | {src} |" for name, _, vals in rows]
+    lines.append(f"| mean | {mm_cells(column_means(rows))} | {src} |")
     return "\n".join(lines)
 
 
 def regression(out: Path) -> str:
-    m = mean_row(tables(out, "regression")[0])
+    m = md_row(out, "regression", "mean")
     return "\n".join(
         [
             "| regression set | instances | ADD(-S) | ADD-S | source |",

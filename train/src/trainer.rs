@@ -348,9 +348,7 @@ fn start_state(
     }
     let latest = latest.to_path_buf();
     let file = NetworkFile::read(&latest)?;
-    let saved = serde_json::to_string(&file.header.network).map_err(TrainError::Json)?;
-    let now = serde_json::to_string(&cfg.network).map_err(TrainError::Json)?;
-    if saved != now {
+    if network_differs(&file, cfg)?.is_some() {
         return Err(TrainError::NetworkDiffers { checkpoint: latest });
     }
     let Some(record) = file.optimizer_record()? else {
@@ -405,6 +403,17 @@ fn start_state(
     })
 }
 
+/// The file's `[network]` and the config's as JSON when they differ (a resume or `train.init`
+/// needs the same network).
+fn network_differs(
+    file: &NetworkFile,
+    cfg: &TrainConfig,
+) -> Result<Option<(String, String)>, TrainError> {
+    let saved = serde_json::to_string(&file.header.network).map_err(TrainError::Json)?;
+    let now = serde_json::to_string(&cfg.network).map_err(TrainError::Json)?;
+    Ok((saved != now).then_some((saved, now)))
+}
+
 /// `net` (the config's network) with the weights of the network file `path` (`train.init`),
 /// which must hold the same network for the same classes (ids and names, in order).
 fn init_from(
@@ -418,9 +427,7 @@ fn init_from(
         path: path.to_path_buf(),
         reason,
     };
-    let saved = serde_json::to_string(&file.header.network).map_err(TrainError::Json)?;
-    let now = serde_json::to_string(&cfg.network).map_err(TrainError::Json)?;
-    if saved != now {
+    if let Some((saved, now)) = network_differs(&file, cfg)? {
         return Err(differs(format!(
             "its [network] is {saved}, the config's {now}"
         )));
@@ -428,11 +435,12 @@ fn init_from(
     let names = |c: &[ClassEntry]| -> Vec<String> {
         c.iter().map(|c| format!("{} {}", c.id, c.name)).collect()
     };
-    if names(&file.header.classes) != names(classes) {
+    let (saved, now) = (names(&file.header.classes), names(classes));
+    if saved != now {
         return Err(differs(format!(
             "its classes are [{}], the dataset's [{}]",
-            names(&file.header.classes).join(", "),
-            names(classes).join(", ")
+            saved.join(", "),
+            now.join(", ")
         )));
     }
     Ok(file.load_into(net)?)
