@@ -323,3 +323,60 @@ fn same_poses_tells_apart_what_it_should() {
     assert!(same_poses(&base, &doc(0.9, 0.0, 0.52)).is_err());
     assert!(same_poses(&base, &serde_json::json!({"poses": []})).is_err());
 }
+
+/// `run` estimates every instance of a frame in one batch (`predict_many_with_grids`): each
+/// pose must be the one the instance gets alone (`predict_with_grids`), in the instances' order.
+#[test]
+fn batched_estimates_are_the_single_instance_ones() {
+    use burn::tensor::Device;
+    use morefusion_inputs::grids::{GridFrame, OccupancyCase, observed_grids};
+    use morefusion_predict::network_file::ModelFile;
+
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let cy = regression_set(tmp.path(), &shared.join("ycb/models"));
+    let file = ModelFile::read(Path::new(&released_model())).unwrap();
+    let models = file.models(Some(&shared.join("ycb/models"))).unwrap();
+    let predictor = file
+        .predictor(
+            std::sync::Arc::new(models),
+            OccupancyCase::EmptyNontarget,
+            &Device::flex(),
+        )
+        .unwrap();
+    let seq = morefusion_data::sequence::Sequence::open(&cy.join("000000")).unwrap();
+    let frame = seq.read(0).unwrap();
+    let cloud = frame.cloud();
+    let ks: Vec<usize> = (0..frame.instances.len()).collect();
+    assert!(ks.len() >= 4, "a cluttered frame: {} instances", ks.len());
+    let grids =
+        |k: usize, gf: &GridFrame| observed_grids(&frame, &cloud, frame.instances[k].id, gf);
+    let batched =
+        predictor.predict_many_with_grids(&frame, &cloud, &ks, &|slot, gf| grids(ks[slot], gf));
+    assert_eq!(batched.len(), ks.len());
+    let mut compared = 0;
+    for (&k, b) in ks.iter().zip(&batched) {
+        let single = predictor.predict_with_grids(&frame, &cloud, k, &|gf| grids(k, gf));
+        match (single, b) {
+            (Ok((p, c)), Ok((q, d))) => {
+                let dt = (p.translation.vector - q.translation.vector).norm();
+                let dr = p.rotation.angle_to(&q.rotation).to_degrees();
+                assert!(
+                    dt < 1e-6 && dr < 1e-4 && (c - d).abs() < 1e-5,
+                    "instance {k}: batched pose {dt} m / {dr} degrees / confidence {} off",
+                    c - d
+                );
+                compared += 1;
+            }
+            (Err(_), Err(_)) => {}
+            (s, b) => panic!(
+                "instance {k}: alone {:?}, batched {:?}",
+                s.is_ok(),
+                b.is_ok()
+            ),
+        }
+    }
+    assert!(compared >= 4, "{compared} instances estimated");
+}

@@ -278,3 +278,41 @@ fn run_spawns_the_objects_of_a_noisy_bop_sequence_with_and_without_odometry() {
         assert!(spawned.iter().all(|&e| e < 0.02), "{poses}: {spawned:?}");
     }
 }
+
+#[test]
+fn bench_run_walks_every_frame_and_reports_each_stage() {
+    let tmp = tempfile::tempdir().unwrap();
+    common::generate(&tmp.path().join("cy"), 1, 3, 3);
+    let scene = tmp.path().join("cy/000000");
+    let o = morefusion(&[
+        "bench-run",
+        "--sequence",
+        scene.to_str().unwrap(),
+        "--refine",
+        "icp",
+        "--repeats",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("stand-in estimator"), "{out}");
+    assert!(
+        out.contains(" 3 frames of "),
+        "every frame is processed: {out}"
+    );
+    for stage in morefusion_infer::pipeline::STAGES {
+        assert!(out.contains(&format!("{stage} ")), "{stage}: {out}");
+    }
+    assert!(out.contains("frames/s"), "{out}");
+    // Nothing is written: bench-run has no outputs.
+    assert_eq!(std::fs::read_dir(tmp.path()).unwrap().count(), 1);
+    let o = morefusion(&[
+        "bench-run",
+        "--sequence",
+        scene.to_str().unwrap(),
+        "--repeats",
+        "0",
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--repeats 0"), "{}", stderr(&o));
+}

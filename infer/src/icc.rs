@@ -13,16 +13,20 @@
 //! Parameters per object: an unnormalised quaternion (w, x, y, z) and a translation, camera
 //! frame, updated by Adam (0.01 and 0.001) on gradients from Burn autodiff.
 
-use burn::tensor::{Device, Int, Tensor, TensorData};
+use burn::tensor::Device;
 use morefusion_data::geometry::Pose;
 use morefusion_data::models::ObjectModel;
 use morefusion_inputs::grids::GridFrame;
-use morefusion_model::occupancy_voxelize::{
-    DEFAULT_THRESHOLD_VOXELS, NO_POINT, occupancy_voxelize, occupancy_voxelize_nearest,
-};
-use morefusion_model::quaternion::quaternion_to_matrix;
+use morefusion_model::occupancy_voxelize::DEFAULT_THRESHOLD_VOXELS;
 use nalgebra::{Point3, Quaternion, Translation3, UnitQuaternion};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+
+#[cfg(test)]
+mod dense_reference;
+mod loss;
+
+use loss::Problem;
 
 /// Settings of the refinement; defaults are the authors' (notes §3.3-3.6).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -92,7 +96,10 @@ impl IccModel {
     /// The point set of `model` (its solid's cell points and their signed distances).
     pub fn from_object(model: &ObjectModel) -> Self {
         let points = model.icc_points();
-        let sdf = points.iter().map(|p| model.signed_distance(p)).collect();
+        let sdf = points
+            .par_iter()
+            .map(|p| model.signed_distance(p))
+            .collect();
         let on_surface: Vec<Point3<f64>> = model.points.iter().map(|p| p.cast()).collect();
         let surface = crate::icp::voxel_downsample(&on_surface, model.pitch() / 2.0)
             .iter()
@@ -187,313 +194,6 @@ fn pose_params(p: &Pose) -> [f64; 7] {
 fn params_pose(v: &[f64]) -> Pose {
     let q = UnitQuaternion::from_quaternion(Quaternion::new(v[0], v[1], v[2], v[3]));
     Pose::from_parts(Translation3::new(v[4], v[5], v[6]), q)
-}
-
-/// The ICC loss of the current parameters and its gradient per parameter.
-struct Problem {
-    /// Number of objects taking part, their point counts padded to `p`.
-    n: usize,
-    p: usize,
-    dim: usize,
-    /// CAD-frame points `[n, p, 3]` (padding repeats the first point).
-    points: Vec<f32>,
-    /// Signed distance per (object, point), padding copies.
-    sdf: Vec<f32>,
-    /// Largest distance of an object's points from its CAD origin, metres.
-    radius: Vec<f64>,
-    /// Surface points `[n, ps, 3]` (padding repeats the first), `ps` per object.
-    surface: Vec<f32>,
-    ps: usize,
-    origins: Vec<[f64; 3]>,
-    pitches: Vec<f64>,
-    /// `[n, dim^3]` as f32 0/1.
-    target: Vec<f32>,
-    noentry: Vec<f32>,
-    target_total: f64,
-}
-
-impl Problem {
-    /// Interior and surface weights per voxel from the nearest points' signed distances
-    /// (notes §3.3): `w_in = max(sdf + offset, 0) / max_grid`, `w_surf = 1 - w_in` where a point
-    /// is near, 0 elsewhere. `point_sdf(g, k)` is the distance of point `k` of grid `g`'s list.
-    fn weights(
-        &self,
-        nearest: &[u32],
-        grids: usize,
-        cfg: &IccConfig,
-        point_sdf: impl Fn(usize, usize) -> f32,
-    ) -> (Vec<f32>, Vec<f32>) {
-        let cells = self.dim * self.dim * self.dim;
-        let mut w_in = vec![0f32; grids * cells];
-        let mut w_surf = vec![0f32; grids * cells];
-        for g in 0..grids {
-            let range = g * cells..(g + 1) * cells;
-            let mut max = 0f32;
-            for v in range.clone() {
-                if nearest[v] != NO_POINT {
-                    let s = (point_sdf(g, nearest[v] as usize) + cfg.sdf_offset as f32).max(0.0);
-                    w_in[v] = s;
-                    max = max.max(s);
-                }
-            }
-            for v in range {
-                if nearest[v] == NO_POINT {
-                    continue;
-                }
-                if max > 0.0 {
-                    w_in[v] /= max;
-                }
-                w_surf[v] = 1.0 - w_in[v];
-            }
-        }
-        (w_in, w_surf)
-    }
-
-    /// Loss and gradient at `params` (`[n * 7]`): paper §3.3's `L_c+ - L_c-`, each object's
-    /// occupied space against the impenetrable grid (the others' occupancy and the no-entry
-    /// space), minus its intersection with the observed surface (the target grid).
-    fn evaluate(&self, params: &[f64], cfg: &IccConfig, device: &Device) -> (f64, Vec<f64>) {
-        let (n, p, dim) = (self.n, self.p, self.dim);
-        let cells = dim * dim * dim;
-        let f32v = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
-        let q_leaf: Vec<f64> = (0..n)
-            .flat_map(|i| params[i * 7..i * 7 + 4].to_vec())
-            .collect();
-        let t_leaf: Vec<f64> = (0..n)
-            .flat_map(|i| params[i * 7 + 4..i * 7 + 7].to_vec())
-            .collect();
-        let q =
-            Tensor::<2>::from_data(TensorData::new(f32v(&q_leaf), [n, 4]), device).require_grad();
-        let t =
-            Tensor::<2>::from_data(TensorData::new(f32v(&t_leaf), [n, 3]), device).require_grad();
-        let rot = quaternion_to_matrix(q.clone()); // [n, 3, 3]
-        let pts = Tensor::<3>::from_data(TensorData::new(self.points.clone(), [n, p, 3]), device);
-        // Camera-frame points of every object: x R^T + t, [n, p, 3].
-        let rot_t = rot.swap_dims(1, 2);
-        let world = pts.matmul(rot_t.clone()) + t.clone().reshape([n, 1, 3]);
-        let origins: Vec<f32> = self.origins.iter().flatten().map(|&v| v as f32).collect();
-        let origins = Tensor::<2>::from_data(TensorData::new(origins, [n, 3]), device);
-        let inv_pitch: Vec<f32> = self.pitches.iter().map(|&v| 1.0 / v as f32).collect();
-        let inv_pitch = Tensor::<1>::from_data(TensorData::new(inv_pitch, [n]), device);
-        // Own grids: object i's points in grid i.
-        let origins_own = origins.clone().reshape([n, 1, 3]);
-        let inv_pitch_own = inv_pitch.clone().reshape([n, 1, 1]);
-        let own = (world.clone() - origins_own.clone()) * inv_pitch_own.clone();
-        let (occ, nearest) = occupancy_voxelize_nearest(own, dim, cfg.threshold_voxels);
-        let occ = occ.reshape([n, cells]);
-        let lists = self.others_in_reach(params, cfg);
-        let (occ_o, nearest_o) =
-            self.others_occupancy(world, &lists, origins, inv_pitch, cfg, device);
-        let constant = |v: Vec<f32>| Tensor::<2>::from_data(TensorData::new(v, [n, cells]), device);
-        let (interior, surface, other_interior) = if cfg.sdf_weighting {
-            let (w_in, w_surf) = self.weights(&nearest, n, cfg, |g, k| self.sdf[g * p + k]);
-            // The other objects' occupancy is interior-weighted without the offset (notes §3.4).
-            let no_offset = IccConfig {
-                sdf_offset: 0.0,
-                ..cfg.clone()
-            };
-            let (w_in_o, _) = self.weights(&nearest_o, n, &no_offset, |g, k| self.sdf[lists[g][k]]);
-            (
-                occ.clone() * constant(w_in),
-                occ * constant(w_surf),
-                occ_o * constant(w_in_o),
-            )
-        } else {
-            (occ.clone(), occ, occ_o)
-        };
-        let surface = if cfg.surface_points && self.ps > 0 {
-            let sp = Tensor::<3>::from_data(
-                TensorData::new(self.surface.clone(), [n, self.ps, 3]),
-                device,
-            );
-            let sw = sp.matmul(rot_t) + t.clone().reshape([n, 1, 3]);
-            let sv = (sw - origins_own) * inv_pitch_own;
-            occupancy_voxelize(sv, dim, cfg.threshold_voxels).reshape([n, cells])
-        } else {
-            surface
-        };
-        let noentry = constant(self.noentry.clone());
-        let target = constant(self.target.clone());
-        // X_i = max(no-entry, other objects' occupancy).
-        let impenetrable = other_interior.max_pair(noentry);
-        let interior_total = interior.clone().sum().add_scalar(1e-9);
-        let penalty = (interior * impenetrable).sum() / interior_total;
-        let loss = if self.target_total > 0.0 {
-            penalty - (surface * target).sum().div_scalar(self.target_total)
-        } else {
-            penalty
-        };
-        let value: f32 = loss.clone().into_scalar();
-        if !loss.is_tracked() {
-            // No point of any object reaches any grid (a pose tens of centimetres from its
-            // object): the loss is a constant and every gradient zero.
-            return (value as f64, vec![0.0; n * 7]);
-        }
-        (value as f64, gradient(loss, &q, &t, n))
-    }
-
-    /// Per grid `i`, the point indices (into the `[n * p]` list) of the other objects whose
-    /// bounding sphere at `params` reaches the grid, plus the truncation.
-    fn others_in_reach(&self, params: &[f64], cfg: &IccConfig) -> Vec<Vec<usize>> {
-        let (n, p, dim) = (self.n, self.p, self.dim);
-        (0..n)
-            .map(|i| {
-                let margin = (0.5 + cfg.threshold_voxels) * self.pitches[i];
-                let lo = self.origins[i].map(|o| o - margin);
-                let hi = self.origins[i].map(|o| o + (dim as f64 - 1.0) * self.pitches[i] + margin);
-                (0..n)
-                    .filter(|&j| {
-                        let c = &params[j * 7 + 4..j * 7 + 7];
-                        let d2: f64 = (0..3)
-                            .map(|a| {
-                                let v = c[a].clamp(lo[a], hi[a]) - c[a];
-                                v * v
-                            })
-                            .sum();
-                        j != i && d2 <= self.radius[j] * self.radius[j]
-                    })
-                    .flat_map(|j| (j * p..(j + 1) * p).collect::<Vec<_>>())
-                    .collect()
-            })
-            .collect()
-    }
-
-    /// The other objects' occupancy of each grid `[n, cells]` and each voxel's nearest point
-    /// (an index into that grid's list): the camera-frame points `world` `[n, p, 3]` of each
-    /// grid's `lists`, gathered and padded with a NaN row (skipped by the voxelisation).
-    fn others_occupancy(
-        &self,
-        world: Tensor<3>,
-        lists: &[Vec<usize>],
-        origins: Tensor<2>,
-        inv_pitch: Tensor<1>,
-        cfg: &IccConfig,
-        device: &Device,
-    ) -> (Tensor<2>, Vec<u32>) {
-        let (n, p, dim) = (self.n, self.p, self.dim);
-        let cells = dim * dim * dim;
-        let m = lists.iter().map(Vec::len).max().unwrap_or(0);
-        if m == 0 {
-            return (
-                Tensor::<2>::zeros([n, cells], device),
-                vec![NO_POINT; n * cells],
-            );
-        }
-        let pad = n * p; // index of the NaN row
-        let idx: Vec<i64> = lists
-            .iter()
-            .flat_map(|l| (0..m).map(move |k| l.get(k).copied().unwrap_or(pad) as i64))
-            .collect();
-        let nan = Tensor::<2>::from_data(TensorData::new(vec![f32::NAN; 3], [1, 3]), device);
-        let ext = Tensor::cat(vec![world.reshape([n * p, 3]), nan], 0);
-        let gathered = ext
-            .select(
-                0,
-                Tensor::<1, Int>::from_data(TensorData::new(idx, [n * m]), device),
-            )
-            .reshape([n, m, 3]);
-        let others = (gathered - origins.reshape([n, 1, 3])) * inv_pitch.reshape([n, 1, 1]);
-        let (o, near) = occupancy_voxelize_nearest(others, dim, cfg.threshold_voxels);
-        (o.reshape([n, cells]), near)
-    }
-}
-
-/// The gradient of `loss` per parameter, `[n * 7]` (each object's quaternion `[w, x, y, z]`
-/// then translation); a leaf the loss does not reach gets zeros.
-fn gradient(loss: Tensor<1>, q: &Tensor<2>, t: &Tensor<2>, n: usize) -> Vec<f64> {
-    let grads = loss.backward();
-    let host = |g: Option<Tensor<2>>, len: usize| -> Vec<f64> {
-        g.map(|g| {
-            g.into_data()
-                .convert::<f32>()
-                .try_into_vec::<f32>()
-                .unwrap_or_default()
-                .into_iter()
-                .map(f64::from)
-                .collect()
-        })
-        .unwrap_or_else(|| vec![0.0; len])
-    };
-    let gq = host(q.grad(&grads), n * 4);
-    let gt = host(t.grad(&grads), n * 3);
-    let mut grad = vec![0.0; n * 7];
-    for i in 0..n {
-        grad[i * 7..i * 7 + 4].copy_from_slice(&gq[i * 4..i * 4 + 4]);
-        grad[i * 7 + 4..i * 7 + 7].copy_from_slice(&gt[i * 3..i * 3 + 3]);
-    }
-    grad
-}
-
-impl Problem {
-    /// The problem of the objects `active` (indices into `objects`), their point sets padded to
-    /// the largest.
-    fn new(objects: &[IccObject], active: &[usize]) -> Self {
-        let n = active.len();
-        let p = active
-            .iter()
-            .map(|&k| objects[k].model.points.len())
-            .max()
-            .unwrap_or(1);
-        let dim = objects[active[0]].grid.dim;
-        let cells = dim * dim * dim;
-        let mut points = Vec::with_capacity(n * p * 3);
-        let mut sdf = Vec::with_capacity(n * p);
-        let ps = active
-            .iter()
-            .map(|&k| objects[k].model.surface.len())
-            .max()
-            .unwrap_or(0);
-        let mut surface = Vec::with_capacity(n * ps * 3);
-        let (mut target, mut noentry) =
-            (Vec::with_capacity(n * cells), Vec::with_capacity(n * cells));
-        for &k in active {
-            let o = &objects[k];
-            for j in 0..p {
-                let i = if j < o.model.points.len() { j } else { 0 };
-                let q = o.model.points[i];
-                points.extend_from_slice(&[q.x, q.y, q.z]);
-                sdf.push(o.model.sdf.get(i).copied().unwrap_or(0.0));
-            }
-            for j in 0..ps {
-                let q = o
-                    .model
-                    .surface
-                    .get(j)
-                    .or(o.model.surface.first())
-                    .or(o.model.points.first())
-                    .copied()
-                    .unwrap_or_else(Point3::origin);
-                surface.extend_from_slice(&[q.x, q.y, q.z]);
-            }
-            target.extend(o.target.iter().map(|&b| b as u8 as f32));
-            noentry.extend(o.noentry.iter().map(|&b| b as u8 as f32));
-        }
-        Problem {
-            n,
-            p,
-            dim,
-            points,
-            sdf,
-            surface,
-            ps,
-            radius: active
-                .iter()
-                .map(|&k| {
-                    objects[k]
-                        .model
-                        .points
-                        .iter()
-                        .map(|q| q.coords.norm() as f64)
-                        .fold(0.0, f64::max)
-                })
-                .collect(),
-            origins: active.iter().map(|&k| objects[k].grid.origin).collect(),
-            pitches: active.iter().map(|&k| objects[k].grid.pitch).collect(),
-            target_total: target.iter().map(|&v| v as f64).sum(),
-            target,
-            noentry,
-        }
-    }
 }
 
 /// The ICC loss (eqs. 4-9) of `objects` at their current poses and its gradient, per object

@@ -144,6 +144,18 @@ impl<'a> Pipeline<'a> {
         }
     }
 
+    /// Starts from the ICC point sets of `icc_models` (built by an earlier run over the same
+    /// models) instead of building each class's on first use.
+    pub fn with_icc_models(mut self, icc_models: IccModels) -> Self {
+        self.icc_models = icc_models;
+        self
+    }
+
+    /// The ICC point sets built so far.
+    pub fn icc_models(&self) -> &IccModels {
+        &self.icc_models
+    }
+
     /// Runs ICC (and its autodiff) on `device` instead of the CPU (`--device`); the network's
     /// device is the predictor's.
     pub fn with_device(mut self, device: &Device) -> Self {
@@ -264,7 +276,8 @@ impl<'a> Pipeline<'a> {
         ids: &[Option<u32>],
         warnings: &mut Vec<String>,
     ) -> Vec<(u32, Hypothesis)> {
-        let mut hyps = Vec::new();
+        // The instances to estimate: map id, dataset label, class, index in the frame.
+        let mut todo: Vec<(u32, u16, u32, usize)> = Vec::new();
         for ((label, det), id) in dets.iter().zip(ids) {
             let Some(id) = *id else { continue };
             self.last_label.insert(id, *label);
@@ -284,43 +297,50 @@ impl<'a> Pipeline<'a> {
             let Some(k) = frame.instances.iter().position(|i| i.id == *label) else {
                 continue;
             };
-            let Some(pose) = self.hypothesis(frame, cloud, cam_to_world, id, k, warnings) else {
-                continue;
-            };
-            hyps.push((
-                id,
-                Hypothesis {
-                    instance_id: *label,
-                    class_id: det.class_id,
-                    pose,
-                },
-            ));
+            todo.push((id, *label, det.class_id, k));
         }
-        hyps
+        let poses = self.hypotheses_of(frame, cloud, cam_to_world, &todo, warnings);
+        todo.iter()
+            .zip(poses)
+            .filter_map(|(&(id, label, class_id, _), pose)| {
+                let hypothesis = Hypothesis {
+                    instance_id: label,
+                    class_id,
+                    pose: pose?,
+                };
+                Some((id, hypothesis))
+            })
+            .collect()
     }
 
-    /// The pose source's estimate of instance `k` of the frame (map id `id`), or `None` with
-    /// a warning when the network gives none.
-    fn hypothesis(
+    /// The pose source's estimates of the instances `todo` (map id, label, class, index in
+    /// the frame), in their order: the network's in batches (`None` with a warning where it
+    /// gives none), or the perturbed truth.
+    fn hypotheses_of(
         &mut self,
         frame: &Frame,
         cloud: &Cloud,
         cam_to_world: &Pose,
-        id: u32,
-        k: usize,
+        todo: &[(u32, u16, u32, usize)],
         warnings: &mut Vec<String>,
-    ) -> Option<Pose> {
+    ) -> Vec<Option<Pose>> {
         match &self.source {
             PoseSource::Network(p) => {
                 let this = &*self;
-                let grids = |gf: &GridFrame| this.map_grids(id, gf, cam_to_world);
-                match p.predict_with_grids(frame, cloud, k, &grids) {
-                    Ok((pose, _)) => Some(pose),
-                    Err(e) => {
-                        warnings.push(format!("instance {id}: no estimate ({e})"));
-                        None
-                    }
-                }
+                let ks: Vec<usize> = todo.iter().map(|t| t.3).collect();
+                let grids =
+                    |slot: usize, gf: &GridFrame| this.map_grids(todo[slot].0, gf, cam_to_world);
+                p.predict_many_with_grids(frame, cloud, &ks, &grids)
+                    .into_iter()
+                    .zip(todo)
+                    .map(|(r, &(id, ..))| match r {
+                        Ok((pose, _)) => Some(pose),
+                        Err(e) => {
+                            warnings.push(format!("instance {id}: no estimate ({e})"));
+                            None
+                        }
+                    })
+                    .collect()
             }
             PoseSource::PerturbedTruth {
                 translation,
@@ -328,8 +348,12 @@ impl<'a> Pipeline<'a> {
                 ..
             } => {
                 let (tr, rd) = (*translation, *rotation_deg);
-                let truth = frame.instances[k].cad_to_cam;
-                Some(crate::refine::perturb(&truth, tr, rd, &mut self.rng))
+                todo.iter()
+                    .map(|&(.., k)| {
+                        let truth = frame.instances[k].cad_to_cam;
+                        Some(crate::refine::perturb(&truth, tr, rd, &mut self.rng))
+                    })
+                    .collect()
             }
         }
     }

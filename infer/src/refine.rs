@@ -2,6 +2,7 @@
 //! objects, ICP per object on its observed depth points, or ICC then ICP.
 
 use std::collections::HashMap;
+use std::sync::Arc;
 
 use burn::tensor::Device;
 use morefusion_data::frame::Frame;
@@ -73,19 +74,20 @@ pub struct RefineConfig {
     pub icp_after_icc_iterations: Option<usize>,
 }
 
-/// ICC point sets per class, built once.
-#[derive(Default)]
+/// ICC point sets per class, built once; a clone shares the sets built so far (a benchmark's
+/// walks over a sequence build them once).
+#[derive(Default, Clone)]
 pub struct IccModels {
-    by_class: HashMap<u32, IccModel>,
+    by_class: HashMap<u32, Arc<IccModel>>,
 }
 
 impl IccModels {
     /// The point set of `class_id`, built on first use (`None` for a class not in `models`).
     pub fn get(&mut self, models: &ModelSet, class_id: u32) -> Option<&IccModel> {
         if let std::collections::hash_map::Entry::Vacant(e) = self.by_class.entry(class_id) {
-            e.insert(IccModel::from_object(models.get(class_id)?));
+            e.insert(Arc::new(IccModel::from_object(models.get(class_id)?)));
         }
-        self.by_class.get(&class_id)
+        self.by_class.get(&class_id).map(|m| &**m)
     }
 }
 
@@ -204,7 +206,7 @@ pub fn refine_frame_with(
         for (k, h) in hypotheses.iter().enumerate() {
             let (Some(model), Some(icc_model), Some(centre)) = (
                 models.get(h.class_id),
-                icc_models.by_class.get(&h.class_id),
+                icc_models.by_class.get(&h.class_id).map(|m| &**m),
                 median(&observed[k]),
             ) else {
                 warnings.push(format!(

@@ -158,6 +158,11 @@ impl<'a> SequenceRun<'a> {
         }
     }
 
+    /// The pipeline being run.
+    pub fn pipeline(&self) -> &Pipeline<'a> {
+        &self.pipe
+    }
+
     /// Map instances so far.
     pub fn instances(&self) -> usize {
         self.pipe.map.instances.len()

@@ -32,71 +32,141 @@ pub fn occupancy_voxelize_nearest(
 ) -> (Tensor<4>, Vec<u32>) {
     let [g, p, _] = vox.dims();
     let device = vox.device();
-    let host = vox
-        .clone()
+    let nearest = nearest_points(&host_coordinates(&vox), g, p, dim, threshold);
+    let voxels: Vec<usize> = (0..nearest.len())
+        .filter(|&v| nearest[v] != NO_POINT)
+        .collect();
+    if voxels.is_empty() {
+        return (Tensor::<4>::zeros([g, dim, dim, dim], &device), nearest);
+    }
+    let m = voxels.len();
+    let occ = occupancy_at(vox, dim, threshold, &nearest, &voxels).reshape([m, 1]);
+    let target: Vec<i64> = voxels.iter().map(|&v| v as i64).collect();
+    let grid = Tensor::<2>::zeros([nearest.len(), 1], &device)
+        .select_assign(
+            0,
+            Tensor::<1, Int>::from_data(TensorData::new(target, [m]), &device),
+            occ,
+            IndexingUpdateOp::Add,
+        )
+        .reshape([g, dim, dim, dim]);
+    (grid, nearest)
+}
+
+/// The coordinates of `vox` on the host, detached, flat `[grids * points * 3]`.
+pub fn host_coordinates(vox: &Tensor<3>) -> Vec<f32> {
+    vox.clone()
         .detach()
         .into_data()
         .convert::<f32>()
         .try_into_vec::<f32>()
-        .expect("f32 coordinates");
+        .expect("f32 coordinates")
+}
+
+/// The search half of [`occupancy_voxelize_nearest`], without gradient: for every voxel (flat
+/// over `[grids, dim, dim, dim]`) the nearest of its grid's points within `delta_t` among those
+/// whose 3x3x3 neighbourhood holds it, or [`NO_POINT`]. `coords` holds `[grids, points, 3]`
+/// continuous voxel coordinates; non-finite points are skipped. Grids are searched in parallel
+/// (each alone, so the result does not depend on the thread count).
+pub fn nearest_points(
+    coords: &[f32],
+    grids: usize,
+    points: usize,
+    dim: usize,
+    threshold: f64,
+) -> Vec<u32> {
+    let lists: Vec<&[f32]> = (0..grids)
+        .map(|g| &coords[g * points * 3..(g + 1) * points * 3])
+        .collect();
+    nearest_points_of_lists(&lists, dim, threshold)
+}
+
+/// [`nearest_points`] with a point list of its own length per grid (`lists[g]`: `[points, 3]`
+/// flat, continuous voxel coordinates of grid `g`); the indices are into each grid's list.
+pub fn nearest_points_of_lists(lists: &[&[f32]], dim: usize, threshold: f64) -> Vec<u32> {
+    use rayon::prelude::*;
     let cells = dim * dim * dim;
-    let n = g * cells;
-    // Per voxel the nearest candidate: (squared distance, point). Dense arrays: grids are
-    // small. Squared distances (no root per candidate) pick the same nearest point and the
-    // same voxels within `delta_t` as distances do (the root is monotonic).
-    let mut dist2 = vec![f32::INFINITY; n];
-    let mut nearest = vec![NO_POINT; n];
-    let th = threshold as f32;
-    let th2 = th * th;
+    let mut nearest = vec![NO_POINT; lists.len() * cells];
+    if cells == 0 {
+        return nearest;
+    }
+    nearest
+        .par_chunks_mut(cells)
+        .zip(lists.par_iter())
+        .for_each(|(out, grid)| search_grid(grid, dim, threshold as f32, out));
+    nearest
+}
+
+/// Whether a point at continuous voxel coordinates `q` can reach a voxel of a `dim`^3 grid
+/// (it lies less than a voxel and a half outside; NaN cannot).
+pub fn reaches_grid(q: &[f32], dim: usize) -> bool {
     let hi = dim as f32 - 0.5 + 1.0;
+    q.iter().all(|&c| c >= -1.5 && c < hi)
+}
+
+/// [`nearest_points`] of one grid's points `coords` (`[points, 3]`) into `nearest` (`dim^3`).
+fn search_grid(coords: &[f32], dim: usize, th: f32, nearest: &mut [u32]) {
+    // Per voxel the squared distance of the nearest candidate. Squared distances (no root per
+    // candidate) pick the same nearest point and the same voxels within `delta_t` as distances
+    // do (the root is monotonic).
+    let mut dist2 = vec![f32::INFINITY; nearest.len()];
+    let th2 = th * th;
     let dim_i = dim as i64;
-    for gi in 0..g {
-        for pi in 0..p {
-            let o = (gi * p + pi) * 3;
-            let q = [host[o], host[o + 1], host[o + 2]];
-            // Points more than one voxel outside the grid reach no voxel (NaN fails too).
-            if !q.iter().all(|&c| c >= -1.5 && c < hi) {
+    for (pi, q) in coords.chunks_exact(3).enumerate() {
+        if !reaches_grid(q, dim) {
+            continue;
+        }
+        // Per axis, the three neighbouring voxel centres and the squared offset to each (the
+        // sum below adds them in the order x, y, z).
+        let axis = |a: usize| -> [(i64, f32); 3] {
+            let base = (q[a] + 0.5).floor() as i64;
+            std::array::from_fn(|k| {
+                let c = base + k as i64 - 1;
+                (c, (q[a] - c as f32).powi(2))
+            })
+        };
+        let (ax, ay, az) = (axis(0), axis(1), axis(2));
+        for &(x, dx2) in &ax {
+            if x < 0 || x >= dim_i || dx2 >= th2 {
                 continue;
             }
-            // Per axis, the three neighbouring voxel centres and the squared offset to each
-            // (the sum below adds them in the order x, y, z).
-            let axis = |a: usize| -> [(i64, f32); 3] {
-                let base = (q[a] + 0.5).floor() as i64;
-                std::array::from_fn(|k| {
-                    let c = base + k as i64 - 1;
-                    (c, (q[a] - c as f32).powi(2))
-                })
-            };
-            let (ax, ay, az) = (axis(0), axis(1), axis(2));
-            for &(x, dx2) in &ax {
-                if x < 0 || x >= dim_i || dx2 >= th2 {
+            for &(y, dy2) in &ay {
+                let dxy2 = dx2 + dy2;
+                if y < 0 || y >= dim_i || dxy2 >= th2 {
                     continue;
                 }
-                for &(y, dy2) in &ay {
-                    let dxy2 = dx2 + dy2;
-                    if y < 0 || y >= dim_i || dxy2 >= th2 {
+                let row = ((x as usize) * dim + y as usize) * dim;
+                for &(z, dz2) in &az {
+                    let d2 = dxy2 + dz2;
+                    if z < 0 || z >= dim_i || d2 >= th2 {
                         continue;
                     }
-                    let row = gi * cells + ((x as usize) * dim + y as usize) * dim;
-                    for &(z, dz2) in &az {
-                        let d2 = dxy2 + dz2;
-                        if z < 0 || z >= dim_i || d2 >= th2 {
-                            continue;
-                        }
-                        let flat = row + z as usize;
-                        if d2 < dist2[flat] {
-                            dist2[flat] = d2;
-                            nearest[flat] = pi as u32;
-                        }
+                    let flat = row + z as usize;
+                    if d2 < dist2[flat] {
+                        dist2[flat] = d2;
+                        nearest[flat] = pi as u32;
                     }
                 }
             }
         }
     }
-    let voxels: Vec<usize> = (0..n).filter(|&v| nearest[v] != NO_POINT).collect();
-    if voxels.is_empty() {
-        return (Tensor::<4>::zeros([g, dim, dim, dim], &device), nearest);
-    }
+}
+
+/// The differentiable half of [`occupancy_voxelize_nearest`] at chosen voxels only: the
+/// occupancy `1 - d / delta_t` (eqs. 5-6, `d` the distance to the voxel's nearest point
+/// `nearest[v]`) of each of `voxels` (flat indices over `[grids, dim, dim, dim]`, each with a
+/// nearest point), `[voxels.len()]`, the gradient flowing to those points of `vox`
+/// (`[grids, points, 3]`).
+pub fn occupancy_at(
+    vox: Tensor<3>,
+    dim: usize,
+    threshold: f64,
+    nearest: &[u32],
+    voxels: &[usize],
+) -> Tensor<1> {
+    let [g, p, _] = vox.dims();
+    let device = vox.device();
+    let cells = dim * dim * dim;
     let m = voxels.len();
     let point_idx: Vec<i64> = voxels
         .iter()
@@ -113,28 +183,24 @@ pub fn occupancy_voxelize_nearest(
             ]
         })
         .collect();
-    let target: Vec<i64> = voxels.iter().map(|&v| v as i64).collect();
     let pts = vox.reshape([g * p, 3]).select(
         0,
         Tensor::<1, Int>::from_data(TensorData::new(point_idx, [m]), &device),
     );
     let centres = Tensor::<2>::from_data(TensorData::new(centres, [m, 3]), &device);
-    // Eq. 5-6: delta = distance to the nearest point, occupancy = 1 - delta / delta_t.
-    let d = (pts - centres)
-        .powi_scalar(2)
-        .sum_dim(1)
-        .add_scalar(1e-12)
-        .sqrt(); // [m, 1]
-    let occ = d.div_scalar(threshold).neg().add_scalar(1.0).clamp_min(0.0);
-    let grid = Tensor::<2>::zeros([n, 1], &device)
-        .select_assign(
-            0,
-            Tensor::<1, Int>::from_data(TensorData::new(target, [m]), &device),
-            occ,
-            IndexingUpdateOp::Add,
-        )
-        .reshape([g, dim, dim, dim]);
-    (grid, nearest)
+    occupancy_of_offsets(pts - centres, threshold)
+}
+
+/// Eqs. 5-6 for point-to-voxel-centre offsets `[m, 3]` (voxels): `delta` the distance,
+/// occupancy `1 - delta / delta_t` clamped at 0, `[m]`.
+pub fn occupancy_of_offsets(offsets: Tensor<2>, threshold: f64) -> Tensor<1> {
+    let [m, _] = offsets.dims();
+    let d = offsets.powi_scalar(2).sum_dim(1).add_scalar(1e-12).sqrt(); // [m, 1]
+    d.div_scalar(threshold)
+        .neg()
+        .add_scalar(1.0)
+        .clamp_min(0.0)
+        .reshape([m])
 }
 
 #[cfg(test)]
@@ -258,5 +324,46 @@ mod tests {
             }
         }
         assert!(reached > cells / 2, "the points reach {reached} voxels");
+    }
+
+    /// `occupancy_at` at every other reached voxel gives the dense grid's values there, and
+    /// its gradient through the points is the dense one's with the other voxels masked out.
+    #[test]
+    fn occupancy_at_chosen_voxels_is_the_dense_grid_there() {
+        let device = Device::flex().autodiff();
+        let (g, p, dim) = (2usize, 20usize, 6usize);
+        let coords: Vec<f32> = (0..g * p * 3)
+            .map(|i| ((i * 4271 % 997) as f32 / 997.0) * dim as f32 - 0.3)
+            .collect();
+        let leaf = || {
+            Tensor::<3>::from_data(TensorData::new(coords.clone(), [g, p, 3]), &device)
+                .require_grad()
+        };
+        let nearest = nearest_points(&coords, g, p, dim, 2.0);
+        let chosen: Vec<usize> = (0..nearest.len())
+            .filter(|&v| nearest[v] != NO_POINT)
+            .step_by(2)
+            .collect();
+        let mut mask = vec![0f32; nearest.len()];
+        chosen.iter().for_each(|&v| mask[v] = 1.0);
+        let (a, b) = (leaf(), leaf());
+        let sparse = occupancy_at(a.clone(), dim, 2.0, &nearest, &chosen);
+        let dense = occupancy_voxelize(b.clone(), dim, 2.0).reshape([g * dim * dim * dim]);
+        let values = sparse.clone().into_data().try_to_vec::<f32>().unwrap();
+        let grid = dense.clone().into_data().try_to_vec::<f32>().unwrap();
+        for (k, &v) in chosen.iter().enumerate() {
+            assert_eq!(values[k], grid[v], "voxel {v}");
+        }
+        let mask = Tensor::<1>::from_data(TensorData::new(mask, [nearest.len()]), &device);
+        let ga = a.grad(&sparse.sum().backward()).unwrap();
+        let gb = b.grad(&(dense * mask).sum().backward()).unwrap();
+        let (ga, gb) = (
+            ga.into_data().try_to_vec::<f32>().unwrap(),
+            gb.into_data().try_to_vec::<f32>().unwrap(),
+        );
+        assert!(ga.iter().any(|v| v.abs() > 0.1), "{ga:?}");
+        for (x, y) in ga.iter().zip(&gb) {
+            assert!((x - y).abs() < 1e-6, "{x} vs {y}");
+        }
     }
 }

@@ -184,6 +184,10 @@ pub enum PredictError {
     /// Batching the inputs onto the device failed.
     #[error(transparent)]
     Model(#[from] morefusion_model::ModelError),
+    /// The batch holding the instance could not be run (the error, as text: it is shared by
+    /// every instance of the batch).
+    #[error("{0}")]
+    Batch(String),
     /// The network returned fewer poses than it was given inputs.
     #[error("the network returned no pose")]
     NoOutput,

@@ -235,6 +235,52 @@ impl Predictor {
             .ok_or(PredictError::NoOutput)
     }
 
+    /// [`Self::predict_with_grids`] of several instances `ks` of `frame` at once: their inputs
+    /// built in parallel (`observed(slot, grid frame)` gives the grids of instance `ks[slot]`),
+    /// then run in
+    /// batches of [`Self::max_batch`]; one result per instance, in the order of `ks`.
+    pub fn predict_many_with_grids(
+        &self,
+        frame: &Frame,
+        cloud: &morefusion_data::geometry::OrganizedCloud,
+        ks: &[usize],
+        observed: &(dyn Fn(usize, &GridFrame) -> ObservedGrids + Sync),
+    ) -> Vec<Result<(Pose, f32), PredictError>> {
+        let inputs: Vec<Result<FlatSample, PredictError>> = ks
+            .par_iter()
+            .enumerate()
+            .map(|(slot, &k)| {
+                self.input(frame, cloud, k, Some(&|gf: &GridFrame| observed(slot, gf)))
+            })
+            .collect();
+        let ready: Vec<(usize, FlatSample)> = inputs
+            .iter()
+            .enumerate()
+            .filter_map(|(slot, r)| r.as_ref().ok().map(|s| (slot, s.clone())))
+            .collect();
+        let mut out: Vec<Result<(Pose, f32), PredictError>> = inputs
+            .into_iter()
+            .map(|r| r.and(Err(PredictError::NoOutput)))
+            .collect();
+        for chunk in ready.chunks(self.max_batch.max(1)) {
+            let items: Vec<FlatSample> = chunk.iter().map(|(_, s)| s.clone()).collect();
+            match self.run(&items) {
+                Ok(poses) => {
+                    for ((slot, _), pose) in chunk.iter().zip(poses) {
+                        out[*slot] = Ok(pose);
+                    }
+                }
+                Err(e) => {
+                    let reason = e.to_string();
+                    for (slot, _) in chunk {
+                        out[*slot] = Err(PredictError::Batch(reason.clone()));
+                    }
+                }
+            }
+        }
+        out
+    }
+
     /// Poses of stacked items ([`output_poses`], with [`Self::translation`]).
     pub fn run(&self, items: &[FlatSample]) -> Result<Vec<(Pose, f32)>, PredictError> {
         let batch = PoseBatch::stack(items, self.sample.crop, self.sample.grid_dim, &self.device)?;

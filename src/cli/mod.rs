@@ -4,6 +4,7 @@ mod arg_checks;
 mod bench;
 mod bench_icc;
 mod bench_learning;
+mod bench_run;
 mod choices;
 mod compare;
 mod demo;
@@ -54,6 +55,8 @@ pub enum Command {
     BenchLearning(bench_learning::Args),
     /// Time ICC's joint refinement (10 procedural objects, 32^3 grids) on a device.
     BenchIcc(bench_icc::Args),
+    /// Frames per second of the multi-view system (`run` without outputs) over a sequence.
+    BenchRun(bench_run::Args),
     /// Train MoreFusion or DenseFusion* (resumable; checkpoints, metrics log, validation AUC).
     Train(train::Args),
     /// Evaluate a checkpoint: ADD / ADD-S / ADD(-S) AUC per class, BOP results, curves.
@@ -111,6 +114,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::BenchNetwork(a) => bench::run(a),
         Command::BenchLearning(a) => bench_learning::run(a),
         Command::BenchIcc(a) => bench_icc::run(a),
+        Command::BenchRun(a) => bench_run::run(a),
         Command::InspectSample(a) => inspect_sample::run(a),
         Command::Train(a) => train::run(a),
         Command::Eval(a) => eval::run(a),

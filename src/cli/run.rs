@@ -5,15 +5,18 @@
 use super::choices::{CameraPoses, DeviceChoice};
 use super::run_outputs::{write_frame, write_summary};
 use super::translation_args::{TranslationArgs, single_view_predictor};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{Context, anyhow};
+use burn::tensor::Device;
 use morefusion_data::models::ModelSet;
 use morefusion_data::sequence::Sequence;
 use morefusion_infer::pipeline::{Pipeline, PipelineConfig, PoseSource};
 use morefusion_infer::refine::Method;
 use morefusion_infer::sequence::SequenceRun;
+use morefusion_predict::Predictor;
+use morefusion_predict::TranslationSource;
 use morefusion_predict::network_file::ModelFile as NetworkFile;
 use morefusion_train::progress::{self, println_above};
 
@@ -71,39 +74,20 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .with_context(|| a.sequence.display().to_string())?;
     let ds = Sequence::open(&seq)?;
     super::writable_dir("--out", &a.out)?;
-    let file = a
-        .model
-        .as_ref()
-        .map(|m| NetworkFile::read(m).map_err(|e| anyhow!(e)))
-        .transpose()?;
-    let models = Arc::new(match (&file, &a.models) {
-        (Some(f), m) => f.models(m.as_deref()).map_err(|e| anyhow!(e))?,
-        (None, Some(m)) if m.as_os_str() != "procedural" => ModelSet::load_folder(m)?,
-        (None, Some(_)) => ModelSet::procedural(),
-        (None, None) => ds.models()?,
+    let setup = Setup::new(
+        a.model.as_deref(),
+        a.models.as_deref(),
+        &ds,
+        a.device,
+        translation,
+        method,
+    )?;
+    let models = setup.models.clone();
+    let pipe = setup.pipeline(StandIn {
+        translation: a.simulate_translation,
+        rotation_deg: a.simulate_rotation,
+        seed: a.seed,
     });
-    let device = super::device(a.device)?;
-    let predictor = file
-        .as_ref()
-        .map(|f| single_view_predictor(f, models.clone(), &device, translation))
-        .transpose()?;
-    let source = match &predictor {
-        Some(p) => PoseSource::Network(p),
-        None => PoseSource::PerturbedTruth {
-            translation: a.simulate_translation,
-            rotation_deg: a.simulate_rotation,
-            seed: a.seed,
-        },
-    };
-    let cfg = PipelineConfig {
-        refine: method,
-        classes: file
-            .as_ref()
-            .map(|f| f.trained_classes())
-            .unwrap_or_default(),
-        ..PipelineConfig::default()
-    };
-    let pipe = Pipeline::new(&models, source, cfg).with_device(&device);
     let mut runner = SequenceRun::new(pipe, &models, a.poses);
     std::fs::create_dir_all(a.out.join("overlays")).with_context(|| a.out.display().to_string())?;
     let poses_path = a.out.join("poses.jsonl");
@@ -154,4 +138,79 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     write_summary(&a.out, &summary, &models, secs, last.as_ref())?;
     print!("{}", summary.report(&models, secs));
     Ok(())
+}
+
+/// The stand-in estimator's perturbation of the true poses (see `run --simulate-translation`).
+pub(super) struct StandIn {
+    pub translation: f64,
+    pub rotation_deg: f64,
+    pub seed: u64,
+}
+
+/// What `run` and `bench-run` share: the models, the network's predictor (with `--model`) and
+/// the pipeline's settings.
+pub(super) struct Setup {
+    pub models: Arc<ModelSet>,
+    predictor: Option<Predictor>,
+    cfg: PipelineConfig,
+    device: Device,
+}
+
+impl Setup {
+    /// The models of `model` (or `models`, else the sequence's) and its predictor on `device`.
+    pub fn new(
+        model: Option<&Path>,
+        models: Option<&Path>,
+        ds: &Sequence,
+        device: DeviceChoice,
+        translation: TranslationSource,
+        refine: Method,
+    ) -> anyhow::Result<Self> {
+        let file = model
+            .map(|m| NetworkFile::read(m).map_err(|e| anyhow!(e)))
+            .transpose()?;
+        let models = Arc::new(match (&file, models) {
+            (Some(f), m) => f.models(m).map_err(|e| anyhow!(e))?,
+            (None, Some(m)) if m.as_os_str() != "procedural" => ModelSet::load_folder(m)?,
+            (None, Some(_)) => ModelSet::procedural(),
+            (None, None) => ds.models()?,
+        });
+        let device = super::device(device)?;
+        let predictor = file
+            .as_ref()
+            .map(|f| single_view_predictor(f, models.clone(), &device, translation))
+            .transpose()?;
+        let cfg = PipelineConfig {
+            refine,
+            classes: file
+                .as_ref()
+                .map(|f| f.trained_classes())
+                .unwrap_or_default(),
+            ..PipelineConfig::default()
+        };
+        Ok(Self {
+            models,
+            predictor,
+            cfg,
+            device,
+        })
+    }
+
+    /// Whether the estimates come from a network.
+    pub fn has_network(&self) -> bool {
+        self.predictor.is_some()
+    }
+
+    /// A fresh pipeline: the network's estimates, else the stand-in's.
+    pub fn pipeline(&self, stand_in: StandIn) -> Pipeline<'_> {
+        let source = match &self.predictor {
+            Some(p) => PoseSource::Network(p),
+            None => PoseSource::PerturbedTruth {
+                translation: stand_in.translation,
+                rotation_deg: stand_in.rotation_deg,
+                seed: stand_in.seed,
+            },
+        };
+        Pipeline::new(&self.models, source, self.cfg.clone()).with_device(&self.device)
+    }
 }
