@@ -317,6 +317,31 @@ mod tests {
         quaternion_to_matrix(q.reshape([b * p, 4])).reshape([b, p, 3, 3])
     }
 
+    /// `R x + t` by hand: a quarter turn about z (x -> y) and t = (1, 2, 3) take x = (0.1, 0.2,
+    /// 0.3) to (-0.2, 0.1, 0.3) + t; a second pose (identity, t = (0, 0, -1)) to x + t.
+    #[test]
+    fn transform_points_is_r_x_plus_t() {
+        let device = Device::flex();
+        let h = std::f32::consts::FRAC_1_SQRT_2;
+        let x = Tensor::<3>::from_data(TensorData::new(vec![0.1f32, 0.2, 0.3], [1, 1, 3]), &device);
+        let q = Tensor::<3>::from_data(
+            TensorData::new(vec![h, 0.0, 0.0, h, 1.0, 0.0, 0.0, 0.0], [1, 2, 4]),
+            &device,
+        );
+        let t = Tensor::<3>::from_data(
+            TensorData::new(vec![1.0f32, 2.0, 3.0, 0.0, 0.0, -1.0], [1, 2, 3]),
+            &device,
+        );
+        let y = transform_points(x, to_rot(q), t)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let want = [0.8f32, 2.1, 3.3, 0.1, 0.2, -0.7];
+        for (a, b) in y.iter().zip(want) {
+            assert!((a - b).abs() < 1e-6, "{y:?} vs {want:?}");
+        }
+    }
+
     #[test]
     fn zero_at_the_true_pose_and_add_s_not_above_add() {
         let device = Device::flex();
@@ -378,11 +403,14 @@ mod tests {
 
     /// `pose_loss` takes each sample's ADD-S flag from `batch.symmetric` (after the warm-up)
     /// and ADD before it: a symmetric and an asymmetric ring, both predicted half a turn about
-    /// z at the true position, confidence 0.5 everywhere. By hand (eq. 1-3, r = 3 cm): ADD of
-    /// a half turn moves every point to its antipode, D = 2r = 0.06 m; ADD-S finds every turned
-    /// point on the set, D = 1e-6 (the 1e-12 under the root). Loss = mean(D c) - lambda ln c:
-    /// after the warm-up (0.06 + 1e-6) / 2 x 0.5 + lambda ln 2 (the symmetric sample costs
-    /// nothing), during it 0.06 x 0.5 + lambda ln 2.
+    /// z, the asymmetric one also 1 cm too far along z; confidence 0.5 everywhere. By hand
+    /// (eqs. 1-3, r = 3 cm): ADD of the half turn moves every point to its antipode, D = 2r =
+    /// 0.06 m, and with the shift D = sqrt(0.06^2 + 0.01^2); ADD-S finds every turned point on
+    /// the set, D = 1e-6 (the 1e-12 under the root), or 1 cm above it with the shift. Loss =
+    /// mean(D c) - lambda ln c. The two samples differ, so flags read the wrong way round
+    /// (ADD-S for the asymmetric sample: (0.06 + 0.01) / 2 x 0.5) give another value. With the
+    /// coordinate head, the asymmetric sample's coordinates 2 cm off add 2 cm x its half of
+    /// the points (the symmetric one weighs 0) to the loss.
     #[test]
     fn pose_loss_uses_add_s_for_the_symmetric_sample_only_after_the_warm_up() {
         let device = Device::flex();
@@ -408,14 +436,16 @@ mod tests {
         batch.symmetric = Tensor::<1>::from_data(TensorData::new(vec![1.0f32, 0.0], [2]), &device);
         let p = 40;
         let half: Vec<f32> = (0..2 * p).flat_map(|_| [0.0f32, 0.0, 0.0, 1.0]).collect();
-        let out = crate::heads::PoseOutput {
+        let shift = Tensor::<2>::from_data(
+            TensorData::new(vec![0.0f32, 0.0, 0.0, 0.0, 0.0, 0.01], [2, 3]),
+            &device,
+        );
+        let mut out = crate::heads::PoseOutput {
             rotation: to_rot(Tensor::<3>::from_data(
                 TensorData::new(half, [2, p, 4]),
                 &device,
             )),
-            translation: batch
-                .translation
-                .clone()
+            translation: (batch.translation.clone() + shift)
                 .reshape([2, 1, 3])
                 .repeat_dim(1, p),
             confidence: Tensor::<2>::full([2, p], 0.5, &device),
@@ -424,18 +454,40 @@ mod tests {
         };
         let lambda = CONFIDENCE_LAMBDA;
         let ln2 = std::f64::consts::LN_2;
-        let value = |sym: bool| pose_loss(&out, &batch, sym, lambda).into_scalar::<f32>() as f64;
-        let after = 0.5 * (0.06 + 1e-6) / 2.0 + lambda * ln2;
-        let during = 0.5 * 0.06 + lambda * ln2;
+        let value = |out: &crate::heads::PoseOutput, sym: bool| {
+            pose_loss(out, &batch, sym, lambda).into_scalar::<f32>() as f64
+        };
+        let shifted_add = (0.06f64 * 0.06 + 0.01 * 0.01).sqrt();
+        let after = 0.5 * (1e-6 + shifted_add) / 2.0 + lambda * ln2;
+        let during = 0.5 * (0.06 + shifted_add) / 2.0 + lambda * ln2;
         assert!(
-            (value(true) - after).abs() < 2e-6,
+            (value(&out, true) - after).abs() < 2e-6,
             "after the warm-up {} vs {after}",
-            value(true)
+            value(&out, true)
         );
         assert!(
-            (value(false) - during).abs() < 2e-6,
+            (value(&out, false) - during).abs() < 2e-6,
             "during it {} vs {during}",
-            value(false)
+            value(&out, false)
+        );
+        // The true object-frame coordinates R*^T (p - t*) = p - t* (identity rotations), the
+        // asymmetric sample's 2 cm off along x: + 0.02 x 40 / 80 = 0.01 m.
+        let truth = batch.points.clone() - batch.translation.clone().reshape([2, 1, 3]);
+        let off = Tensor::<3>::from_data(
+            TensorData::new(
+                (0..2 * p)
+                    .flat_map(|k| [if k >= p { 0.02f32 } else { 0.0 }, 0.0, 0.0])
+                    .collect::<Vec<_>>(),
+                [2, p, 3],
+            ),
+            &device,
+        );
+        out.coordinates = Some(truth + off);
+        let with_coordinates = after + 0.01 * COORDINATE_WEIGHT;
+        assert!(
+            (value(&out, true) - with_coordinates).abs() < 2e-6,
+            "with the coordinate head {} vs {with_coordinates}",
+            value(&out, true)
         );
     }
 
