@@ -72,6 +72,95 @@ mod tests {
             .collect()
     }
 
+    /// Against trilinear interpolation written out on the host, on a 5 x 4 x 6 grid of
+    /// unrelated values (nothing linear for the weights to hide behind), at points inside,
+    /// near every face and beyond the far corner of the last sample (where the clamped corner
+    /// indices must stay in the grid).
+    #[test]
+    fn matches_a_host_reference_on_a_random_grid() {
+        let device = Device::flex();
+        let (b, c, d) = (2usize, 2usize, [5usize, 4, 6]);
+        let cells = d[0] * d[1] * d[2];
+        let values: Vec<f32> = (0..b * c * cells)
+            .map(|i| ((i * 37 % 101) as f32 - 50.0) / 7.0)
+            .collect();
+        let mut coords: Vec<f32> = (0..b * 40 * 3)
+            .map(|i| ((i * 29 % 83) as f32 / 83.0) * 7.0 - 1.0)
+            .collect();
+        // The last point of the last sample beyond the far corner: only corner floor(x) is in.
+        coords.splice(coords.len() - 3.., [4.4f32, 3.3, 5.6]);
+        let reference = |bi: usize, ch: usize, x: [f32; 3]| -> f32 {
+            let mut sum = 0.0;
+            for corner in 0..8 {
+                let mut w = 1.0;
+                let mut idx = [0i64; 3];
+                for a in 0..3 {
+                    let lo = x[a].floor();
+                    let up = (corner >> a) & 1 == 1;
+                    let f = x[a] - lo;
+                    w *= if up { f } else { 1.0 - f };
+                    idx[a] = lo as i64 + up as i64;
+                }
+                if (0..3).all(|a| idx[a] >= 0 && idx[a] < d[a] as i64) {
+                    let (i, j, k) = (idx[0] as usize, idx[1] as usize, idx[2] as usize);
+                    sum += w * values[(bi * c + ch) * cells + (i * d[1] + j) * d[2] + k];
+                }
+            }
+            sum
+        };
+        let grid = Tensor::<5>::from_data(
+            TensorData::new(values.clone(), [b, c, d[0], d[1], d[2]]),
+            &device,
+        );
+        let points = Tensor::<3>::from_data(TensorData::new(coords.clone(), [b, 40, 3]), &device);
+        let out = trilinear_sample(grid, points)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        for bi in 0..b {
+            for k in 0..40 {
+                let o = (bi * 40 + k) * 3;
+                let x = [coords[o], coords[o + 1], coords[o + 2]];
+                for ch in 0..c {
+                    let (got, want) = (out[(bi * 40 + k) * c + ch], reference(bi, ch, x));
+                    assert!(
+                        (got - want).abs() < 1e-4,
+                        "sample {bi} point {k} {x:?} channel {ch}: {got} vs {want}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// Each sample reads its own grid: two samples, grids of 1 and 5 (3^3 voxels, two
+    /// channels, the second doubled), every point of each anywhere inside.
+    #[test]
+    fn each_sample_reads_its_own_grid() {
+        let device = Device::flex();
+        let values: Vec<f32> = [1.0f32, 5.0]
+            .iter()
+            .flat_map(|&v| std::iter::repeat_n(v, 27).chain(std::iter::repeat_n(2.0 * v, 27)))
+            .collect();
+        let grid = Tensor::<5>::from_data(TensorData::new(values, [2, 2, 3, 3, 3]), &device);
+        let coords = Tensor::<3>::from_data(
+            TensorData::new(
+                vec![
+                    1.0f32, 1.0, 1.0, 0.3, 1.7, 0.5, 2.0, 2.0, 2.0, 1.2, 0.4, 1.9,
+                ],
+                [2, 2, 3],
+            ),
+            &device,
+        );
+        let out = trilinear_sample(grid, coords)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let want = [1.0f32, 2.0, 1.0, 2.0, 5.0, 10.0, 5.0, 10.0];
+        for (a, b) in out.iter().zip(want) {
+            assert!((a - b).abs() < 1e-5, "{out:?} vs {want:?}");
+        }
+    }
+
     #[test]
     fn exact_at_centres_linear_between_and_zero_outside() {
         let device = Device::flex();
