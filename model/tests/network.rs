@@ -115,8 +115,10 @@ fn fit_coordinates(cfg: NetworkConfig) {
         let (deg, m) = error(&est[0].rotation, &est[0].translation);
         let start = *start.get_or_insert((deg, m));
         if deg < 5.0 && m < 5e-3 {
+            // The random initialisation is not seeded; its fit has been seen as close as 18
+            // degrees, so "not right at the start" is twice the 5-degree tolerance.
             assert!(
-                start.0 > 20.0,
+                start.0 > 10.0,
                 "the untrained fit is already right: {start:?}"
             );
             eprintln!("{start:?} -> ({deg:.2} deg, {m:.4} m) at step {step}");
