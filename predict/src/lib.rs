@@ -253,27 +253,32 @@ impl Predictor {
                 self.input(frame, cloud, k, Some(&|gf: &GridFrame| observed(slot, gf)))
             })
             .collect();
-        let ready: Vec<(usize, FlatSample)> = inputs
-            .iter()
-            .enumerate()
-            .filter_map(|(slot, r)| r.as_ref().ok().map(|s| (slot, s.clone())))
-            .collect();
-        let mut out: Vec<Result<(Pose, f32), PredictError>> = inputs
-            .into_iter()
-            .map(|r| r.and(Err(PredictError::NoOutput)))
-            .collect();
-        for chunk in ready.chunks(self.max_batch.max(1)) {
-            let items: Vec<FlatSample> = chunk.iter().map(|(_, s)| s.clone()).collect();
-            match self.run(&items) {
+        // The samples move out once; each slot keeps its error or waits for its pose.
+        let mut slots = Vec::new();
+        let mut samples = Vec::new();
+        let mut out: Vec<Result<(Pose, f32), PredictError>> = Vec::with_capacity(ks.len());
+        for (slot, r) in inputs.into_iter().enumerate() {
+            match r {
+                Ok(s) => {
+                    slots.push(slot);
+                    samples.push(s);
+                    out.push(Err(PredictError::NoOutput));
+                }
+                Err(e) => out.push(Err(e)),
+            }
+        }
+        let batch = self.max_batch.max(1);
+        for (chunk, items) in slots.chunks(batch).zip(samples.chunks(batch)) {
+            match self.run(items) {
                 Ok(poses) => {
-                    for ((slot, _), pose) in chunk.iter().zip(poses) {
-                        out[*slot] = Ok(pose);
+                    for (&slot, pose) in chunk.iter().zip(poses) {
+                        out[slot] = Ok(pose);
                     }
                 }
                 Err(e) => {
                     let reason = e.to_string();
-                    for (slot, _) in chunk {
-                        out[*slot] = Err(PredictError::Batch(reason.clone()));
+                    for &slot in chunk {
+                        out[slot] = Err(PredictError::Batch(reason.clone()));
                     }
                 }
             }
