@@ -125,12 +125,84 @@ def loss_fn(q, t, q_true, t_true, pts):
     gt = pts @ quat_to_mat(q_true).transpose(-1, -2) + t_true[:, None]
     return pred, ((pred - gt[:, None]).pow(2).sum(-1) + 1e-12).sqrt().mean(-1)
 
+def training_loss(net, inputs, q_true, t_true, model_pts):
+    q, t, c = net(*inputs)
+    _, d = loss_fn(q, t, q_true, t_true, model_pts)
+    return (d * c - 0.015 * c.clamp(min=1e-6).log()).mean()
+
+# Layer groups of the --flops table: module-name prefixes, in the network's order.
+FLOP_GROUPS = [("2D: ResNet-18 stem + blocks", ("MoreFusion.pixel.stem", "MoreFusion.pixel.layers")),
+               ("2D: PSP pyramid + bottleneck", ("MoreFusion.pixel.levels", "MoreFusion.pixel.bott")),
+               ("2D: PSP upsampling stages + last 1x1", ("MoreFusion.pixel.ups", "MoreFusion.pixel.last")),
+               ("point encoders (rgb, pcd)", ("MoreFusion.rgb", "MoreFusion.pcd")),
+               ("3D: occupancy encoder (32^3)", ("MoreFusion.occ",)),
+               ("3D: strided conv3 + conv4", ("MoreFusion.conv3", "MoreFusion.conv4")),
+               ("heads (rotation, translation, confidence)", ("MoreFusion.rot", "MoreFusion.trans", "MoreFusion.conf"))]
+
+def count_flops(net, inputs, q_true, t_true, model_pts):
+    """FLOPs of one forward and one forward + backward, by layer group; 1 multiply-add = 2 FLOPs.
+
+    torch.utils.flop_counter counts the convolutions and matrix products (forward and their
+    gradients; element-wise layers, pooling and sampling are left out: a few percent). Its
+    attribution of backward work to modules is unreliable (it counts some twice), so a layer's
+    backward is derived from its counted forward: the weight gradient costs what the forward
+    costs, the input gradient the same again where the layer's input needs a gradient. The
+    derived total is printed beside the counter's own total of the same step."""
+    from torch.utils.flop_counter import FlopCounterMode
+    leaves = {"MoreFusion." + n: m for n, m in net.named_modules() if n and not list(m.children())}
+    needs_input_grad = {}
+    hooks = [m.register_forward_hook(lambda m, i, o, n=n: needs_input_grad.__setitem__(n, i[0].requires_grad))
+             for n, m in leaves.items()]
+    net.train()
+    with FlopCounterMode(display=False, depth=None) as fwd_counter:
+        loss = training_loss(net, inputs, q_true, t_true, model_pts)
+    for h in hooks:
+        h.remove()
+    with FlopCounterMode(display=False, depth=None) as bwd_counter:
+        loss.backward()
+    fwd = {k: sum(ops.values()) for k, ops in fwd_counter.get_flop_counts().items() if k in leaves}
+    step = {k: v * (2 + needs_input_grad.get(k, True)) for k, v in fwd.items()}
+    def group(d, prefixes):
+        return sum(v for k, v in d.items() if k.startswith(prefixes)) / 1e9
+    fwd_total = fwd_counter.get_total_flops()
+    step_total = fwd_total + bwd_counter.get_total_flops()
+    print(f"{'layer group':46} {'forward GFLOP':>14} {'fwd+bwd GFLOP':>14}")
+    for label, prefixes in FLOP_GROUPS:
+        print(f"{label:46} {group(fwd, prefixes):14.2f} {group(step, prefixes):14.2f}")
+    rest_fwd = fwd_total / 1e9 - group(fwd, ("MoreFusion.",))
+    print(f"{'outside layers (last PSP stage at points, loss)':46} {rest_fwd:14.2f} {3 * rest_fwd:14.2f}")
+    derived = group(step, ("MoreFusion.",)) + 3 * rest_fwd
+    print(f"{'total (derived)':46} {fwd_total / 1e9:14.2f} {derived:14.2f}")
+    print(f"{'total (flop_counter, forward + backward)':46} {fwd_total / 1e9:14.2f} {step_total / 1e9:14.2f}")
+    # morefusion-rs's sparse path (model/src/sparse_conv.rs, `sparse_voxels`): conv3's input
+    # channels of voxelised point features are convolved only at the occupied voxels, each of which
+    # meets 8 of the 4^3 taps at stride 2; its occupancy channels stay dense.
+    rgb, pixels, points, origin, pitch = inputs[:5]
+    vox = ((points - origin[:, None]) / pitch[:, None, None] + 0.5).floor().long()
+    occupied = sum(len({tuple(v) for v in sample.tolist()}) for sample in vox)
+    c_out, c_in = net.conv3.weight.shape[:2]
+    c_occ = net.occ[-2].out_channels
+    dense_voxel_part = fwd["MoreFusion.conv3"] * (c_in - c_occ) / c_in
+    sparse_voxel_part = 2 * occupied * 8 * (c_in - c_occ) * c_out
+    ours = derived - 3 * (dense_voxel_part - sparse_voxel_part) / 1e9
+    print(f"{'total as morefusion-rs computes it (sparse conv3)':46} {'':14} {ours:14.2f}"
+          f"  ({occupied} occupied voxels in the batch)")
+    n = 2048  # a large square product: what this CPU's GEMM reaches at best
+    x, y = torch.randn(n, n), torch.randn(n, n)
+    x @ y
+    t0 = time.time(); reps = 10
+    for _ in range(reps):
+        x @ y
+    print(f"matmul {n}^3 (MKL, {torch.get_num_threads()} threads): {2 * n ** 3 * reps / (time.time() - t0) / 1e9:.0f} GFLOP/s")
+
 def main():
     ap = argparse.ArgumentParser(); ap.add_argument("--preset", default="small"); ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--iters", type=int, default=2)
     ap.add_argument("--at-points", action="store_true", help="last PSP stage only at the sampled pixels")
     ap.add_argument("--device", default="cpu", help="cpu, or cuda on a GPU machine")
     ap.add_argument("--threads", type=int, default=2, help="CPU threads (the 2-core machine's count)")
+    ap.add_argument("--flops", action="store_true",
+                    help="count each layer's FLOPs (torch.utils.flop_counter: convolutions and matrix products) and exit")
     global AT_POINTS
     a = ap.parse_args(); AT_POINTS = a.at_points
     torch.set_num_threads(a.threads); p = PRESETS[a.preset]; crop, pts = p[10], p[11]; b = a.batch
@@ -150,17 +222,19 @@ def main():
     rgb, pixels, points, origin, pitch, cls, occ, q_true, t_true, model_pts = (
         x.to(dev) for x in (rgb, pixels, points, origin, pitch, cls, occ, q_true, t_true, model_pts))
     print(f"PyTorch {torch.__version__} on {dev}, {sum(x.numel() for x in net.parameters())} parameters, batch {b}, crop {crop}, {pts} points")
+    inputs = (rgb, pixels, points, origin, pitch, cls, occ)
+    if a.flops:
+        return count_flops(net, inputs, q_true, t_true, model_pts)
     net.eval(); times = []
     with torch.no_grad():
         for i in range(a.iters + 1):
-            sync(); t0 = time.time(); net(rgb, pixels, points, origin, pitch, cls, occ); sync()
+            sync(); t0 = time.time(); net(*inputs); sync()
             if i: times.append(time.time() - t0)
     print(f"forward: median {sorted(times)[len(times)//2]:.3f} s, {memory()}")
     net.train(); opt = torch.optim.Adam(net.parameters(), 1e-4); fb = []
     for i in range(a.iters + 1):
-        sync(); t0 = time.time(); q, t, c = net(rgb, pixels, points, origin, pitch, cls, occ)
-        _, d = loss_fn(q, t, q_true, t_true, model_pts)
-        loss = (d * c - 0.015 * c.clamp(min=1e-6).log()).mean(); opt.zero_grad(); loss.backward(); sync()
+        sync(); t0 = time.time(); loss = training_loss(net, inputs, q_true, t_true, model_pts)
+        opt.zero_grad(); loss.backward(); sync()
         if i: fb.append(time.time() - t0)
         opt.step()
     print(f"forward + backward: median {sorted(fb)[len(fb)//2]:.3f} s, {memory()}")

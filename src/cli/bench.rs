@@ -78,6 +78,10 @@ pub fn run(mut a: Args) -> anyhow::Result<()> {
     } else {
         a.preset.config()
     };
+    let source = match (&a.config, &a.network) {
+        (Some(path), _) | (None, Some(path)) => path.display().to_string(),
+        (None, None) => format!("preset {}", a.preset.name()),
+    };
     let paper = a.preset.is_paper();
     let crop = a.crop.unwrap_or(if paper { 256 } else { 128 });
     let points = a.points.unwrap_or(if paper { 1000 } else { 500 });
@@ -100,12 +104,11 @@ pub fn run(mut a: Args) -> anyhow::Result<()> {
     let iters = a.iters;
     let net = cfg.init(&device);
     println!(
-        "{} (preset {}), {} parameters, batch {}, crop {crop}, {points} points, device {:?}",
+        "{} ({source}), {} parameters, batch {}, crop {crop}, {points} points, device {:?}",
         match cfg {
             NetworkConfig::MoreFusion(_) => "MoreFusion",
             NetworkConfig::DenseFusion(_) => "DenseFusion*",
         },
-        a.preset.name(),
         net.num_params(),
         batch_size,
         device
