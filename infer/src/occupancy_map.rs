@@ -70,6 +70,9 @@ pub struct OccupancyMap {
     pub resolution: f64,
     index: HashMap<Key, usize, Build>,
     blocks: Vec<[f32; BLOCK_CELLS]>,
+    /// The smallest box of block keys holding every block (inclusive; `min > max` when empty):
+    /// most look-ups of an object's map fall outside it and skip the hash.
+    block_bounds: (Key, Key),
     /// The block of the last update, a cache for spatially coherent updates.
     last: Option<(Key, usize)>,
     hit: f32,
@@ -85,6 +88,7 @@ impl OccupancyMap {
             resolution,
             index: HashMap::default(),
             blocks: Vec::new(),
+            block_bounds: ([i32::MAX; 3], [i32::MIN; 3]),
             last: None,
             hit: logit(PROB_HIT),
             miss: logit(PROB_MISS),
@@ -131,6 +135,10 @@ impl OccupancyMap {
 
     fn log_odds(&self, k: Key) -> Option<f32> {
         let (b, i) = split(k);
+        let (lo, hi) = &self.block_bounds;
+        if (0..3).any(|a| b[a] < lo[a] || b[a] > hi[a]) {
+            return None;
+        }
         let v = self.blocks[*self.index.get(&b)?][i];
         (!v.is_nan()).then_some(v)
     }
@@ -156,6 +164,11 @@ impl OccupancyMap {
                 let s = *self.index.entry(b).or_insert(next);
                 if s == next {
                     self.blocks.push([UNKNOWN; BLOCK_CELLS]);
+                    let (lo, hi) = &mut self.block_bounds;
+                    for a in 0..3 {
+                        lo[a] = lo[a].min(b[a]);
+                        hi[a] = hi[a].max(b[a]);
+                    }
                 }
                 self.last = Some((b, s));
                 s
@@ -375,6 +388,28 @@ mod tests {
             m.key(&Point3::new(f64::NAN, 1e300, -1e300)),
             [0, KEY_LIMIT, -KEY_LIMIT]
         );
+    }
+
+    /// The block-bounds shortcut of the look-ups: hits spread over blocks on both sides of zero
+    /// (negative keys round down), every voxel of a box around them queried: known exactly at
+    /// the hit voxels, unknown elsewhere, also just beyond the box of blocks.
+    #[test]
+    fn look_ups_know_exactly_the_updated_voxels_of_every_block() {
+        let mut m = OccupancyMap::new(0.01);
+        let hits: Vec<Key> = vec![[-17, 3, 40], [9, -9, -1], [0, 0, 0], [-1, -1, -1], [23, 15, -30]];
+        let points: Vec<Point3<f64>> = hits.iter().map(|k| m.centre(k)).collect();
+        m.insert_scan(&Point3::new(0.0, 0.0, -5.0), &points, false);
+        assert!(m.probability(&Point3::new(1.0, 1.0, 1.0)).is_none());
+        for x in -30..=35 {
+            for y in -20..=25 {
+                for z in -40..=50 {
+                    let k = [x, y, z];
+                    let known = m.probability(&m.centre(&k)).is_some();
+                    assert_eq!(known, hits.contains(&k), "voxel {k:?}");
+                }
+            }
+        }
+        assert!(OccupancyMap::new(0.01).probability(&Point3::origin()).is_none());
     }
 
     #[test]
