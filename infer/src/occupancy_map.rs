@@ -396,7 +396,13 @@ mod tests {
     #[test]
     fn look_ups_know_exactly_the_updated_voxels_of_every_block() {
         let mut m = OccupancyMap::new(0.01);
-        let hits: Vec<Key> = vec![[-17, 3, 40], [9, -9, -1], [0, 0, 0], [-1, -1, -1], [23, 15, -30]];
+        let hits: Vec<Key> = vec![
+            [-17, 3, 40],
+            [9, -9, -1],
+            [0, 0, 0],
+            [-1, -1, -1],
+            [23, 15, -30],
+        ];
         let points: Vec<Point3<f64>> = hits.iter().map(|k| m.centre(k)).collect();
         m.insert_scan(&Point3::new(0.0, 0.0, -5.0), &points, false);
         assert!(m.probability(&Point3::new(1.0, 1.0, 1.0)).is_none());
@@ -409,7 +415,11 @@ mod tests {
                 }
             }
         }
-        assert!(OccupancyMap::new(0.01).probability(&Point3::origin()).is_none());
+        assert!(
+            OccupancyMap::new(0.01)
+                .probability(&Point3::origin())
+                .is_none()
+        );
     }
 
     #[test]

@@ -229,8 +229,18 @@ mod tests {
         .unwrap();
         let a = PoseBatch::stack(&items[..3], 64, 32, &device).unwrap();
         let b = PoseBatch::stack(&items[3..], 64, 32, &device).unwrap();
-        let la = pose_loss(&net.forward(&a), &a, true, CONFIDENCE_LAMBDA);
-        let lb = pose_loss(&net.forward(&b), &b, true, CONFIDENCE_LAMBDA);
+        let (out_a, out_b) = (net.forward(&a), net.forward(&b));
+        let la = pose_loss(&out_a, &a, true, CONFIDENCE_LAMBDA);
+        let lb = pose_loss(&out_b, &b, true, CONFIDENCE_LAMBDA);
+        // The reported ADD of the most confident point: the shards' means weighted the same way.
+        let add =
+            0.6 * batch_add(&out_a, &a, &items[..3]) + 0.4 * batch_add(&out_b, &b, &items[3..]);
+        assert!(add > 0.0);
+        assert!(
+            (step.add - add).abs() < 1e-6 * add,
+            "ADD {} vs {add}",
+            step.add
+        );
         let total = la.mul_scalar(0.6) + lb.mul_scalar(0.4);
         let value: f32 = total.clone().into_scalar();
         let grads = GradientsParams::from_grads(total.backward(), &net);
@@ -307,7 +317,7 @@ mod tests {
     }
 
     #[test]
-    fn a_batch_smaller_than_the_devices_is_refused() {
+    fn a_batch_smaller_than_the_devices_is_refused_and_one_per_device_runs() {
         let device = Device::flex().autodiff();
         let net = NetworkConfig::tiny().init(&device);
         let items = synthetic_samples(1, 64, 40, 32, 30, 1);
@@ -325,6 +335,11 @@ mod tests {
             ),
             "{err}"
         );
+        // As many samples as devices is the smallest batch accepted: one sample per shard.
+        let items = synthetic_samples(2, 64, 40, 32, 30, 1);
+        let step =
+            step_gradients(&net, &items, 64, 32, false, &devices, 0, ShardRun::Parallel).unwrap();
+        assert!(step.loss.is_finite() && step.add.is_finite());
     }
 
     /// `--devices 2` on two wgpu devices (in CI: two devices of Mesa's software Vulkan adapter,
