@@ -323,3 +323,63 @@ pub fn icc(objects: &[IccObject], cfg: &IccConfig, device: &Device) -> Result<Ic
         losses,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Adam (Kingma & Ba 2015, Algorithm 1) against its closed form: after `t` steps
+    /// `m_t = (1 - b1) sum_i b1^(t-i) g_i`, `v_t = (1 - b2) sum_i b2^(t-i) g_i^2`, each step moving
+    /// by `lr m_t / (1 - b1^t) / (sqrt(v_t / (1 - b2^t)) + eps)`; the first step moves every
+    /// parameter by its learning rate against the sign of its gradient (by hand).
+    #[test]
+    fn adam_steps_follow_the_closed_form() {
+        let grads = [[0.5, -2.0], [-0.25, -1.0], [4.0, 0.125]];
+        let lr = [0.01, 0.001];
+        let mut params = [1.0, -3.0];
+        let mut adam = Adam {
+            m: vec![0.0; 2],
+            v: vec![0.0; 2],
+            t: 0,
+        };
+        let mut expected = params;
+        for t in 1..=grads.len() {
+            adam.step(&mut params, &grads[t - 1], &lr);
+            for k in 0..2 {
+                let (mut m, mut v) = (0.0, 0.0);
+                for (i, g) in grads[..t].iter().enumerate() {
+                    m += (1.0 - 0.9) * 0.9f64.powi((t - 1 - i) as i32) * g[k];
+                    v += (1.0 - 0.999) * 0.999f64.powi((t - 1 - i) as i32) * g[k] * g[k];
+                }
+                let m_hat = m / (1.0 - 0.9f64.powi(t as i32));
+                let v_hat = v / (1.0 - 0.999f64.powi(t as i32));
+                expected[k] -= lr[k] * m_hat / (v_hat.sqrt() + 1e-8);
+                assert!(
+                    (params[k] - expected[k]).abs() < 1e-12,
+                    "step {t}, parameter {k}: {} vs {}",
+                    params[k],
+                    expected[k]
+                );
+            }
+            if t == 1 {
+                assert!((params[0] - (1.0 - 0.01)).abs() < 1e-9, "{}", params[0]);
+                assert!((params[1] - (-3.0 + 0.001)).abs() < 1e-9, "{}", params[1]);
+            }
+        }
+    }
+
+    /// The parameter layout `[w, x, y, z, tx, ty, tz]`, and back.
+    #[test]
+    fn pose_parameters_are_the_quaternion_then_the_translation() {
+        let q = UnitQuaternion::from_quaternion(Quaternion::new(0.5, 0.5, -0.5, 0.5));
+        let pose = Pose::from_parts(Translation3::new(0.1, -0.2, 0.7), q);
+        let v = pose_params(&pose);
+        let want = [0.5, 0.5, -0.5, 0.5, 0.1, -0.2, 0.7];
+        for (got, want) in v.iter().zip(want) {
+            assert!((got - want).abs() < 1e-12, "{v:?}");
+        }
+        let back = params_pose(&v);
+        assert!((back.translation.vector - pose.translation.vector).norm() < 1e-12);
+        assert!(back.rotation.angle_to(&pose.rotation) < 1e-9);
+    }
+}
