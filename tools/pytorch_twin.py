@@ -177,7 +177,7 @@ def count_flops(net, inputs, q_true, t_true, model_pts):
     # morefusion-rs's sparse path (model/src/sparse_conv.rs, `sparse_voxels`): conv3's input
     # channels of voxelised point features are convolved only at the occupied voxels, each of which
     # meets 8 of the 4^3 taps at stride 2; its occupancy channels stay dense.
-    rgb, pixels, points, origin, pitch = inputs[:5]
+    points, origin, pitch = inputs[2:5]
     vox = ((points - origin[:, None]) / pitch[:, None, None] + 0.5).floor().long()
     occupied = sum(len({tuple(v) for v in sample.tolist()}) for sample in vox)
     c_out, c_in = net.conv3.weight.shape[:2]
