@@ -25,8 +25,10 @@ use serde::{Deserialize, Serialize};
 #[cfg(test)]
 mod dense_reference;
 mod loss;
+mod minimise;
 
 use loss::Problem;
+use minimise::{PARAMS_PER_OBJECT, learning_rates, minimise};
 
 /// Settings of the refinement; defaults are the authors' (notes §3.3-3.6).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -160,32 +162,7 @@ pub enum IccError {
     },
 }
 
-/// Hand-rolled Adam over the flat parameter vector (two learning rates).
-struct Adam {
-    m: Vec<f64>,
-    v: Vec<f64>,
-    t: i32,
-}
-
-impl Adam {
-    const B1: f64 = 0.9;
-    const B2: f64 = 0.999;
-    const EPS: f64 = 1e-8;
-
-    fn step(&mut self, params: &mut [f64], grads: &[f64], lr: &[f64]) {
-        self.t += 1;
-        let (c1, c2) = (1.0 - Self::B1.powi(self.t), 1.0 - Self::B2.powi(self.t));
-        for i in 0..params.len() {
-            let g = grads[i];
-            self.m[i] = Self::B1 * self.m[i] + (1.0 - Self::B1) * g;
-            self.v[i] = Self::B2 * self.v[i] + (1.0 - Self::B2) * g * g;
-            let (mh, vh) = (self.m[i] / c1, self.v[i] / c2);
-            params[i] -= lr[i] * mh / (vh.sqrt() + Self::EPS);
-        }
-    }
-}
-
-fn pose_params(p: &Pose) -> [f64; 7] {
+fn pose_params(p: &Pose) -> [f64; PARAMS_PER_OBJECT] {
     let q = p.rotation.quaternion();
     let t = p.translation.vector;
     [q.w, q.i, q.j, q.k, t.x, t.y, t.z]
@@ -248,68 +225,16 @@ pub fn icc(objects: &[IccObject], cfg: &IccConfig, device: &Device) -> Result<Ic
             losses: Vec::new(),
         });
     }
-    let n = active.len();
     let problem = Problem::new(objects, &active);
-    let mut params: Vec<f64> = active
+    let params: Vec<f64> = active
         .iter()
         .flat_map(|&k| pose_params(&objects[k].pose))
         .collect();
-    let lr: Vec<f64> = (0..n * 7)
-        .map(|i| {
-            if i % 7 < 4 {
-                cfg.lr_quaternion
-            } else {
-                cfg.lr_translation
-            }
-        })
-        .collect();
-    let mut adam = Adam {
-        m: vec![0.0; n * 7],
-        v: vec![0.0; n * 7],
-        t: 0,
-    };
-    let mut losses: Vec<f64> = Vec::new();
-    let mut deltas: Vec<f64> = Vec::new();
-    let mut passes = 0;
-    let mut best = params.clone();
-    let mut iterations = 0;
-    let mut diverged = false;
-    for _ in 0..cfg.max_iterations {
-        let (loss, grad) = problem.evaluate(&params, cfg, device);
-        if !loss.is_finite() || grad.iter().any(|g| !g.is_finite()) {
-            warnings.push(format!(
-                "iteration {iterations}: non-finite loss or gradient; stopped at the last finite poses"
-            ));
-            diverged = true;
-            break;
-        }
-        best.clone_from(&params);
-        if let Some(&prev) = losses.last() {
-            deltas.push((loss - prev).abs());
-            if deltas.len() > cfg.early_stop_window {
-                deltas.remove(0);
-            }
-        }
-        losses.push(loss);
-        if deltas.len() == cfg.early_stop_window
-            && deltas.iter().all(|&d| d < cfg.early_stop_tolerance)
-        {
-            passes += 1;
-            if passes >= cfg.early_stop_passes {
-                break;
-            }
-        } else {
-            passes = 0;
-        }
-        adam.step(&mut params, &grad, &lr);
-        iterations += 1;
-    }
-    // Unless the last parameters gave a non-finite loss, they are the result.
-    if !diverged && params.iter().all(|v| v.is_finite()) {
-        best = params;
-    }
+    let lr = learning_rates(active.len(), cfg);
+    let run = minimise(params, &lr, cfg, |p| problem.evaluate(p, cfg, device));
+    warnings.extend(run.warnings);
     for (slot, &k) in active.iter().enumerate() {
-        let pose = params_pose(&best[slot * 7..slot * 7 + 7]);
+        let pose = params_pose(&run.params[slot * PARAMS_PER_OBJECT..][..PARAMS_PER_OBJECT]);
         if pose.to_homogeneous().iter().all(|v| v.is_finite()) {
             poses[k] = pose;
             refined[k] = true;
@@ -319,54 +244,14 @@ pub fn icc(objects: &[IccObject], cfg: &IccConfig, device: &Device) -> Result<Ic
         poses,
         refined,
         warnings,
-        iterations,
-        losses,
+        iterations: run.iterations,
+        losses: run.losses,
     })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// Adam (Kingma & Ba 2015, Algorithm 1) against its closed form: after `t` steps
-    /// `m_t = (1 - b1) sum_i b1^(t-i) g_i`, `v_t = (1 - b2) sum_i b2^(t-i) g_i^2`, each step moving
-    /// by `lr m_t / (1 - b1^t) / (sqrt(v_t / (1 - b2^t)) + eps)`; the first step moves every
-    /// parameter by its learning rate against the sign of its gradient (by hand).
-    #[test]
-    fn adam_steps_follow_the_closed_form() {
-        let grads = [[0.5, -2.0], [-0.25, -1.0], [4.0, 0.125]];
-        let lr = [0.01, 0.001];
-        let mut params = [1.0, -3.0];
-        let mut adam = Adam {
-            m: vec![0.0; 2],
-            v: vec![0.0; 2],
-            t: 0,
-        };
-        let mut expected = params;
-        for t in 1..=grads.len() {
-            adam.step(&mut params, &grads[t - 1], &lr);
-            for k in 0..2 {
-                let (mut m, mut v) = (0.0, 0.0);
-                for (i, g) in grads[..t].iter().enumerate() {
-                    m += (1.0 - 0.9) * 0.9f64.powi((t - 1 - i) as i32) * g[k];
-                    v += (1.0 - 0.999) * 0.999f64.powi((t - 1 - i) as i32) * g[k] * g[k];
-                }
-                let m_hat = m / (1.0 - 0.9f64.powi(t as i32));
-                let v_hat = v / (1.0 - 0.999f64.powi(t as i32));
-                expected[k] -= lr[k] * m_hat / (v_hat.sqrt() + 1e-8);
-                assert!(
-                    (params[k] - expected[k]).abs() < 1e-12,
-                    "step {t}, parameter {k}: {} vs {}",
-                    params[k],
-                    expected[k]
-                );
-            }
-            if t == 1 {
-                assert!((params[0] - (1.0 - 0.01)).abs() < 1e-9, "{}", params[0]);
-                assert!((params[1] - (-3.0 + 0.001)).abs() < 1e-9, "{}", params[1]);
-            }
-        }
-    }
 
     /// The parameter layout `[w, x, y, z, tx, ty, tz]`, and back.
     #[test]
