@@ -254,6 +254,9 @@ mod tests {
         });
         assert_eq!(run.iterations, 12);
         assert_eq!(run.losses.len(), 12);
+        // A constant gradient moves Adam by its rate each step; the result is the parameters
+        // after the twelfth update, not the twelfth evaluation's.
+        assert!((run.params[0] + 0.12).abs() < 1e-6, "{:?}", run.params);
         let mut calls = 0.0;
         let run = minimise(vec![0.0], &[0.01], &cfg, |_| {
             calls += 1.0;
