@@ -516,7 +516,8 @@ mod tests {
 
     /// The sparse objective against the dense one over every voxel, on the benchmark's ten
     /// objects (neighbouring grids overlap) pushed into each other, under each weighting and
-    /// reward: the same loss and gradient up to the order of the float sums.
+    /// reward and with no interior at all: the same loss and gradient up to the order of the
+    /// float sums.
     #[test]
     fn the_sparse_objective_is_the_dense_one() {
         let set = ModelSet::procedural();
@@ -547,6 +548,11 @@ mod tests {
             },
             IccConfig {
                 surface_points: false,
+                ..IccConfig::default()
+            },
+            // No point deeper than the offset: every interior weight is zero (not 0 / 0).
+            IccConfig {
+                sdf_offset: -1.0,
                 ..IccConfig::default()
             },
         ];
