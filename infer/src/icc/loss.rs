@@ -207,6 +207,12 @@ impl Problem {
             .collect()
     }
 
+    /// Whether the reward is the occupancy of the surface points ([`IccConfig::surface_points`]
+    /// and the models have some), else the surface-weighted occupancy of the solid points.
+    fn rewards_surface_points(&self, cfg: &IccConfig) -> bool {
+        cfg.surface_points && self.ps > 0
+    }
+
     /// The continuous voxel coordinates in grid `g` of camera-frame points `world` (flat
     /// `[k * 3]`), computed as [`Problem::occupancy`] does on the device.
     fn to_grid(&self, g: usize, world: &[f32]) -> Vec<f32> {
@@ -240,7 +246,7 @@ impl Problem {
         let cells = dim * dim * dim;
         let th = cfg.threshold_voxels;
         let posed = self.posed(params, device);
-        let surface_world = (cfg.surface_points && ps > 0).then(|| {
+        let surface_world = self.rewards_surface_points(cfg).then(|| {
             let sp =
                 Tensor::<3>::from_data(TensorData::new(self.surface.clone(), [n, ps, 3]), device);
             sp.matmul(posed.rot_t.clone()) + posed.t.clone().reshape([n, 1, 3])
@@ -298,7 +304,7 @@ impl Problem {
             Some((pen, surf)) => (Some(pen), surf),
             None => (None, None),
         };
-        let reward = if cfg.surface_points && ps > 0 {
+        let reward = if self.rewards_surface_points(cfg) {
             (terms.len() > others_end).then(|| part(others_end..terms.len()).sum())
         } else {
             own_surface
@@ -427,7 +433,7 @@ impl Problem {
             inside = inside + (interior.clone().select(0, at) * values).sum();
         }
         let penalty = inside / interior.sum().add_scalar(NORMALISER_EPS);
-        let surface = (!cfg.surface_points || self.ps == 0)
+        let surface = (!self.rewards_surface_points(cfg))
             .then(|| self.on_target(surface, occupied, device))
             .flatten();
         (penalty, surface)
@@ -516,7 +522,7 @@ mod tests {
 
     /// The sparse objective against the dense one over every voxel, on the benchmark's ten
     /// objects (neighbouring grids overlap) pushed into each other, under each weighting and
-    /// reward and with no interior at all: the same loss and gradient up to the order of the
+    /// reward, with no interior at all and with no surface points: the same loss and gradient up to the order of the
     /// float sums.
     #[test]
     fn the_sparse_objective_is_the_dense_one() {
@@ -557,20 +563,41 @@ mod tests {
             },
         ];
         for cfg in &configs {
-            let (loss, grad) = problem.evaluate(&params, cfg, &device);
-            let (dense, dense_grad) = evaluate_dense(&problem, &params, cfg, &device);
+            assert_sparse_is_dense(&problem, &params, cfg, &device);
+        }
+        // Models without surface points: the reward falls back to the solid points' surface
+        // weights even with `surface_points` on.
+        let bare: Vec<IccModel> = objects
+            .iter()
+            .map(|o| IccModel {
+                surface: Vec::new(),
+                ..o.model.clone()
+            })
+            .collect();
+        let bare_objects: Vec<IccObject> = objects
+            .iter()
+            .zip(&bare)
+            .map(|(o, model)| IccObject { model, ..o.clone() })
+            .collect();
+        let problem = Problem::new(&bare_objects, &active);
+        assert_eq!(problem.ps, 0);
+        assert_sparse_is_dense(&problem, &params, &IccConfig::default(), &device);
+    }
+
+    fn assert_sparse_is_dense(problem: &Problem, params: &[f64], cfg: &IccConfig, device: &Device) {
+        let (loss, grad) = problem.evaluate(params, cfg, device);
+        let (dense, dense_grad) = evaluate_dense(problem, params, cfg, device);
+        assert!(
+            (loss - dense).abs() <= 1e-6 * (1.0 + dense.abs()),
+            "{cfg:?}: loss {loss} vs dense {dense}"
+        );
+        let scale = dense_grad.iter().fold(0f64, |m, g| m.max(g.abs()));
+        assert!(scale > 1e-3, "{cfg:?}: the gradient vanishes");
+        for (k, (g, d)) in grad.iter().zip(&dense_grad).enumerate() {
             assert!(
-                (loss - dense).abs() <= 1e-6 * (1.0 + dense.abs()),
-                "{cfg:?}: loss {loss} vs dense {dense}"
+                (g - d).abs() <= 1e-5 * scale,
+                "{cfg:?}: parameter {k}: {g} vs dense {d} (largest {scale})"
             );
-            let scale = dense_grad.iter().fold(0f64, |m, g| m.max(g.abs()));
-            assert!(scale > 1e-3, "{cfg:?}: the gradient vanishes");
-            for (k, (g, d)) in grad.iter().zip(&dense_grad).enumerate() {
-                assert!(
-                    (g - d).abs() <= 1e-5 * scale,
-                    "{cfg:?}: parameter {k}: {g} vs dense {d} (largest {scale})"
-                );
-            }
         }
     }
 }
