@@ -584,6 +584,40 @@ mod tests {
         assert_sparse_is_dense(&problem, &params, &IccConfig::default(), &device);
     }
 
+    /// An object whose solid points all lie out of its grid's reach while a surface point sits
+    /// near an observed target voxel's centre: no penalty term, the reward alone, which lowers
+    /// the loss below zero, as the dense form has it.
+    #[test]
+    fn a_reward_without_a_penalty_lowers_the_loss() {
+        let on_target = nalgebra::Point3::new(0.002, -0.001, 0.001);
+        let model = IccModel {
+            points: vec![nalgebra::Point3::new(1.0, 0.0, 0.0)],
+            sdf: vec![0.01],
+            surface: vec![on_target],
+        };
+        let grid =
+            morefusion_inputs::grids::GridFrame::centred(&nalgebra::Point3::origin(), 0.01, 16);
+        let mut target = vec![false; grid.len()];
+        target[grid.voxel_of(&on_target.cast()).unwrap()] = true;
+        let objects = [IccObject {
+            model: &model,
+            pose: Pose::identity(),
+            grid,
+            noentry: vec![false; grid.len()],
+            target,
+        }];
+        let problem = Problem::new(&objects, &[0]);
+        let params = pose_params(&objects[0].pose);
+        let (cfg, device) = (IccConfig::default(), Device::flex().autodiff());
+        let (loss, grad) = problem.evaluate(&params, &cfg, &device);
+        let (dense, dense_grad) = evaluate_dense(&problem, &params, &cfg, &device);
+        assert!(loss < -0.1, "loss {loss}");
+        assert!((loss - dense).abs() < 1e-6, "loss {loss} vs dense {dense}");
+        for (g, d) in grad.iter().zip(&dense_grad) {
+            assert!((g - d).abs() < 1e-5, "{grad:?} vs dense {dense_grad:?}");
+        }
+    }
+
     fn assert_sparse_is_dense(problem: &Problem, params: &[f64], cfg: &IccConfig, device: &Device) {
         let (loss, grad) = problem.evaluate(params, cfg, device);
         let (dense, dense_grad) = evaluate_dense(problem, params, cfg, device);
