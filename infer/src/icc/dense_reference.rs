@@ -1,6 +1,7 @@
 //! The tests' reference for [`super::loss`]: the ICC objective over every voxel of every grid
-//! (`[objects, dim^3]` tensors), eqs. 7-9 as written, the implementation before the objective
-//! was evaluated only where its terms can be non-zero. Same loss and gradient up to the order of
+//! (`[objects, dim^3]` tensors), eqs. 7-9 as written, every other object's points in every grid
+//! (no culling by reach): the implementation before the objective was evaluated only where its
+//! terms can be non-zero. Same loss and gradient up to the order of
 //! the float sums.
 
 use super::IccConfig;
@@ -95,10 +96,14 @@ pub(super) fn evaluate_dense(
     let own = in_own_grids(problem, posed.world.clone(), device);
     let (occ, nearest) = occupancy_voxelize_nearest(own, dim, cfg.threshold_voxels);
     let occ = occ.reshape([n, cells]);
-    let lists: Vec<Vec<usize>> = problem
-        .others_in_reach(params, cfg)
-        .iter()
-        .map(|objects| objects.iter().flat_map(|&j| j * p..(j + 1) * p).collect())
+    // Every other object in every grid: no culling by reach (`Problem::others_in_reach`).
+    let lists: Vec<Vec<usize>> = (0..n)
+        .map(|i| {
+            (0..n)
+                .filter(|&j| j != i)
+                .flat_map(|j| j * p..(j + 1) * p)
+                .collect()
+        })
         .collect();
     let (occ_o, nearest_o) = others_occupancy(problem, posed.world.clone(), &lists, cfg, device);
     let constant = |v: Vec<f32>| Tensor::<2>::from_data(TensorData::new(v, [n, cells]), device);

@@ -618,6 +618,70 @@ mod tests {
         }
     }
 
+    /// Another object is in reach of a grid exactly when its bounding sphere (radius: its
+    /// farthest point from its origin) meets the box of the grid's voxel centres widened by half
+    /// a voxel plus the truncation: checked 0.1 mm inside and outside that box beyond each face
+    /// and beyond a corner; an object is never in reach of its own grid.
+    #[test]
+    fn another_object_is_in_reach_exactly_when_its_sphere_meets_the_widened_grid() {
+        use morefusion_inputs::grids::GridFrame;
+        let r = 0.05;
+        let model = IccModel {
+            points: vec![
+                nalgebra::Point3::new(r as f32, 0.0, 0.0),
+                nalgebra::Point3::new(0.0, -0.03, 0.0),
+            ],
+            sdf: vec![0.0; 2],
+            surface: Vec::new(),
+        };
+        let (pitch, dim) = (0.01, 8);
+        let grid = GridFrame {
+            origin: [0.1, -0.2, 0.5],
+            pitch,
+            dim,
+        };
+        let elsewhere = GridFrame {
+            origin: [5.0, 5.0, 5.0],
+            ..grid
+        };
+        let object = |grid| IccObject {
+            model: &model,
+            pose: Pose::identity(),
+            grid,
+            noentry: vec![false; dim * dim * dim],
+            target: vec![false; dim * dim * dim],
+        };
+        let objects = [object(grid), object(elsewhere)];
+        let problem = Problem::new(&objects, &[0, 1]);
+        let cfg = IccConfig::default();
+        let margin = (0.5 + cfg.threshold_voxels) * pitch;
+        let lo = grid.origin.map(|o| o - margin);
+        let hi = grid.origin.map(|o| o + (dim - 1) as f64 * pitch + margin);
+        let mid: Vec<f64> = (0..3).map(|a| (lo[a] + hi[a]) / 2.0).collect();
+        let reaches = |c: [f64; 3]| {
+            let params = [
+                1.0, 0.0, 0.0, 0.0, 0.5, 0.5, 0.5, 1.0, 0.0, 0.0, 0.0, c[0], c[1], c[2],
+            ];
+            let reach = problem.others_in_reach(&params, &cfg);
+            assert!(
+                !reach[0].contains(&0) && !reach[1].contains(&1),
+                "{reach:?}"
+            );
+            reach[0] == [1]
+        };
+        for (gap, inside) in [(r - 1e-4, true), (r + 1e-4, false)] {
+            for a in 0..3 {
+                for beyond in [lo[a] - gap, hi[a] + gap] {
+                    let mut c = [mid[0], mid[1], mid[2]];
+                    c[a] = beyond;
+                    assert_eq!(reaches(c), inside, "axis {a} at {beyond}, gap {gap}");
+                }
+            }
+            let corner = hi.map(|h| h + gap / 3f64.sqrt());
+            assert_eq!(reaches(corner), inside, "corner, gap {gap}");
+        }
+    }
+
     fn assert_sparse_is_dense(problem: &Problem, params: &[f64], cfg: &IccConfig, device: &Device) {
         let (loss, grad) = problem.evaluate(params, cfg, device);
         let (dense, dense_grad) = evaluate_dense(problem, params, cfg, device);
