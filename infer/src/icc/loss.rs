@@ -500,8 +500,8 @@ pub(super) fn gradient(loss: Tensor<1>, q: &Tensor<2>, t: &Tensor<2>, n: usize) 
         })
         .unwrap_or_else(|| vec![0.0; len])
     };
-    let gq = host(q.grad(&grads), n * 4);
-    let gt = host(t.grad(&grads), n * 3);
+    let gq = host(q.grad(&grads), q.shape().num_elements());
+    let gt = host(t.grad(&grads), t.shape().num_elements());
     let mut grad = vec![0.0; n * 7];
     for i in 0..n {
         grad[i * 7..i * 7 + 4].copy_from_slice(&gq[i * 4..i * 4 + 4]);
