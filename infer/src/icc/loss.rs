@@ -518,6 +518,7 @@ mod tests {
     use crate::icc_bench;
     use morefusion_data::geometry::Pose;
     use morefusion_data::models::ModelSet;
+    use morefusion_inputs::grids::GridFrame;
     use nalgebra::{Translation3, UnitQuaternion, Vector3};
 
     /// The sparse objective against the dense one over every voxel, on the benchmark's ten
@@ -589,14 +590,13 @@ mod tests {
     /// the loss below zero, as the dense form has it.
     #[test]
     fn a_reward_without_a_penalty_lowers_the_loss() {
-        let on_target = nalgebra::Point3::new(0.002, -0.001, 0.001);
+        let on_target = Point3::new(0.002, -0.001, 0.001);
         let model = IccModel {
-            points: vec![nalgebra::Point3::new(1.0, 0.0, 0.0)],
+            points: vec![Point3::new(1.0, 0.0, 0.0)],
             sdf: vec![0.01],
             surface: vec![on_target],
         };
-        let grid =
-            morefusion_inputs::grids::GridFrame::centred(&nalgebra::Point3::origin(), 0.01, 16);
+        let grid = GridFrame::centred(&Point3::origin(), 0.01, 16);
         let mut target = vec![false; grid.len()];
         target[grid.voxel_of(&on_target.cast()).unwrap()] = true;
         let objects = [IccObject {
@@ -624,12 +624,11 @@ mod tests {
     /// and beyond a corner; an object is never in reach of its own grid.
     #[test]
     fn another_object_is_in_reach_exactly_when_its_sphere_meets_the_widened_grid() {
-        use morefusion_inputs::grids::GridFrame;
         let r = 0.05;
         let model = IccModel {
             points: vec![
-                nalgebra::Point3::new(r as f32, 0.0, 0.0),
-                nalgebra::Point3::new(0.0, -0.03, 0.0),
+                Point3::new(r as f32, 0.0, 0.0),
+                Point3::new(0.0, -0.03, 0.0),
             ],
             sdf: vec![0.0; 2],
             surface: Vec::new(),
