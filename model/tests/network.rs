@@ -76,61 +76,6 @@ fn paper_configs_give_per_point_poses() {
     );
 }
 
-/// With the coordinate head, one batch is fitted until the estimate of the asymmetric sample
-/// (the rigid fit's rotation of its points to their predicted coordinates, the best point's
-/// translation) is its true pose (within 5 degrees and 5 mm), which it is not at the start.
-#[test]
-fn tiny_models_with_coordinates_fit_one_batch_to_the_true_pose() {
-    for cfg in [NetworkConfig::tiny(), NetworkConfig::tiny_densefusion()] {
-        fit_coordinates(cfg.with_coordinates(true));
-    }
-}
-
-fn fit_coordinates(cfg: NetworkConfig) {
-    use nalgebra::{Matrix3, UnitQuaternion, Vector3};
-    let device = Device::flex().autodiff();
-    let mut net = cfg.init(&device);
-    let batch = synthetic_batch(2, 32, 64, 32, 50, 3, &device);
-    let q: Vec<f32> = batch.quaternion.clone().into_data().try_to_vec().unwrap();
-    let t: Vec<f32> = batch.translation.clone().into_data().try_to_vec().unwrap();
-    let r_true = *UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-        f64::from(q[0]),
-        f64::from(q[1]),
-        f64::from(q[2]),
-        f64::from(q[3]),
-    ))
-    .to_rotation_matrix()
-    .matrix();
-    let t_true = Vector3::new(f64::from(t[0]), f64::from(t[1]), f64::from(t[2]));
-    let error = |r: &Matrix3<f64>, t: &Vector3<f64>| {
-        let c = ((r.transpose() * r_true).trace() - 1.0) / 2.0;
-        (c.clamp(-1.0, 1.0).acos().to_degrees(), (t - t_true).norm())
-    };
-    let mut optim = AdamConfig::new().init();
-    let mut start = None;
-    for step in 0..400 {
-        let out = net.forward(&batch);
-        let est = out.estimates(&batch.points, &batch.symmetric);
-        assert!(est[0].fitted && !est[1].fitted, "sample 1 is symmetric");
-        let (deg, m) = error(&est[0].rotation, &est[0].translation);
-        let start = *start.get_or_insert((deg, m));
-        if deg < 5.0 && m < 5e-3 {
-            // The random initialisation is not seeded; its fit has been seen as close as 18
-            // degrees, so "not right at the start" is twice the 5-degree tolerance.
-            assert!(
-                start.0 > 10.0,
-                "the untrained fit is already right: {start:?}"
-            );
-            eprintln!("{start:?} -> ({deg:.2} deg, {m:.4} m) at step {step}");
-            return;
-        }
-        let loss = pose_loss(&out, &batch, step >= 100, CONFIDENCE_LAMBDA);
-        let grads = GradientsParams::from_grads(loss.backward(), &net);
-        net = optim.step(3e-3, net, grads);
-    }
-    panic!("the coordinate fit did not reach 5 degrees / 5 mm in 400 steps");
-}
-
 #[test]
 fn tiny_model_with_six_d_rotations_overfits_one_batch() {
     overfit(NetworkConfig::tiny().with_rotation(RotationRepr::SixD));

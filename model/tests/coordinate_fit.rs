@@ -1,0 +1,76 @@
+//! The coordinate head fits one batch to the true pose (its own test binary: the flex
+//! generator is one per process, so only here does a seed fix the initial weights and the
+//! dropout masks; in a shared binary other tests draw from it in between, and an unlucky
+//! initialisation of DenseFusion* once missed the 400-step limit in CI; over seeds 0-11 it
+//! took 26-266 steps, the MoreFusion one 19-30).
+
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::Device;
+use morefusion_model::input::synthetic_batch;
+use morefusion_model::loss::{CONFIDENCE_LAMBDA, pose_loss};
+use morefusion_model::network::NetworkConfig;
+
+/// Seeds the flex generator before each network's initialisation.
+const INIT_SEED: u64 = 11;
+
+/// Optimisation steps allowed to reach the tolerance.
+const MAX_STEPS: usize = 400;
+
+/// With the coordinate head, one batch is fitted until the estimate of the asymmetric sample
+/// (the rigid fit's rotation of its points to their predicted coordinates, the best point's
+/// translation) is its true pose (within 5 degrees and 5 mm), which it is not at the start.
+#[test]
+fn tiny_models_with_coordinates_fit_one_batch_to_the_true_pose() {
+    for cfg in [NetworkConfig::tiny(), NetworkConfig::tiny_densefusion()] {
+        let reached = fit_coordinates(cfg.with_coordinates(true), INIT_SEED);
+        assert!(
+            reached.is_some(),
+            "the coordinate fit did not reach 5 degrees / 5 mm in {MAX_STEPS} steps"
+        );
+    }
+}
+
+/// The step at which the fit reached the tolerance, `None` if it did not in [`MAX_STEPS`].
+fn fit_coordinates(cfg: NetworkConfig, seed: u64) -> Option<usize> {
+    use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+    let device = Device::flex().autodiff();
+    device.seed(seed);
+    let mut net = cfg.init(&device);
+    let batch = synthetic_batch(2, 32, 64, 32, 50, 3, &device);
+    let q: Vec<f32> = batch.quaternion.clone().into_data().try_to_vec().unwrap();
+    let t: Vec<f32> = batch.translation.clone().into_data().try_to_vec().unwrap();
+    let r_true = *UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        f64::from(q[0]),
+        f64::from(q[1]),
+        f64::from(q[2]),
+        f64::from(q[3]),
+    ))
+    .to_rotation_matrix()
+    .matrix();
+    let t_true = Vector3::new(f64::from(t[0]), f64::from(t[1]), f64::from(t[2]));
+    let error = |r: &Matrix3<f64>, t: &Vector3<f64>| {
+        let c = ((r.transpose() * r_true).trace() - 1.0) / 2.0;
+        (c.clamp(-1.0, 1.0).acos().to_degrees(), (t - t_true).norm())
+    };
+    let mut optim = AdamConfig::new().init();
+    let mut start = None;
+    for step in 0..MAX_STEPS {
+        let out = net.forward(&batch);
+        let est = out.estimates(&batch.points, &batch.symmetric);
+        assert!(est[0].fitted && !est[1].fitted, "sample 1 is symmetric");
+        let (deg, m) = error(&est[0].rotation, &est[0].translation);
+        let start = *start.get_or_insert((deg, m));
+        if deg < 5.0 && m < 5e-3 {
+            assert!(
+                start.0 > 10.0,
+                "the untrained fit is already right: {start:?}"
+            );
+            eprintln!("{start:?} -> ({deg:.2} deg, {m:.4} m) at step {step}");
+            return Some(step);
+        }
+        let loss = pose_loss(&out, &batch, step >= 100, CONFIDENCE_LAMBDA);
+        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        net = optim.step(3e-3, net, grads);
+    }
+    None
+}
