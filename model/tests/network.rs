@@ -1,12 +1,10 @@
-//! Network-level checks on flex: shapes of the paper configs, overfitting one batch, saving and
-//! loading, and bad batches.
+//! Network-level checks on flex: shapes of the paper configs, saving and loading, and bad
+//! batches (fitting one batch: `fitting.rs`, seeded).
 
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::Device;
 use morefusion_model::ModelError;
 use morefusion_model::input::{FlatSample, PoseBatch, synthetic_batch};
-use morefusion_model::loss::{CONFIDENCE_LAMBDA, pose_loss};
 use morefusion_model::network::NetworkConfig;
 use morefusion_model::quaternion::RotationRepr;
 
@@ -73,42 +71,6 @@ fn paper_configs_give_per_point_poses() {
         2,
         32,
         64,
-    );
-}
-
-#[test]
-fn tiny_model_with_six_d_rotations_overfits_one_batch() {
-    overfit(NetworkConfig::tiny().with_rotation(RotationRepr::SixD));
-}
-
-#[test]
-fn tiny_model_overfits_one_batch() {
-    overfit(NetworkConfig::tiny());
-}
-
-fn overfit(cfg: NetworkConfig) {
-    let device = Device::flex().autodiff();
-    let mut net = cfg.init(&device);
-    let batch = synthetic_batch(2, 32, 64, 32, 50, 3, &device);
-    let mut optim = AdamConfig::new().init();
-    let mut first = None;
-    let mut last = f32::MAX;
-    for step in 0..300 {
-        let out = net.forward(&batch);
-        let loss = pose_loss(&out, &batch, step >= 100, CONFIDENCE_LAMBDA);
-        let value: f32 = loss.clone().into_scalar();
-        first.get_or_insert(value);
-        last = value;
-        let grads = GradientsParams::from_grads(loss.backward(), &net);
-        net = optim.step(3e-3, net, grads);
-        if value < first.unwrap() / 10.0 {
-            eprintln!("loss {} -> {value} at step {step}", first.unwrap());
-            return;
-        }
-    }
-    panic!(
-        "loss went from {} to {last} in 300 steps, not 10x lower",
-        first.unwrap()
     );
 }
 

@@ -1,20 +1,37 @@
-//! The coordinate head fits one batch to the true pose (its own test binary: the flex
-//! generator is one per process, so only here does a seed fix the initial weights and the
-//! dropout masks; in a shared binary other tests draw from it in between, and an unlucky
-//! initialisation of DenseFusion* once missed the 400-step limit in CI; over seeds 0-11 it
-//! took 26-266 steps, the MoreFusion one 19-30).
+//! Tiny networks fit one batch: the loss falls tenfold, the coordinate head reaches the true
+//! pose. Each fit starts from a seeded initialisation, one fit at a time (the flex generator
+//! is one per process; a fit holds [`GENERATOR`] from its seeding to its last dropout mask, and
+//! no other test binary's tests share the process). Unseeded, the limits failed by chance:
+//! over seeds 0-15 the six-D overfit took 64-163 steps and missed 300 once (seed 8); over
+//! seeds 0-11 DenseFusion*'s coordinate fit took 26-266 steps, and once missed 400 in CI.
 
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::Device;
 use morefusion_model::input::synthetic_batch;
 use morefusion_model::loss::{CONFIDENCE_LAMBDA, pose_loss};
 use morefusion_model::network::NetworkConfig;
+use morefusion_model::quaternion::RotationRepr;
+use std::sync::{Mutex, MutexGuard};
 
 /// Seeds the flex generator before each network's initialisation.
 const INIT_SEED: u64 = 11;
 
-/// Optimisation steps allowed to reach the tolerance.
+/// Optimisation steps allowed for the coordinate fit to reach its tolerance.
 const MAX_STEPS: usize = 400;
+
+/// Held by a fit from its seeding to its end, so that no other fit draws in between.
+static GENERATOR: Mutex<()> = Mutex::new(());
+
+/// A flex autodiff device whose generator is seeded with [`INIT_SEED`], and the lock that
+/// keeps it so.
+fn seeded_device() -> (Device, MutexGuard<'static, ()>) {
+    let guard = GENERATOR
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    let device = Device::flex().autodiff();
+    device.seed(INIT_SEED);
+    (device, guard)
+}
 
 /// With the coordinate head, one batch is fitted until the estimate of the asymmetric sample
 /// (the rigid fit's rotation of its points to their predicted coordinates, the best point's
@@ -22,7 +39,7 @@ const MAX_STEPS: usize = 400;
 #[test]
 fn tiny_models_with_coordinates_fit_one_batch_to_the_true_pose() {
     for cfg in [NetworkConfig::tiny(), NetworkConfig::tiny_densefusion()] {
-        let reached = fit_coordinates(cfg.with_coordinates(true), INIT_SEED);
+        let reached = fit_coordinates(cfg.with_coordinates(true));
         assert!(
             reached.is_some(),
             "the coordinate fit did not reach 5 degrees / 5 mm in {MAX_STEPS} steps"
@@ -31,10 +48,9 @@ fn tiny_models_with_coordinates_fit_one_batch_to_the_true_pose() {
 }
 
 /// The step at which the fit reached the tolerance, `None` if it did not in [`MAX_STEPS`].
-fn fit_coordinates(cfg: NetworkConfig, seed: u64) -> Option<usize> {
+fn fit_coordinates(cfg: NetworkConfig) -> Option<usize> {
     use nalgebra::{Matrix3, UnitQuaternion, Vector3};
-    let device = Device::flex().autodiff();
-    device.seed(seed);
+    let (device, _generator) = seeded_device();
     let mut net = cfg.init(&device);
     let batch = synthetic_batch(2, 32, 64, 32, 50, 3, &device);
     let q: Vec<f32> = batch.quaternion.clone().into_data().try_to_vec().unwrap();
@@ -73,4 +89,41 @@ fn fit_coordinates(cfg: NetworkConfig, seed: u64) -> Option<usize> {
         net = optim.step(3e-3, net, grads);
     }
     None
+}
+
+#[test]
+fn tiny_model_with_six_d_rotations_overfits_one_batch() {
+    overfit(NetworkConfig::tiny().with_rotation(RotationRepr::SixD));
+}
+
+#[test]
+fn tiny_model_overfits_one_batch() {
+    overfit(NetworkConfig::tiny());
+}
+
+/// The loss falls below a tenth of its first value within 300 steps.
+fn overfit(cfg: NetworkConfig) {
+    let (device, _generator) = seeded_device();
+    let mut net = cfg.init(&device);
+    let batch = synthetic_batch(2, 32, 64, 32, 50, 3, &device);
+    let mut optim = AdamConfig::new().init();
+    let mut first = None;
+    let mut last = f32::MAX;
+    for step in 0..300 {
+        let out = net.forward(&batch);
+        let loss = pose_loss(&out, &batch, step >= 100, CONFIDENCE_LAMBDA);
+        let value: f32 = loss.clone().into_scalar();
+        first.get_or_insert(value);
+        last = value;
+        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        net = optim.step(3e-3, net, grads);
+        if value < first.unwrap() / 10.0 {
+            eprintln!("loss {} -> {value} at step {step}", first.unwrap());
+            return;
+        }
+    }
+    panic!(
+        "loss went from {} to {last} in 300 steps, not 10x lower",
+        first.unwrap()
+    );
 }
