@@ -7,9 +7,9 @@
 
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::Device;
-use morefusion_model::input::synthetic_batch;
+use morefusion_model::input::{PoseBatch, synthetic_batch};
 use morefusion_model::loss::{CONFIDENCE_LAMBDA, pose_loss};
-use morefusion_model::network::NetworkConfig;
+use morefusion_model::network::{NetworkConfig, PoseNet};
 use morefusion_model::quaternion::RotationRepr;
 use std::sync::{Mutex, MutexGuard};
 
@@ -19,18 +19,23 @@ const INIT_SEED: u64 = 11;
 /// Optimisation steps allowed for the coordinate fit to reach its tolerance.
 const MAX_STEPS: usize = 400;
 
+/// Optimisation steps allowed for the loss to fall tenfold.
+const OVERFIT_STEPS: usize = 300;
+
 /// Held by a fit from its seeding to its end, so that no other fit draws in between.
 static GENERATOR: Mutex<()> = Mutex::new(());
 
-/// A flex autodiff device whose generator is seeded with [`INIT_SEED`], and the lock that
-/// keeps it so.
-fn seeded_device() -> (Device, MutexGuard<'static, ()>) {
+/// The network initialised on a flex autodiff device whose generator is seeded with
+/// [`INIT_SEED`], the batch it fits, and the lock that keeps the generator to this fit.
+fn seeded_start(cfg: &NetworkConfig) -> (PoseNet, PoseBatch, MutexGuard<'static, ()>) {
     let guard = GENERATOR
         .lock()
         .unwrap_or_else(|poisoned| poisoned.into_inner());
     let device = Device::flex().autodiff();
     device.seed(INIT_SEED);
-    (device, guard)
+    let net = cfg.init(&device);
+    let batch = synthetic_batch(2, 32, 64, 32, 50, 3, &device);
+    (net, batch, guard)
 }
 
 /// With the coordinate head, one batch is fitted until the estimate of the asymmetric sample
@@ -50,9 +55,7 @@ fn tiny_models_with_coordinates_fit_one_batch_to_the_true_pose() {
 /// The step at which the fit reached the tolerance, `None` if it did not in [`MAX_STEPS`].
 fn fit_coordinates(cfg: NetworkConfig) -> Option<usize> {
     use nalgebra::{Matrix3, UnitQuaternion, Vector3};
-    let (device, _generator) = seeded_device();
-    let mut net = cfg.init(&device);
-    let batch = synthetic_batch(2, 32, 64, 32, 50, 3, &device);
+    let (mut net, batch, _generator) = seeded_start(&cfg);
     let q: Vec<f32> = batch.quaternion.clone().into_data().try_to_vec().unwrap();
     let t: Vec<f32> = batch.translation.clone().into_data().try_to_vec().unwrap();
     let r_true = *UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
@@ -101,15 +104,13 @@ fn tiny_model_overfits_one_batch() {
     overfit(NetworkConfig::tiny());
 }
 
-/// The loss falls below a tenth of its first value within 300 steps.
+/// The loss falls below a tenth of its first value within [`OVERFIT_STEPS`].
 fn overfit(cfg: NetworkConfig) {
-    let (device, _generator) = seeded_device();
-    let mut net = cfg.init(&device);
-    let batch = synthetic_batch(2, 32, 64, 32, 50, 3, &device);
+    let (mut net, batch, _generator) = seeded_start(&cfg);
     let mut optim = AdamConfig::new().init();
     let mut first = None;
     let mut last = f32::MAX;
-    for step in 0..300 {
+    for step in 0..OVERFIT_STEPS {
         let out = net.forward(&batch);
         let loss = pose_loss(&out, &batch, step >= 100, CONFIDENCE_LAMBDA);
         let value: f32 = loss.clone().into_scalar();
@@ -123,7 +124,7 @@ fn overfit(cfg: NetworkConfig) {
         }
     }
     panic!(
-        "loss went from {} to {last} in 300 steps, not 10x lower",
+        "loss went from {} to {last} in {OVERFIT_STEPS} steps, not 10x lower",
         first.unwrap()
     );
 }

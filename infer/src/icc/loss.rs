@@ -656,7 +656,7 @@ mod tests {
         let margin = (0.5 + cfg.threshold_voxels) * pitch;
         let lo = grid.origin.map(|o| o - margin);
         let hi = grid.origin.map(|o| o + (dim - 1) as f64 * pitch + margin);
-        let mid: Vec<f64> = (0..3).map(|a| (lo[a] + hi[a]) / 2.0).collect();
+        let mid: [f64; 3] = std::array::from_fn(|a| (lo[a] + hi[a]) / 2.0);
         let reaches = |c: [f64; 3]| {
             let params = [
                 1.0, 0.0, 0.0, 0.0, 0.5, 0.5, 0.5, 1.0, 0.0, 0.0, 0.0, c[0], c[1], c[2],
@@ -671,7 +671,7 @@ mod tests {
         for (gap, inside) in [(r - 1e-4, true), (r + 1e-4, false)] {
             for a in 0..3 {
                 for beyond in [lo[a] - gap, hi[a] + gap] {
-                    let mut c = [mid[0], mid[1], mid[2]];
+                    let mut c = mid;
                     c[a] = beyond;
                     assert_eq!(reaches(c), inside, "axis {a} at {beyond}, gap {gap}");
                 }
