@@ -6,7 +6,7 @@ mod common;
 use std::sync::Arc;
 
 use burn::tensor::Device;
-use common::{morefusion, stderr};
+use common::{TINY_CONFIG, morefusion, stderr};
 use morefusion_data::format::FrameMeta;
 use morefusion_data::frame::{Instance, read_loose_frame};
 use morefusion_data::models::ModelSet;
@@ -14,35 +14,77 @@ use morefusion_inputs::grids::OccupancyCase;
 use morefusion_predict::{Outcome, Predictor};
 use morefusion_train::checkpoint::NetworkFile;
 
+/// The test's folder: a tiny generated dataset `cy` and what the commands write beside it.
+struct Work {
+    tmp: tempfile::TempDir,
+}
+
+impl Work {
+    fn dir(&self) -> &std::path::Path {
+        self.tmp.path()
+    }
+
+    /// A path in the folder, as a command-line argument.
+    fn p(&self, s: &str) -> String {
+        self.dir().join(s).to_str().unwrap().to_string()
+    }
+
+    /// A file of the val frame predicted on (scene 5, frame 1), such as `color.png`.
+    fn frame(&self, k: &str) -> String {
+        self.p(&format!("cy/000005/000001-{k}"))
+    }
+}
+
 #[test]
 fn train_eval_export_predict_round_trip() {
-    let tmp = tempfile::tempdir().unwrap();
-    let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
-    common::generate(&tmp.path().join("cy"), 6, 2, 3);
-    let config = common::TINY_CONFIG;
+    let w = Work {
+        tmp: tempfile::tempdir().unwrap(),
+    };
+    common::generate(&w.dir().join("cy"), 6, 2, 3);
+    train_tiny(&w);
+    let results = eval_and_check(&w);
+    check_refined_eval(&w, &results);
+    check_train_subset_eval(&w);
+    export_and_init(&w);
+    check_refine_eval(&w);
+    check_portable_model(&w);
+    check_run_left_as_it_was(&w);
+    check_out_refused(&w);
+    check_plot(&w);
+    let poses = predict_and_check(&w, &results);
+    check_predict_equals_in_memory(&w, &poses);
+    check_bad_input(&w);
+}
+
+/// A 4-iteration training run of the tiny network on the tiny dataset, into `run`.
+fn train_tiny(w: &Work) {
     let o = morefusion(&[
         "train",
         "--config",
-        config,
+        TINY_CONFIG,
         "--dataset",
-        &p("cy"),
+        &w.p("cy"),
         "--out",
-        &p("run"),
+        &w.p("run"),
         "--iterations",
         "4",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("best validation ADD(-S) AUC"), "{stdout}");
+}
 
+/// `eval` of the run: its files, the diagnosis columns, errors that agree with the poses and
+/// an AUC recomputed here; returns the per-instance results.
+fn eval_and_check(w: &Work) -> serde_json::Value {
     let o = morefusion(&[
         "eval",
         "--checkpoint",
-        &p("run/best.mfpose"),
+        &w.p("run/best.mfpose"),
         "--dataset",
-        &p("cy"),
+        &w.p("cy"),
         "--out",
-        &p("eval"),
+        &w.p("eval"),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     for f in [
@@ -55,13 +97,13 @@ fn train_eval_export_predict_round_trip() {
         "auc.png",
         "rotation_error.png",
     ] {
-        assert!(tmp.path().join("eval").join(f).exists(), "{f}");
+        assert!(w.dir().join("eval").join(f).exists(), "{f}");
     }
-    common::check_picture(&tmp.path().join("eval/auc.png"), 720, 480);
-    common::check_picture(&tmp.path().join("eval/rotation_error.png"), 720, 520);
+    common::check_picture(&w.dir().join("eval/auc.png"), 720, 480);
+    common::check_picture(&w.dir().join("eval/rotation_error.png"), 720, 520);
     // The diagnosis columns, and per-instance rotation / translation errors that agree with
     // the poses written beside them.
-    let table = std::fs::read_to_string(tmp.path().join("eval/table.md")).unwrap();
+    let table = std::fs::read_to_string(w.dir().join("eval/table.md")).unwrap();
     assert!(
         table.contains("rot. err. median (deg)") && table.contains("symmetry flips (%)"),
         "{table}"
@@ -71,24 +113,31 @@ fn train_eval_export_predict_round_trip() {
     assert!(means >= 1, "{table}");
     assert_eq!(table.matches("| **pooled** |").count(), means, "{table}");
     let results: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(tmp.path().join("eval/results.json")).unwrap())
-            .unwrap();
+        serde_json::from_slice(&std::fs::read(w.dir().join("eval/results.json")).unwrap()).unwrap();
     assert!(check_errors_match_poses(&results) > 0);
-    check_auc_independently(&tmp.path().join("eval"), &results);
-    // eval --refine: the table of the refined poses, whose errors are the refined poses'.
+    check_auc_independently(&w.dir().join("eval"), &results);
+    let bop = std::fs::read_to_string(w.dir().join("eval/bop.csv")).unwrap();
+    assert!(bop.starts_with("scene_id,im_id,obj_id,score,R,t,time\n"));
+    assert!(bop.lines().count() > 1);
+    assert_eq!(bop.lines().nth(1).unwrap().split(',').count(), 7);
+    results
+}
+
+/// `eval --refine icp`: the refined poses' table, and ICP moved some poses.
+fn check_refined_eval(w: &Work, results: &serde_json::Value) {
     let o = morefusion(&[
         "eval",
         "--checkpoint",
-        &p("run/best.mfpose"),
+        &w.p("run/best.mfpose"),
         "--dataset",
-        &p("cy"),
+        &w.p("cy"),
         "--max-frames",
         "1",
         "--refine",
         "icp",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let refined_dir = tmp.path().join("run/eval-cy-val-first1-observed-icp");
+    let refined_dir = w.dir().join("run/eval-cy-val-first1-observed-icp");
     let table = std::fs::read_to_string(refined_dir.join("table.md")).unwrap();
     assert!(
         table.contains("occupancy observed, refined icp)"),
@@ -111,13 +160,16 @@ fn train_eval_export_predict_round_trip() {
         })
         .count();
     assert!(moved > 0, "ICP moved none of the poses");
-    // A spread subset of the training split.
+}
+
+/// `eval` of a spread subset of the training split with a chosen translation.
+fn check_train_subset_eval(w: &Work) {
     let o = morefusion(&[
         "eval",
         "--checkpoint",
-        &p("run/best.mfpose"),
+        &w.p("run/best.mfpose"),
         "--dataset",
-        &p("cy"),
+        &w.p("cy"),
         "--split",
         "train",
         "--every",
@@ -125,7 +177,7 @@ fn train_eval_export_predict_round_trip() {
         "--translation",
         "fit",
         "--out",
-        &p("eval-train"),
+        &w.p("eval-train"),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let stdout = String::from_utf8_lossy(&o.stdout);
@@ -135,17 +187,16 @@ fn train_eval_export_predict_round_trip() {
         stdout.contains("occupancy observed, translation fit)"),
         "{stdout}"
     );
-    let bop = std::fs::read_to_string(tmp.path().join("eval/bop.csv")).unwrap();
-    assert!(bop.starts_with("scene_id,im_id,obj_id,score,R,t,time\n"));
-    assert!(bop.lines().count() > 1);
-    assert_eq!(bop.lines().nth(1).unwrap().split(',').count(), 7);
+}
 
+/// `export` to `model.mfpose`, and a new run from it (`--init`) recorded in the run's config.
+fn export_and_init(w: &Work) {
     let o = morefusion(&[
         "export",
         "--checkpoint",
-        &p("run/best.mfpose"),
+        &w.p("run/best.mfpose"),
         "--out",
-        &p("model.mfpose"),
+        &w.p("model.mfpose"),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
 
@@ -154,36 +205,38 @@ fn train_eval_export_predict_round_trip() {
         morefusion(&[
             "train",
             "--config",
-            config,
+            TINY_CONFIG,
             "--dataset",
-            &p("cy"),
+            &w.p("cy"),
             "--out",
-            &p(out),
+            &w.p(out),
             "--iterations",
             "1",
             "--init",
             init,
         ])
     };
-    let o = init_run(&p("model.mfpose"), "run-init");
+    let o = init_run(&w.p("model.mfpose"), "run-init");
     assert!(o.status.success(), "{}", stderr(&o));
-    let recorded = std::fs::read_to_string(tmp.path().join("run-init/config.toml")).unwrap();
+    let recorded = std::fs::read_to_string(w.dir().join("run-init/config.toml")).unwrap();
     assert!(
-        recorded.contains(&format!("init = \"{}\"", p("model.mfpose"))),
+        recorded.contains(&format!("init = \"{}\"", w.p("model.mfpose"))),
         "{recorded}"
     );
-    let o = init_run(&p("no-such.mfpose"), "run-init-missing");
+    let o = init_run(&w.p("no-such.mfpose"), "run-init-missing");
     assert!(!o.status.success());
     assert!(stderr(&o).contains("no-such.mfpose"), "{}", stderr(&o));
+}
 
-    // refine-eval with the trained network: the per-class table beside the visibility bins,
-    // on a spread subset of frames, with a chosen translation of the fitted poses.
+/// `refine-eval` with the trained network: the per-class table beside the visibility bins,
+/// on a spread subset of frames, with a chosen translation of the fitted poses.
+fn check_refine_eval(w: &Work) {
     let o = morefusion(&[
         "refine-eval",
         "--dataset",
-        &p("cy"),
+        &w.p("cy"),
         "--checkpoint",
-        &p("model.mfpose"),
+        &w.p("model.mfpose"),
         "--every",
         "2",
         "--max-frames",
@@ -191,44 +244,46 @@ fn train_eval_export_predict_round_trip() {
         "--translation",
         "best-point",
         "--out",
-        &p("refine"),
+        &w.p("refine"),
     ]);
     assert!(o.status.success(), "refine-eval: {}", stderr(&o));
-    let md = std::fs::read_to_string(tmp.path().join("refine/refine.md")).unwrap();
+    let md = std::fs::read_to_string(w.dir().join("refine/refine.md")).unwrap();
     assert!(md.contains("1 frames (one in 2)"), "{md}");
     assert!(md.contains("translation best-point"), "{md}");
     assert!(md.contains("| **class mean** |"), "{md}");
-    let classes = std::fs::read_to_string(tmp.path().join("refine/refine_classes.csv")).unwrap();
+    let classes = std::fs::read_to_string(w.dir().join("refine/refine_classes.csv")).unwrap();
     assert!(
         classes.starts_with("group,instances,none_add_or_add_s,"),
         "{classes}"
     );
     assert!(classes.contains("\npooled,"), "{classes}");
     let summary: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(tmp.path().join("refine/summary.json")).unwrap(),
+        &std::fs::read_to_string(w.dir().join("refine/summary.json")).unwrap(),
     )
     .unwrap();
     assert_eq!(summary["every"], 2);
     assert!(summary["classes"].as_array().is_some_and(|c| c.len() >= 3));
+}
 
-    // A model for others records a placeholder models folder; without --models it asks for
-    // one, naming the placeholder; with --models it predicts.
+/// A model for others records a placeholder models folder; without --models it asks for
+/// one, naming the placeholder; with --models it predicts.
+fn check_portable_model(w: &Work) {
     let o = morefusion(&[
         "export",
         "--checkpoint",
-        &p("run/best.mfpose"),
+        &w.p("run/best.mfpose"),
         "--out",
-        &p("portable.mfpose"),
+        &w.p("portable.mfpose"),
         "--models-as",
         "path/to/YCB_Video_Models",
         "--dataset-as",
         "cy-ycb21",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let bytes = std::fs::read(tmp.path().join("portable.mfpose")).unwrap();
-    assert!(!String::from_utf8_lossy(&bytes).contains(tmp.path().to_str().unwrap()));
-    let frame = |k: &str| p(&format!("cy/000005/000001-{k}"));
-    let (model, out) = (p("portable.mfpose"), p("pred-portable"));
+    let bytes = std::fs::read(w.dir().join("portable.mfpose")).unwrap();
+    assert!(!String::from_utf8_lossy(&bytes).contains(w.dir().to_str().unwrap()));
+    let frame = |k: &str| w.p(&format!("cy/000005/000001-{k}"));
+    let (model, out) = (w.p("portable.mfpose"), w.p("pred-portable"));
     let files = ["color.png", "depth.png", "label.png", "meta.json"].map(frame);
     let predict_portable = |extra: &[&str]| {
         let mut args = vec!["predict", "--model", &model, "--out", &out];
@@ -248,19 +303,23 @@ fn train_eval_export_predict_round_trip() {
         "{}",
         stderr(&o)
     );
-    assert!(!tmp.path().join("pred-portable/poses.json").exists());
+    assert!(!w.dir().join("pred-portable/poses.json").exists());
     let o = predict_portable(&["--models", "procedural"]);
     assert!(o.status.success(), "{}", stderr(&o));
+}
 
+/// Exporting onto the checkpoint itself and `--resume` with other settings are refused and
+/// leave the run as it was.
+fn check_run_left_as_it_was(w: &Work) {
     // Exporting onto the checkpoint itself (by another spelling of its path) is refused and
     // leaves it as it was, optimiser state included.
-    let latest = std::fs::read(tmp.path().join("run/latest.mfpose")).unwrap();
+    let latest = std::fs::read(w.dir().join("run/latest.mfpose")).unwrap();
     let o = morefusion(&[
         "export",
         "--checkpoint",
-        &p("run/latest.mfpose"),
+        &w.p("run/latest.mfpose"),
         "--out",
-        &p("run/../run/latest.mfpose"),
+        &w.p("run/../run/latest.mfpose"),
     ]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(
@@ -269,7 +328,7 @@ fn train_eval_export_predict_round_trip() {
         stderr(&o)
     );
     assert_eq!(
-        std::fs::read(tmp.path().join("run/latest.mfpose")).unwrap(),
+        std::fs::read(w.dir().join("run/latest.mfpose")).unwrap(),
         latest
     );
 
@@ -277,11 +336,11 @@ fn train_eval_export_predict_round_trip() {
     let o = morefusion(&[
         "train",
         "--config",
-        config,
+        TINY_CONFIG,
         "--dataset",
-        &p("cy"),
+        &w.p("cy"),
         "--out",
-        &p("run"),
+        &w.p("run"),
         "--iterations",
         "6",
         "--resume",
@@ -293,20 +352,23 @@ fn train_eval_export_predict_round_trip() {
         stderr(&o)
     );
     assert_eq!(
-        std::fs::read(tmp.path().join("run/latest.mfpose")).unwrap(),
+        std::fs::read(w.dir().join("run/latest.mfpose")).unwrap(),
         latest
     );
+}
 
-    // An --out that is a file fails before the evaluation, naming the flag.
-    std::fs::write(tmp.path().join("a-file"), b"x").unwrap();
+/// An --out that is a file (or a folder where a file is written) fails before the work,
+/// naming the flag.
+fn check_out_refused(w: &Work) {
+    std::fs::write(w.dir().join("a-file"), b"x").unwrap();
     let o = morefusion(&[
         "eval",
         "--checkpoint",
-        &p("run/best.mfpose"),
+        &w.p("run/best.mfpose"),
         "--dataset",
-        &p("cy"),
+        &w.p("cy"),
         "--out",
-        &p("a-file"),
+        &w.p("a-file"),
     ]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(
@@ -321,11 +383,11 @@ fn train_eval_export_predict_round_trip() {
             vec![
                 "refine-eval",
                 "--dataset",
-                &p("cy"),
+                &w.p("cy"),
                 "--max-frames",
                 "1",
                 "--out",
-                &p("a-file"),
+                &w.p("a-file"),
             ],
             "is a file",
         ),
@@ -333,11 +395,11 @@ fn train_eval_export_predict_round_trip() {
             vec![
                 "run",
                 "--sequence",
-                &p("cy/000005"),
+                &w.p("cy/000005"),
                 "--max-frames",
                 "1",
                 "--out",
-                &p("a-file"),
+                &w.p("a-file"),
             ],
             "is a file",
         ),
@@ -345,11 +407,11 @@ fn train_eval_export_predict_round_trip() {
             vec![
                 "refine",
                 "--poses",
-                &p("a-file"),
+                &w.p("a-file"),
                 "--dataset",
-                &p("cy"),
+                &w.p("cy"),
                 "--out",
-                &p("cy"),
+                &w.p("cy"),
             ],
             "is a folder",
         ),
@@ -362,58 +424,59 @@ fn train_eval_export_predict_round_trip() {
             stderr(&o)
         );
     }
+}
 
-    let o = morefusion(&["plot", &p("run")]);
+/// `plot` of the run draws its three charts.
+fn check_plot(w: &Work) {
+    let o = morefusion(&["plot", &w.p("run")]);
     assert!(o.status.success(), "{}", stderr(&o));
     for chart in ["loss.png", "add.png", "val_auc.png"] {
-        common::check_picture(&tmp.path().join("run").join(chart), 800, 480);
+        common::check_picture(&w.dir().join("run").join(chart), 800, 480);
     }
+}
 
-    // predict on a val frame = the in-memory network on the same frame.
-    let frame_dir = tmp.path().join("cy/000005");
-    let file = |k: &str| {
-        frame_dir
-            .join(format!("000001-{k}"))
-            .to_str()
-            .unwrap()
-            .to_string()
-    };
+/// `predict` of a val frame with the exported model: overlay, scene and the poses `eval` gave;
+/// returns the poses.
+fn predict_and_check(w: &Work, results: &serde_json::Value) -> Vec<serde_json::Value> {
     let o = morefusion(&[
         "predict",
         "--model",
-        &p("model.mfpose"),
+        &w.p("model.mfpose"),
         "--color",
-        &file("color.png"),
+        &w.frame("color.png"),
         "--depth",
-        &file("depth.png"),
+        &w.frame("depth.png"),
         "--labels",
-        &file("label.png"),
+        &w.frame("label.png"),
         "--camera",
-        &file("meta.json"),
+        &w.frame("meta.json"),
         "--out",
-        &p("pred"),
+        &w.p("pred"),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let doc: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(tmp.path().join("pred/poses.json")).unwrap())
-            .unwrap();
+        serde_json::from_slice(&std::fs::read(w.dir().join("pred/poses.json")).unwrap()).unwrap();
     let poses = doc["poses"].as_array().unwrap();
     assert!(!poses.is_empty());
     let meta: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(file("meta.json")).unwrap()).unwrap();
+        serde_json::from_slice(&std::fs::read(w.frame("meta.json")).unwrap()).unwrap();
     let k: [[f64; 3]; 3] = serde_json::from_value(meta["K"].clone()).unwrap();
-    let (w, h) = (
+    let (width, height) = (
         meta["width"].as_u64().unwrap() as u32,
         meta["height"].as_u64().unwrap() as u32,
     );
-    let overlay = common::check_picture(&tmp.path().join("pred/overlay.png"), w, h);
+    let overlay = common::check_picture(&w.dir().join("pred/overlay.png"), width, height);
     common::check_overlay_axes(&overlay, poses, k);
-    check_scene_glb(&tmp.path().join("pred/scene.glb"), poses);
+    check_scene_glb(&w.dir().join("pred/scene.glb"), poses);
     // The exported model through `predict` gives the poses `eval` gave with the checkpoint.
-    common::check_predict_matches_eval(&results, (5, 1), poses);
+    common::check_predict_matches_eval(results, (5, 1), poses);
+    poses.clone()
+}
 
+/// The in-memory network on the same frame gives `predict`'s poses, rotation and translation.
+fn check_predict_equals_in_memory(w: &Work, poses: &[serde_json::Value]) {
     let device = Device::flex();
-    let ckpt = NetworkFile::read(&tmp.path().join("run/best.mfpose")).unwrap();
+    let ckpt = NetworkFile::read(&w.dir().join("run/best.mfpose")).unwrap();
     let net = ckpt.network(&device).unwrap();
     let predictor = Predictor::new(
         &net,
@@ -422,12 +485,12 @@ fn train_eval_export_predict_round_trip() {
         OccupancyCase::EmptyNontarget,
         Arc::new(ModelSet::procedural()),
     );
-    let meta = FrameMeta::read(std::path::Path::new(&file("meta.json"))).unwrap();
+    let meta = FrameMeta::read(std::path::Path::new(&w.frame("meta.json"))).unwrap();
     let instances = meta.instances.iter().map(Instance::from_meta).collect();
     let frame = read_loose_frame(
-        file("color.png").as_ref(),
-        file("depth.png").as_ref(),
-        file("label.png").as_ref(),
+        w.frame("color.png").as_ref(),
+        w.frame("depth.png").as_ref(),
+        w.frame("label.png").as_ref(),
         meta.intrinsics().unwrap(),
         meta.depth_scale,
         Some(instances),
@@ -484,33 +547,35 @@ fn train_eval_export_predict_round_trip() {
             }
         }
     }
+}
 
-    // Bad input: missing and truncated model files, an unknown config key, a wrong camera.
+/// Bad input: missing and truncated model files, an unknown config key, a wrong camera.
+fn check_bad_input(w: &Work) {
     let o = morefusion(&[
         "eval",
         "--checkpoint",
-        &p("nothing.mfpose"),
+        &w.p("nothing.mfpose"),
         "--dataset",
-        &p("cy"),
+        &w.p("cy"),
     ]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("nothing.mfpose"), "{}", stderr(&o));
-    let bytes = std::fs::read(tmp.path().join("model.mfpose")).unwrap();
-    std::fs::write(tmp.path().join("cut.mfpose"), &bytes[..bytes.len() - 100]).unwrap();
+    let bytes = std::fs::read(w.dir().join("model.mfpose")).unwrap();
+    std::fs::write(w.dir().join("cut.mfpose"), &bytes[..bytes.len() - 100]).unwrap();
     let o = morefusion(&[
         "export",
         "--checkpoint",
-        &p("cut.mfpose"),
+        &w.p("cut.mfpose"),
         "--out",
-        &p("x.mfpose"),
+        &w.p("x.mfpose"),
     ]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("truncated"), "{}", stderr(&o));
-    assert!(!tmp.path().join("x.mfpose").exists());
-    let bad = tmp.path().join("bad.toml");
+    assert!(!w.dir().join("x.mfpose").exists());
+    let bad = w.dir().join("bad.toml");
     std::fs::write(
         &bad,
-        std::fs::read_to_string(config)
+        std::fs::read_to_string(TINY_CONFIG)
             .unwrap()
             .replace("batch = 4", "batch = 4\nbatchsize = 3"),
     )
@@ -520,18 +585,18 @@ fn train_eval_export_predict_round_trip() {
         "--config",
         bad.to_str().unwrap(),
         "--out",
-        &p("r2"),
+        &w.p("r2"),
     ]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("batchsize"), "{}", stderr(&o));
     let o = morefusion(&[
         "train",
         "--config",
-        config,
+        TINY_CONFIG,
         "--dataset",
-        &p("nowhere"),
+        &w.p("nowhere"),
         "--out",
-        &p("r3"),
+        &w.p("r3"),
     ]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("nowhere"), "{}", stderr(&o));
@@ -539,11 +604,11 @@ fn train_eval_export_predict_round_trip() {
     let o = morefusion(&[
         "train",
         "--config",
-        config,
+        TINY_CONFIG,
         "--dataset",
-        &p("cy"),
+        &w.p("cy"),
         "--out",
-        &p("r4"),
+        &w.p("r4"),
         "--devices",
         "2",
     ]);
@@ -552,13 +617,13 @@ fn train_eval_export_predict_round_trip() {
     let o = morefusion(&[
         "predict",
         "--model",
-        &p("model.mfpose"),
+        &w.p("model.mfpose"),
         "--color",
-        &file("color.png"),
+        &w.frame("color.png"),
         "--depth",
-        &file("depth.png"),
+        &w.frame("depth.png"),
         "--labels",
-        &file("label.png"),
+        &w.frame("label.png"),
         "--camera",
         "500,500,320",
     ]);
