@@ -235,19 +235,7 @@ fn look(body: [u8; 3], accent: [u8; 3], logo: bool) -> Look {
 /// The parts and look of class `id` (1..=21), before centring.
 fn build(id: u32) -> (Vec<Part>, Look) {
     match id {
-        1 => {
-            let h = 0.1402 / 2.0;
-            let p = revolution(
-                &[
-                    (0.049, -h),
-                    (0.0512, -h + 0.004),
-                    (0.0512, h - 0.004),
-                    (0.049, h),
-                ],
-                BODY,
-            );
-            (vec![p], look([40, 80, 170], [190, 190, 200], true))
-        }
+        1 => master_chef_can(),
         2 => (
             vec![boxed(0.0718, 0.164, 0.2134, BODY)],
             look([200, 40, 35], [240, 220, 90], true),
@@ -256,34 +244,8 @@ fn build(id: u32) -> (Vec<Part>, Look) {
             vec![boxed(0.0495, 0.0942, 0.176, BODY)],
             look([235, 225, 80], [250, 250, 250], true),
         ),
-        4 => {
-            let h = 0.1019 / 2.0;
-            let p = revolution(
-                &[
-                    (0.032, -h),
-                    (0.03395, -h + 0.003),
-                    (0.03395, h - 0.003),
-                    (0.032, h),
-                ],
-                BODY,
-            );
-            (vec![p], look([200, 30, 30], [230, 230, 230], true))
-        }
-        5 => {
-            let h = 0.1913 / 2.0;
-            let prof = [
-                (0.040, -h),
-                (0.0486, -h + 0.012),
-                (0.0486, 0.03),
-                (0.035, 0.06),
-                (0.016, 0.066),
-                (0.016, 0.08),
-                (0.007, h),
-            ];
-            let sy = 0.0666 / 0.0972;
-            let p = revolution(&prof, BODY).mapped(move |p| Point3::new(p.x, p.y * sy, p.z));
-            (vec![p], look([240, 200, 20], [200, 40, 30], true))
-        }
+        4 => tomato_soup_can(),
+        5 => mustard_bottle(),
         6 => (
             vec![cylinder(0.0428, 0.0335, BODY)],
             look([60, 110, 190], [200, 200, 205], true),
@@ -296,189 +258,19 @@ fn build(id: u32) -> (Vec<Part>, Look) {
             vec![boxed(0.0894, 0.1011, 0.0301, BODY)],
             look([210, 40, 60], [250, 240, 240], true),
         ),
-        9 => {
-            let poly = rounded_rect(0.1021, 0.0601, 0.012, 4);
-            let p = Part::convex(prism(&poly, -0.04175, 0.04175, BODY));
-            (vec![p], look([40, 70, 160], [220, 190, 60], true))
-        }
-        10 => {
-            let n = 13;
-            let path: Vec<Point3<f32>> = (0..n)
-                .map(|i| {
-                    let t = -1.0 + 2.0 * i as f32 / (n - 1) as f32;
-                    Point3::new(0.07 * (1.0 - t * t), 0.08 * t, 0.0)
-                })
-                .collect();
-            let radii: Vec<f32> = (0..n)
-                .map(|i| {
-                    let t = -1.0 + 2.0 * i as f32 / (n - 1) as f32;
-                    (0.0183 * (1.0 - 0.7 * t.powi(4))).max(0.005)
-                })
-                .collect();
-            (
-                vec![tube_part(&path, &radii, BODY)],
-                look([230, 200, 50], [90, 70, 30], true),
-            )
-        }
-        11 => {
-            let h = 0.2424 / 2.0;
-            let body = cup_part(
-                &[
-                    (0.05, -h),
-                    (0.060, -h + 0.05),
-                    (0.060, h - 0.05),
-                    (0.055, h),
-                ],
-                0.004,
-                0.006,
-                BODY,
-            );
-            let handle = handle_path(0.057, 0.032, 0.07, 0.012);
-            (
-                vec![body, tube_part(&handle, &[0.008; 13], ACCENT)],
-                look([70, 130, 200], [50, 90, 160], true),
-            )
-        }
-        12 => {
-            let h = 0.2506 / 2.0;
-            let prof = [
-                (0.045, -h),
-                (0.0512, -h + 0.01),
-                (0.0512, 0.05),
-                (0.040, 0.08),
-                (0.018, 0.095),
-                (0.018, h),
-            ];
-            let sy = 0.0677 / 0.1024;
-            let p = revolution(&prof, BODY).mapped(move |p| Point3::new(p.x, p.y * sy, p.z));
-            (vec![p], look([235, 235, 240], [40, 90, 200], true))
-        }
-        13 => {
-            let h = 0.055 / 2.0;
-            let p = cup_part(
-                &[
-                    (0.04, -h),
-                    (0.065, -h + 0.01),
-                    (0.078, h - 0.01),
-                    (0.0807, h),
-                ],
-                0.004,
-                0.004,
-                BODY,
-            );
-            (vec![p], look([200, 50, 40], [200, 50, 40], false))
-        }
-        14 => {
-            let (r, h) = (0.0931 / 2.0, 0.0813 / 2.0);
-            let body = cup_part(
-                &[(r - 0.002, -h), (r, -h + 0.004), (r, h)],
-                0.004,
-                0.006,
-                BODY,
-            );
-            let handle = handle_path(r - 0.002, 0.022, 0.0195, 0.0);
-            (
-                vec![body, tube_part(&handle, &[0.0045; 13], BODY)],
-                look([190, 40, 40], [230, 230, 230], true),
-            )
-        }
-        15 => {
-            let body = tube_part(
-                &[Point3::new(-0.09, 0.06, 0.0), Point3::new(0.05, 0.06, 0.0)],
-                &[0.028, 0.028],
-                BODY,
-            );
-            let chuck = tube_part(
-                &[Point3::new(0.05, 0.06, 0.0), Point3::new(0.092, 0.06, 0.0)],
-                &[0.013, 0.009],
-                ACCENT,
-            );
-            let handle = boxed(0.04, 0.11, 0.04, BODY).moved(v(-0.045, -0.005, 0.0));
-            let battery = boxed(0.09, 0.0335, 0.0573, ACCENT).moved(v(-0.045, -0.0768, 0.0));
-            (
-                vec![body, chuck, handle, battery],
-                look([40, 60, 60], [220, 180, 30], true),
-            )
-        }
+        9 => potted_meat_can(),
+        10 => banana(),
+        11 => pitcher_base(),
+        12 => bleach_cleanser(),
+        13 => bowl(),
+        14 => mug(),
+        15 => power_drill(),
         16 => (
             vec![boxed(0.1039, 0.1035, 0.206, BODY)],
             look([200, 160, 100], [180, 140, 90], false),
         ),
-        17 => {
-            let blade_a = Part::convex(prism(
-                &[
-                    (-0.010, -0.03),
-                    (0.004, -0.03),
-                    (0.002, 0.115),
-                    (-0.002, 0.115),
-                ],
-                -0.0035,
-                0.0,
-                BODY,
-            ));
-            let blade_b = Part::convex(prism(
-                &[
-                    (-0.004, -0.03),
-                    (0.010, -0.03),
-                    (0.002, 0.115),
-                    (-0.002, 0.115),
-                ],
-                0.0,
-                0.0035,
-                BODY,
-            ));
-            let ring_path = |cx: f32| -> Vec<Point3<f32>> {
-                (0..17)
-                    .map(|i| {
-                        let th = 2.0 * PI * (0.02 + 0.96 * i as f32 / 16.0) + PI / 2.0;
-                        Point3::new(cx + 0.019 * th.cos(), -0.06 + 0.019 * th.sin(), 0.0)
-                    })
-                    .collect()
-            };
-            let ring_a = tube_part(&ring_path(-0.02), &[0.0075; 17], ACCENT);
-            let ring_b = tube_part(&ring_path(0.02), &[0.0075; 17], ACCENT);
-            let arm_a = tube_part(
-                &[
-                    Point3::new(-0.02, -0.041, 0.0),
-                    Point3::new(-0.004, -0.02, 0.0),
-                ],
-                &[0.005, 0.005],
-                ACCENT,
-            );
-            let arm_b = tube_part(
-                &[
-                    Point3::new(0.02, -0.041, 0.0),
-                    Point3::new(0.004, -0.02, 0.0),
-                ],
-                &[0.005, 0.005],
-                ACCENT,
-            );
-            (
-                vec![blade_a, blade_b, ring_a, ring_b, arm_a, arm_b],
-                look([200, 200, 210], [20, 20, 25], true),
-            )
-        }
-        18 => {
-            let body = revolution(
-                &[
-                    (0.0094, -0.0605),
-                    (0.0094, 0.035),
-                    (0.006, 0.05),
-                    (0.003, 0.0605),
-                ],
-                BODY,
-            );
-            let clip = boxed(0.005, 0.004, 0.04, ACCENT).moved(v(
-                0.0094 + 0.0016 + 0.0025 - 0.0005,
-                0.0,
-                -0.035,
-            ));
-            let rot = |p: Point3<f32>| Point3::new(p.x, p.z, -p.y); // axis z -> y
-            (
-                vec![body.mapped(rot), clip.mapped(rot)],
-                look([30, 30, 35], [230, 230, 235], true),
-            )
-        }
+        17 => scissors(),
+        18 => large_marker(),
         19 => clamp(0.12, 0.1711, 0.0392),
         20 => clamp(0.21, 0.1643, 0.0363),
         21 => (
@@ -487,6 +279,247 @@ fn build(id: u32) -> (Vec<Part>, Look) {
         ),
         _ => unreachable!("procedural classes are 1..=21"),
     }
+}
+
+/// Class 1, `002_master_chef_can`: its parts and look.
+fn master_chef_can() -> (Vec<Part>, Look) {
+    let h = 0.1402 / 2.0;
+    let p = revolution(
+        &[
+            (0.049, -h),
+            (0.0512, -h + 0.004),
+            (0.0512, h - 0.004),
+            (0.049, h),
+        ],
+        BODY,
+    );
+    (vec![p], look([40, 80, 170], [190, 190, 200], true))
+}
+
+/// Class 4, `005_tomato_soup_can`: its parts and look.
+fn tomato_soup_can() -> (Vec<Part>, Look) {
+    let h = 0.1019 / 2.0;
+    let p = revolution(
+        &[
+            (0.032, -h),
+            (0.03395, -h + 0.003),
+            (0.03395, h - 0.003),
+            (0.032, h),
+        ],
+        BODY,
+    );
+    (vec![p], look([200, 30, 30], [230, 230, 230], true))
+}
+
+/// Class 5, `006_mustard_bottle`: its parts and look.
+fn mustard_bottle() -> (Vec<Part>, Look) {
+    let h = 0.1913 / 2.0;
+    let prof = [
+        (0.040, -h),
+        (0.0486, -h + 0.012),
+        (0.0486, 0.03),
+        (0.035, 0.06),
+        (0.016, 0.066),
+        (0.016, 0.08),
+        (0.007, h),
+    ];
+    let sy = 0.0666 / 0.0972;
+    let p = revolution(&prof, BODY).mapped(move |p| Point3::new(p.x, p.y * sy, p.z));
+    (vec![p], look([240, 200, 20], [200, 40, 30], true))
+}
+
+/// Class 9, `010_potted_meat_can`: its parts and look.
+fn potted_meat_can() -> (Vec<Part>, Look) {
+    let poly = rounded_rect(0.1021, 0.0601, 0.012, 4);
+    let p = Part::convex(prism(&poly, -0.04175, 0.04175, BODY));
+    (vec![p], look([40, 70, 160], [220, 190, 60], true))
+}
+
+/// Class 10, `011_banana`: its parts and look.
+fn banana() -> (Vec<Part>, Look) {
+    let n = 13;
+    let path: Vec<Point3<f32>> = (0..n)
+        .map(|i| {
+            let t = -1.0 + 2.0 * i as f32 / (n - 1) as f32;
+            Point3::new(0.07 * (1.0 - t * t), 0.08 * t, 0.0)
+        })
+        .collect();
+    let radii: Vec<f32> = (0..n)
+        .map(|i| {
+            let t = -1.0 + 2.0 * i as f32 / (n - 1) as f32;
+            (0.0183 * (1.0 - 0.7 * t.powi(4))).max(0.005)
+        })
+        .collect();
+    (
+        vec![tube_part(&path, &radii, BODY)],
+        look([230, 200, 50], [90, 70, 30], true),
+    )
+}
+
+/// Class 11, `019_pitcher_base`: its parts and look.
+fn pitcher_base() -> (Vec<Part>, Look) {
+    let h = 0.2424 / 2.0;
+    let body = cup_part(
+        &[
+            (0.05, -h),
+            (0.060, -h + 0.05),
+            (0.060, h - 0.05),
+            (0.055, h),
+        ],
+        0.004,
+        0.006,
+        BODY,
+    );
+    let handle = handle_path(0.057, 0.032, 0.07, 0.012);
+    (
+        vec![body, tube_part(&handle, &[0.008; 13], ACCENT)],
+        look([70, 130, 200], [50, 90, 160], true),
+    )
+}
+
+/// Class 12, `021_bleach_cleanser`: its parts and look.
+fn bleach_cleanser() -> (Vec<Part>, Look) {
+    let h = 0.2506 / 2.0;
+    let prof = [
+        (0.045, -h),
+        (0.0512, -h + 0.01),
+        (0.0512, 0.05),
+        (0.040, 0.08),
+        (0.018, 0.095),
+        (0.018, h),
+    ];
+    let sy = 0.0677 / 0.1024;
+    let p = revolution(&prof, BODY).mapped(move |p| Point3::new(p.x, p.y * sy, p.z));
+    (vec![p], look([235, 235, 240], [40, 90, 200], true))
+}
+
+/// Class 13, `024_bowl`: its parts and look.
+fn bowl() -> (Vec<Part>, Look) {
+    let h = 0.055 / 2.0;
+    let p = cup_part(
+        &[
+            (0.04, -h),
+            (0.065, -h + 0.01),
+            (0.078, h - 0.01),
+            (0.0807, h),
+        ],
+        0.004,
+        0.004,
+        BODY,
+    );
+    (vec![p], look([200, 50, 40], [200, 50, 40], false))
+}
+
+/// Class 14, `025_mug`: its parts and look.
+fn mug() -> (Vec<Part>, Look) {
+    let (r, h) = (0.0931 / 2.0, 0.0813 / 2.0);
+    let body = cup_part(
+        &[(r - 0.002, -h), (r, -h + 0.004), (r, h)],
+        0.004,
+        0.006,
+        BODY,
+    );
+    let handle = handle_path(r - 0.002, 0.022, 0.0195, 0.0);
+    (
+        vec![body, tube_part(&handle, &[0.0045; 13], BODY)],
+        look([190, 40, 40], [230, 230, 230], true),
+    )
+}
+
+/// Class 15, `035_power_drill`: its parts and look.
+fn power_drill() -> (Vec<Part>, Look) {
+    let body = tube_part(
+        &[Point3::new(-0.09, 0.06, 0.0), Point3::new(0.05, 0.06, 0.0)],
+        &[0.028, 0.028],
+        BODY,
+    );
+    let chuck = tube_part(
+        &[Point3::new(0.05, 0.06, 0.0), Point3::new(0.092, 0.06, 0.0)],
+        &[0.013, 0.009],
+        ACCENT,
+    );
+    let handle = boxed(0.04, 0.11, 0.04, BODY).moved(v(-0.045, -0.005, 0.0));
+    let battery = boxed(0.09, 0.0335, 0.0573, ACCENT).moved(v(-0.045, -0.0768, 0.0));
+    (
+        vec![body, chuck, handle, battery],
+        look([40, 60, 60], [220, 180, 30], true),
+    )
+}
+
+/// Class 17, `037_scissors`: its parts and look.
+fn scissors() -> (Vec<Part>, Look) {
+    let blade_a = Part::convex(prism(
+        &[
+            (-0.010, -0.03),
+            (0.004, -0.03),
+            (0.002, 0.115),
+            (-0.002, 0.115),
+        ],
+        -0.0035,
+        0.0,
+        BODY,
+    ));
+    let blade_b = Part::convex(prism(
+        &[
+            (-0.004, -0.03),
+            (0.010, -0.03),
+            (0.002, 0.115),
+            (-0.002, 0.115),
+        ],
+        0.0,
+        0.0035,
+        BODY,
+    ));
+    let ring_path = |cx: f32| -> Vec<Point3<f32>> {
+        (0..17)
+            .map(|i| {
+                let th = 2.0 * PI * (0.02 + 0.96 * i as f32 / 16.0) + PI / 2.0;
+                Point3::new(cx + 0.019 * th.cos(), -0.06 + 0.019 * th.sin(), 0.0)
+            })
+            .collect()
+    };
+    let ring_a = tube_part(&ring_path(-0.02), &[0.0075; 17], ACCENT);
+    let ring_b = tube_part(&ring_path(0.02), &[0.0075; 17], ACCENT);
+    let arm_a = tube_part(
+        &[
+            Point3::new(-0.02, -0.041, 0.0),
+            Point3::new(-0.004, -0.02, 0.0),
+        ],
+        &[0.005, 0.005],
+        ACCENT,
+    );
+    let arm_b = tube_part(
+        &[
+            Point3::new(0.02, -0.041, 0.0),
+            Point3::new(0.004, -0.02, 0.0),
+        ],
+        &[0.005, 0.005],
+        ACCENT,
+    );
+    (
+        vec![blade_a, blade_b, ring_a, ring_b, arm_a, arm_b],
+        look([200, 200, 210], [20, 20, 25], true),
+    )
+}
+
+/// Class 18, `040_large_marker`: its parts and look.
+fn large_marker() -> (Vec<Part>, Look) {
+    let body = revolution(
+        &[
+            (0.0094, -0.0605),
+            (0.0094, 0.035),
+            (0.006, 0.05),
+            (0.003, 0.0605),
+        ],
+        BODY,
+    );
+    let clip =
+        boxed(0.005, 0.004, 0.04, ACCENT).moved(v(0.0094 + 0.0016 + 0.0025 - 0.0005, 0.0, -0.035));
+    let rot = |p: Point3<f32>| Point3::new(p.x, p.z, -p.y); // axis z -> y
+    (
+        vec![body.mapped(rot), clip.mapped(rot)],
+        look([30, 30, 35], [230, 230, 235], true),
+    )
 }
 
 /// A C-shaped handle path in the xz plane on the +x side of a body of radius `r0`.
