@@ -57,10 +57,20 @@ fn refusal(what: &str, args: &[&str], expect: &[&str]) -> Option<String> {
     None
 }
 
+/// A path under the test's folder `tmp`, as a command-line argument.
+fn arg(tmp: &Path, s: &str) -> String {
+    tmp.join(s).to_str().unwrap().to_string()
+}
+
+/// Damages a dataset folder in place.
+type Damage = Box<dyn Fn(&Path)>;
+
+/// (case, damage, what the error must name).
+type Case = (&'static str, Damage, Vec<&'static str>);
+
 #[test]
 fn damaged_datasets_are_refused_by_every_command_and_predict_ignores_the_path() {
     let tmp = tempfile::tempdir().unwrap();
-    let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
     // Six scenes (val: scene 5), one frame each.
     let clean = tmp.path().join("cy");
     common::generate(&clean, 6, 1, 11);
@@ -69,18 +79,31 @@ fn damaged_datasets_are_refused_by_every_command_and_predict_ignores_the_path() 
         "--config",
         common::TINY_CONFIG,
         "--dataset",
-        &p("cy"),
+        &arg(tmp.path(), "cy"),
         "--out",
-        &p("run"),
+        &arg(tmp.path(), "run"),
         "--iterations",
         "1",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let checkpoint = p("run/latest.mfpose");
+    let checkpoint = arg(tmp.path(), "run/latest.mfpose");
+    let mut failures = Vec::new();
+    for (i, case) in damages().iter().enumerate() {
+        failures.extend(misbehaviours(tmp.path(), i, case, &clean, &checkpoint));
+    }
+    failures.extend(unknown_class_not_reported(tmp.path(), &clean, &checkpoint));
+    failures.extend(same_bytes_different_poses(tmp.path(), &clean, &checkpoint));
+    assert!(
+        failures.is_empty(),
+        "{} failure(s):\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+}
 
-    // (case, damage, what the error must name).
-    type Damage = Box<dyn Fn(&Path)>;
-    let cases: Vec<(&str, Damage, Vec<&str>)> = vec![
+/// Each damage of one generated dataset, with what the error must name.
+fn damages() -> Vec<Case> {
+    vec![
         (
             "meta depth_scale 0",
             Box::new(|d| edit_json(&meta(d, 0), |v| v["depth_scale"] = 0.into())),
@@ -169,65 +192,95 @@ fn damaged_datasets_are_refused_by_every_command_and_predict_ignores_the_path() 
             }),
             vec!["dataset.json", "depth_scale = -1"],
         ),
-    ];
+    ]
+}
 
+/// Eval, train and inspect on a copy of `clean` with damage `i`: what misbehaved.
+fn misbehaviours(
+    tmp: &Path,
+    i: usize,
+    (name, damage, expect): &Case,
+    clean: &Path,
+    checkpoint: &str,
+) -> Vec<String> {
     let mut failures = Vec::new();
-    for (i, (name, damage, expect)) in cases.iter().enumerate() {
-        let dir = tmp.path().join(format!("bad{i}"));
-        copy_dir(&clean, &dir);
-        damage(&dir);
-        let d = dir.to_str().unwrap();
-        let out = |kind: &str| p(&format!("{kind}{i}"));
+    let dir = tmp.join(format!("bad{i}"));
+    copy_dir(clean, &dir);
+    damage(&dir);
+    let d = dir.to_str().unwrap();
+    let out = |kind: &str| arg(tmp, &format!("{kind}{i}"));
+    failures.extend(refusal(
+        &format!("{name}: eval"),
+        &[
+            "eval",
+            "--checkpoint",
+            checkpoint,
+            "--dataset",
+            d,
+            "--split",
+            "all",
+            "--out",
+            &out("eval"),
+        ],
+        expect,
+    ));
+    failures.extend(refusal(
+        &format!("{name}: train"),
+        &[
+            "train",
+            "--config",
+            common::TINY_CONFIG,
+            "--dataset",
+            d,
+            "--out",
+            &out("train"),
+            "--iterations",
+            "1",
+        ],
+        expect,
+    ));
+    // inspect reads one scene: the damaged frame's scene 0 (dataset.json cases: any).
+    if *name != "missing scene folder" {
         failures.extend(refusal(
-            &format!("{name}: eval"),
-            &[
-                "eval",
-                "--checkpoint",
-                &checkpoint,
-                "--dataset",
-                d,
-                "--split",
-                "all",
-                "--out",
-                &out("eval"),
-            ],
+            &format!("{name}: inspect"),
+            &["inspect", d, "--scene", "0", "--out", &out("sheet")],
             expect,
         ));
-        failures.extend(refusal(
-            &format!("{name}: train"),
-            &[
-                "train",
-                "--config",
-                common::TINY_CONFIG,
-                "--dataset",
-                d,
-                "--out",
-                &out("train"),
-                "--iterations",
-                "1",
-            ],
-            expect,
-        ));
-        // inspect reads one scene: the damaged frame's scene 0 (dataset.json cases: any).
-        if *name != "missing scene folder" {
-            failures.extend(refusal(
-                &format!("{name}: inspect"),
-                &["inspect", d, "--scene", "0", "--out", &out("sheet")],
-                expect,
-            ));
-        }
-        // Nothing a refused command could have left looking finished.
-        if tmp.path().join(format!("eval{i}/table.md")).exists() {
-            failures.push(format!("{name}: eval wrote table.md"));
-        }
-        if tmp.path().join(format!("train{i}/latest.mfpose")).exists() {
-            failures.push(format!("{name}: train wrote latest.mfpose"));
-        }
     }
+    // Nothing a refused command could have left looking finished.
+    if tmp.join(format!("eval{i}/table.md")).exists() {
+        failures.push(format!("{name}: eval wrote table.md"));
+    }
+    if tmp.join(format!("train{i}/latest.mfpose")).exists() {
+        failures.push(format!("{name}: train wrote latest.mfpose"));
+    }
+    failures
+}
 
-    // predict on a loose frame whose meta names class 999: the instance is reported as skipped
-    // with the reason (in the output and in poses.json), not dropped without a word.
-    let loose = tmp.path().join("loose");
+/// `predict` of the loose frame in `dir` with the model `checkpoint`, into `tmp/out`.
+fn predict(tmp: &Path, checkpoint: &str, dir: &Path, out: &str) -> std::process::Output {
+    let f = |k: &str| dir.join(k).to_str().unwrap().to_string();
+    morefusion(&[
+        "predict",
+        "--model",
+        checkpoint,
+        "--color",
+        &f("color.png"),
+        "--depth",
+        &f("depth.png"),
+        "--labels",
+        &f("label.png"),
+        "--camera",
+        &f("meta.json"),
+        "--out",
+        &arg(tmp, out),
+    ])
+}
+
+/// `predict` on a loose frame whose meta names class 999: the instance is reported as skipped
+/// with the reason (in the output and in poses.json), not dropped without a word. `None` when so.
+fn unknown_class_not_reported(tmp: &Path, clean: &Path, checkpoint: &str) -> Option<String> {
+    let loose = tmp.join("loose");
     std::fs::create_dir_all(&loose).unwrap();
     for kind in ["color.png", "depth.png", "label.png", "meta.json"] {
         std::fs::copy(
@@ -242,50 +295,32 @@ fn damaged_datasets_are_refused_by_every_command_and_predict_ignores_the_path() 
         first_id = v["instances"][0]["instance_id"].as_u64().unwrap();
         v["instances"][0]["class_id"] = 999.into();
     });
-    let predict = |dir: &Path, out: &str| {
-        let f = |k: &str| dir.join(k).to_str().unwrap().to_string();
-        morefusion(&[
-            "predict",
-            "--model",
-            &checkpoint,
-            "--color",
-            &f("color.png"),
-            "--depth",
-            &f("depth.png"),
-            "--labels",
-            &f("label.png"),
-            "--camera",
-            &f("meta.json"),
-            "--out",
-            &p(out),
-        ])
-    };
-    let o = predict(&loose, "pred-unknown");
+    let o = predict(tmp, checkpoint, &loose, "pred-unknown");
     let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
     if !o.status.success() {
-        failures.push(format!("predict with class 999 failed: {}", stderr(&o)));
-    } else {
-        let doc: Value = serde_json::from_slice(
-            &std::fs::read(tmp.path().join("pred-unknown/poses.json")).unwrap(),
-        )
-        .unwrap();
-        let skipped = doc["skipped"].as_array().cloned().unwrap_or_default();
-        let named = skipped.iter().any(|s| {
-            s["instance_id"].as_u64() == Some(first_id)
-                && s["reason"].as_str().unwrap_or("").contains("999")
-        });
-        if !named || !stdout.contains(&format!("instance {first_id:>3} skipped")) {
-            failures.push(format!(
-                "predict: instance {first_id} of class 999 not reported as skipped: {stdout} \
-                 {skipped:?}"
-            ));
-        }
+        return Some(format!("predict with class 999 failed: {}", stderr(&o)));
     }
+    let doc: Value =
+        serde_json::from_slice(&std::fs::read(tmp.join("pred-unknown/poses.json")).unwrap())
+            .unwrap();
+    let skipped = doc["skipped"].as_array().cloned().unwrap_or_default();
+    let named = skipped.iter().any(|s| {
+        s["instance_id"].as_u64() == Some(first_id)
+            && s["reason"].as_str().unwrap_or("").contains("999")
+    });
+    (!named || !stdout.contains(&format!("instance {first_id:>3} skipped"))).then(|| {
+        format!(
+            "predict: instance {first_id} of class 999 not reported as skipped: {stdout} \
+             {skipped:?}"
+        )
+    })
+}
 
-    // The same bytes at two paths, one short and one long and nested, give the same poses
-    // (the sampling is seeded from content, not from the path predict reads).
-    let here = tmp.path().join("here");
-    let there = tmp.path().join("elsewhere/a/much/longer/path");
+/// The same bytes at two paths, one short and one long and nested, give the same poses (the
+/// sampling is seeded from content, not from the path predict reads). `None` when so.
+fn same_bytes_different_poses(tmp: &Path, clean: &Path, checkpoint: &str) -> Option<String> {
+    let here = tmp.join("here");
+    let there = tmp.join("elsewhere/a/much/longer/path");
     let mut poses = Vec::new();
     for (files, out) in [(here, "pred-here"), (there, "pred-there")] {
         std::fs::create_dir_all(&files).unwrap();
@@ -296,25 +331,17 @@ fn damaged_datasets_are_refused_by_every_command_and_predict_ignores_the_path() 
             )
             .unwrap();
         }
-        let o = predict(&files, out);
+        let o = predict(tmp, checkpoint, &files, out);
         assert!(o.status.success(), "{}", stderr(&o));
-        let doc: Value = serde_json::from_slice(
-            &std::fs::read(tmp.path().join(out).join("poses.json")).unwrap(),
-        )
-        .unwrap();
+        let doc: Value =
+            serde_json::from_slice(&std::fs::read(tmp.join(out).join("poses.json")).unwrap())
+                .unwrap();
         poses.push(doc["poses"].clone());
     }
-    if poses[0] != poses[1] || poses[0].as_array().is_none_or(|a| a.is_empty()) {
-        failures.push(format!(
+    (poses[0] != poses[1] || poses[0].as_array().is_none_or(|a| a.is_empty())).then(|| {
+        format!(
             "predict: the same frame at two paths gave different poses: {} vs {}",
             poses[0], poses[1]
-        ));
-    }
-
-    assert!(
-        failures.is_empty(),
-        "{} failure(s):\n{}",
-        failures.len(),
-        failures.join("\n")
-    );
+        )
+    })
 }
