@@ -463,97 +463,20 @@ fn named(name: &str, matrix: Option<[f32; 16]>) -> json::Node {
 /// The `.glb` bytes of `scene`. Objects whose class `scene.models` lacks are left out.
 pub fn write_glb(scene: &Scene3d) -> Vec<u8> {
     let mut b = Builder::new();
-    let mut children = Vec::new();
     let solid = b.material("vertex colours", [1.0, 1.0, 1.0, 1.0]);
     let ghost = b.material("estimate (see-through)", [1.0, 1.0, 1.0, GHOST_ALPHA]);
     let line = b.material("camera", [0.1, 0.4, 1.0, 1.0]);
     let grey = b.material("occupied voxels", [0.6, 0.6, 0.6, 1.0]);
-    // The point cloud.
-    let pts = thin(&scene.points, MAX_SCENE_POINTS);
-    if !pts.is_empty() {
-        let p: Vec<[f32; 3]> = pts.iter().map(|(p, _)| *p).collect();
-        let c: Vec<[u8; 3]> = pts.iter().map(|(_, c)| *c).collect();
-        let pa = b.positions(&p);
-        let ca = b.colors(&c);
-        let mesh = b.mesh(
-            "point cloud",
-            json::mesh::Mode::Points,
-            vec![
-                (json::mesh::Semantic::Positions, pa),
-                (json::mesh::Semantic::Colors(0), ca),
-            ],
-            None,
-            Some(solid),
-        );
-        children.push(b.node(json::Node {
-            mesh: Some(mesh),
-            ..named("point cloud", None)
-        }));
-    }
-    // Cameras: a glTF camera looks down its -z with y up, the OpenCV camera down +z with y
-    // down: the camera node is the camera's pose turned 180 degrees about its x axis, and the
-    // frustum (drawn in the OpenCV frame) a child that turns it back.
-    let flip = Matrix4::from_diagonal(&nalgebra::Vector4::new(1.0, -1.0, -1.0, 1.0));
+    let mut children: Vec<_> = point_cloud_node(&mut b, &scene.points, solid)
+        .into_iter()
+        .collect();
     for c in &scene.cameras {
-        let k = &c.intrinsics;
-        let cam = b.root.push(json::Camera {
-            name: Some(c.name.clone()),
-            orthographic: None,
-            perspective: Some(json::camera::Perspective {
-                aspect_ratio: Some(k.width as f32 / k.height as f32),
-                yfov: (2.0 * (k.height as f64 / (2.0 * k.fy)).atan()) as f32,
-                zfar: None,
-                znear: 0.01,
-                extensions: None,
-                extras: Default::default(),
-            }),
-            type_: Valid(json::camera::Type::Perspective),
-            extensions: None,
-            extras: Default::default(),
-        });
-        let mesh = frustum(&mut b, k, line);
-        let lines = b.node(json::Node {
-            mesh: Some(mesh),
-            ..named(&format!("{} frustum", c.name), Some(column_major(&flip)))
-        });
-        children.push(b.node(json::Node {
-            camera: Some(cam),
-            children: Some(vec![lines]),
-            ..named(
-                &c.name,
-                Some(column_major(&(c.cam_to_scene.to_homogeneous() * flip))),
-            )
-        }));
+        children.push(camera_node(&mut b, c, line));
     }
-    // Objects: one mesh per class and look, shared by the nodes that place it.
-    let mut meshes: BTreeMap<(u32, bool), Option<json::Index<json::Mesh>>> = BTreeMap::new();
-    for o in &scene.objects {
-        let mesh = *meshes.entry((o.class_id, o.ghost)).or_insert_with(|| {
-            let (material, label) = if o.ghost {
-                (ghost, "estimate")
-            } else {
-                (solid, "model")
-            };
-            class_mesh(&mut b, scene.models, o.class_id, material, label)
-        });
-        if let Some(mesh) = mesh {
-            children.push(b.node(json::Node {
-                mesh: Some(mesh),
-                ..named(&o.name, Some(node_matrix(&o.pose)))
-            }));
-        }
-    }
-    let (centres, side) = &scene.voxels;
-    if !centres.is_empty() {
-        let kept = thin(centres, MAX_SCENE_VOXELS);
-        let mesh = voxel_mesh(&mut b, &kept, *side, grey);
-        children.push(b.node(json::Node {
-            mesh: Some(mesh),
-            ..named("occupied voxels", None)
-        }));
-    }
+    children.extend(object_nodes(&mut b, scene, solid, ghost));
+    children.extend(voxels_node(&mut b, &scene.voxels, grey));
     let to_gltf = match scene.frame {
-        SceneFrame::Camera => flip,
+        SceneFrame::Camera => opencv_to_gltf(),
         SceneFrame::ZUp => Matrix4::new(
             1.0, 0.0, 0.0, 0.0, //
             0.0, 0.0, 1.0, 0.0, //
@@ -580,6 +503,127 @@ pub fn write_glb(scene: &Scene3d) -> Vec<u8> {
         &json::serialize::to_vec(&b.root).expect("a glTF document serialises"),
         &b.bin,
     )
+}
+
+/// A glTF camera looks down its -z with y up, the OpenCV camera down +z with y down: a turn of
+/// 180 degrees about x takes one to the other (it is its own inverse).
+fn opencv_to_gltf() -> Matrix4<f64> {
+    Matrix4::from_diagonal(&nalgebra::Vector4::new(1.0, -1.0, -1.0, 1.0))
+}
+
+/// The point cloud (thinned to `MAX_SCENE_POINTS`) as one node; none without points.
+fn point_cloud_node(
+    b: &mut Builder,
+    points: &[([f32; 3], [u8; 3])],
+    solid: json::Index<json::Material>,
+) -> Option<json::Index<json::Node>> {
+    let pts = thin(points, MAX_SCENE_POINTS);
+    if pts.is_empty() {
+        return None;
+    }
+    let p: Vec<[f32; 3]> = pts.iter().map(|(p, _)| *p).collect();
+    let c: Vec<[u8; 3]> = pts.iter().map(|(_, c)| *c).collect();
+    let pa = b.positions(&p);
+    let ca = b.colors(&c);
+    let mesh = b.mesh(
+        "point cloud",
+        json::mesh::Mode::Points,
+        vec![
+            (json::mesh::Semantic::Positions, pa),
+            (json::mesh::Semantic::Colors(0), ca),
+        ],
+        None,
+        Some(solid),
+    );
+    Some(b.node(json::Node {
+        mesh: Some(mesh),
+        ..named("point cloud", None)
+    }))
+}
+
+/// A camera: the node is the camera's pose turned into glTF's camera convention
+/// ([`opencv_to_gltf`]), and the frustum (drawn in the OpenCV frame) a child that turns it back.
+fn camera_node(
+    b: &mut Builder,
+    c: &SceneCamera,
+    line: json::Index<json::Material>,
+) -> json::Index<json::Node> {
+    let flip = opencv_to_gltf();
+    let k = &c.intrinsics;
+    let cam = b.root.push(json::Camera {
+        name: Some(c.name.clone()),
+        orthographic: None,
+        perspective: Some(json::camera::Perspective {
+            aspect_ratio: Some(k.width as f32 / k.height as f32),
+            yfov: (2.0 * (k.height as f64 / (2.0 * k.fy)).atan()) as f32,
+            zfar: None,
+            znear: 0.01,
+            extensions: None,
+            extras: Default::default(),
+        }),
+        type_: Valid(json::camera::Type::Perspective),
+        extensions: None,
+        extras: Default::default(),
+    });
+    let mesh = frustum(b, k, line);
+    let lines = b.node(json::Node {
+        mesh: Some(mesh),
+        ..named(&format!("{} frustum", c.name), Some(column_major(&flip)))
+    });
+    b.node(json::Node {
+        camera: Some(cam),
+        children: Some(vec![lines]),
+        ..named(
+            &c.name,
+            Some(column_major(&(c.cam_to_scene.to_homogeneous() * flip))),
+        )
+    })
+}
+
+/// The objects: one mesh per class and look, shared by the nodes that place it; objects of a
+/// class without a model are left out.
+fn object_nodes(
+    b: &mut Builder,
+    scene: &Scene3d,
+    solid: json::Index<json::Material>,
+    ghost: json::Index<json::Material>,
+) -> Vec<json::Index<json::Node>> {
+    let mut meshes: BTreeMap<(u32, bool), Option<json::Index<json::Mesh>>> = BTreeMap::new();
+    let mut nodes = Vec::new();
+    for o in &scene.objects {
+        let mesh = *meshes.entry((o.class_id, o.ghost)).or_insert_with(|| {
+            let (material, label) = if o.ghost {
+                (ghost, "estimate")
+            } else {
+                (solid, "model")
+            };
+            class_mesh(b, scene.models, o.class_id, material, label)
+        });
+        if let Some(mesh) = mesh {
+            nodes.push(b.node(json::Node {
+                mesh: Some(mesh),
+                ..named(&o.name, Some(node_matrix(&o.pose)))
+            }));
+        }
+    }
+    nodes
+}
+
+/// The occupied voxels (thinned to `MAX_SCENE_VOXELS`) as one node of cubes; none without voxels.
+fn voxels_node(
+    b: &mut Builder,
+    (centres, side): &(Vec<Point3<f64>>, f64),
+    grey: json::Index<json::Material>,
+) -> Option<json::Index<json::Node>> {
+    if centres.is_empty() {
+        return None;
+    }
+    let kept = thin(centres, MAX_SCENE_VOXELS);
+    let mesh = voxel_mesh(b, &kept, *side, grey);
+    Some(b.node(json::Node {
+        mesh: Some(mesh),
+        ..named("occupied voxels", None)
+    }))
 }
 
 /// The GLB container (glTF 2.0 §4.4): header `glTF`, version 2, total length; a JSON chunk
