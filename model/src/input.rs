@@ -76,117 +76,97 @@ impl PoseBatch {
         grid: usize,
         device: &Device,
     ) -> Result<Self, crate::ModelError> {
+        let (p, m) = check_shapes(items, crop, grid)?;
         let b = items.len();
-        if b == 0 {
-            return Err(crate::ModelError::EmptyBatch);
-        }
-        let p = items[0].pixels.len();
-        let m = items[0].model_points.len() / 3;
-        for (k, it) in items.iter().enumerate() {
-            let ok = it.rgb.len() == 3 * crop * crop
-                && it.pixels.len() == p
-                && it.points.len() == 3 * p
-                && it.occupancy.len() == OCCUPANCY_CHANNELS * grid * grid * grid
-                && it.model_points.len() == 3 * m;
-            if !ok {
-                return Err(crate::ModelError::BatchShapes {
-                    sample: k,
-                    detail: format!(
-                        "rgb {}, pixels {}, points {}, occupancy {}, model points {} \
-                     (expected {} / {p} / {} / {} / {})",
-                        it.rgb.len(),
-                        it.pixels.len(),
-                        it.points.len(),
-                        it.occupancy.len(),
-                        it.model_points.len(),
-                        3 * crop * crop,
-                        3 * p,
-                        OCCUPANCY_CHANNELS * grid * grid * grid,
-                        3 * m
-                    ),
-                });
-            }
-            if !(1..=MAX_CLASSES as i64).contains(&it.class_id) {
-                return Err(crate::ModelError::BatchClass {
-                    sample: k,
-                    class: it.class_id,
-                    max: MAX_CLASSES,
-                });
-            }
-        }
-        let cat_f = |f: &dyn Fn(&FlatSample) -> &[f32]| {
-            items
-                .iter()
-                .flat_map(|it| f(it).iter().copied())
-                .collect::<Vec<f32>>()
-        };
-        let rgb = Tensor::<4>::from_data(
-            TensorData::new(cat_f(&|it| &it.rgb), [b, 3, crop, crop]),
-            device,
-        );
-        let pixels = Tensor::<2, Int>::from_data(
-            TensorData::new(
-                items
-                    .iter()
-                    .flat_map(|it| it.pixels.iter().copied())
-                    .collect::<Vec<i64>>(),
-                [b, p],
-            ),
-            device,
-        );
-        let points =
-            Tensor::<3>::from_data(TensorData::new(cat_f(&|it| &it.points), [b, p, 3]), device);
-        let origin =
-            Tensor::<2>::from_data(TensorData::new(cat_f(&|it| &it.origin), [b, 3]), device);
-        let pitch = Tensor::<1>::from_data(
-            TensorData::new(items.iter().map(|it| it.pitch).collect::<Vec<f32>>(), [b]),
-            device,
-        );
-        let class_ids = Tensor::<1, Int>::from_data(
-            TensorData::new(
-                items.iter().map(|it| it.class_id).collect::<Vec<i64>>(),
-                [b],
-            ),
-            device,
-        );
-        let occupancy = Tensor::<5>::from_data(
-            TensorData::new(
-                cat_f(&|it| &it.occupancy),
-                [b, OCCUPANCY_CHANNELS, grid, grid, grid],
-            ),
-            device,
-        );
-        let quaternion =
-            Tensor::<2>::from_data(TensorData::new(cat_f(&|it| &it.quaternion), [b, 4]), device);
-        let translation = Tensor::<2>::from_data(
-            TensorData::new(cat_f(&|it| &it.translation), [b, 3]),
-            device,
-        );
-        let model_points = Tensor::<3>::from_data(
-            TensorData::new(cat_f(&|it| &it.model_points), [b, m, 3]),
-            device,
-        );
-        let symmetric = Tensor::<1>::from_data(
-            TensorData::new(
-                items.iter().map(|it| it.symmetric).collect::<Vec<f32>>(),
-                [b],
-            ),
-            device,
-        );
+        let occupancy = [b, OCCUPANCY_CHANNELS, grid, grid, grid];
         Ok(Self {
-            rgb,
-            pixels,
-            points,
-            origin,
-            pitch,
-            class_ids,
-            occupancy,
-            quaternion,
-            translation,
-            model_points,
-            symmetric,
+            rgb: stacked(items, |it| &it.rgb, [b, 3, crop, crop], device),
+            pixels: stacked_int(items, |it| &it.pixels, [b, p], device),
+            points: stacked(items, |it| &it.points, [b, p, 3], device),
+            origin: stacked(items, |it| &it.origin, [b, 3], device),
+            pitch: stacked(items, |it| std::slice::from_ref(&it.pitch), [b], device),
+            class_ids: stacked_int(items, |it| std::slice::from_ref(&it.class_id), [b], device),
+            occupancy: stacked(items, |it| &it.occupancy, occupancy, device),
+            quaternion: stacked(items, |it| &it.quaternion, [b, 4], device),
+            translation: stacked(items, |it| &it.translation, [b, 3], device),
+            model_points: stacked(items, |it| &it.model_points, [b, m, 3], device),
+            symmetric: stacked(items, |it| std::slice::from_ref(&it.symmetric), [b], device),
         })
     }
+}
+
+/// The points per sample `p` and model points `m` of a non-empty batch whose samples all have
+/// the sizes of the first (and `crop`, `grid`) and a class in 1..=`MAX_CLASSES`; else an error
+/// naming the first sample that differs.
+fn check_shapes(
+    items: &[FlatSample],
+    crop: usize,
+    grid: usize,
+) -> Result<(usize, usize), crate::ModelError> {
+    let first = items.first().ok_or(crate::ModelError::EmptyBatch)?;
+    let p = first.pixels.len();
+    let m = first.model_points.len() / 3;
+    for (k, it) in items.iter().enumerate() {
+        let ok = it.rgb.len() == 3 * crop * crop
+            && it.pixels.len() == p
+            && it.points.len() == 3 * p
+            && it.occupancy.len() == OCCUPANCY_CHANNELS * grid * grid * grid
+            && it.model_points.len() == 3 * m;
+        if !ok {
+            return Err(crate::ModelError::BatchShapes {
+                sample: k,
+                detail: format!(
+                    "rgb {}, pixels {}, points {}, occupancy {}, model points {} \
+                     (expected {} / {p} / {} / {} / {})",
+                    it.rgb.len(),
+                    it.pixels.len(),
+                    it.points.len(),
+                    it.occupancy.len(),
+                    it.model_points.len(),
+                    3 * crop * crop,
+                    3 * p,
+                    OCCUPANCY_CHANNELS * grid * grid * grid,
+                    3 * m
+                ),
+            });
+        }
+        if !(1..=MAX_CLASSES as i64).contains(&it.class_id) {
+            return Err(crate::ModelError::BatchClass {
+                sample: k,
+                class: it.class_id,
+                max: MAX_CLASSES,
+            });
+        }
+    }
+    Ok((p, m))
+}
+
+/// One field of every sample, concatenated in batch order, as a float tensor of `shape`.
+fn stacked<const D: usize>(
+    items: &[FlatSample],
+    field: impl Fn(&FlatSample) -> &[f32],
+    shape: [usize; D],
+    device: &Device,
+) -> Tensor<D> {
+    let data: Vec<f32> = items
+        .iter()
+        .flat_map(|it| field(it).iter().copied())
+        .collect();
+    Tensor::from_data(TensorData::new(data, shape), device)
+}
+
+/// [`stacked`] for an integer field.
+fn stacked_int<const D: usize>(
+    items: &[FlatSample],
+    field: impl Fn(&FlatSample) -> &[i64],
+    shape: [usize; D],
+    device: &Device,
+) -> Tensor<D, Int> {
+    let data: Vec<i64> = items
+        .iter()
+        .flat_map(|it| field(it).iter().copied())
+        .collect();
+    Tensor::from_data(TensorData::new(data, shape), device)
 }
 
 /// A synthetic batch with plausible geometry (points around a centre 0.6 m ahead, grid frame
