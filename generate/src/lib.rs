@@ -21,8 +21,9 @@ use morefusion_data::error::{DataError, Result};
 use morefusion_data::format::{
     self, DEPTH_SCALE, DatasetInfo, FORMAT_NAME, FORMAT_VERSION, FrameMeta, InstanceMeta, Split,
 };
+use morefusion_data::geometry::Pose;
 use morefusion_data::imageio;
-use morefusion_data::mesh::Aabb;
+use morefusion_data::mesh::{Aabb, Mesh};
 use morefusion_data::models::ModelSet;
 use morefusion_data::render::{Ground, Light, RenderObject, render};
 use morefusion_data::scene::SceneLayout;
@@ -64,34 +65,7 @@ pub fn make_scene(
     };
     let layout = generate_scene(models, &classes, &cfg.scene, &mut rng)?;
     let bin_mesh = layout.bin.mesh();
-    let interior = layout.bin.interior();
-    let mut pile: Option<Aabb> = None;
-    let mut grow = |c: Point3<f64>| match &mut pile {
-        Some(b) => b.grow(&c),
-        None => pile = Some(Aabb { min: c, max: c }),
-    };
-    for o in &layout.objects {
-        let b = models.require(o.class_id)?.aabb();
-        match cfg.trajectory.look_at {
-            LookAtBox::ObjectCentres => grow(o.pose * b.center()),
-            LookAtBox::AllBodies => {
-                for k in 0..8 {
-                    let corner = Point3::new(
-                        if k & 1 == 0 { b.min.x } else { b.max.x },
-                        if k & 2 == 0 { b.min.y } else { b.max.y },
-                        if k & 4 == 0 { b.min.z } else { b.max.z },
-                    );
-                    grow(o.pose * corner);
-                }
-            }
-        }
-    }
-    if cfg.trajectory.look_at == LookAtBox::AllBodies {
-        for p in &bin_mesh.positions {
-            grow(p.cast());
-        }
-    }
-    let pile = pile.unwrap_or(interior);
+    let pile = look_at_box(models, &layout, &bin_mesh, cfg.trajectory.look_at)?;
     let centre = Point3::new(0.0, 0.0, layout.bin.extents[2] / 2.0);
     let cams = camera_trajectory(
         &centre,
@@ -113,58 +87,107 @@ pub fn make_scene(
         .par_iter()
         .zip(lights.par_iter())
         .map(|(cam_to_world, light)| {
-            let world_to_cam = cam_to_world.inverse();
-            let mut objects = vec![RenderObject {
-                mesh: &bin_mesh,
-                pose: world_to_cam,
-                instance_id: BIN_INSTANCE_ID,
-            }];
-            for (i, o) in layout.objects.iter().enumerate() {
-                let model = models.require(o.class_id)?;
-                objects.push(RenderObject {
-                    mesh: &model.mesh,
-                    pose: world_to_cam * o.pose,
-                    instance_id: BIN_INSTANCE_ID + 1 + i as u16,
-                });
-            }
-            let out = render(
-                &cfg.camera,
-                &objects,
-                Some(&Ground::new(world_to_cam)),
-                light,
-            );
-            let depth = out.depth.iter().map(|&d| depth_to_u16(d)).collect();
-            let instances = objects
-                .iter()
-                .enumerate()
-                .map(|(i, o)| InstanceMeta {
-                    instance_id: o.instance_id,
-                    class_id: if i == 0 {
-                        0
-                    } else {
-                        layout.objects[i - 1].class_id
-                    },
-                    cad_to_cam: o.pose,
-                    visibility: out.visibility(i),
-                })
-                .collect();
-            let meta = FrameMeta {
-                k: cfg.camera.to_rows(),
-                width: cfg.camera.width,
-                height: cfg.camera.height,
-                depth_scale: DEPTH_SCALE,
-                cam_to_world: Some(*cam_to_world),
-                instances,
-            };
-            Ok(RenderedFrame {
-                rgb: out.rgb,
-                depth,
-                label: out.label,
-                meta,
-            })
+            render_frame(models, cfg, &layout, &bin_mesh, cam_to_world, light)
         })
         .collect::<Result<Vec<_>>>()?;
     Ok((layout, frames))
+}
+
+/// The box the cameras look at (world frame): the objects' centres or their bodies and the
+/// bin's; the bin's interior when the scene has no objects.
+fn look_at_box(
+    models: &ModelSet,
+    layout: &SceneLayout,
+    bin_mesh: &Mesh,
+    look_at: LookAtBox,
+) -> Result<Aabb> {
+    let mut pile: Option<Aabb> = None;
+    let mut grow = |c: Point3<f64>| match &mut pile {
+        Some(b) => b.grow(&c),
+        None => pile = Some(Aabb { min: c, max: c }),
+    };
+    for o in &layout.objects {
+        let b = models.require(o.class_id)?.aabb();
+        match look_at {
+            LookAtBox::ObjectCentres => grow(o.pose * b.center()),
+            LookAtBox::AllBodies => {
+                for k in 0..8 {
+                    let corner = Point3::new(
+                        if k & 1 == 0 { b.min.x } else { b.max.x },
+                        if k & 2 == 0 { b.min.y } else { b.max.y },
+                        if k & 4 == 0 { b.min.z } else { b.max.z },
+                    );
+                    grow(o.pose * corner);
+                }
+            }
+        }
+    }
+    if look_at == LookAtBox::AllBodies {
+        for p in &bin_mesh.positions {
+            grow(p.cast());
+        }
+    }
+    Ok(pile.unwrap_or(layout.bin.interior()))
+}
+
+/// Renders the scene's bin, ground and objects from the camera at `cam_to_world`.
+fn render_frame(
+    models: &ModelSet,
+    cfg: &GeneratorConfig,
+    layout: &SceneLayout,
+    bin_mesh: &Mesh,
+    cam_to_world: &Pose,
+    light: &Light,
+) -> Result<RenderedFrame> {
+    let world_to_cam = cam_to_world.inverse();
+    let mut objects = vec![RenderObject {
+        mesh: bin_mesh,
+        pose: world_to_cam,
+        instance_id: BIN_INSTANCE_ID,
+    }];
+    for (i, o) in layout.objects.iter().enumerate() {
+        let model = models.require(o.class_id)?;
+        objects.push(RenderObject {
+            mesh: &model.mesh,
+            pose: world_to_cam * o.pose,
+            instance_id: BIN_INSTANCE_ID + 1 + i as u16,
+        });
+    }
+    let out = render(
+        &cfg.camera,
+        &objects,
+        Some(&Ground::new(world_to_cam)),
+        light,
+    );
+    let depth = out.depth.iter().map(|&d| depth_to_u16(d)).collect();
+    let instances = objects
+        .iter()
+        .enumerate()
+        .map(|(i, o)| InstanceMeta {
+            instance_id: o.instance_id,
+            class_id: if i == 0 {
+                0
+            } else {
+                layout.objects[i - 1].class_id
+            },
+            cad_to_cam: o.pose,
+            visibility: out.visibility(i),
+        })
+        .collect();
+    let meta = FrameMeta {
+        k: cfg.camera.to_rows(),
+        width: cfg.camera.width,
+        height: cfg.camera.height,
+        depth_scale: DEPTH_SCALE,
+        cam_to_world: Some(*cam_to_world),
+        instances,
+    };
+    Ok(RenderedFrame {
+        rgb: out.rgb,
+        depth,
+        label: out.label,
+        meta,
+    })
 }
 
 /// Metres to depth-PNG units; beyond the 16-bit range is "no return".
