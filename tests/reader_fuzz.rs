@@ -71,6 +71,17 @@ fn survives(name: &str, file: &Path, n: usize, read: &dyn Fn(&Path) -> bool) -> 
 fn damaged_files_never_panic_and_checked_files_never_load() {
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("cy");
+    generate_one_frame(&data);
+    fuzz_dataset_files(&data);
+    fuzz_config_and_log(tmp.path());
+    fuzz_bop(tmp.path(), &data);
+    fuzz_ply(tmp.path());
+    fuzz_network_file(tmp.path());
+    fuzz_refine_poses(tmp.path(), &data);
+}
+
+/// A generated dataset of one scene of one frame at `data`.
+fn generate_one_frame(data: &Path) {
     let cfg = GeneratorConfig {
         frames: 1,
         ..GeneratorConfig::default()
@@ -79,7 +90,7 @@ fn damaged_files_never_panic_and_checked_files_never_load() {
         &ModelSet::procedural(),
         &cfg,
         &GenerateOptions {
-            out: data.clone(),
+            out: data.to_path_buf(),
             scenes: 1,
             seed: 2,
             jobs: 0,
@@ -87,8 +98,11 @@ fn damaged_files_never_panic_and_checked_files_never_load() {
         &|_, _, _| {},
     )
     .unwrap();
-    let scene = data.join("000000");
+}
 
+/// `dataset.json`, a frame's meta and its three images.
+fn fuzz_dataset_files(data: &Path) {
+    let scene = data.join("000000");
     survives("dataset.json", &data.join("dataset.json"), 150, &|p| {
         DatasetInfo::read(p).is_ok()
     });
@@ -104,15 +118,19 @@ fn damaged_files_never_panic_and_checked_files_never_load() {
     survives("label.png", &scene.join("000000-label.png"), 60, &|p| {
         imageio::read_label(p).is_ok()
     });
+}
+
+/// A training config (`configs/cpu_small.toml`) and a metrics log.
+fn fuzz_config_and_log(tmp: &Path) {
     let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/cpu_small.toml");
-    let config_copy = tmp.path().join("config.toml");
+    let config_copy = tmp.join("config.toml");
     std::fs::copy(&config, &config_copy).unwrap();
     survives("config", &config_copy, 150, &|p| {
         std::fs::read_to_string(p)
             .ok()
             .is_some_and(|t| TrainConfig::from_toml(&t, "fuzz").is_ok())
     });
-    let log = tmp.path().join("metrics.jsonl");
+    let log = tmp.join("metrics.jsonl");
     std::fs::write(
         &log,
         concat!(
@@ -124,14 +142,16 @@ fn damaged_files_never_panic_and_checked_files_never_load() {
     )
     .unwrap();
     survives("metrics.jsonl", &log, 100, &|p| read_log(p).is_ok());
+}
 
-    // The BOP layout: the generated frame written as a BOP scene; its JSON files, the results
-    // CSV and a PLY model.
-    let frame = morefusion_data::frame::ClutteredYcb::open(&data)
+/// The BOP layout: the generated frame written as a BOP scene; its JSON files and the results
+/// CSV.
+fn fuzz_bop(tmp: &Path, data: &Path) {
+    let frame = morefusion_data::frame::ClutteredYcb::open(data)
         .unwrap()
         .read_frame(0, 0)
         .unwrap();
-    let bop_root = tmp.path().join("bop");
+    let bop_root = tmp.join("bop");
     bop::write_scene(&bop_root.join("test"), 0, &[(0, &frame)]).unwrap();
     let bop_scene = bop_root.join("test/000000");
     let read_bop = |_: &Path| {
@@ -154,7 +174,7 @@ fn damaged_files_never_panic_and_checked_files_never_load() {
         });
         let _ = std::fs::remove_file(file.with_file_name(format!("damaged-{name}")));
     }
-    let csv = tmp.path().join("results.csv");
+    let csv = tmp.join("results.csv");
     let rows: Vec<bop::BopResult> = frame
         .instances
         .iter()
@@ -172,7 +192,11 @@ fn damaged_files_never_panic_and_checked_files_never_load() {
     survives("results.csv", &csv, 150, &|p| {
         bop::read_results_csv(p).is_ok()
     });
-    let ply_dir = tmp.path().join("ply");
+}
+
+/// A PLY model (procedural class 1 in millimetres).
+fn fuzz_ply(tmp: &Path) {
+    let ply_dir = tmp.join("ply");
     std::fs::create_dir_all(&ply_dir).unwrap();
     let ply = ply_dir.join("obj_000001.ply");
     let cube = ModelSet::procedural().get(1).unwrap().mesh.clone();
@@ -191,8 +215,10 @@ fn damaged_files_never_panic_and_checked_files_never_load() {
     survives("obj_000001.ply", &ply, 80, &|p| {
         morefusion_data::ply::read_ply_mesh(p, 1e-3).is_ok()
     });
+}
 
-    // Network files: every damaged copy is refused (checksum), none panics.
+/// Network files: every damaged copy is refused (checksum), none panics.
+fn fuzz_network_file(tmp: &Path) {
     let device = Device::flex();
     let net_cfg = morefusion_model::network::NetworkConfig::tiny();
     let header = Header {
@@ -213,7 +239,7 @@ fn damaged_files_never_panic_and_checked_files_never_load() {
         param_ids: vec![],
         data_identity: None,
     };
-    let model = tmp.path().join("model.mfpose");
+    let model = tmp.join("model.mfpose");
     NetworkFile::pack(header, &net_cfg.init(&device), None)
         .unwrap()
         .write(&model)
@@ -224,9 +250,11 @@ fn damaged_files_never_panic_and_checked_files_never_load() {
             .is_ok()
     });
     assert_eq!(loaded, 0, "damaged network files loaded as valid");
+}
 
-    // results.json through `refine --poses`: exit 1 with a message, never a panic (101).
-    let results = tmp.path().join("results.json");
+/// results.json through `refine --poses`: exit 1 with a message, never a panic (101).
+fn fuzz_refine_poses(tmp: &Path, data: &Path) {
+    let results = tmp.join("results.json");
     std::fs::write(
         &results,
         r#"[{"scene_id":0,"image_id":0,"instance_id":2,"class_id":1,"prediction":[[1,0,0,0.01],[0,1,0,0.02],[0,0,1,0.6],[0,0,0,1]]}]"#,
@@ -245,7 +273,7 @@ fn damaged_files_never_panic_and_checked_files_never_load() {
             "--method",
             "icp",
             "--out",
-            tmp.path().join("refined.json").to_str().unwrap(),
+            tmp.join("refined.json").to_str().unwrap(),
         ]);
         assert_ne!(
             o.status.code(),
