@@ -242,29 +242,78 @@ impl burn::module::ModuleMapper for Poison {
     }
 }
 
-#[test]
-fn damaged_network_files_are_refused() {
-    use burn::module::Module;
-    let tmp = tempfile::tempdir().unwrap();
-    let device = Device::flex();
-    let cfg = morefusion_model::network::NetworkConfig::tiny();
-    let net = cfg.init(&device);
-    let header = model_header(&cfg);
-    let write = |name: &str, h: &morefusion_train::checkpoint::Header, n: &_| {
-        let path = tmp.path().join(name);
-        NetworkFile::pack(h.clone(), n, None)
+/// A tiny network and the network files written of it into a scratch folder.
+struct NetFiles {
+    tmp: tempfile::TempDir,
+    device: Device,
+    net: morefusion_model::network::PoseNet,
+    header: morefusion_train::checkpoint::Header,
+}
+
+impl NetFiles {
+    fn new() -> Self {
+        let device = Device::flex();
+        let cfg = morefusion_model::network::NetworkConfig::tiny();
+        Self {
+            tmp: tempfile::tempdir().unwrap(),
+            net: cfg.init(&device),
+            header: model_header(&cfg),
+            device,
+        }
+    }
+
+    /// Writes `net` under `header` as `name`.
+    fn write(
+        &self,
+        name: &str,
+        header: &morefusion_train::checkpoint::Header,
+        net: &morefusion_model::network::PoseNet,
+    ) -> std::path::PathBuf {
+        let path = self.tmp.path().join(name);
+        NetworkFile::pack(header.clone(), net, None)
             .unwrap()
             .write(&path)
             .unwrap();
         path
-    };
-    let good = write("good.mfpose", &header, &net);
-    let bytes = std::fs::read(&good).unwrap();
-    NetworkFile::read(&good).unwrap().network(&device).unwrap();
+    }
 
+    /// The bytes of a good file, checked to load.
+    fn good_bytes(&self) -> Vec<u8> {
+        let good = self.write("good.mfpose", &self.header, &self.net);
+        NetworkFile::read(&good)
+            .unwrap()
+            .network(&self.device)
+            .unwrap();
+        std::fs::read(&good).unwrap()
+    }
+
+    /// Writes the tiny network under `header` as `name`: `read` refuses it as an invalid header
+    /// whose message holds `message`.
+    fn refused_header(
+        &self,
+        name: &str,
+        header: &morefusion_train::checkpoint::Header,
+        message: &str,
+    ) {
+        let e = NetworkFile::read(&self.write(name, header, &self.net))
+            .err()
+            .unwrap();
+        assert!(
+            matches!(e.content(), NetworkFileError::InvalidHeader(_)),
+            "{e:?}"
+        );
+        let e = e.to_string();
+        assert!(e.contains(message), "{e}");
+    }
+}
+
+#[test]
+fn a_flipped_byte_anywhere_in_a_network_file_is_refused() {
+    let files = NetFiles::new();
+    let bytes = files.good_bytes();
     // Every single flipped byte is caught (by the magic, a length, or the checksum); a sample of
     // positions over the whole file, the last 8 (the checksum itself) included.
-    let flipped = tmp.path().join("flipped.mfpose");
+    let flipped = files.tmp.path().join("flipped.mfpose");
     let step = (bytes.len() / 97).max(1);
     for at in (0..bytes.len())
         .step_by(step)
@@ -293,12 +342,16 @@ fn damaged_network_files_are_refused() {
         e.contains("checksum") && e.contains("flipped.mfpose"),
         "{e}"
     );
+}
 
-    // Trailing bytes.
-    let mut b = bytes.clone();
+#[test]
+fn trailing_bytes_after_a_network_file_are_refused() {
+    let files = NetFiles::new();
+    let mut b = files.good_bytes();
     b.extend_from_slice(b"extra");
-    std::fs::write(&flipped, &b).unwrap();
-    let e = NetworkFile::read(&flipped).err().unwrap();
+    let path = files.tmp.path().join("trailing.mfpose");
+    std::fs::write(&path, &b).unwrap();
+    let e = NetworkFile::read(&path).err().unwrap();
     assert!(
         matches!(
             e.content(),
@@ -311,12 +364,16 @@ fn damaged_network_files_are_refused() {
     );
     let e = e.to_string();
     assert!(e.contains("5 unexpected bytes"), "{e}");
+}
 
-    // Format 1 (no checksum): refused by `read` with the command that converts it, accepted by
-    // `read_legacy`.
+#[test]
+fn format_1_is_refused_by_read_with_the_command_that_converts_it_and_read_by_read_legacy() {
+    let files = NetFiles::new();
+    let bytes = files.good_bytes();
+    // Format 1 has no checksum.
     let mut v1 = bytes[..bytes.len() - 8].to_vec();
     v1[..8].copy_from_slice(b"MFPOSE01");
-    let old = tmp.path().join("old.mfpose");
+    let old = files.tmp.path().join("old.mfpose");
     std::fs::write(&old, &v1).unwrap();
     let e = NetworkFile::read(&old).err().unwrap();
     assert!(matches!(e.content(), NetworkFileError::OldFormat), "{e:?}");
@@ -327,48 +384,27 @@ fn damaged_network_files_are_refused() {
     );
     NetworkFile::read_legacy(&old)
         .unwrap()
-        .network(&device)
+        .network(&files.device)
         .unwrap();
+}
 
-    // Headers that make no sense.
-    let mut h = header.clone();
+#[test]
+fn network_file_headers_that_make_no_sense_are_refused() {
+    let files = NetFiles::new();
+    let mut h = files.header.clone();
     h.kind = "weights".into();
-    let e = NetworkFile::read(&write("kind.mfpose", &h, &net))
-        .err()
-        .unwrap();
-    assert!(
-        matches!(e.content(), NetworkFileError::InvalidHeader(_)),
-        "{e:?}"
-    );
-    let e = e.to_string();
-    assert!(e.contains("unknown kind"), "{e}");
-    let mut h = header.clone();
+    files.refused_header("kind.mfpose", &h, "unknown kind");
+    let mut h = files.header.clone();
     h.classes.clear();
-    let e = NetworkFile::read(&write("noclass.mfpose", &h, &net))
-        .err()
-        .unwrap();
-    assert!(
-        matches!(e.content(), NetworkFileError::InvalidHeader(_)),
-        "{e:?}"
-    );
-    let e = e.to_string();
-    assert!(e.contains("class table is empty"), "{e}");
+    files.refused_header("noclass.mfpose", &h, "class table is empty");
     // A pitch the header check refuses (before typed errors this case was a NaN pitch, which
     // JSON writes as null: refused by the parser, and "pitch" matched only the file name).
-    let mut h = header.clone();
+    let mut h = files.header.clone();
     h.classes[0].pitch = -0.01;
-    let e = NetworkFile::read(&write("negative.mfpose", &h, &net))
-        .err()
-        .unwrap();
-    assert!(
-        matches!(e.content(), NetworkFileError::InvalidHeader(_)),
-        "{e:?}"
-    );
-    let e = e.to_string();
-    assert!(e.contains("grid pitch -0.01"), "{e}");
-    let mut h = header.clone();
+    files.refused_header("negative.mfpose", &h, "grid pitch -0.01");
+    let mut h = files.header.clone();
     h.classes[0].pitch = f64::NAN;
-    let e = NetworkFile::read(&write("nan-pitch.mfpose", &h, &net))
+    let e = NetworkFile::read(&files.write("nan-pitch.mfpose", &h, &files.net))
         .err()
         .unwrap();
     assert!(
@@ -376,11 +412,20 @@ fn damaged_network_files_are_refused() {
         "{e:?}"
     );
     assert!(e.to_string().contains("damaged header"), "{e}");
+}
 
-    // A whole, checksummed file of NaN weights: read, but refused on load, naming a weight.
-    let nan = write("nan.mfpose", &header, &net.clone().map(&mut Poison));
+#[test]
+fn a_network_file_of_nan_weights_is_read_but_refused_on_load_naming_a_weight() {
+    use burn::module::Module;
+    let files = NetFiles::new();
+    // A whole, checksummed file.
+    let nan = files.write(
+        "nan.mfpose",
+        &files.header,
+        &files.net.clone().map(&mut Poison),
+    );
     let f = NetworkFile::read(&nan).unwrap();
-    let e = f.network(&device).err().unwrap();
+    let e = f.network(&files.device).err().unwrap();
     assert!(
         matches!(e, NetworkFileError::NonFiniteWeights { .. }),
         "{e:?}"
