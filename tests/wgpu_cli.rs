@@ -19,11 +19,10 @@ use common::{morefusion, stderr};
 /// Six one-frame scenes of 3-4 objects in `dir/cy`.
 fn few_object_scenes(dir: &Path) {
     std::fs::write(dir.join("few.toml"), "[scene]\nobjects = [3, 4]\n").unwrap();
-    let p = |s: &str| dir.join(s).to_str().unwrap().to_string();
     let o = morefusion(&[
         "generate",
         "--out",
-        &p("cy"),
+        &arg(dir, "cy"),
         "--scenes",
         "6",
         "--frames",
@@ -31,21 +30,20 @@ fn few_object_scenes(dir: &Path) {
         "--seed",
         "8",
         "--config",
-        &p("few.toml"),
+        &arg(dir, "few.toml"),
     ]);
     assert!(o.status.success(), "generate: {}", stderr(&o));
 }
 
-#[test]
-fn train_eval_and_predict_on_wgpu() {
-    if morefusion_test_support::wgpu_device().is_none() {
-        return;
-    }
-    let tmp = tempfile::tempdir().unwrap();
-    let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
-    few_object_scenes(tmp.path());
+/// A path in the folder `dir`, as a command-line argument.
+fn arg(dir: &Path, s: &str) -> String {
+    dir.join(s).to_str().unwrap().to_string()
+}
+
+/// `configs/test_tiny.toml` at batch 2 of 32-pixel crops and 64 points (the GPU model tests'
+/// sizes), written as `dir/tiny.toml`; returns its path.
+fn small_config(dir: &Path) -> String {
     let tiny = std::fs::read_to_string(common::TINY_CONFIG).unwrap();
-    // Batch 2 of 32-pixel crops and 64 points (the GPU model tests' sizes).
     let mut small = tiny.clone();
     for (from, to) in [
         ("batch = 4\n", "batch = 2\n"),
@@ -59,23 +57,77 @@ fn train_eval_and_predict_on_wgpu() {
         );
         small = small.replace(from, to);
     }
-    std::fs::write(tmp.path().join("tiny.toml"), small).unwrap();
-    let config = p("tiny.toml");
+    std::fs::write(dir.join("tiny.toml"), small).unwrap();
+    arg(dir, "tiny.toml")
+}
+
+/// `eval` of the trained network `dir/run/latest.mfpose` into `dir/out` on `device`.
+fn eval_on(dir: &Path, out: &str, device: &str) {
+    let o = morefusion(&[
+        "eval",
+        "--checkpoint",
+        &arg(dir, "run/latest.mfpose"),
+        "--dataset",
+        &arg(dir, "cy"),
+        "--out",
+        &arg(dir, out),
+        "--device",
+        device,
+    ]);
+    assert!(o.status.success(), "eval on {device}: {}", stderr(&o));
+}
+
+/// `predict` of the trained network on scene 1's frame into `dir/out` on `device`.
+fn predict_on(dir: &Path, out: &str, device: &str) {
+    let file = |k: &str| arg(dir, &format!("cy/000001/000000-{k}"));
+    let o = morefusion(&[
+        "predict",
+        "--model",
+        &arg(dir, "run/latest.mfpose"),
+        "--color",
+        &file("color.png"),
+        "--depth",
+        &file("depth.png"),
+        "--labels",
+        &file("label.png"),
+        "--camera",
+        &file("meta.json"),
+        "--out",
+        &arg(dir, out),
+        "--device",
+        device,
+    ]);
+    assert!(o.status.success(), "predict on {device}: {}", stderr(&o));
+}
+
+/// The JSON file `dir/f`.
+fn json(dir: &Path, f: &str) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join(f)).unwrap()).unwrap()
+}
+
+#[test]
+fn train_eval_and_predict_on_wgpu() {
+    if morefusion_test_support::wgpu_device().is_none() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    few_object_scenes(dir);
     let o = morefusion(&[
         "train",
         "--config",
-        &config,
+        &small_config(dir),
         "--dataset",
-        &p("cy"),
+        &arg(dir, "cy"),
         "--out",
-        &p("run"),
+        &arg(dir, "run"),
         "--iterations",
         "1",
         "--device",
         "wgpu",
     ]);
     assert!(o.status.success(), "train: {}", stderr(&o));
-    let log = std::fs::read_to_string(tmp.path().join("run/metrics.jsonl")).unwrap();
+    let log = std::fs::read_to_string(dir.join("run/metrics.jsonl")).unwrap();
     let train_rows: Vec<serde_json::Value> = log
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
@@ -88,74 +140,38 @@ fn train_eval_and_predict_on_wgpu() {
             .all(|r| r["loss"].as_f64().is_some_and(f64::is_finite)),
         "{log}"
     );
-
-    // eval and predict of the trained network into `out` on `device`.
-    let eval_on = |out: &str, device: &str| {
-        let o = morefusion(&[
-            "eval",
-            "--checkpoint",
-            &p("run/latest.mfpose"),
-            "--dataset",
-            &p("cy"),
-            "--out",
-            &p(out),
-            "--device",
-            device,
-        ]);
-        assert!(o.status.success(), "eval on {device}: {}", stderr(&o));
-    };
-    let file = |k: &str| p(&format!("cy/000001/000000-{k}"));
-    let predict_on = |out: &str, device: &str| {
-        let o = morefusion(&[
-            "predict",
-            "--model",
-            &p("run/latest.mfpose"),
-            "--color",
-            &file("color.png"),
-            "--depth",
-            &file("depth.png"),
-            "--labels",
-            &file("label.png"),
-            "--camera",
-            &file("meta.json"),
-            "--out",
-            &p(out),
-            "--device",
-            device,
-        ]);
-        assert!(o.status.success(), "predict on {device}: {}", stderr(&o));
-    };
-    eval_on("eval", "wgpu");
-    let summary: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(tmp.path().join("eval/summary.json")).unwrap())
-            .unwrap();
+    eval_on(dir, "eval", "wgpu");
+    let summary = json(dir, "eval/summary.json");
     let instances = summary[0]["mean"]["instances"].as_u64().unwrap_or(0);
     assert!(instances > 0, "{summary}");
-
-    predict_on("pred", "wgpu");
-    let poses: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(tmp.path().join("pred/poses.json")).unwrap())
-            .unwrap();
+    predict_on(dir, "pred", "wgpu");
+    let poses = json(dir, "pred/poses.json");
     assert!(!poses["poses"].as_array().unwrap().is_empty(), "{poses}");
+    flex_gives_the_wgpu_poses(dir);
+}
 
-    // eval and predict on flex give the poses they gave on wgpu from the wgpu-trained network,
-    // within f32 reductions in another order: translations within 0.5 mm, rotation-matrix
-    // entries within 0.005 (about 0.3 degrees). (A training step is not compared: its dropout
-    // masks come from each device's own generator.)
-    let json = |f: &str| -> serde_json::Value {
-        serde_json::from_slice(&std::fs::read(tmp.path().join(f)).unwrap()).unwrap()
-    };
-    eval_on("eval-flex", "cpu");
-    predict_on("pred-flex", "cpu");
+/// `eval` and `predict` on flex give the poses they gave on wgpu from the wgpu-trained network,
+/// within f32 reductions in another order: translations within 0.5 mm, rotation-matrix entries
+/// within 0.005 (about 0.3 degrees). (A training step is not compared: its dropout masks come
+/// from each device's own generator.)
+fn flex_gives_the_wgpu_poses(dir: &Path) {
+    eval_on(dir, "eval-flex", "cpu");
+    predict_on(dir, "pred-flex", "cpu");
     let mut pairs: Vec<(serde_json::Value, serde_json::Value)> = Vec::new();
-    let (ew, ef) = (json("eval/results.json"), json("eval-flex/results.json"));
+    let (ew, ef) = (
+        json(dir, "eval/results.json"),
+        json(dir, "eval-flex/results.json"),
+    );
     assert_eq!(ew.as_array().unwrap().len(), ef.as_array().unwrap().len());
     for (a, b) in ew.as_array().unwrap().iter().zip(ef.as_array().unwrap()) {
         assert_eq!(a["instance_id"], b["instance_id"]);
         pairs.push((a["prediction"].clone(), b["prediction"].clone()));
     }
-    let pf = json("pred-flex/poses.json");
-    for (a, b) in poses["poses"]
+    let (pw, pf) = (
+        json(dir, "pred/poses.json"),
+        json(dir, "pred-flex/poses.json"),
+    );
+    for (a, b) in pw["poses"]
         .as_array()
         .unwrap()
         .iter()
