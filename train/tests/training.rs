@@ -39,11 +39,11 @@ fn model_header(
 }
 
 #[test]
-fn tiny_training_lowers_the_loss_and_resume_continues_exactly() {
+fn tiny_training_lowers_the_loss() {
+    let _generator = common::generator_lock();
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("cy");
     dataset(&data);
-
     // A few steps at a high learning rate lower the loss (deterministic data order and draws).
     let cfg = config(&data, 24, 2e-3);
     let run = tmp.path().join("run");
@@ -60,7 +60,14 @@ fn tiny_training_lowers_the_loss_and_resume_continues_exactly() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("--resume"), "{e}");
+}
 
+#[test]
+fn resume_continues_exactly() {
+    let _generator = common::generator_lock();
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("cy");
+    dataset(&data);
     // Interrupted after 3 of 6 iterations, then resumed: same weights and Adam state as one
     // uninterrupted run.
     let cfg = config(&data, 6, 1e-3);
@@ -99,26 +106,10 @@ fn tiny_training_lowers_the_loss_and_resume_continues_exactly() {
     // Same weights: the networks predict the same poses on a validation frame.
     let models = Arc::new(ModelSet::procedural());
     let list = open_split(cfg.data.format, &data, "val").unwrap();
-    let device = Device::flex();
-    let poses = |f: &NetworkFile| {
-        let net = f.network(&device).unwrap();
-        let p = Predictor::new(
-            &net,
-            device.clone(),
-            f.sample_config(),
-            OccupancyCase::EmptyNontarget,
-            models.clone(),
-        );
-        let frame = list.read(0, &models).unwrap();
-        p.predict_frame(&frame)
-            .into_iter()
-            .filter_map(|o| match o {
-                morefusion_predict::Outcome::Predicted(p) => Some(p.pose),
-                _ => None,
-            })
-            .collect::<Vec<_>>()
-    };
-    let (pa, pb) = (poses(&a), poses(&b));
+    let (pa, pb) = (
+        predicted_poses(&a, &list, &models),
+        predicted_poses(&b, &list, &models),
+    );
     assert!(!pa.is_empty());
     for (x, y) in pa.iter().zip(&pb) {
         assert!((x.translation.vector - y.translation.vector).norm() < 1e-4);
@@ -129,19 +120,48 @@ fn tiny_training_lowers_the_loss_and_resume_continues_exactly() {
             (x.translation.vector - y.translation.vector).norm()
         );
     }
+    check_evaluation(&b, &list, &models);
+}
 
-    // Evaluation of the checkpoint: every target gets a row, the table has the class mean.
-    let net = b.network(&device).unwrap();
-    let p = Predictor::new(
-        &net,
-        device.clone(),
-        b.sample_config(),
+/// The predictor of the network in `f` on flex, without the other objects' occupancy.
+fn predictor(f: &NetworkFile, models: &Arc<ModelSet>) -> Predictor {
+    Predictor::new(
+        &f.network(&Device::flex()).unwrap(),
+        Device::flex(),
+        f.sample_config(),
         OccupancyCase::EmptyNontarget,
         models.clone(),
-    );
-    let results = evaluate(&p, &list, &[], Some(2), false).unwrap();
+    )
+}
+
+/// The poses the network in `f` predicts on the first frame of `list`.
+fn predicted_poses(
+    f: &NetworkFile,
+    list: &morefusion_train::source::FrameList,
+    models: &Arc<ModelSet>,
+) -> Vec<morefusion_data::geometry::Pose> {
+    let frame = list.read(0, models).unwrap();
+    predictor(f, models)
+        .predict_frame(&frame)
+        .into_iter()
+        .filter_map(|o| match o {
+            morefusion_predict::Outcome::Predicted(p) => Some(p.pose),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Evaluation of the checkpoint `b` on two frames of `list`: every target gets a row, the
+/// table has the class mean and AUCs in range.
+fn check_evaluation(
+    b: &NetworkFile,
+    list: &morefusion_train::source::FrameList,
+    models: &Arc<ModelSet>,
+) {
+    let p = predictor(b, models);
+    let results = evaluate(&p, list, &[], Some(2), false).unwrap();
     assert!(!results.is_empty());
-    let t = table("all", &results, &models, |_| true);
+    let t = table("all", &results, models, |_| true);
     assert_eq!(t.mean.instances, results.len());
     assert!(
         t.rows
@@ -152,7 +172,14 @@ fn tiny_training_lowers_the_loss_and_resume_continues_exactly() {
         t.rows.iter().all(|r| r.auc_add_s >= r.auc_add - 1e-9),
         "ADD-S <= ADD per instance, so its AUC is at least ADD's"
     );
+}
 
+#[test]
+fn devices_a_batch_cannot_be_split_over_are_refused() {
+    let _generator = common::generator_lock();
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("cy");
+    dataset(&data);
     let cfg = config(&data, 3, 1e-3);
     let mut sharded_cfg = cfg.clone();
     sharded_cfg.train.shards = 2;
@@ -168,6 +195,7 @@ fn tiny_training_lowers_the_loss_and_resume_continues_exactly() {
 
 #[test]
 fn bad_checkpoints_and_datasets_are_clear_errors() {
+    let _generator = common::generator_lock();
     let tmp = tempfile::tempdir().unwrap();
     let missing = NetworkFile::read(&tmp.path().join("nope.mfpose"))
         .err()
@@ -242,8 +270,10 @@ impl burn::module::ModuleMapper for Poison {
     }
 }
 
-/// A tiny network and the network files written of it into a scratch folder.
+/// A tiny network and the network files written of it into a scratch folder; it holds the
+/// generator lock while it lives (its weights are drawn from the process's generator).
 struct NetFiles {
+    _generator: std::sync::MutexGuard<'static, ()>,
     tmp: tempfile::TempDir,
     device: Device,
     net: morefusion_model::network::PoseNet,
@@ -252,9 +282,11 @@ struct NetFiles {
 
 impl NetFiles {
     fn new() -> Self {
+        let generator = common::generator_lock();
         let device = Device::flex();
         let cfg = morefusion_model::network::NetworkConfig::tiny();
         Self {
+            _generator: generator,
             tmp: tempfile::tempdir().unwrap(),
             net: cfg.init(&device),
             header: model_header(&cfg),
@@ -436,6 +468,7 @@ fn a_network_file_of_nan_weights_is_read_but_refused_on_load_naming_a_weight() {
 
 #[test]
 fn runs_are_not_damaged_by_resume_mistakes() {
+    let _generator = common::generator_lock();
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("cy");
     dataset(&data);
@@ -557,6 +590,7 @@ fn runs_are_not_damaged_by_resume_mistakes() {
 /// killed before its first checkpoint could be neither resumed nor started again.
 #[test]
 fn a_resume_on_regenerated_data_is_refused_and_a_run_without_checkpoint_restarts() {
+    let _generator = common::generator_lock();
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("cy");
     dataset(&data);
@@ -610,6 +644,7 @@ fn a_resume_on_regenerated_data_is_refused_and_a_run_without_checkpoint_restarts
 /// file of another network or other classes is refused naming it.
 #[test]
 fn a_run_initialised_from_a_network_file_starts_from_its_weights() {
+    let _generator = common::generator_lock();
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("cy");
     dataset(&data);

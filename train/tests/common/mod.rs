@@ -3,6 +3,7 @@
 #![allow(dead_code)]
 
 use std::path::Path;
+use std::sync::{Mutex, MutexGuard};
 
 use burn::tensor::Device;
 use morefusion_data::models::ModelSet;
@@ -33,6 +34,18 @@ pub fn dataset_with_seed(dir: &Path, seed: u64) {
         &|_, _, _| {},
     )
     .unwrap();
+}
+
+/// The flex backend has one random generator per process: a training run seeds it before the
+/// initial weights and before each step's dropout, and a run on another test thread that seeds
+/// or draws in between changes them. Every test of a binary that trains holds this lock for its
+/// whole length, so that its runs are the same whichever tests run beside it.
+static GENERATOR: Mutex<()> = Mutex::new(());
+
+/// Holds the generator (see [`GENERATOR`]); a test that panicked while holding it does not
+/// poison it for the others.
+pub fn generator_lock() -> MutexGuard<'static, ()> {
+    GENERATOR.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 pub fn config(dataset: &Path, iterations: usize, lr: f64) -> TrainConfig {
