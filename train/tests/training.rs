@@ -563,8 +563,15 @@ fn runs_are_not_damaged_by_resume_mistakes() {
     let e = e.to_string();
     assert!(e.contains("no optimiser state"), "{e}");
     assert_eq!(std::fs::read(run.join(METRICS)).unwrap(), log);
+}
 
-    // A batch larger than the training split, and zero iterations.
+#[test]
+fn a_batch_larger_than_the_training_split_and_zero_iterations_are_refused() {
+    let _generator = common::generator_lock();
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("cy");
+    dataset(&data);
+    let cfg = config(&data, 4, 1e-3);
     let mut big = cfg.clone();
     big.train.batch = 1000;
     let e = train(&big, &opts(&tmp.path().join("big"), false, None)).unwrap_err();
