@@ -259,22 +259,9 @@ fn misbehaviours(
 
 /// `predict` of the loose frame in `dir` with the model `checkpoint`, into `tmp/out`.
 fn predict(tmp: &Path, checkpoint: &str, dir: &Path, out: &str) -> std::process::Output {
-    let f = |k: &str| dir.join(k).to_str().unwrap().to_string();
-    morefusion(&[
-        "predict",
-        "--model",
-        checkpoint,
-        "--color",
-        &f("color.png"),
-        "--depth",
-        &f("depth.png"),
-        "--labels",
-        &f("label.png"),
-        "--camera",
-        &f("meta.json"),
-        "--out",
-        &arg(tmp, out),
-    ])
+    let frame = format!("{}/", dir.display());
+    let camera = arg(dir, "meta.json");
+    common::predict_loose(checkpoint, &frame, &camera, &["--out", &arg(tmp, out)])
 }
 
 /// `predict` on a loose frame whose meta names class 999: the instance is reported as skipped

@@ -173,27 +173,21 @@ fn released_model_on_the_real_ycb_video_frame() {
     let model = released_model();
     let tmp = tempfile::tempdir().unwrap();
     let frame = shared.join("ycb/ycb_video_sample/000001");
-    let file = |k: &str| format!("{}-{k}", frame.display());
+    let prefix = format!("{}-", frame.display());
     let out = tmp.path().join("pred");
-    let o = morefusion(&[
-        "predict",
-        "--model",
+    let o = common::predict_loose(
         &model,
-        "--color",
-        &file("color.png"),
-        "--depth",
-        &file("depth.png"),
-        "--labels",
-        &file("label.png"),
-        "--camera",
-        &file("meta.mat"),
-        "--models",
-        shared.join("ycb/models").to_str().unwrap(),
-        "--refine",
-        "icc+icp",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+        &prefix,
+        &format!("{prefix}meta.mat"),
+        &[
+            "--models",
+            shared.join("ycb/models").to_str().unwrap(),
+            "--refine",
+            "icc+icp",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
     assert!(o.status.success(), "predict: {}", stderr(&o));
     let mine = real_frame_errors(&read_json(&out.join("poses.json")));
     let card = real_frame_errors(&card_file("real-frame-icc+icp/poses.json"));

@@ -282,19 +282,11 @@ fn check_portable_model(w: &Work) {
     assert!(o.status.success(), "{}", stderr(&o));
     let bytes = std::fs::read(w.dir().join("portable.mfpose")).unwrap();
     assert!(!String::from_utf8_lossy(&bytes).contains(w.dir().to_str().unwrap()));
-    let frame = |k: &str| w.p(&format!("cy/000005/000001-{k}"));
     let (model, out) = (w.p("portable.mfpose"), w.p("pred-portable"));
-    let files = ["color.png", "depth.png", "label.png", "meta.json"].map(frame);
+    let (frame, camera) = (w.frame(""), w.frame("meta.json"));
     let predict_portable = |extra: &[&str]| {
-        let mut args = vec!["predict", "--model", &model, "--out", &out];
-        for (flag, f) in ["--color", "--depth", "--labels", "--camera"]
-            .iter()
-            .zip(&files)
-        {
-            args.extend([*flag, f.as_str()]);
-        }
-        args.extend_from_slice(extra);
-        morefusion(&args)
+        let args = [&["--out", out.as_str()], extra].concat();
+        common::predict_loose(&model, &frame, &camera, &args)
     };
     let o = predict_portable(&[]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
@@ -438,21 +430,12 @@ fn check_plot(w: &Work) {
 /// `predict` of a val frame with the exported model: overlay, scene and the poses `eval` gave;
 /// returns the poses.
 fn predict_and_check(w: &Work, results: &serde_json::Value) -> Vec<serde_json::Value> {
-    let o = morefusion(&[
-        "predict",
-        "--model",
+    let o = common::predict_loose(
         &w.p("model.mfpose"),
-        "--color",
-        &w.frame("color.png"),
-        "--depth",
-        &w.frame("depth.png"),
-        "--labels",
-        &w.frame("label.png"),
-        "--camera",
+        &w.frame(""),
         &w.frame("meta.json"),
-        "--out",
-        &w.p("pred"),
-    ]);
+        &["--out", &w.p("pred")],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let doc: serde_json::Value =
         serde_json::from_slice(&std::fs::read(w.dir().join("pred/poses.json")).unwrap()).unwrap();
@@ -614,19 +597,7 @@ fn check_bad_input(w: &Work) {
     ]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("--device wgpu"), "{}", stderr(&o));
-    let o = morefusion(&[
-        "predict",
-        "--model",
-        &w.p("model.mfpose"),
-        "--color",
-        &w.frame("color.png"),
-        "--depth",
-        &w.frame("depth.png"),
-        "--labels",
-        &w.frame("label.png"),
-        "--camera",
-        "500,500,320",
-    ]);
+    let o = common::predict_loose(&w.p("model.mfpose"), &w.frame(""), "500,500,320", &[]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("fx,fy,cx,cy"), "{}", stderr(&o));
 }

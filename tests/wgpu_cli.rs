@@ -79,24 +79,13 @@ fn eval_on(dir: &Path, out: &str, device: &str) {
 
 /// `predict` of the trained network on scene 1's frame into `dir/out` on `device`.
 fn predict_on(dir: &Path, out: &str, device: &str) {
-    let file = |k: &str| arg(dir, &format!("cy/000001/000000-{k}"));
-    let o = morefusion(&[
-        "predict",
-        "--model",
+    let frame = arg(dir, "cy/000001/000000-");
+    let o = common::predict_loose(
         &arg(dir, "run/latest.mfpose"),
-        "--color",
-        &file("color.png"),
-        "--depth",
-        &file("depth.png"),
-        "--labels",
-        &file("label.png"),
-        "--camera",
-        &file("meta.json"),
-        "--out",
-        &arg(dir, out),
-        "--device",
-        device,
-    ]);
+        &frame,
+        &format!("{frame}meta.json"),
+        &["--out", &arg(dir, out), "--device", device],
+    );
     assert!(o.status.success(), "predict on {device}: {}", stderr(&o));
 }
 

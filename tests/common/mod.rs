@@ -34,6 +34,19 @@ pub fn morefusion(args: &[&str]) -> Output {
         .expect("run morefusion")
 }
 
+/// `morefusion predict --model MODEL` of a loose frame: `{frame}color.png`, `{frame}depth.png`
+/// and `{frame}label.png` with the camera argument `camera` (a file or `fx,fy,cx,cy`), then
+/// `extra` (such as `--out DIR`, `--device wgpu`).
+pub fn predict_loose(model: &str, frame: &str, camera: &str, extra: &[&str]) -> Output {
+    let [color, depth, labels] =
+        ["color.png", "depth.png", "label.png"].map(|k| format!("{frame}{k}"));
+    let mut args = vec!["predict", "--model", model];
+    args.extend(["--color", &color, "--depth", &depth, "--labels", &labels]);
+    args.extend(["--camera", camera]);
+    args.extend_from_slice(extra);
+    morefusion(&args)
+}
+
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
