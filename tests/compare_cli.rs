@@ -111,3 +111,56 @@ fn compare_reports_known_differences_and_refuses_mismatched_or_foreign_files() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("no results.json"), "{}", stderr(&o));
 }
+
+#[test]
+fn compare_averages_replicates_and_refuses_one_of_other_instances() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = |name: &str, error: f64, skip_last: bool| {
+        let path = tmp.path().join(name);
+        std::fs::write(&path, rows(error, skip_last).to_string()).unwrap();
+        path.to_str().unwrap().to_string()
+    };
+    let (a, a2) = (file("a.json", 0.02, false), file("a2.json", 0.04, false));
+    let (b, b2) = (file("b.json", 0.05, false), file("b2.json", 0.05, false));
+    let out = tmp.path().join("replicates.json");
+    let out_s = out.to_str().unwrap();
+    #[rustfmt::skip]
+    let o = morefusion(&[
+        "compare", &a, &b, "--with-a", &a2, "--with-b", &b2, "--resamples", "50", "--out", out_s,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    // Per class 6 equal errors: 0.02 m -> 83.3, 0.04 m -> 66.7 (mean 75.0), 0.05 m -> 58.3.
+    assert!(
+        text.contains("| ADD(-S), class mean | 75.0 | 58.3 | +16.7 | [+16.7, +16.7] | 100.0% |"),
+        "{text}"
+    );
+    assert!(
+        text.contains(" + ") && text.contains("mean over its evaluations"),
+        "{text}"
+    );
+    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    assert_eq!(doc["with_a"][0].as_str(), Some(a2.as_str()), "{doc}");
+    let d = doc["all"]["add_or_add_s_pooled"]["a"].as_f64().unwrap();
+    // Pooled: 12 equal errors per evaluation, 100 (1 - (e / 0.1)(11/12)), averaged.
+    let pooled = |e: f64| 100.0 * (1.0 - e / 0.1 * (11.0 / 12.0));
+    assert!(
+        (d - (pooled(0.02) + pooled(0.04)) / 2.0).abs() < 1e-9,
+        "{doc}"
+    );
+
+    // A replicate of other instances: refused, naming it.
+    let short = file("short.json", 0.05, true);
+    let o = morefusion(&["compare", &a, &b, "--with-b", &short]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(e.contains("short.json") && e.contains("has 11"), "{e}");
+    // --out onto a replicate: refused before anything is written.
+    let o = morefusion(&["compare", &a, &b, "--with-a", &a2, "--out", &a2]);
+    assert!(!o.status.success());
+    assert!(
+        rows(0.04, false)
+            == serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(&a2).unwrap())
+                .unwrap()
+    );
+}

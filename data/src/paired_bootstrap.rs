@@ -73,14 +73,25 @@ fn metrics(table: &ErrorTable) -> [f64; 3] {
     ]
 }
 
-fn tables<'a>(pairs: impl Iterator<Item = &'a PairedInstance>) -> (ErrorTable, ErrorTable) {
-    let (mut a, mut b) = (ErrorTable::new(), ErrorTable::new());
-    for p in pairs {
-        for (table, e) in [(&mut a, &p.a), (&mut b, &p.b)] {
-            table.push(e.class_id, e.visibility, e.predicted.then_some(e.errors));
+/// One evaluation's table of the instances at `indices` (into `entries`, one per instance).
+fn table(entries: &[ErrorEntry], indices: &[usize]) -> ErrorTable {
+    let mut t = ErrorTable::new();
+    for &i in indices {
+        let e = &entries[i];
+        t.push(e.class_id, e.visibility, e.predicted.then_some(e.errors));
+    }
+    t
+}
+
+/// The mean over a side's evaluations of their [`metrics`] on the instances at `indices`.
+fn side_metrics(side: &[Vec<ErrorEntry>], indices: &[usize]) -> [f64; 3] {
+    let mut sum = [0.0; 3];
+    for entries in side {
+        for (total, m) in sum.iter_mut().zip(metrics(&table(entries, indices))) {
+            *total += m;
         }
     }
-    (a, b)
+    sum.map(|x| x / side.len() as f64)
 }
 
 /// The `q` quantile of sorted values, interpolating between neighbouring order statistics.
@@ -97,24 +108,73 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 /// Compares A and B on `pairs` with `resamples` scene resamples drawn from `seed` (the same
 /// seed gives the same interval). With no pairs every value is NaN.
 pub fn compare(pairs: &[PairedInstance], resamples: usize, seed: u64) -> GroupComparison {
-    let mut by_scene: BTreeMap<u32, Vec<&PairedInstance>> = BTreeMap::new();
-    for p in pairs {
-        by_scene.entry(p.scene).or_default().push(p);
+    let replicates = Replicates {
+        scenes: pairs.iter().map(|p| p.scene).collect(),
+        a: vec![pairs.iter().map(|p| p.a).collect()],
+        b: vec![pairs.iter().map(|p| p.b).collect()],
+    };
+    compare_replicates(&replicates, resamples, seed)
+}
+
+/// The same instances evaluated several times on each side: A's and B's evaluations (networks
+/// trained with different seeds, say), each listing the instances in the same order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Replicates {
+    /// The scene of each instance (the resampling unit).
+    pub scenes: Vec<u32>,
+    /// A's evaluations: `a[r][i]` is evaluation `r`'s errors of instance `i`.
+    pub a: Vec<Vec<ErrorEntry>>,
+    /// B's evaluations, as `a`.
+    pub b: Vec<Vec<ErrorEntry>>,
+}
+
+impl Replicates {
+    /// The instances (of every evaluation) for which `keep` holds of A's first evaluation's
+    /// entry.
+    pub fn filter(&self, keep: impl Fn(&ErrorEntry) -> bool) -> Replicates {
+        let kept: Vec<usize> = (0..self.scenes.len())
+            .filter(|&i| self.a.first().is_some_and(|a| keep(&a[i])))
+            .collect();
+        let pick = |side: &[Vec<ErrorEntry>]| -> Vec<Vec<ErrorEntry>> {
+            side.iter()
+                .map(|e| kept.iter().map(|&i| e[i]).collect())
+                .collect()
+        };
+        Replicates {
+            scenes: kept.iter().map(|&i| self.scenes[i]).collect(),
+            a: pick(&self.a),
+            b: pick(&self.b),
+        }
     }
-    let scenes: Vec<&Vec<&PairedInstance>> = by_scene.values().collect();
-    let (a, b) = tables(pairs.iter());
-    let (ma, mb) = if pairs.is_empty() {
+}
+
+/// Compares the mean of A's evaluations with the mean of B's: each metric is averaged over a
+/// side's evaluations, on all the instances and in every scene resample (the same scenes drawn
+/// for every evaluation, so the comparison stays paired). The interval covers the choice of
+/// scenes, not of the replicates (training seeds are not resampled). With one evaluation a side
+/// this is [`compare`]. With no instances, or a side without evaluations, every value is NaN.
+pub fn compare_replicates(r: &Replicates, resamples: usize, seed: u64) -> GroupComparison {
+    let mut by_scene: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
+    for (i, &s) in r.scenes.iter().enumerate() {
+        by_scene.entry(s).or_default().push(i);
+    }
+    let scenes: Vec<&Vec<usize>> = by_scene.values().collect();
+    let empty = r.scenes.is_empty() || r.a.is_empty() || r.b.is_empty();
+    let all: Vec<usize> = (0..r.scenes.len()).collect();
+    let (ma, mb) = if empty {
         ([f64::NAN; 3], [f64::NAN; 3])
     } else {
-        (metrics(&a), metrics(&b))
+        (side_metrics(&r.a, &all), side_metrics(&r.b, &all))
     };
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut diffs: [Vec<f64>; 3] = Default::default();
-    if !scenes.is_empty() {
+    if !empty {
         for _ in 0..resamples {
-            let drawn = (0..scenes.len()).flat_map(|_| scenes[rng.random_range(0..scenes.len())]);
-            let (ra, rb) = tables(drawn.copied());
-            let (xa, xb) = (metrics(&ra), metrics(&rb));
+            let drawn: Vec<usize> = (0..scenes.len())
+                .flat_map(|_| scenes[rng.random_range(0..scenes.len())])
+                .copied()
+                .collect();
+            let (xa, xb) = (side_metrics(&r.a, &drawn), side_metrics(&r.b, &drawn));
             for k in 0..3 {
                 diffs[k].push(xa[k] - xb[k]);
             }
@@ -138,7 +198,7 @@ pub fn compare(pairs: &[PairedInstance], resamples: usize, seed: u64) -> GroupCo
         }
     };
     GroupComparison {
-        instances: pairs.len(),
+        instances: r.scenes.len(),
         scenes: scenes.len(),
         class_mean: difference(0),
         pooled: difference(1),
@@ -228,6 +288,66 @@ mod tests {
         assert!(narrow.high - narrow.low < wide.high - wide.low);
         // The same seed gives the same interval.
         assert_eq!(compare(&pairs(6, a, b), 500, 0).pooled, wide);
+    }
+
+    /// `pairs`' instances as [`Replicates`] with A's evaluations `a` (errors by scene) and B's.
+    fn replicates(scenes: u32, a: &[&dyn Fn(u32) -> f64], b: &dyn Fn(u32) -> f64) -> Replicates {
+        let side = |f: &dyn Fn(u32) -> f64| -> Vec<ErrorEntry> {
+            pairs(scenes, f, |_| 0.0).iter().map(|p| p.a).collect()
+        };
+        Replicates {
+            scenes: pairs(scenes, |_| 0.0, |_| 0.0)
+                .iter()
+                .map(|p| p.scene)
+                .collect(),
+            a: a.iter().map(|f| side(*f)).collect(),
+            b: vec![side(b)],
+        }
+    }
+
+    #[test]
+    fn replicates_are_averaged_and_one_replicate_is_the_plain_comparison() {
+        let (good, bad) = (
+            |s: u32| 0.01 + 0.002 * s as f64,
+            |s: u32| 0.05 - 0.001 * s as f64,
+        );
+        let b = |_: u32| 0.03;
+        // One evaluation a side: exactly `compare`, intervals included.
+        let one = compare_replicates(&replicates(12, &[&good], &b), 300, 4);
+        assert_eq!(one, compare(&pairs(12, good, b), 300, 4));
+        // Two: the point values are the means of the two plain comparisons'.
+        let (ca, cb) = (
+            compare(&pairs(12, good, b), 300, 4),
+            compare(&pairs(12, bad, b), 300, 4),
+        );
+        let two = compare_replicates(&replicates(12, &[&good, &bad], &b), 300, 4);
+        for (d, da, db) in [
+            (two.class_mean, ca.class_mean, cb.class_mean),
+            (two.pooled, ca.pooled, cb.pooled),
+            (
+                two.add_s_class_mean,
+                ca.add_s_class_mean,
+                cb.add_s_class_mean,
+            ),
+        ] {
+            assert!((d.a - (da.a + db.a) / 2.0).abs() < 1e-9, "{d:?}");
+            assert!((d.difference - (da.difference + db.difference) / 2.0).abs() < 1e-9);
+            assert!(d.low <= d.difference && d.difference <= d.high, "{d:?}");
+        }
+        // The same evaluation twice is that evaluation once.
+        let twice = compare_replicates(&replicates(12, &[&good, &good], &b), 300, 4);
+        assert_eq!(twice.pooled, one.pooled);
+        // Filtering keeps every evaluation's entries of the kept instances.
+        let r = replicates(12, &[&good, &bad], &b);
+        let low = r.filter(|e| e.class_id == 2);
+        assert_eq!((low.scenes.len(), low.a.len(), low.a[1].len()), (12, 2, 12));
+        assert!(low.a[1].iter().all(|e| e.class_id == 2));
+        assert!(
+            compare_replicates(&low.filter(|_| false), 10, 0)
+                .pooled
+                .a
+                .is_nan()
+        );
     }
 
     #[test]

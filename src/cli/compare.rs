@@ -1,15 +1,16 @@
 //! `morefusion compare`: two evaluations of the same instances (eval's `results.json`, plain or
 //! gzip-compressed), their ADD(-S) / ADD-S AUC differences over all instances and below 0.3
 //! visibility, each with a paired scene-bootstrap 95% interval (`data::paired_bootstrap`); the
-//! files are read and paired by `train::eval_results`.
+//! files are read and paired by `train::eval_results`. `--with-a` / `--with-b` add replicates
+//! (networks trained with other seeds) whose metrics are averaged into their side's.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::bail;
 use morefusion_data::atomic::write_atomic;
 use morefusion_data::error_table::OCCLUDED_VISIBILITY;
 use morefusion_data::paired_bootstrap::{
-    CONFIDENCE, Difference, GroupComparison, PairedInstance, compare,
+    CONFIDENCE, Difference, GroupComparison, Replicates, compare_replicates,
 };
 use morefusion_train::eval_results::{pair, read_results};
 use serde_json::json;
@@ -24,6 +25,14 @@ pub struct Args {
     a: PathBuf,
     /// Evaluation B, of the same instances (same dataset, split and frames).
     b: PathBuf,
+    /// Another evaluation on A's side, of the same instances (a replicate: the same recipe
+    /// trained with another seed); A's metrics are then the mean over its evaluations.
+    /// Repeatable.
+    #[arg(long = "with-a", value_name = "EVAL")]
+    with_a: Vec<PathBuf>,
+    /// Another evaluation on B's side, as `--with-a`. Repeatable.
+    #[arg(long = "with-b", value_name = "EVAL")]
+    with_b: Vec<PathBuf>,
     /// Bootstrap resamples of the scenes.
     #[arg(long, default_value_t = 2000)]
     resamples: usize,
@@ -70,22 +79,32 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             a.resamples
         );
     }
+    let side_a: Vec<&PathBuf> = std::iter::once(&a.a).chain(&a.with_a).collect();
+    let side_b: Vec<&PathBuf> = std::iter::once(&a.b).chain(&a.with_b).collect();
     if let Some(out) = &a.out {
         super::writable_file("--out", out)?;
-        super::not_an_input("--out", out, &[&a.a, &a.b])?;
+        let inputs: Vec<&Path> = side_a.iter().chain(&side_b).map(|p| p.as_path()).collect();
+        super::not_an_input("--out", out, &inputs)?;
     }
-    let (ra, rb) = (read_results(&a.a)?, read_results(&a.b)?);
-    let pairs = pair(&ra, &rb, (&a.a, &a.b))?;
-    let occluded: Vec<PairedInstance> = pairs
-        .iter()
-        .copied()
-        .filter(|p| p.a.visibility < OCCLUDED_VISIBILITY)
-        .collect();
+    let all = read_replicates(&side_a, &side_b)?;
+    let occluded = all.filter(|e| e.visibility < OCCLUDED_VISIBILITY);
     let groups = [
-        ("all instances", compare(&pairs, a.resamples, a.seed)),
-        ("visibility < 0.3", compare(&occluded, a.resamples, a.seed)),
+        (
+            "all instances",
+            compare_replicates(&all, a.resamples, a.seed),
+        ),
+        (
+            "visibility < 0.3",
+            compare_replicates(&occluded, a.resamples, a.seed),
+        ),
     ];
-    println!("A: {}\nB: {}", a.a.display(), a.b.display());
+    println!("A: {}\nB: {}", names(&side_a), names(&side_b));
+    if side_a.len() + side_b.len() > 2 {
+        println!(
+            "\neach side's metrics are the mean over its evaluations; the intervals resample the \
+             test scenes, not the replicates"
+        );
+    }
     for (name, g) in &groups {
         println!(
             "\n{name}: {} instances from {} scenes; {:.0}% intervals from {} scene resamples (paired)\n",
@@ -109,6 +128,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if let Some(out) = &a.out {
         let doc = json!({
             "a": a.a.display().to_string(), "b": a.b.display().to_string(),
+            "with_a": a.with_a.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+            "with_b": a.with_b.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
             "resamples": a.resamples, "seed": a.seed, "confidence": CONFIDENCE,
             "all": group_json(&groups[0].1), "below_0.3_visibility": group_json(&groups[1].1),
         });
@@ -116,4 +137,29 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         println!("\nwrote {}", out.display());
     }
     Ok(())
+}
+
+/// The paths of one side, joined with ` + `.
+fn names(side: &[&PathBuf]) -> String {
+    let names: Vec<String> = side.iter().map(|p| p.display().to_string()).collect();
+    names.join(" + ")
+}
+
+/// Reads every evaluation of both sides and pairs each with A's first (the same instances, in
+/// its order); refuses an evaluation of other instances, naming both files.
+fn read_replicates(side_a: &[&PathBuf], side_b: &[&PathBuf]) -> anyhow::Result<Replicates> {
+    let first = read_results(side_a[0])?;
+    let mut r = Replicates {
+        scenes: Vec::new(),
+        a: Vec::new(),
+        b: Vec::new(),
+    };
+    for (side, paths) in [(&mut r.a, side_a), (&mut r.b, side_b)] {
+        for path in paths {
+            let pairs = pair(&first, &read_results(path)?, (side_a[0], path))?;
+            side.push(pairs.iter().map(|p| p.b).collect());
+            r.scenes = pairs.iter().map(|p| p.scene).collect();
+        }
+    }
+    Ok(r)
 }
