@@ -8,9 +8,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::bail;
 use morefusion_data::atomic::write_atomic;
-use morefusion_data::error_table::OCCLUDED_VISIBILITY;
+use morefusion_data::error_table::{ErrorEntry, OCCLUDED_VISIBILITY};
 use morefusion_data::paired_bootstrap::{
-    CONFIDENCE, Difference, GroupComparison, Replicates, compare_replicates,
+    CONFIDENCE, Difference, GroupComparison, PairedInstance, Replicates, compare_replicates,
 };
 use morefusion_train::eval_results::{pair, read_results};
 use serde_json::json;
@@ -145,21 +145,30 @@ fn names(side: &[&PathBuf]) -> String {
     names.join(" + ")
 }
 
-/// Reads every evaluation of both sides and pairs each with A's first (the same instances, in
-/// its order); refuses an evaluation of other instances, naming both files.
+/// Reads every evaluation of both sides once and pairs each with A's first (the same instances,
+/// in its order); refuses an evaluation of other instances, naming both files.
 fn read_replicates(side_a: &[&PathBuf], side_b: &[&PathBuf]) -> anyhow::Result<Replicates> {
     let first = read_results(side_a[0])?;
-    let mut r = Replicates {
-        scenes: Vec::new(),
-        a: Vec::new(),
-        b: Vec::new(),
+    let own = pair(&first, &first, (side_a[0], side_a[0]))?;
+    let entries =
+        |pairs: &[PairedInstance]| -> Vec<ErrorEntry> { pairs.iter().map(|p| p.b).collect() };
+    let others = |paths: &[&PathBuf]| -> anyhow::Result<Vec<Vec<ErrorEntry>>> {
+        paths
+            .iter()
+            .map(|path| {
+                Ok(entries(&pair(
+                    &first,
+                    &read_results(path)?,
+                    (side_a[0], path),
+                )?))
+            })
+            .collect()
     };
-    for (side, paths) in [(&mut r.a, side_a), (&mut r.b, side_b)] {
-        for path in paths {
-            let pairs = pair(&first, &read_results(path)?, (side_a[0], path))?;
-            side.push(pairs.iter().map(|p| p.b).collect());
-            r.scenes = pairs.iter().map(|p| p.scene).collect();
-        }
-    }
-    Ok(r)
+    let mut a = vec![entries(&own)];
+    a.extend(others(&side_a[1..])?);
+    Ok(Replicates {
+        scenes: own.iter().map(|p| p.scene).collect(),
+        a,
+        b: others(side_b)?,
+    })
 }
