@@ -164,3 +164,48 @@ fn compare_averages_replicates_and_refuses_one_of_other_instances() {
                 .unwrap()
     );
 }
+
+/// The third probe: `compare` of an evaluation with itself (also through a link, or as its own
+/// replicate, or one replicate twice) said nothing and printed a difference of 0 in [0, 0].
+#[test]
+fn an_evaluation_given_twice_is_refused_whatever_its_spelling() {
+    let tmp = tempfile::tempdir().unwrap();
+    let a = tmp.path().join("a");
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::write(a.join("results.json"), rows(0.02, false).to_string()).unwrap();
+    let b = tmp.path().join("b.json");
+    std::fs::write(&b, rows(0.05, false).to_string()).unwrap();
+    let c = tmp.path().join("c.json");
+    std::fs::write(&c, rows(0.03, false).to_string()).unwrap();
+    let link = tmp.path().join("link");
+    std::os::unix::fs::symlink(&a, &link).unwrap();
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let results = s(&a.join("results.json"));
+    for args in [
+        vec![s(&a), s(&a)],
+        vec![s(&a), s(&link)],
+        vec![s(&a), results.clone()],
+        vec![s(&a), s(&b), "--with-a".into(), results],
+        vec![
+            s(&a),
+            s(&b),
+            "--with-b".into(),
+            s(&c),
+            "--with-b".into(),
+            s(&c),
+        ],
+    ] {
+        let mut full = vec!["compare".to_string()];
+        full.extend(args.iter().cloned());
+        let full: Vec<&str> = full.iter().map(String::as_str).collect();
+        let o = morefusion(&full);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains("are the same evaluation"),
+            "{args:?}: {}",
+            stderr(&o)
+        );
+    }
+    let o = morefusion(&["compare", &s(&a), &s(&b), "--with-b", &s(&c)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}

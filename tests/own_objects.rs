@@ -183,7 +183,7 @@ fn a_bop_models_folder_runs_generate_train_eval_export_and_predict() {
 fn bad_own_models_are_refused_naming_the_file() {
     let tmp = tempfile::tempdir().unwrap();
     let info = serde_json::json!({"1": {"diameter": 100.0}}).to_string();
-    let cases: [(&str, String, &str); 3] = [
+    let cases: [(&str, String, &str); 4] = [
         // Metres where BOP wants millimetres: 1,000 times too small.
         ("metres", box_ply([0.05e-3, 0.03e-3, 0.02e-3]), "across"),
         // A stray vertex far away.
@@ -196,8 +196,56 @@ fn bad_own_models_are_refused_naming_the_file() {
                 .to_string(),
             "obj_000001.ply",
         ),
+        // The third probe: every face of zero area (invisible objects in every frame).
+        (
+            "flat",
+            box_ply([0.05, 0.03, 0.02])
+                .lines()
+                .map(|l| match l.strip_prefix("3 ") {
+                    Some(rest) => {
+                        let a = rest.split(' ').next().unwrap();
+                        format!("3 {a} {a} {a}")
+                    }
+                    None => l.to_string(),
+                })
+                .collect::<Vec<_>>()
+                .join("\n"),
+            "total area",
+        ),
     ];
-    for (name, ply, expected) in cases {
+    let mut cases: Vec<(&str, String, String, &str, &str)> = cases
+        .into_iter()
+        .map(|(name, ply, expected)| (name, ply, info.clone(), expected, "obj_000001.ply"))
+        .collect();
+    // The third probe: `models_info.json` entries that were accepted silently.
+    let cube = box_ply([0.05, 0.03, 0.02]);
+    let stretch = [2, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1];
+    for (name, table, expected) in [
+        (
+            "duplicate-id",
+            serde_json::json!({"1": {"diameter": 100.0}, "01": {"diameter": 100.0}}),
+            "keys `01` and `1` are both object 1",
+        ),
+        (
+            "non-rigid",
+            serde_json::json!({"1": {"diameter": 100.0, "symmetries_discrete": [stretch]}}),
+            "not a rotation",
+        ),
+        (
+            "zero-axis",
+            serde_json::json!({"1": {"diameter": 100.0, "symmetries_continuous": [{"axis": [0, 0, 0], "offset": [0, 0, 0]}]}}),
+            "not all zero",
+        ),
+    ] {
+        cases.push((
+            name,
+            cube.clone(),
+            table.to_string(),
+            expected,
+            "models_info.json",
+        ));
+    }
+    for (name, ply, info, expected, file) in cases {
         let dir = tmp.path().join(name);
         std::fs::create_dir_all(&dir).unwrap();
         std::fs::write(dir.join("obj_000001.ply"), ply).unwrap();
@@ -216,10 +264,7 @@ fn bad_own_models_are_refused_naming_the_file() {
         ]);
         assert_eq!(o.status.code(), Some(1), "{name}: {}", stderr(&o));
         let e = stderr(&o);
-        assert!(
-            e.contains("obj_000001.ply") && e.contains(expected),
-            "{name}: {e}"
-        );
+        assert!(e.contains(file) && e.contains(expected), "{name}: {e}");
         assert!(!e.contains("panicked"), "{name}: {e}");
     }
 }

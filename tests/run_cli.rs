@@ -68,23 +68,48 @@ fn run_skips_bad_frames_and_writes_its_outputs() {
     assert!(out.contains("frames/s"), "{out}");
 }
 
-#[test]
-fn a_killed_run_leaves_valid_output_for_the_frames_done() {
-    let tmp = tempfile::tempdir().unwrap();
-    let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
-    common::generate(&tmp.path().join("cy"), 1, 15, 4);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_morefusion"))
-        .args(["run", "--sequence", &p("cy/000000"), "--out", &p("out")])
+/// The hashes of every file under `dir` (names relative to it), publication bookkeeping left
+/// out: what a reader of the folder sees.
+fn snapshot(dir: &std::path::Path) -> std::collections::BTreeMap<String, u64> {
+    let mut files = std::collections::BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let path = e.unwrap().path();
+            let name = path
+                .strip_prefix(dir)
+                .unwrap()
+                .to_string_lossy()
+                .into_owned();
+            if name.starts_with(".partial-") || name.ends_with(".lock") {
+                continue;
+            }
+            if path.is_dir() {
+                stack.push(path);
+            } else {
+                let bytes = std::fs::read(&path).unwrap();
+                files.insert(name, xxhash_rust::xxh3::xxh3_64(&bytes));
+            }
+        }
+    }
+    files
+}
+
+/// Starts `run` of `scene` into `out` and waits until its stage folder holds `frames` lines of
+/// poses; returns the child.
+fn run_until(scene: &str, out: &std::path::Path, frames: usize) -> std::process::Child {
+    let child = Command::new(env!("CARGO_BIN_EXE_morefusion"))
+        .args(["run", "--sequence", scene, "--out", out.to_str().unwrap()])
         .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let path = tmp.path().join("out/poses.jsonl");
+    let stage = out.join(format!(".partial-{}", child.id()));
     let start = Instant::now();
-    while std::fs::read_to_string(&path)
+    while std::fs::read_to_string(stage.join("poses.jsonl"))
         .map(|s| s.lines().count())
         .unwrap_or(0)
-        < 2
+        < frames
     {
         // Not a speed requirement: a guard so that a hung run fails instead of blocking.
         assert!(
@@ -93,29 +118,116 @@ fn a_killed_run_leaves_valid_output_for_the_frames_done() {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
+    child
+}
+
+/// The third probe: `run --out` onto an earlier run, killed early, emptied its `poses.jsonl`
+/// beside the earlier `summary.json`; killed later it left old and new files mixed. Now the
+/// outputs grow in a stage folder and replace the earlier run's together at the end: a SIGKILL
+/// leaves the earlier run byte for byte (the next run clears the dead stage), and Ctrl-C
+/// (SIGINT) finishes the frame, publishes the frames done and exits non-zero.
+#[test]
+fn a_killed_run_leaves_the_earlier_outputs_and_an_interrupted_one_publishes_its_frames() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
+    common::generate(&tmp.path().join("cy"), 1, 15, 4);
+    let out = tmp.path().join("out");
+    let o = morefusion(&[
+        "run",
+        "--sequence",
+        &p("cy/000000"),
+        "--out",
+        &p("out"),
+        "--max-frames",
+        "2",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let earlier = snapshot(&out);
+    assert!(earlier.contains_key("summary.json") && earlier.contains_key("poses.jsonl"));
+
+    let mut child = run_until(&p("cy/000000"), &out, 3);
     child.kill().unwrap();
     let status = child.wait().unwrap();
-    // It was cut short: killed by the signal (no exit code), fewer than the 15 frames done.
     assert_eq!(
         status.code(),
         None,
         "the run finished before the kill: {status}"
     );
-    let rows = lines(&path);
-    assert!((2..15).contains(&rows.len()), "{} frames", rows.len());
-    // Per-frame outputs written so far are whole files.
-    let spawned = std::fs::read_to_string(tmp.path().join("out/spawned.json")).unwrap();
-    assert!(
-        serde_json::from_str::<serde_json::Value>(&spawned)
-            .unwrap()
-            .is_array()
+    assert_eq!(
+        snapshot(&out),
+        earlier,
+        "the killed run changed the earlier outputs"
     );
-    for e in std::fs::read_dir(tmp.path().join("out/overlays")).unwrap() {
-        let e = e.unwrap().path();
-        if e.extension().is_some_and(|x| x == "png") {
-            image::open(&e).expect("complete PNG");
-        }
+
+    let child = run_until(&p("cy/000000"), &out, 3);
+    // SAFETY: kill(2) on the child's pid, which has not been waited for.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGINT) }, 0);
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("interrupted after"), "{}", stderr(&o));
+    let rows = lines(&out.join("poses.jsonl"));
+    assert!((3..15).contains(&rows.len()), "{} frames", rows.len());
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(
+        summary["frames"].as_u64(),
+        Some(rows.len() as u64),
+        "{summary}"
+    );
+    assert_eq!(
+        std::fs::read_dir(out.join("overlays")).unwrap().count(),
+        rows.len(),
+        "the earlier run's overlays went with it"
+    );
+    // No stage folder is left: the dead one was cleared, the interrupted one published.
+    let left: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(".partial-"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}
+
+/// The third probe: a `run` whose every frame is skipped exited 0 with a `scene.glb` of an
+/// empty buffer (not valid glTF). Now it is an error and writes nothing.
+#[test]
+fn a_run_with_no_frame_processed_fails_and_writes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
+    common::generate(&tmp.path().join("cy"), 1, 2, 4);
+    for f in 0..2 {
+        std::fs::remove_file(tmp.path().join(format!("cy/000000/{f:06}-color.png"))).unwrap();
     }
+    let o = morefusion(&["run", "--sequence", &p("cy/000000"), "--out", &p("out")]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("none of the 2 frames"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(snapshot(&tmp.path().join("out")).is_empty());
+}
+
+/// Two `run`s into one `--out` at once: the second is refused naming the first's pid.
+#[test]
+fn a_second_run_into_the_same_out_is_refused_naming_the_first() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = |s: &str| tmp.path().join(s).to_str().unwrap().to_string();
+    common::generate(&tmp.path().join("cy"), 1, 15, 4);
+    let out = tmp.path().join("out");
+    let mut first = run_until(&p("cy/000000"), &out, 1);
+    let o = morefusion(&["run", "--sequence", &p("cy/000000"), "--out", &p("out")]);
+    first.kill().unwrap();
+    first.wait().unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains(&format!(
+            "in use by process {} (morefusion run)",
+            first.id()
+        )),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]
@@ -165,8 +277,15 @@ fn run_tracks_a_sequence_without_camera_poses_by_odometry() {
         "--poses",
         "dataset",
     ]);
-    assert!(o.status.success());
+    // Every frame skipped: an error that says why, and nothing written (the third probe: this
+    // exited 0 with an empty, invalid scene.glb).
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("no camera pose; use --poses odometry"));
+    assert!(
+        stderr(&o).contains("none of the 8 frames"),
+        "{}",
+        stderr(&o)
+    );
     let o = morefusion(&["run", "--sequence", &p("cy/000000"), "--poses", "gps"]);
     assert!(!o.status.success());
     // clap refuses it, naming the values (`--poses` is a `clap::ValueEnum`).
@@ -314,5 +433,9 @@ fn bench_run_walks_every_frame_and_reports_each_stage() {
         "0",
     ]);
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("--repeats 0"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("--repeats") && stderr(&o).contains("not in 1..=1000"),
+        "{}",
+        stderr(&o)
+    );
 }

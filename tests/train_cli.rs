@@ -646,7 +646,11 @@ fn bench_learning_reports_the_validation_auc_after_n_iterations() {
         "0",
     ]);
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("--iterations 0"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("'0' for '--iterations") && stderr(&o).contains("not in 1..="),
+        "{}",
+        stderr(&o)
+    );
 }
 
 /// SIGTERM (as Ctrl-C's SIGINT) during training: the current iteration finishes, latest.mfpose

@@ -52,6 +52,32 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     written.map_err(|e: std::io::Error| DataError::io(path, e))
 }
 
+/// Removes the temporary files that killed writes of `path` left beside it
+/// (`.<name>.tmp<random>`, see [`write_atomic`]): a command that writes one named file (such
+/// as `export --out`) calls it first, so no kill leaves a temporary behind for good. A write of
+/// the same path running in another process at that moment loses its temporary and fails
+/// with an error (it does not write half a file).
+pub fn remove_stale_temporaries_of(path: &Path) {
+    let (Some(dir), Some(name)) = (path.parent(), path.file_name()) else {
+        return;
+    };
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
+    let prefix = format!(".{}.tmp", name.to_string_lossy());
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let n = e.file_name().to_string_lossy().into_owned();
+        if n.starts_with(&prefix) && is_temporary_name(&n) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -99,6 +125,26 @@ mod tests {
         assert!(err.starts_with(&p.display().to_string()), "{err}");
         assert_eq!(names(tmp.path()), vec!["table.md"]);
         assert_eq!(std::fs::read(p.join("inside")).unwrap(), b"keep");
+    }
+
+    /// The third probe: a killed `export` left `.OUT.mfpose.tmpXXXX` that no later export
+    /// removed.
+    #[test]
+    fn a_later_write_of_the_path_clears_its_stale_temporaries_only() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("model.mfpose");
+        for stale in [
+            ".model.mfpose.tmpAbC123xy",
+            ".other.mfpose.tmpAbC123xy",
+            "keep.txt",
+        ] {
+            std::fs::write(tmp.path().join(stale), b"x").unwrap();
+        }
+        remove_stale_temporaries_of(&out);
+        assert_eq!(
+            names(tmp.path()),
+            vec![".other.mfpose.tmpAbC123xy", "keep.txt"]
+        );
     }
 
     #[test]

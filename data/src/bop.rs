@@ -439,6 +439,20 @@ impl Scene {
         };
         let gt: BTreeMap<u32, Vec<GtEntry>> = read_keyed(&gt_path)?;
         if let Some(info) = &info {
+            for (im, entries) in info {
+                for (k, e) in entries.iter().enumerate() {
+                    if !(0.0..=1.0).contains(&e.visib_fract) {
+                        return Err(DataError::format(
+                            &info_path,
+                            format!(
+                                "image {im} object {k}: visib_fract = {}: expected a fraction in \
+                                 [0, 1]",
+                                e.visib_fract
+                            ),
+                        ));
+                    }
+                }
+            }
             for (im, g) in &gt {
                 if let Some(i) = info.get(im).filter(|i| i.len() != g.len()) {
                     return Err(DataError::format(
@@ -922,6 +936,20 @@ mod tests {
             error_after(|d| std::fs::write(d.join("scene_gt_info.json"), "{\"0\": []}").unwrap());
         assert!(
             e.contains("image 0 has 0 entries but scene_gt.json has 3"),
+            "{e}"
+        );
+        // The third probe: a visibility of 2.0 was accepted.
+        let e = error_after(|d| {
+            let p = d.join("scene_gt_info.json");
+            let mut v: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+            v["0"][1]["visib_fract"] = serde_json::json!(2.0);
+            std::fs::write(&p, v.to_string()).unwrap();
+        });
+        assert!(
+            e.contains("scene_gt_info.json")
+                && e.contains("image 0 object 1: visib_fract = 2")
+                && e.contains("[0, 1]"),
             "{e}"
         );
         let e = error_after(|d| std::fs::write(d.join("scene_gt.json"), "{\"x\": []}").unwrap());

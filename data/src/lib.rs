@@ -8,9 +8,11 @@
 
 pub mod atomic;
 pub mod bop;
+pub mod bounds;
 pub mod csv_table;
 pub mod error;
 pub mod error_table;
+pub mod folder_lock;
 pub mod format;
 pub mod frame;
 pub mod geometry;
@@ -23,6 +25,7 @@ pub mod ply;
 pub mod pose_list;
 pub mod primitives;
 pub mod procedural;
+pub mod publish;
 pub mod render;
 pub mod scene;
 pub mod sdf;

@@ -362,10 +362,18 @@ impl ModelSet {
                 )
             })?;
         let mut classes = Vec::new();
+        let mut keys: std::collections::BTreeMap<u32, &str> = std::collections::BTreeMap::new();
         for (k, v) in &info {
             let id: u32 = k.parse().ok().filter(|&i| i > 0).ok_or_else(|| {
                 DataError::format(&info_path, format!("key `{k}`: expected an object id >= 1"))
             })?;
+            if let Some(other) = keys.insert(id, k) {
+                return Err(DataError::format(
+                    &info_path,
+                    format!("keys `{other}` and `{k}` are both object {id}: expected each id once"),
+                ));
+            }
+            v.check_symmetries(&info_path, k)?;
             let symmetric = v
                 .symmetries_discrete
                 .as_ref()
@@ -519,9 +527,64 @@ struct BopModelInfo {
     symmetries_continuous: Option<Vec<serde_json::Value>>,
 }
 
+/// How far a discrete symmetry's rotation may be from orthonormal (the BOP files print 6-8
+/// digits).
+const SYMMETRY_ROTATION_TOLERANCE: f64 = 1e-4;
+
+impl BopModelInfo {
+    /// Each discrete symmetry a rigid 4x4 transform (a proper rotation, row-major 16 numbers),
+    /// each continuous one an axis of non-zero length; the message names the object key.
+    fn check_symmetries(&self, info_path: &Path, key: &str) -> Result<()> {
+        let bad = |m: String| DataError::format(info_path, format!("object `{key}`: {m}"));
+        for (k, s) in self.symmetries_discrete.iter().flatten().enumerate() {
+            let m: Vec<f64> = serde_json::from_value(s.clone())
+                .ok()
+                .filter(|m: &Vec<f64>| m.len() == 16 && m.iter().all(|x| x.is_finite()))
+                .ok_or_else(|| {
+                    bad(format!(
+                        "symmetries_discrete[{k}]: expected 16 finite numbers (a 4x4 transform)"
+                    ))
+                })?;
+            let r = nalgebra::Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
+            let off = (r.transpose() * r - nalgebra::Matrix3::identity())
+                .abs()
+                .max();
+            if off > SYMMETRY_ROTATION_TOLERANCE
+                || (r.determinant() - 1.0).abs() > SYMMETRY_ROTATION_TOLERANCE
+            {
+                return Err(bad(format!(
+                    "symmetries_discrete[{k}]: the 3x3 part is not a rotation (|R^T R - I| = \
+                     {off:.2e}, det = {:.4}): expected a rigid transform",
+                    r.determinant()
+                )));
+            }
+        }
+        for (k, s) in self.symmetries_continuous.iter().flatten().enumerate() {
+            let axis: Option<Vec<f64>> = s
+                .get("axis")
+                .and_then(|a| serde_json::from_value(a.clone()).ok())
+                .filter(|a: &Vec<f64>| a.len() == 3 && a.iter().all(|x| x.is_finite()));
+            let norm = axis
+                .as_ref()
+                .map(|a| a.iter().map(|x| x * x).sum::<f64>().sqrt());
+            if !norm.is_some_and(|n| n > 1e-9) {
+                return Err(bad(format!(
+                    "symmetries_continuous[{k}]: expected an `axis` of three finite numbers, \
+                     not all zero"
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The most triangles an object mesh may have: the renderer and the physics' convex hulls scale
 /// with it (YCB-Video's largest, the pitcher, has about 50,000; decimate a scanned mesh first).
 pub const MAX_MODEL_TRIANGLES: usize = 2_000_000;
+
+/// The least surface area of a model, as a fraction of its diagonal squared (a flat square
+/// card has 0.5, a cube 2; a mesh below this is degenerate triangles).
+const MIN_MODEL_AREA_FRACTION: f64 = 1e-4;
 
 /// A mesh read in `units` is 5 mm to 5 m across, finite, and has at most
 /// [`MAX_MODEL_TRIANGLES`] triangles: a mesh in other units, with a stray vertex (1e30), or a
@@ -545,6 +608,19 @@ fn check_mesh_size(path: &Path, mesh: &Mesh, units: &str) -> Result<()> {
             format!(
                 "read in {units} the model is {d:.4} m across: expected {lo}-{hi} m (another \
                  unit, or a vertex far from the others?)"
+            ),
+        ));
+    }
+    // A mesh whose faces all have (almost) no area renders as nothing: objects generated
+    // from it would be invisible in every frame.
+    let area = mesh.area();
+    if !(area > MIN_MODEL_AREA_FRACTION * d * d) {
+        return Err(DataError::format(
+            path,
+            format!(
+                "its {} triangles have a total area of {area:.3e} m^2 (the model is {d:.4} m \
+                 across): expected faces with area (degenerate triangles only?)",
+                mesh.triangles.len()
             ),
         ));
     }

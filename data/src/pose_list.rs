@@ -64,7 +64,8 @@ pub fn read_pose_rows(path: &Path) -> Result<Vec<PoseRow>> {
             ),
         )
     })?;
-    rows.into_iter()
+    let rows: Vec<PoseRow> = rows
+        .into_iter()
         .enumerate()
         .map(|(i, r)| {
             let field = |k: &str| {
@@ -96,7 +97,29 @@ pub fn read_pose_rows(path: &Path) -> Result<Vec<PoseRow>> {
                 json: r,
             })
         })
-        .collect()
+        .collect::<Result<_>>()?;
+    unique_instances(path, &rows)?;
+    Ok(rows)
+}
+
+/// Refuses an instance listed twice (the same scene, image and instance id): both copies would
+/// be refined together, each colliding with the other.
+fn unique_instances(path: &Path, rows: &[PoseRow]) -> Result<()> {
+    let mut first: BTreeMap<(u32, u32, u16), usize> = BTreeMap::new();
+    for (i, r) in rows.iter().enumerate() {
+        let Some(id) = r.instance_id else { continue };
+        if let Some(j) = first.insert((r.scene, r.image, id), i) {
+            return Err(DataError::format(
+                path,
+                format!(
+                    "rows {j} and {i} are both instance {id} of scene {} image {}: expected each \
+                     instance once",
+                    r.scene, r.image
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Indices of the rows with a pose, by `(scene, image)`, in frame order.
@@ -113,6 +136,28 @@ pub fn rows_by_frame(rows: &[PoseRow]) -> BTreeMap<(u32, u32), Vec<usize>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The third probe: `refine --poses` with one instance listed twice refined both copies
+    /// together.
+    #[test]
+    fn an_instance_listed_twice_is_refused_naming_both_rows() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("results.json");
+        let eye = "[[1,0,0,0.1],[0,1,0,0],[0,0,1,0.5],[0,0,0,1]]";
+        let row = |inst: u32| {
+            format!(
+                r#"{{"scene_id":1,"image_id":2,"instance_id":{inst},"class_id":5,"prediction":{eye}}}"#
+            )
+        };
+        std::fs::write(&p, format!("[{},{},{}]", row(3), row(4), row(3))).unwrap();
+        let e = read_pose_rows(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("rows 0 and 2") && e.contains("instance 3 of scene 1 image 2"),
+            "{e}"
+        );
+        std::fs::write(&p, format!("[{},{}]", row(3), row(4))).unwrap();
+        assert_eq!(read_pose_rows(&p).unwrap().len(), 2);
+    }
 
     #[test]
     fn reads_results_json_rows_and_names_the_row_at_fault() {

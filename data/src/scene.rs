@@ -56,6 +56,10 @@ impl Default for SceneConfig {
     }
 }
 
+/// The largest bin extent, metres: a pile must fit in the translations a generated
+/// `meta.json` may hold (`format::MAX_TRANSLATION_M`).
+pub const MAX_BIN_EXTENT_M: f64 = 10.0;
+
 impl SceneConfig {
     /// Checks the values a type cannot express; the message names the key.
     pub fn validate(&self) -> Result<()> {
@@ -67,6 +71,12 @@ impl SceneConfig {
             ));
         }
         for k in 0..3 {
+            if !(self.bin_max[k] <= MAX_BIN_EXTENT_M) {
+                return bad(format!(
+                    "scene.bin_max = {:?}: expected each extent at most {MAX_BIN_EXTENT_M} m",
+                    self.bin_max
+                ));
+            }
             if !(self.bin_min[k] > 2.0 * self.wall && self.bin_min[k] <= self.bin_max[k]) {
                 return bad(format!(
                     "scene bin extents {:?}..{:?}: expected min <= max and larger than two walls ({} m)",

@@ -1,7 +1,7 @@
-//! One scene's frames in time order, from a generated (Cluttered-YCB) dataset or a BOP split:
-//! what the multi-view system (`morefusion run`) walks through.
+//! One scene's frames in time order, from a generated (Cluttered-YCB) dataset, a BOP split or
+//! a YCB-Video sequence folder: what the multi-view system (`morefusion run`) walks through.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use crate::bop::Bop;
 use crate::error::{DataError, Result};
@@ -14,13 +14,45 @@ pub enum Sequence {
     Cluttered(Box<ClutteredYcb>, u32),
     /// A BOP dataset, the scene, its image ids in order.
     Bop(Box<Bop>, u32, Vec<u32>),
+    /// A YCB-Video sequence folder (`data/<seq>`): each frame's path prefix
+    /// (`.../000001` for `000001-color.png`, ...), in name order.
+    YcbVideo(Vec<PathBuf>),
+}
+
+/// The frame prefixes of a YCB-Video sequence folder (every `<frame>-color.png` beside a
+/// `<frame>-meta.mat`), sorted; empty when the folder holds none.
+fn ycb_video_frames(folder: &Path) -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir(folder) else {
+        return Vec::new();
+    };
+    let mut frames: Vec<PathBuf> = entries
+        .flatten()
+        .filter_map(|e| {
+            let name = e
+                .file_name()
+                .to_str()?
+                .strip_suffix("-color.png")?
+                .to_string();
+            folder
+                .join(format!("{name}-meta.mat"))
+                .is_file()
+                .then(|| folder.join(name))
+        })
+        .collect();
+    frames.sort();
+    frames
 }
 
 impl Sequence {
-    /// Opens the scene folder `folder`: a BOP scene when it holds `scene_gt.json`
-    /// (`<root>/<split>/<scene>`), else a scene of a generated dataset (`<dataset>/<scene>`).
-    /// The folder must be named by its scene number (e.g. `000005`).
+    /// Opens the scene folder `folder`: a YCB-Video sequence when it holds
+    /// `<frame>-color.png` with `<frame>-meta.mat` (`<root>/data/<seq>`), a BOP scene when it
+    /// holds `scene_gt.json` (`<root>/<split>/<scene>`), else a scene of a generated dataset
+    /// (`<dataset>/<scene>`, named by its scene number, e.g. `000005`).
     pub fn open(folder: &Path) -> Result<Self> {
+        let ycb = ycb_video_frames(folder);
+        if !ycb.is_empty() {
+            return Ok(Self::YcbVideo(ycb));
+        }
         let scene: u32 = folder
             .file_name()
             .and_then(|s| s.to_str())
@@ -51,6 +83,15 @@ impl Sequence {
                 .collect();
             return Ok(Self::Bop(Box::new(ds), scene, images));
         }
+        if !parent.join("dataset.json").is_file() {
+            return Err(DataError::format(
+                folder,
+                "not a sequence `run` reads: expected a scene of a generated dataset \
+                 (<dataset>/<scene> with <dataset>/dataset.json), of a BOP split \
+                 (<root>/<split>/<scene> with scene_gt.json) or a YCB-Video sequence \
+                 (<root>/data/<seq> with <frame>-color.png and <frame>-meta.mat)",
+            ));
+        }
         Ok(Self::Cluttered(
             Box::new(ClutteredYcb::open(parent)?),
             scene,
@@ -62,6 +103,7 @@ impl Sequence {
         match self {
             Self::Cluttered(ds, _) => ds.info.frames_per_scene as usize,
             Self::Bop(_, _, images) => images.len(),
+            Self::YcbVideo(frames) => frames.len(),
         }
     }
 
@@ -82,6 +124,15 @@ impl Sequence {
                     ))
                 })?;
                 ds.read_frame(*scene, *image)
+            }
+            Self::YcbVideo(frames) => {
+                let prefix = frames.get(k).ok_or_else(|| {
+                    DataError::invalid(format!(
+                        "frame {k} of a YCB-Video sequence of {} frames",
+                        frames.len()
+                    ))
+                })?;
+                crate::frame::read_ycb_video_frame(prefix, None)
             }
         }
     }
@@ -104,6 +155,11 @@ impl Sequence {
                 }
                 ModelSet::load_folder(&dir)
             }
+            Self::YcbVideo(frames) => Err(DataError::format(
+                frames[0].parent().unwrap_or(Path::new(".")),
+                "a YCB-Video sequence names no models folder: pass --models \
+                 path/to/YCB_Video_Models (or a --model whose models folder is there)",
+            )),
         }
     }
 }
@@ -120,5 +176,38 @@ mod tests {
         let e = Sequence::open(&scene).err().expect("refused").to_string();
         assert!(e.contains("kitchen"), "{e}");
         assert!(e.contains("named by its number"), "{e}");
+    }
+
+    /// The third probe: `run` on a YCB-Video sequence said "dataset.json: No such file or
+    /// directory". Such a folder is read now, frames in name order; a folder of no known
+    /// layout says which layouts `run` reads.
+    #[test]
+    fn a_ycb_video_sequence_is_read_in_frame_order_and_unknown_folders_are_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let seq = dir.path().join("data").join("0048");
+        std::fs::create_dir_all(&seq).unwrap();
+        for f in ["000010", "000001", "000005"] {
+            std::fs::write(seq.join(format!("{f}-color.png")), b"").unwrap();
+            std::fs::write(seq.join(format!("{f}-meta.mat")), b"").unwrap();
+        }
+        std::fs::write(seq.join("000020-color.png"), b"").unwrap(); // no meta: not a frame
+        let s = Sequence::open(&seq).unwrap();
+        let Sequence::YcbVideo(frames) = &s else {
+            panic!("not read as YCB-Video")
+        };
+        let names: Vec<String> = frames
+            .iter()
+            .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, ["000001", "000005", "000010"]);
+        assert_eq!(s.len(), 3);
+        assert!(s.models().err().unwrap().to_string().contains("--models"));
+        let empty = dir.path().join("000003");
+        std::fs::create_dir(&empty).unwrap();
+        let e = Sequence::open(&empty).err().unwrap().to_string();
+        assert!(
+            e.contains("not a sequence `run` reads") && e.contains("YCB-Video"),
+            "{e}"
+        );
     }
 }

@@ -41,6 +41,12 @@ impl LookAtBox {
     }
 }
 
+/// The farthest the camera may be from the bin centre, metres: well inside the translations a
+/// generated `meta.json` may hold (`format::MAX_TRANSLATION_M`).
+pub const MAX_DISTANCE_M: f64 = 20.0;
+/// The most keyframes of a camera path.
+pub const MAX_KEYFRAMES: usize = 10_000;
+
 impl Default for TrajectoryConfig {
     fn default() -> Self {
         Self {
@@ -65,6 +71,25 @@ impl TrajectoryConfig {
         {
             return Err(DataError::invalid(format!(
                 "trajectory {self:?}: expected distance > 0, keyframes >= 2 and 0 <= elevation min <= max <= 90"
+            )));
+        }
+        if !(self.distance <= MAX_DISTANCE_M) {
+            return Err(DataError::invalid(format!(
+                "[trajectory] distance = {}: expected at most {MAX_DISTANCE_M} m (the camera \
+                 must stay within the translations a dataset may hold)",
+                self.distance
+            )));
+        }
+        if self.keyframes > MAX_KEYFRAMES {
+            return Err(DataError::invalid(format!(
+                "[trajectory] keyframes = {}: expected 2..={MAX_KEYFRAMES}",
+                self.keyframes
+            )));
+        }
+        let step = self.max_azimuth_step_deg;
+        if !(step > 0.0 && step <= 360.0) {
+            return Err(DataError::invalid(format!(
+                "[trajectory] max_azimuth_step_deg = {step}: expected degrees in (0, 360]"
             )));
         }
         Ok(())

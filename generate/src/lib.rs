@@ -384,6 +384,20 @@ fn holds_scenes(out: &Path) -> bool {
     })
 }
 
+/// Removes the `.tmp-<scene>` folders of scenes a killed generator was writing. Called with
+/// the folder's lock held, so no generator is writing any of them.
+fn remove_scene_scratch(out: &Path) -> Result<()> {
+    for entry in std::fs::read_dir(out)
+        .map_err(|e| DataError::io(out, e))?
+        .flatten()
+    {
+        if entry.file_name().to_string_lossy().starts_with(".tmp-") && entry.path().is_dir() {
+            std::fs::remove_dir_all(entry.path()).map_err(|e| DataError::io(entry.path(), e))?;
+        }
+    }
+    Ok(())
+}
+
 /// Creates `dataset.json` (or checks that an existing one was made with the same settings, and
 /// extends its scene count) before any scene is written.
 fn prepare_root(models: &ModelSet, cfg: &GeneratorConfig, opts: &GenerateOptions) -> Result<()> {
@@ -452,6 +466,11 @@ pub fn generate(
     for &c in &cfg.classes {
         models.require(c)?;
     }
+    std::fs::create_dir_all(&opts.out).map_err(|e| DataError::io(&opts.out, e))?;
+    // One generator per dataset folder: a second is refused naming this process.
+    let _lock =
+        morefusion_data::folder_lock::FolderLock::acquire(&opts.out, "morefusion generate")?;
+    remove_scene_scratch(&opts.out)?;
     prepare_root(models, cfg, opts)?;
     let start = Instant::now();
     let pool = rayon::ThreadPoolBuilder::new()

@@ -59,6 +59,15 @@ pub fn average_voxelize_sparse(features: Tensor<3>, vox: Tensor<3>, dim: usize) 
         }
     }
     let n = coords.len();
+    if n == 0 {
+        // Every point outside the grid (a sample noised or cut that far): no voxel, no rows.
+        return SparseVoxels {
+            values: Tensor::<2>::zeros([0, c], &device),
+            coords,
+            batch: b,
+            dim,
+        };
+    }
     for r in &mut point_rows {
         if *r == i64::MAX {
             *r = n as i64; // the dropped-points slot
@@ -86,6 +95,9 @@ impl SparseVoxels {
         let [n, c] = self.values.dims();
         let d = self.dim;
         let device = self.values.device();
+        if n == 0 {
+            return Tensor::<5>::zeros([self.batch, c, d, d, d], &device);
+        }
         let flat: Vec<i64> = self
             .coords
             .iter()
@@ -106,6 +118,12 @@ pub fn sparse_conv3d(x: &SparseVoxels, weight: Tensor<5>, stride: usize, pad: us
     let device = weight.device();
     let d = x.dim;
     let o = (d + 2 * pad - k) / stride + 1;
+    if x.coords.is_empty() {
+        // No occupied voxel: zeros, as the dense convolution of an empty grid; tied to the
+        // weight (times 0) so that it gets the dense path's zero gradient, not none.
+        let tie = weight.sum().mul_scalar(0.0).reshape([1, 1, 1, 1, 1]);
+        return Tensor::<5>::zeros([x.batch, c_out, o, o, o], &device) + tie;
+    }
     let mut out = Tensor::<2>::zeros([x.batch * o * o * o + 1, c_out], &device);
     let out_of = |v: usize, kk: usize| -> Option<usize> {
         let num = v as i64 + pad as i64 - kk as i64;
@@ -165,11 +183,22 @@ mod tests {
 
     #[test]
     fn sparse_equals_dense_voxelisation_and_convolution_with_gradients() {
+        sparse_equals_dense(-1.0..8.5);
+    }
+
+    /// The third probe: `point_noise = 1.0` put every point of a batch outside its grid and the
+    /// sparse path panicked narrowing zero voxels. Now no voxel gives the dense path's zeros.
+    #[test]
+    fn a_batch_with_every_point_outside_the_grid_gives_the_dense_result() {
+        sparse_equals_dense(20.0..30.0);
+    }
+
+    fn sparse_equals_dense(range: std::ops::Range<f32>) {
         let device = Device::flex().autodiff();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         let (b, p, c, d) = (2, 60, 5, 8);
         let vox: Vec<f32> = (0..b * p * 3)
-            .map(|_| rng.random_range(-1.0..8.5f32))
+            .map(|_| rng.random_range(range.clone()))
             .collect();
         let feats: Vec<f32> = (0..b * p * c)
             .map(|_| rng.random_range(-1.0..1.0f32))
@@ -215,16 +244,13 @@ mod tests {
             let grads = loss.backward();
             (
                 out.into_data().try_to_vec::<f32>().unwrap(),
+                // No voxel: the sparse output does not depend on the features at all.
                 f.grad(&grads)
-                    .unwrap()
-                    .into_data()
-                    .try_to_vec::<f32>()
-                    .unwrap(),
+                    .map(|g| g.into_data().try_to_vec::<f32>().unwrap())
+                    .unwrap_or_else(|| vec![0.0; b * p * c]),
                 wt.grad(&grads)
-                    .unwrap()
-                    .into_data()
-                    .try_to_vec::<f32>()
-                    .unwrap(),
+                    .map(|g| g.into_data().try_to_vec::<f32>().unwrap())
+                    .unwrap_or_else(|| vec![0.0; 3 * c * 64]),
             )
         };
         let (so, sf, sw) = run(true);

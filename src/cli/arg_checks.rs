@@ -97,6 +97,51 @@ pub fn not_an_input(
     Ok(())
 }
 
+/// The output guard of every command that writes named files into an `--out` folder: refuses
+/// the run, before any work, when one of the files it would write (`out/<name>`) is one of
+/// its inputs or inside an input folder, resolved through links, `..` and trailing slashes.
+pub fn outputs_not_inputs(
+    flag: &str,
+    out: &std::path::Path,
+    names: &[&str],
+    inputs: &[std::path::PathBuf],
+) -> anyhow::Result<()> {
+    let inputs: Vec<&std::path::Path> = inputs.iter().map(|p| p.as_path()).collect();
+    for name in names {
+        not_an_input(flag, &out.join(name), &inputs)?;
+    }
+    Ok(())
+}
+
+/// Refuses a path that is not valid UTF-8 where it is recorded in a text file (a run's
+/// `config.toml`, a dataset's `dataset.json`, a checkpoint's header), naming the flag.
+pub fn utf8_path(flag: &str, path: &std::path::Path, recorded_in: &str) -> anyhow::Result<()> {
+    if path.to_str().is_none() {
+        anyhow::bail!(
+            "{flag} {}: expected a path that is valid UTF-8 (it is recorded in {recorded_in})",
+            path.display()
+        );
+    }
+    Ok(())
+}
+
+/// The most timed repeats of a benchmark command.
+pub const MAX_REPEATS: u64 = 1_000;
+/// The most iterations of one benchmark run (`bench-icc --iterations`, `bench-network
+/// --iters`).
+pub const MAX_BENCH_ITERATIONS: u64 = 100_000;
+/// The most frames a command walks (`--max-frames`).
+pub const MAX_FRAMES: u64 = 10_000_000;
+/// The most training iterations a command takes (`--iterations`, `[train] iterations`).
+pub const MAX_TRAIN_ITERATIONS: u64 = morefusion_train::config::MAX_ITERATIONS as u64;
+
+/// A clap parser of a count-like option bounded to `lo..=hi`: a value outside is refused with
+/// clap's message naming the flag, the value and the bound ("--repeats 1000000000: ... is not
+/// in 1..=1000"), before anything runs. Every count option of the command line takes it.
+pub fn count(lo: u64, hi: u64) -> clap::builder::RangedU64ValueParser<usize> {
+    clap::builder::RangedU64ValueParser::<usize>::new().range(lo..=hi)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

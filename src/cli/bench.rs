@@ -33,7 +33,7 @@ pub struct Args {
     #[arg(long)]
     points: Option<usize>,
     /// Timed iterations after one warm-up.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, value_parser = super::arg_checks::count(1, super::arg_checks::MAX_BENCH_ITERATIONS))]
     iters: usize,
     /// cpu (flex), wgpu, cuda or ndarray.
     #[arg(long, value_enum, default_value_t = DeviceChoice::Cpu)]

@@ -14,10 +14,10 @@ use morefusion_infer::icc_bench;
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// ICC iterations per refinement (the early stop is off: every iteration runs).
-    #[arg(long, default_value_t = 30)]
+    #[arg(long, default_value_t = 30, value_parser = super::arg_checks::count(1, super::arg_checks::MAX_BENCH_ITERATIONS))]
     iterations: usize,
     /// Timed refinements after one warm-up.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = super::arg_checks::count(1, super::arg_checks::MAX_REPEATS))]
     repeats: usize,
     /// cpu (flex), wgpu, cuda or ndarray: ICC's autodiff runs there.
     #[arg(long, value_enum, default_value_t = DeviceChoice::Cpu)]

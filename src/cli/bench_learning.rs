@@ -22,10 +22,10 @@ pub struct Args {
     #[arg(long)]
     models: Option<PathBuf>,
     /// Iterations to train (the schedule is planned over these).
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = super::arg_checks::count(1, super::arg_checks::MAX_TRAIN_ITERATIONS))]
     iterations: usize,
     /// Validate every this many iterations (default: at the end only).
-    #[arg(long)]
+    #[arg(long, value_parser = super::arg_checks::count(1, super::arg_checks::MAX_TRAIN_ITERATIONS))]
     val_every: Option<usize>,
     /// Validation instances (default: the config's).
     #[arg(long)]

@@ -34,10 +34,10 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = Method::IccIcp)]
     refine: Method,
     /// Frames of the sequence to walk (default: all).
-    #[arg(long)]
+    #[arg(long, value_parser = super::arg_checks::count(1, super::arg_checks::MAX_FRAMES))]
     max_frames: Option<usize>,
     /// Timed walks of the sequence after one warm-up walk.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, value_parser = super::arg_checks::count(1, super::arg_checks::MAX_REPEATS))]
     repeats: usize,
     /// cpu (flex), wgpu, cuda or ndarray: the network and ICC run there.
     #[arg(long, value_enum, default_value_t = DeviceChoice::Cpu)]
@@ -52,13 +52,6 @@ struct Walk {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    if a.repeats == 0 || a.max_frames == Some(0) {
-        anyhow::bail!(
-            "--repeats {} --max-frames {:?}: expected 1 or more of each",
-            a.repeats,
-            a.max_frames
-        );
-    }
     let ds = Sequence::open(&a.sequence).with_context(|| a.sequence.display().to_string())?;
     let n = a.max_frames.unwrap_or(ds.len()).min(ds.len());
     let frames = (0..n)

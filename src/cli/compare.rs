@@ -12,7 +12,7 @@ use morefusion_data::error_table::{ErrorEntry, OCCLUDED_VISIBILITY};
 use morefusion_data::paired_bootstrap::{
     CONFIDENCE, Difference, GroupComparison, PairedInstance, Replicates, compare_replicates,
 };
-use morefusion_train::eval_results::{pair, read_results};
+use morefusion_train::eval_results::{pair, read_results, results_file};
 use serde_json::json;
 
 /// Below this many scenes the percentile interval under-covers (a bootstrap sees only the
@@ -81,6 +81,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     let side_a: Vec<&PathBuf> = std::iter::once(&a.a).chain(&a.with_a).collect();
     let side_b: Vec<&PathBuf> = std::iter::once(&a.b).chain(&a.with_b).collect();
+    distinct_evaluations(&side_a, &side_b)?;
     if let Some(out) = &a.out {
         super::writable_file("--out", out)?;
         let inputs: Vec<&Path> = side_a.iter().chain(&side_b).map(|p| p.as_path()).collect();
@@ -135,6 +136,57 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         });
         write_atomic(out, serde_json::to_string_pretty(&doc)?.as_bytes())?;
         println!("\nwrote {}", out.display());
+    }
+    Ok(())
+}
+
+/// Refuses an evaluation given twice (A against itself, A as its own replicate, a replicate
+/// listed twice), whatever the spelling: a folder and its `results.json`, a link, `..`. A
+/// comparison with itself would report a difference of exactly 0 with an interval of
+/// [0, 0]; a replicate counted twice would weigh one training seed double.
+fn distinct_evaluations(side_a: &[&PathBuf], side_b: &[&PathBuf]) -> anyhow::Result<()> {
+    let named: Vec<(String, &PathBuf)> = side_a
+        .iter()
+        .enumerate()
+        .map(|(k, p)| {
+            (
+                if k == 0 {
+                    "EVAL_A".into()
+                } else {
+                    "--with-a".into()
+                },
+                *p,
+            )
+        })
+        .chain(side_b.iter().enumerate().map(|(k, p)| {
+            (
+                if k == 0 {
+                    "EVAL_B".into()
+                } else {
+                    "--with-b".into()
+                },
+                *p,
+            )
+        }))
+        .collect();
+    let files: Vec<PathBuf> = named
+        .iter()
+        .map(|(_, p)| results_file(p).unwrap_or_else(|_| p.to_path_buf()))
+        .collect();
+    for i in 0..files.len() {
+        for j in i + 1..files.len() {
+            if same_file::is_same_file(&files[i], &files[j]).unwrap_or(false) {
+                bail!(
+                    "{} {} and {} {} are the same evaluation ({}): compare two different \
+                     evaluations, each replicate once",
+                    named[i].0,
+                    named[i].1.display(),
+                    named[j].0,
+                    named[j].1.display(),
+                    files[i].display()
+                );
+            }
+        }
     }
     Ok(())
 }

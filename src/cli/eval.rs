@@ -48,7 +48,7 @@ pub struct Args {
     #[arg(long, default_value_t = 1)]
     every: usize,
     /// Evaluate only the first N frames (after `--every`).
-    #[arg(long)]
+    #[arg(long, value_parser = super::arg_checks::count(1, super::arg_checks::MAX_FRAMES))]
     max_frames: Option<usize>,
     /// Output folder (default: beside the checkpoint,
     /// eval-<dataset>-<split>[-every<K>][-first<N>]-<occupancy>[-<translation>][-<refinement>]).

@@ -56,6 +56,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     file.header.kind = KIND_MODEL.into();
     file.header.param_ids.clear();
     file.optimizer.clear();
+    morefusion_data::atomic::remove_stale_temporaries_of(&a.out);
     file.write(&a.out).map_err(|e| anyhow!(e))?;
     println!(
         "exported {} (iteration {}) to {} ({:.1} MB)",

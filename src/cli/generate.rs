@@ -50,6 +50,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         anyhow::bail!("--scenes {}: expected 1..={MAX_SCENES}", a.scenes);
     }
     cfg.validate()?;
+    if let Some(m) = &a.models {
+        super::utf8_path("--models", m, "the dataset's dataset.json")?;
+    }
     let models = ModelSet::from_option(a.models.as_deref())?;
     let opts = GenerateOptions {
         out: a.out.clone(),

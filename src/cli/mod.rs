@@ -27,9 +27,30 @@ mod train;
 mod translation_args;
 
 use arg_checks::{
-    frame_stride, non_negative, not_an_input, worker_threads, writable_dir, writable_file,
+    frame_stride, non_negative, not_an_input, outputs_not_inputs, utf8_path, worker_threads,
+    writable_dir, writable_file,
 };
 use clap::{Parser, Subcommand};
+
+/// The flag a Ctrl-C or SIGTERM raises: `train` and `run` finish the iteration or frame they
+/// are in, write their outputs and exit non-zero; a second signal quits at once (whatever is
+/// on disk is whole: every output is written atomically or published at the end). `doing` is
+/// printed at the first signal ("stopping after this frame").
+fn stop_on_signal(
+    doing: &'static str,
+) -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let stop = std::sync::Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!("\n{doing} (a second Ctrl-C quits at once)");
+    })
+    .map_err(|e| anyhow::anyhow!("cannot install the Ctrl-C handler: {e}"))?;
+    Ok(stop)
+}
 
 /// MoreFusion (Wada et al., CVPR 2020) in Rust.
 #[derive(Debug, Parser)]

@@ -31,7 +31,8 @@ fn smooth(points: &[(f64, f64)], window: usize) -> Vec<(f64, f64)> {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let (mut loss, mut add, mut auc) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut loss, mut add, mut auc, mut rotation) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for (k, run) in a.runs.iter().enumerate() {
         let rows = read_log(&run.join(METRICS)).map_err(|e| anyhow!(e))?;
         let name = run
@@ -39,7 +40,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| run.display().to_string());
         let color = PALETTE[k % PALETTE.len()];
-        let (mut l, mut d, mut v) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut l, mut d, mut v, mut rot) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for r in &rows {
             match r {
                 LogRow::Train {
@@ -51,7 +52,17 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                     l.push((*iteration as f64, *loss));
                     d.push((*iteration as f64, add_or_add_s * 1000.0));
                 }
-                LogRow::Val { iteration, auc, .. } => v.push((*iteration as f64, auc * 100.0)),
+                LogRow::Val {
+                    iteration,
+                    auc,
+                    rotation_median_deg,
+                    ..
+                } => {
+                    v.push((*iteration as f64, auc * 100.0));
+                    if let Some(r) = rotation_median_deg {
+                        rot.push((*iteration as f64, *r));
+                    }
+                }
             }
         }
         if l.is_empty() {
@@ -68,14 +79,21 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             points: smooth(&d, a.smooth),
         });
         auc.push(Series {
-            name,
+            name: name.clone(),
             color,
             points: v,
         });
+        if !rot.is_empty() {
+            rotation.push(Series {
+                name,
+                color,
+                points: rot,
+            });
+        }
     }
     let out = a.out.unwrap_or_else(|| a.runs[0].clone());
     super::writable_dir("--out", &out)?;
-    let charts = [
+    let mut charts = vec![
         ("loss.png", "training loss (eq. 3)", "loss", loss, None),
         (
             "add.png",
@@ -92,6 +110,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             Some((0.0, 100.0)),
         ),
     ];
+    // Logs from before the rotation median was recorded have none: no chart then.
+    if !rotation.is_empty() {
+        charts.push((
+            "val_rotation.png",
+            "validation rotation error (class mean of the asymmetric classes' medians)",
+            "degrees",
+            rotation,
+            Some((0.0, 180.0)),
+        ));
+    }
     for (file, title, y, series, y_range) in charts {
         let plot = LinePlot {
             title: title.into(),

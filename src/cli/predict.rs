@@ -8,12 +8,13 @@ use super::predict_frame::FrameArgs;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use anyhow::{Context, anyhow};
+use anyhow::anyhow;
 use burn::tensor::Device;
 use morefusion_data::frame::Frame;
 use morefusion_data::geometry::{Pose, pose_to_rows, quat_to_wxyz};
 use morefusion_data::metrics::PoseErrors;
 use morefusion_data::models::ModelSet;
+use morefusion_data::publish::Publication;
 use morefusion_infer::refine::{Hypothesis, IccModels, Method, RefineConfig, refine_frame};
 use morefusion_predict::network_file::ModelFile as NetworkFile;
 use morefusion_predict::{Outcome, Predictor};
@@ -135,7 +136,13 @@ fn scene_glb(frame: &Frame, models: &ModelSet, estimates: &[Estimate]) -> Vec<u8
     })
 }
 
+/// The files `predict` writes into `--out`.
+const OUTPUTS: [&str; 3] = ["poses.json", "overlay.png", "scene.glb"];
+
 pub fn run(a: Args) -> anyhow::Result<()> {
+    let mut inputs = a.input.input_paths();
+    inputs.push(a.model.clone());
+    super::outputs_not_inputs("--out", &a.out, &OUTPUTS, &inputs)?;
     let file = NetworkFile::read(&a.model).map_err(|e| anyhow!(e))?;
     let device = super::device(a.device)?;
     let net = file
@@ -146,7 +153,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let case = a.occupancy.case();
     if case.needs_full() {
         anyhow::bail!(
-            "--occupancy {}: oracle cases need ground truth; use none or observed",
+            "--occupancy {}: the oracle occupancy cases are for evaluating the network against \
+             the ground truth (`morefusion eval --occupancy`); predict takes none or observed",
             a.occupancy.name()
         );
     }
@@ -165,7 +173,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let method = a.refine;
     let refine_secs = refine_estimates(&frame, &models, &mut estimates, method, &device);
     let poses = print_poses(&frame, &models, &estimates, method, has_truth);
-    std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
     let doc = json!({
         "model": a.model.display().to_string(),
         "frame": source,
@@ -175,13 +182,17 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "poses": poses,
         "skipped": skipped,
     });
-    let json_path = a.out.join("poses.json");
+    // All three files or none: written into a stage folder, moved into --out together.
+    let publication = Publication::begin(&a.out).map_err(|e| anyhow!(e))?;
+    let stage = publication.stage();
     morefusion_data::atomic::write_atomic(
-        &json_path,
+        &stage.join(OUTPUTS[0]),
         serde_json::to_string_pretty(&doc)?.as_bytes(),
     )
     .map_err(|e| anyhow!(e))?;
-    let (png, glb) = write_pictures(&a.out, &frame, &models, &estimates)?;
+    write_pictures(stage, &frame, &models, &estimates)?;
+    publication.commit().map_err(|e| anyhow!(e))?;
+    let [json_path, png, glb] = OUTPUTS.map(|name| a.out.join(name));
     println!(
         "{} poses, {} skipped, {secs:.2} s{}; wrote {}, {} and {}",
         estimates.len(),
@@ -304,13 +315,12 @@ fn print_poses(
 }
 
 /// The overlay of the final poses (refined where refined) and the 3D scene, into `out`.
-/// Returns their paths.
 fn write_pictures(
     out: &Path,
     frame: &Frame,
     models: &ModelSet,
     estimates: &[Estimate],
-) -> anyhow::Result<(PathBuf, PathBuf)> {
+) -> anyhow::Result<()> {
     let mut drawn = Vec::new();
     let mut colors = Vec::new();
     for e in estimates {
@@ -320,10 +330,12 @@ fn write_pictures(
         }
     }
     let overlay = pose_overlay(&frame.intrinsics, &frame.rgb, &drawn, &colors);
-    let png = out.join("overlay.png");
-    overlay.save_png(&png).map_err(|e| anyhow!(e))?;
-    let glb = out.join("scene.glb");
-    morefusion_data::atomic::write_atomic(&glb, &scene_glb(frame, models, estimates))
+    overlay
+        .save_png(&out.join(OUTPUTS[1]))
         .map_err(|e| anyhow!(e))?;
-    Ok((png, glb))
+    morefusion_data::atomic::write_atomic(
+        &out.join(OUTPUTS[2]),
+        &scene_glb(frame, models, estimates),
+    )
+    .map_err(|e| anyhow!(e))
 }

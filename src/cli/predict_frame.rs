@@ -151,6 +151,26 @@ fn unlisted_labels(frame: &Frame, labels: &Path, cam: &str) -> anyhow::Result<()
 }
 
 impl FrameArgs {
+    /// The files and folders the frame is read from (for the output guard).
+    pub fn input_paths(&self) -> Vec<PathBuf> {
+        let camera = self
+            .camera
+            .as_ref()
+            .map(PathBuf::from)
+            .filter(|p| p.exists());
+        [
+            &self.color,
+            &self.depth,
+            &self.labels,
+            &camera,
+            &self.dataset,
+        ]
+        .into_iter()
+        .flatten()
+        .cloned()
+        .collect()
+    }
+
     /// The frame to predict on, from the loose files or from `--dataset` / `--frame`, where
     /// it came from (for poses.json), and whether its instances' poses are ground truth (a
     /// dataset's frame, a YCB-Video meta file).

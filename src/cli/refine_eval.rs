@@ -46,7 +46,7 @@ pub struct RefineEvalArgs {
     #[arg(long, default_value_t = 1)]
     every: usize,
     /// At most this many frames (after `--every`).
-    #[arg(long)]
+    #[arg(long, value_parser = super::arg_checks::count(1, super::arg_checks::MAX_FRAMES))]
     max_frames: Option<usize>,
     /// Output folder for refine.md, refine.csv (by visibility), refine_classes.csv (by class),
     /// refine.png and summary.json (per method: AUC, mean ADD and ADD(-S) in mm, seconds per

@@ -7,14 +7,17 @@ use super::run_outputs::{write_frame, write_summary};
 use super::translation_args::{TranslationArgs, single_view_predictor};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, anyhow};
 use burn::tensor::Device;
+use morefusion_data::folder_lock::FolderLock;
 use morefusion_data::models::ModelSet;
+use morefusion_data::publish::Publication;
 use morefusion_data::sequence::Sequence;
 use morefusion_infer::pipeline::{Pipeline, PipelineConfig, PoseSource};
 use morefusion_infer::refine::Method;
-use morefusion_infer::sequence::SequenceRun;
+use morefusion_infer::sequence::{SequenceRun, SequenceSummary};
 use morefusion_predict::Predictor;
 use morefusion_predict::TranslationSource;
 use morefusion_predict::network_file::ModelFile as NetworkFile;
@@ -22,9 +25,10 @@ use morefusion_train::progress::{self, println_above};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// A scene folder of a generated dataset (`<dataset>/<scene>`) or of a BOP split
-    /// (`<root>/<split>/<scene>`, images in id order); camera poses from the dataset where it
-    /// has them, else by RGB-D odometry.
+    /// A scene folder of a generated dataset (`<dataset>/<scene>`), of a BOP split
+    /// (`<root>/<split>/<scene>`, images in id order) or a YCB-Video sequence
+    /// (`<root>/data/<seq>`, frames in name order; give --models); camera poses from the
+    /// dataset where it has them, else by RGB-D odometry.
     #[arg(long)]
     sequence: PathBuf,
     /// Exported model (or checkpoint) for the single-view estimates ...
@@ -46,7 +50,8 @@ pub struct Args {
     models: Option<PathBuf>,
     #[arg(long, default_value = "run-out")]
     out: PathBuf,
-    #[arg(long)]
+    /// Frames of the sequence to process (default: all).
+    #[arg(long, value_parser = super::arg_checks::count(1, super::arg_checks::MAX_FRAMES))]
     max_frames: Option<usize>,
     /// Camera poses: "dataset" (the frames' T_cam2world, the robot-arm case), "odometry"
     /// (RGB-D odometry from the depth; the dataset's poses, when present, only anchor the first
@@ -63,6 +68,17 @@ pub struct Args {
     device: DeviceChoice,
 }
 
+/// The files and folder `run` writes into `--out`.
+const OUTPUTS: [&str; 7] = [
+    "poses.jsonl",
+    "overlays",
+    "spawned.json",
+    "trajectory.txt",
+    "reconstruction.ply",
+    "scene.glb",
+    "summary.json",
+];
+
 pub fn run(a: Args) -> anyhow::Result<()> {
     let translation = a.translation.source()?;
     super::non_negative("--simulate-translation", a.simulate_translation)?;
@@ -73,7 +89,13 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .canonicalize()
         .with_context(|| a.sequence.display().to_string())?;
     let ds = Sequence::open(&seq)?;
+    let inputs: Vec<PathBuf> = [Some(seq.clone()), a.model.clone(), a.models.clone()]
+        .into_iter()
+        .flatten()
+        .collect();
+    super::outputs_not_inputs("--out", &a.out, &OUTPUTS, &inputs)?;
     super::writable_dir("--out", &a.out)?;
+    let _lock = FolderLock::acquire(&a.out, "morefusion run").map_err(|e| anyhow!(e))?;
     let setup = Setup::new(
         a.model.as_deref(),
         a.models.as_deref(),
@@ -88,23 +110,68 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         rotation_deg: a.simulate_rotation,
         seed: a.seed,
     });
-    let mut runner = SequenceRun::new(pipe, &models, a.poses);
-    std::fs::create_dir_all(a.out.join("overlays")).with_context(|| a.out.display().to_string())?;
-    let poses_path = a.out.join("poses.jsonl");
+    let runner = SequenceRun::new(pipe, &models, a.poses);
+    let n = a.max_frames.unwrap_or(ds.len()).min(ds.len());
+    let stop = super::stop_on_signal("stopping after this frame")?;
+    // The outputs grow in a stage folder inside --out and replace the earlier run's together
+    // at the end (or at Ctrl-C / SIGTERM, with the frames done): a kill leaves the earlier run.
+    let publication = Publication::begin(&a.out).map_err(|e| anyhow!(e))?;
+    let t0 = std::time::Instant::now();
+    let (summary, last, done) = run_frames(&ds, runner, n, publication.stage(), &models, &stop)?;
+    let secs = t0.elapsed().as_secs_f64();
+    if last.is_none() {
+        anyhow::bail!(
+            "{}: none of the {done} frames read could be processed (the reasons are above); \
+             nothing written to {}",
+            seq.display(),
+            a.out.display()
+        );
+    }
+    write_summary(publication.stage(), &summary, &models, secs, last.as_ref())?;
+    publication.commit().map_err(|e| anyhow!(e))?;
+    println!(
+        "wrote {}/{{poses.jsonl (per frame), trajectory.txt, spawned.json, reconstruction.ply, scene.glb, summary.json, overlays/}}",
+        a.out.display()
+    );
+    print!("{}", summary.report(&models, secs));
+    if done < n {
+        anyhow::bail!(
+            "interrupted after {done} of {n} frames: {} holds the outputs of those frames",
+            a.out.display()
+        );
+    }
+    Ok(())
+}
+
+/// The last processed frame and its camera pose (for the scene's cloud).
+type LastFrame = (
+    morefusion_data::frame::Frame,
+    morefusion_data::geometry::Pose,
+);
+
+/// Runs the first `n` frames of `ds` (or until `stop` is raised), writing each frame's outputs
+/// into `out`. Returns the summary, the last processed frame and the frames gone through.
+fn run_frames(
+    ds: &Sequence,
+    mut runner: SequenceRun<'_>,
+    n: usize,
+    out: &Path,
+    models: &ModelSet,
+    stop: &AtomicBool,
+) -> anyhow::Result<(SequenceSummary, Option<LastFrame>, usize)> {
+    std::fs::create_dir_all(out.join("overlays")).with_context(|| out.display().to_string())?;
+    let poses_path = out.join("poses.jsonl");
     let mut poses_file =
         std::fs::File::create(&poses_path).with_context(|| poses_path.display().to_string())?;
-    if a.max_frames == Some(0) {
-        anyhow::bail!("--max-frames 0: expected at least one frame");
-    }
-    let n = a.max_frames.unwrap_or(ds.len()).min(ds.len());
-    let mut last: Option<(
-        morefusion_data::frame::Frame,
-        morefusion_data::geometry::Pose,
-    )> = None;
+    let mut last = None;
     let bar = progress::bar(n as u64, "frames", true);
-    let t0 = std::time::Instant::now();
+    let mut done = 0;
     for f in 0..n {
+        if stop.load(Ordering::SeqCst) {
+            break;
+        }
         bar.inc(1);
+        done = f + 1;
         let frame = match ds.read(f) {
             Ok(fr) => fr,
             Err(e) => {
@@ -116,28 +183,31 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         for note in &step.notes {
             println_above(&bar, note.clone());
         }
-        let done = match step.outcome {
-            Ok(done) => done,
+        let processed = match step.outcome {
+            Ok(p) => p,
             Err(why) => {
                 println_above(&bar, format!("frame {f}: skipped ({why})"));
                 continue;
             }
         };
-        write_frame(&a.out, &mut poses_file, f, &frame, &done, &models)?;
-        let cam_to_world = done.cam_to_world;
-        let spawned = done.report.objects.iter().filter(|o| o.spawned).count();
+        write_frame(out, &mut poses_file, f, &frame, &processed, models)?;
+        let spawned = processed
+            .report
+            .objects
+            .iter()
+            .filter(|o| o.spawned)
+            .count();
         bar.set_message(format!(
             "{} instances, {spawned} spawned",
             runner.instances()
         ));
-        last = Some((frame, cam_to_world));
+        last = Some((frame, processed.cam_to_world));
     }
     bar.finish_and_clear();
-    let secs = t0.elapsed().as_secs_f64();
-    let summary = runner.finish();
-    write_summary(&a.out, &summary, &models, secs, last.as_ref())?;
-    print!("{}", summary.report(&models, secs));
-    Ok(())
+    poses_file
+        .sync_all()
+        .with_context(|| poses_path.display().to_string())?;
+    Ok((runner.finish(), last, done))
 }
 
 /// The stand-in estimator's perturbation of the true poses (see `run --simulate-translation`).

@@ -118,8 +118,7 @@ fn run_scene(s: &SequenceSummary, models: &ModelSet, last: Option<&(Frame, Pose)
     })
 }
 
-/// `trajectory.txt` (TUM format), `reconstruction.ply`, `scene.glb` and `summary.json`, then
-/// the line that names the files.
+/// `trajectory.txt` (TUM format), `reconstruction.ply`, `scene.glb` and `summary.json`.
 pub(super) fn write_summary(
     out: &Path,
     s: &SequenceSummary,
@@ -147,10 +146,5 @@ pub(super) fn write_summary(
         &out.join("summary.json"),
         serde_json::to_string_pretty(&s.to_json(secs))?.as_bytes(),
     )
-    .map_err(|e| anyhow!(e))?;
-    println!(
-        "wrote {}/{{poses.jsonl (per frame), trajectory.txt, spawned.json, reconstruction.ply, scene.glb, summary.json, overlays/}}",
-        out.display()
-    );
-    Ok(())
+    .map_err(|e| anyhow!(e))
 }

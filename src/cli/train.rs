@@ -2,8 +2,6 @@
 
 use super::choices::{DatasetFormat, DeviceChoice};
 use std::path::PathBuf;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::anyhow;
 use morefusion_train::config::TrainConfig;
@@ -71,6 +69,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         Some(w) => TrainConfig::from_toml_with_imagenet(&text, &origin, w),
     }
     .map_err(|e| anyhow!(e))?;
+    const RECORDED: &str = "the run's config.toml and checkpoints";
+    for (flag, path) in [
+        ("--dataset", &a.dataset),
+        ("--models", &a.models),
+        ("--init", &a.init),
+    ] {
+        if let Some(p) = path {
+            super::utf8_path(flag, p, RECORDED)?;
+        }
+    }
     if let Some(d) = a.dataset {
         if a.format.is_none()
             && let Some(f) = morefusion_train::config::DatasetFormat::detect(&d)
@@ -128,18 +136,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         out.display()
     );
     // Ctrl-C / SIGTERM: finish the current iteration, write latest.mfpose, exit non-zero.
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        ctrlc::set_handler(move || {
-            if stop.swap(true, Ordering::SeqCst) {
-                // A second signal: leave at once (the last checkpoint on disk is whole).
-                std::process::exit(130);
-            }
-            eprintln!("\nstopping after this iteration (a second Ctrl-C quits at once)");
-        })
-        .map_err(|e| anyhow!("cannot install the Ctrl-C handler: {e}"))?;
-    }
+    let stop = super::stop_on_signal("stopping after this iteration")?;
     let s = train(
         &cfg,
         &TrainOptions {

@@ -176,6 +176,10 @@ fn check_fraction(what: &str, key: &str, v: Option<f64>) -> Result<(), ConfigErr
     }
 }
 
+/// The largest point noise of the augmentation, metres (a standard deviation; the authors'
+/// 3 mm, the small network's grid is about 10-30 cm across).
+pub const MAX_POINT_NOISE_M: f64 = 0.1;
+
 /// Checks the ranges of a `[data.augmentation]` table: each `[lo, hi]` ordered and inside its
 /// domain.
 fn check_augmentation(a: &Augmentation) -> Result<(), ConfigError> {
@@ -199,9 +203,10 @@ fn check_augmentation(a: &Augmentation) -> Result<(), ConfigError> {
         "point_dropout",
         Some(a.point_dropout),
     )?;
-    if !(a.point_noise >= 0.0 && a.point_noise.is_finite()) {
+    if !(0.0..=MAX_POINT_NOISE_M).contains(&a.point_noise) {
         return Err(ConfigError::value(format!(
-            "[data.augmentation] point_noise = {}: expected metres >= 0",
+            "[data.augmentation] point_noise = {}: expected metres in 0..={MAX_POINT_NOISE_M} \
+             (the authors: 0.003)",
             a.point_noise
         )));
     }
@@ -340,6 +345,12 @@ fn default_lr_milestones() -> Vec<f64> {
 fn default_lr_gamma() -> f64 {
     0.1
 }
+/// The most iterations a run may have (`[train] iterations`, and every other count of
+/// iterations): about 3 years of this CPU's `cpu_small` steps.
+pub const MAX_ITERATIONS: usize = 100_000_000;
+/// The most epochs a run may have (`[train] epochs`; the paper trains 30).
+pub const MAX_EPOCHS: f64 = 100_000.0;
+
 fn default_epochs() -> f64 {
     30.0
 }
@@ -573,6 +584,9 @@ impl TrainConfig {
                 t.epochs
             )));
         }
+        let bound = |e: morefusion_data::DataError| ConfigError::value(e.to_string());
+        morefusion_data::bounds::amount("[train] epochs", t.epochs, 0.0, MAX_EPOCHS)
+            .map_err(bound)?;
         if t.iterations == Some(0) {
             return Err(ConfigError::value(
                 "[train] iterations = 0: expected a positive number of iterations",
@@ -582,6 +596,17 @@ impl TrainConfig {
             return Err(ConfigError::value(
                 "[train] val_every = 0: expected a positive number of iterations",
             ));
+        }
+        for (key, value) in [
+            ("[train] iterations", t.iterations),
+            ("[train] val_every", t.val_every),
+            ("[train] checkpoint_every", Some(t.checkpoint_every)),
+            ("[train] lr_warmup_iterations", Some(t.lr_warmup_iterations)),
+        ] {
+            if let Some(v) = value {
+                morefusion_data::bounds::count(key, v as u64, 0..=MAX_ITERATIONS as u64)
+                    .map_err(bound)?;
+            }
         }
         if !(t.warmup_epochs >= 0.0 && t.warmup_epochs.is_finite()) {
             return Err(ConfigError::value(format!(

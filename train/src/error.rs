@@ -153,6 +153,9 @@ pub enum RunError {
         /// What its log holds (` (N log rows, up to iteration I)`), or empty.
         log: String,
     },
+    /// The run folder is held by another process.
+    #[error("{0}")]
+    Locked(morefusion_data::DataError),
     /// A file operation failed.
     #[error("{}: {error}", path.display())]
     Io {

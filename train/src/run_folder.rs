@@ -4,11 +4,53 @@
 
 use std::path::Path;
 
+use morefusion_data::folder_lock::FolderLock;
+
 use crate::config::TrainConfig;
 use crate::error::RunError;
 use crate::run_log::{LogRow, read_log};
 
 pub use crate::run_files::{BEST, CONFIG, LATEST, METRICS};
+
+/// A run folder this process holds: created if missing and locked for the whole run
+/// (`morefusion_data::folder_lock`), so that a second `train` started into it, even a fraction
+/// of a second later, is refused naming this process instead of writing its rows into the
+/// same log.
+#[derive(Debug)]
+pub(crate) struct HeldRunFolder {
+    lock: FolderLock,
+    /// Whether this process made the folder.
+    created: bool,
+}
+
+impl HeldRunFolder {
+    /// Creates (if need be) and locks `out`.
+    pub(crate) fn take(out: &Path) -> Result<Self, RunError> {
+        let created = !out.exists();
+        std::fs::create_dir_all(out).map_err(RunError::io(out))?;
+        match FolderLock::acquire(out, "morefusion train") {
+            Ok(lock) => Ok(Self { lock, created }),
+            Err(e) => {
+                if created {
+                    let _ = std::fs::remove_dir(out);
+                }
+                Err(RunError::Locked(e))
+            }
+        }
+    }
+
+    /// Gives the folder up after a refused start: removed when this process made it and it
+    /// holds nothing but the lock file, so a refusal leaves no empty `--out` behind.
+    pub(crate) fn remove_if_new_and_empty(self) {
+        let out = self.lock.folder().to_path_buf();
+        let created = self.created;
+        drop(self); // the lock file goes with the lock
+        if created {
+            // Only an empty folder is removed (remove_dir refuses any other).
+            let _ = std::fs::remove_dir(&out);
+        }
+    }
+}
 
 /// Refuses to start over an existing run (without `resume`) or to resume what is not a
 /// resumable run, saying what the folder holds.

@@ -44,6 +44,10 @@ pub enum LogRow {
         instances: usize,
         /// Of them, instances without a pose.
         missed: usize,
+        /// The class mean of the asymmetric classes' median rotation errors, degrees (absent
+        /// in logs written before it was recorded, or without asymmetric classes).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        rotation_median_deg: Option<f64>,
     },
 }
 

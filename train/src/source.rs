@@ -41,9 +41,20 @@ pub fn open_split(
     let list = match format {
         DatasetFormat::ClutteredYcb => {
             if !dataset.join("dataset.json").exists() {
+                let hint = match DatasetFormat::detect(dataset) {
+                    Some(f @ (DatasetFormat::Bop | DatasetFormat::YcbVideo)) => format!(
+                        "; it looks like a {} dataset: pass --format {}",
+                        if f == DatasetFormat::Bop {
+                            "BOP"
+                        } else {
+                            "YCB-Video"
+                        },
+                        f.name()
+                    ),
+                    _ => "; make one with `morefusion generate`".to_string(),
+                };
                 return Err(DataError::invalid(format!(
-                    "{}: not a generated Cluttered-YCB dataset (no dataset.json; make one with \
-                     `morefusion generate`)",
+                    "{}: not a generated Cluttered-YCB dataset (no dataset.json{hint})",
                     dataset.display()
                 )));
             }

@@ -36,7 +36,7 @@ pub use crate::error::TrainError;
 pub use crate::prefetch::batch_indices;
 use crate::prefetch::{BatchPlan, Prefetch};
 pub use crate::run_folder::{BEST, CONFIG, LATEST, METRICS, changed_settings};
-use crate::run_folder::{check_run_folder, remove_stale_temporaries};
+use crate::run_folder::{HeldRunFolder, check_run_folder, remove_stale_temporaries};
 pub use crate::run_log::{LogRow, read_log};
 use crate::run_log::{append_rows, truncate_log};
 use crate::source::open_split;
@@ -539,9 +539,10 @@ fn validation_row(
     println_above(
         bar,
         format!(
-            "iteration {it}: validation ADD(-S) AUC {:.2}, ADD-S AUC {:.2} ({} instances, {} missed)",
+            "iteration {it}: validation ADD(-S) AUC {:.2}, ADD-S AUC {:.2}, rotation median {:.1} deg ({} instances, {} missed)",
             v.auc * 100.0,
             v.auc_add_s * 100.0,
+            v.rotation_median_deg,
             v.instances,
             v.missed
         ),
@@ -553,6 +554,10 @@ fn validation_row(
         auc_add_s: v.auc_add_s,
         instances: v.instances,
         missed: v.missed,
+        rotation_median_deg: v
+            .rotation_median_deg
+            .is_finite()
+            .then_some(v.rotation_median_deg),
     };
     Ok((row, v.auc))
 }
@@ -564,14 +569,9 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
     let sched = data.sched;
     let latest = opts.out.join(LATEST);
     let log_path = opts.out.join(METRICS);
-    let device = prepare_run_folder(cfg, opts)?;
+    let (device, folder) = prepare_run_folder(cfg, opts)?;
     let train_devices: Vec<Device> = opts.devices.iter().map(|d| d.clone().autodiff()).collect();
-    let StartState {
-        mut net,
-        mut optim,
-        iteration: start,
-        mut best,
-    } = start_state(
+    let started = start_state(
         cfg,
         opts,
         &device.clone().autodiff(),
@@ -579,7 +579,20 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
         &log_path,
         &data.identity,
         &Header::class_table(&data.models),
-    )?;
+    );
+    let StartState {
+        mut net,
+        mut optim,
+        iteration: start,
+        mut best,
+    } = match started {
+        Ok(s) => s,
+        Err(e) => {
+            // A refused start (a wrong `train.init`, say) leaves no folder it made.
+            folder.remove_if_new_and_empty();
+            return Err(e);
+        }
+    };
     crate::checkpoint::write_atomic(&opts.out.join(CONFIG), cfg.to_toml().as_bytes())?;
     let end = match opts.stop_after {
         Some(n) => (start + n).min(sched.total),
@@ -663,12 +676,19 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary, Tra
     })
 }
 
-/// Checks the run folder (new, or resumable with `opts.resume`), creates it, clears stale
-/// temporaries and checks the devices against the batch. Returns the first device (the one
-/// validation runs on).
-fn prepare_run_folder(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Device, TrainError> {
-    check_run_folder(&opts.out, opts.resume)?;
-    std::fs::create_dir_all(&opts.out).map_err(RunError::io(&opts.out))?;
+/// Creates the run folder and locks it (a second `train` into it is refused, naming this
+/// process), checks it (new, or resumable with `opts.resume`), clears stale temporaries and
+/// checks the devices against the batch. Returns the first device (the one validation runs
+/// on) and the held folder.
+fn prepare_run_folder(
+    cfg: &TrainConfig,
+    opts: &TrainOptions,
+) -> Result<(Device, HeldRunFolder), TrainError> {
+    let folder = HeldRunFolder::take(&opts.out)?;
+    if let Err(e) = check_run_folder(&opts.out, opts.resume) {
+        folder.remove_if_new_and_empty();
+        return Err(e.into());
+    }
     remove_stale_temporaries(&opts.out);
     let device = opts.devices.first().cloned().ok_or(TrainError::NoDevice)?;
     if opts.devices.len() > cfg.train.batch {
@@ -686,7 +706,7 @@ fn prepare_run_folder(cfg: &TrainConfig, opts: &TrainOptions) -> Result<Device, 
         ))
         .into());
     }
-    Ok(device)
+    Ok((device, folder))
 }
 
 /// What the bookkeeping after each step needs of a run.

@@ -34,6 +34,10 @@ pub struct ValResult {
     pub instances: usize,
     /// Of them, instances without a pose.
     pub missed: usize,
+    /// The class mean of the asymmetric classes' median rotation errors, degrees (NaN when
+    /// the subset has no asymmetric class): how far the network is from learning which way
+    /// the objects face, beside the AUC.
+    pub rotation_median_deg: f64,
 }
 
 /// Runs the network (validation snapshot) on `indices` of an evaluation dataset and returns the
@@ -84,6 +88,7 @@ pub fn validate(
         auc_add_s: mean.auc_add_s / 100.0,
         instances: indices.len(),
         missed,
+        rotation_median_deg: mean.rotation_deg_median,
     })
 }
 
