@@ -53,7 +53,7 @@ print("\n".join(sorted(rows)))
 PY
 }
 
-q "$BIN" generate --out cy --scenes 1 --frames 6 --seed 3
+q "$BIN" generate --out cy --scenes 6 --frames 6 --seed 3
 q "$BIN" train --config "$CONFIG" --dataset cy --out train --iterations 12
 CK=train/latest.mfpose
 
@@ -69,7 +69,11 @@ trial() {
         rm -rf target && cp -a ref-a target
         "$@" > /dev/null 2>&1 &
         local pid=$!
-        sleep "$(python3 -c "import random; print(random.uniform(0, $secs))")"
+        # A random moment of the command's run (bash's RANDOM: no interpreter start-up delay).
+        local ms d
+        ms=$(awk "BEGIN { printf \"%d\", $secs * 1000 + 1 }")
+        d=$(( (RANDOM * 32768 + RANDOM) % ms ))
+        sleep "$(printf '%d.%03d' $((d / 1000)) $((d % 1000)))"
         kill -9 "$pid" 2>/dev/null || true
         wait "$pid" 2>/dev/null || true
         local now

@@ -614,7 +614,7 @@ fn check_mesh_size(path: &Path, mesh: &Mesh, units: &str) -> Result<()> {
     // A mesh whose faces all have (almost) no area renders as nothing: objects generated
     // from it would be invisible in every frame.
     let area = mesh.area();
-    if !(area > MIN_MODEL_AREA_FRACTION * d * d) {
+    if area.is_nan() || area <= MIN_MODEL_AREA_FRACTION * d * d {
         return Err(DataError::format(
             path,
             format!(

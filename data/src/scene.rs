@@ -71,7 +71,7 @@ impl SceneConfig {
             ));
         }
         for k in 0..3 {
-            if !(self.bin_max[k] <= MAX_BIN_EXTENT_M) {
+            if self.bin_max[k].is_nan() || self.bin_max[k] > MAX_BIN_EXTENT_M {
                 return bad(format!(
                     "scene.bin_max = {:?}: expected each extent at most {MAX_BIN_EXTENT_M} m",
                     self.bin_max

@@ -73,7 +73,7 @@ impl TrajectoryConfig {
                 "trajectory {self:?}: expected distance > 0, keyframes >= 2 and 0 <= elevation min <= max <= 90"
             )));
         }
-        if !(self.distance <= MAX_DISTANCE_M) {
+        if self.distance.is_nan() || self.distance > MAX_DISTANCE_M {
             return Err(DataError::invalid(format!(
                 "[trajectory] distance = {}: expected at most {MAX_DISTANCE_M} m (the camera \
                  must stay within the translations a dataset may hold)",
