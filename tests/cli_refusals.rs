@@ -429,3 +429,73 @@ fn a_second_train_or_generate_into_a_held_folder_is_refused_naming_the_holder() 
         .count();
     assert_eq!(scratch, 0);
 }
+
+/// The third probe's misleading messages and leftovers: a non-UTF-8 `--dataset` was blamed on
+/// the last override flag (`--iterations 1: [data] models = ...`); a BOP root without
+/// `--format bop` was only "not a generated Cluttered-YCB dataset"; a refused `train --init`
+/// left an empty `--out`.
+#[test]
+fn refusals_name_the_flag_at_fault_and_leave_no_folder() {
+    use std::os::unix::ffi::OsStrExt;
+    let tmp = tempfile::tempdir().unwrap();
+    let bad = tmp.path().join(std::ffi::OsStr::from_bytes(b"data-\xff"));
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_morefusion"))
+        .args([
+            "train",
+            "--config",
+            common::TINY_CONFIG,
+            "--iterations",
+            "1",
+            "--dataset",
+        ])
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("--dataset") && stderr(&o).contains("valid UTF-8"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!stderr(&o).contains("--iterations 1:"), "{}", stderr(&o));
+
+    let bop = tmp.path().join("bop");
+    std::fs::create_dir_all(bop.join("test/000001")).unwrap();
+    std::fs::write(bop.join("test/000001/scene_gt.json"), "{}").unwrap();
+    let out = tmp.path().join("run");
+    let (bop_s, out_s) = (bop.to_str().unwrap(), out.to_str().unwrap());
+    let o = morefusion(&[
+        "train",
+        "--config",
+        common::TINY_CONFIG,
+        "--dataset",
+        bop_s,
+        "--format",
+        "cluttered_ycb",
+        "--out",
+        out_s,
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("looks like a BOP dataset: pass --format bop"),
+        "{}",
+        stderr(&o)
+    );
+
+    let data = tmp.path().join("cy");
+    common::generate(&data, 6, 1, 2);
+    let o = morefusion(&[
+        "train",
+        "--config",
+        common::TINY_CONFIG,
+        "--dataset",
+        data.to_str().unwrap(),
+        "--init",
+        tmp.path().join("no-such.mfpose").to_str().unwrap(),
+        "--out",
+        out_s,
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("no-such.mfpose"), "{}", stderr(&o));
+    assert!(!out.exists(), "a refused start left its --out");
+}

@@ -77,3 +77,40 @@ fn models_folder_pitches_match_the_authors_table() {
         .collect();
     assert_eq!(sym, vec![13, 16, 19, 20, 21]);
 }
+
+/// The third probe: `run` on a YCB-Video sequence said "dataset.json: No such file or
+/// directory". It reads the sequence folder (frames in name order, camera by odometry: the
+/// meta files hold none) and, with the stand-in estimator (true poses perturbed by 1 cm and 10
+/// degrees), spawns the four objects of sequence 0001's five shared frames within 2 cm
+/// (measured 2026-12-25: 1.7-6.6 mm ADD(-S)).
+#[test]
+fn run_walks_a_real_ycb_video_sequence_by_odometry() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let seq = shared.join("ycb/ycb_video_frames/data/0001");
+    let models = shared.join("ycb/models");
+    let out = tmp.path().join("run");
+    let o = common::morefusion(&[
+        "run",
+        "--sequence",
+        seq.to_str().unwrap(),
+        "--models",
+        models.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", common::stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("4 spawned of 4 objects in view"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("4 within 2 cm"), "{stdout}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["frames"].as_u64(), Some(5));
+    assert_eq!(summary["camera_poses"].as_str(), Some("odometry"));
+    assert_eq!(std::fs::read_dir(out.join("overlays")).unwrap().count(), 5);
+}
