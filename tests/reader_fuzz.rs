@@ -1,5 +1,5 @@
-//! Property test of every reader (generated format, BOP JSON / results CSV / PLY, configs, logs,
-//! network files): random truncations and byte flips of valid files never panic,
+//! Property test of every reader (generated format, BOP JSON / results CSV / PLY /
+//! `models_info.json`, YCB-Video's `meta.mat`, configs, logs, network files): random truncations and byte flips of valid files never panic,
 //! and, where an integrity check exists (network files), never load as valid.
 
 mod common;
@@ -214,6 +214,37 @@ fn fuzz_ply(tmp: &Path) {
     std::fs::write(&ply, text).unwrap();
     survives("obj_000001.ply", &ply, 80, &|p| {
         morefusion_data::ply::read_ply_mesh(p, 1e-3).is_ok()
+    });
+    // The folder's `models_info.json` (ids, diameters, symmetries), read with the PLY beside it.
+    let info = ply_dir.join("models_info.json");
+    std::fs::write(
+        &info,
+        r#"{"1": {"diameter": 120.0, "symmetries_discrete": [[-1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]], "symmetries_continuous": [{"axis": [0, 0, 1], "offset": [0, 0, 0]}]}}"#,
+    )
+    .unwrap();
+    let original = std::fs::read(&info).unwrap();
+    survives("models_info.json", &info, 120, &|p| {
+        if p != info {
+            std::fs::copy(p, &info).unwrap();
+        }
+        let ok = ModelSet::load_bop(&ply_dir).is_ok();
+        std::fs::write(&info, &original).unwrap();
+        ok
+    });
+    let _ = std::fs::remove_file(ply_dir.join("damaged-models_info.json"));
+}
+
+/// YCB-Video's MATLAB `-meta.mat` (the shared real frame's, where the shared data is here).
+#[test]
+fn damaged_ycb_video_meta_files_never_panic() {
+    let Some(shared) = common::shared_dir() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let meta = tmp.path().join("000001-meta.mat");
+    std::fs::copy(shared.join("ycb/ycb_video_sample/000001-meta.mat"), &meta).unwrap();
+    survives("meta.mat", &meta, 200, &|p| {
+        morefusion_data::ycb_video::YcbVideoMeta::read(p).is_ok()
     });
 }
 

@@ -829,6 +829,11 @@ iterations = 3
             ("blur_sigma = [1.0, 0.5]", "blur_sigma"),
             ("truncate = 1.5", "truncate"),
             ("point_noise = -0.001", "point_noise"),
+            // The third probe: 1 m of point noise panicked in the network.
+            (
+                "point_noise = 1.0",
+                "point_noise = 1: expected metres in 0..=0.1",
+            ),
             ("resise = [0.5, 1.0]", "resise"),
         ] {
             let text = format!("{BASE}\n[data.augmentation]\n{bad}\n");
