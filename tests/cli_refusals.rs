@@ -350,6 +350,24 @@ fn wait_for_lock(dir: &std::path::Path, pid: u32) {
     }
 }
 
+/// Starts `args` in the background, waits until it holds `folder`, runs `args` again and checks
+/// that the second is refused naming the first's pid and `command`; the first is then killed.
+fn second_is_refused(args: &[&str], folder: &std::path::Path, command: &str) {
+    let mut first = std::process::Command::new(env!("CARGO_BIN_EXE_morefusion"))
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for_lock(folder, first.id());
+    let o = morefusion(args);
+    let _ = first.kill();
+    first.wait().unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let want = format!("in use by process {} ({command})", first.id());
+    assert!(stderr(&o).contains(&want), "{}", stderr(&o));
+}
+
 /// The third probe: two `train`s into the same new `--out` a fraction of a second apart both ran
 /// to the end, one log holding both runs' rows; two `generate`s into one folder died with raw
 /// OS errors. The second of each is refused naming the first's pid, and the first goes on.
@@ -369,19 +387,7 @@ fn a_second_train_or_generate_into_a_held_folder_is_refused_naming_the_holder() 
         "--out",
         out_s,
     ];
-    let mut first = std::process::Command::new(env!("CARGO_BIN_EXE_morefusion"))
-        .args(train)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    wait_for_lock(&out, first.id());
-    let o = morefusion(&train);
-    let _ = first.kill();
-    first.wait().unwrap();
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
-    let want = format!("in use by process {} (morefusion train)", first.id());
-    assert!(stderr(&o).contains(&want), "{}", stderr(&o));
+    second_is_refused(&train, &out, "morefusion train");
 
     let gen_out = tmp.path().join("gen");
     let generate = [
@@ -393,19 +399,7 @@ fn a_second_train_or_generate_into_a_held_folder_is_refused_naming_the_holder() 
         "--frames",
         "2",
     ];
-    let mut first = std::process::Command::new(env!("CARGO_BIN_EXE_morefusion"))
-        .args(generate)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    wait_for_lock(&gen_out, first.id());
-    let o = morefusion(&generate);
-    let _ = first.kill();
-    first.wait().unwrap();
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
-    let want = format!("in use by process {} (morefusion generate)", first.id());
-    assert!(stderr(&o).contains(&want), "{}", stderr(&o));
+    second_is_refused(&generate, &gen_out, "morefusion generate");
     // The killed generator's unfinished scene folders go at the next start.
     let o = morefusion(&[
         "generate",
